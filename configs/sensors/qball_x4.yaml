@@ -21,8 +21,8 @@ sonar:
 mocap:
   rate_hz: 100.0
   latency_s: 0.010
-  position_noise_std_m: 0.002
-  attitude_noise_std_rad: 0.002
+  position_noise_std_m: 0.0005   # Optitrack V100:R2, 10 cameras at 3-5 m (sub-mm static jitter)
+  attitude_noise_std_rad: 0.001
   height_scale: 1.0
   height_offset_m: 0.0
   dropout_rate_hz: 0.0

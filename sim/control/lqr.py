@@ -1,0 +1,51 @@
+"""LQR design of the inner roll/pitch loops on the linearized per-axis models (model.md III.I).
+
+State x = [angle error e, angle rate, actuator state v, integral of e], input the
+channel's PWM increment u (duty):
+
+    e'' = b v,   v' = omega (u - v),   s' = e,    b = 2 K l / J
+
+The factor 2 is the mixer's: a roll increment u raises rotor 3 and lowers
+rotor 4 by u each (model.md eq. 34), so the moment is K l (v3 - v4) = 2 K l v.
+(model.md writes K l / J, i.e. per rotor; with the mixer as given, the channel
+sees twice that.)  The control law is u = -k . x, k from the continuous
+algebraic Riccati equation with Q = diag(q) and R = r.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import solve_continuous_are
+
+from sim.config import VehicleConfig
+
+
+def attitude_model(vehicle: VehicleConfig, axis: str) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of the roll or pitch channel."""
+    j = {"roll": vehicle.jxx_kgm2, "pitch": vehicle.jyy_kgm2}[axis]
+    k = sum(m.thrust_gain_n for m in vehicle.motors) / 4.0
+    w = sum(m.bandwidth_rad_s for m in vehicle.motors) / 4.0
+    b = 2.0 * k * vehicle.arm_length_m / j
+    A = np.array([[0.0, 1.0, 0.0, 0.0],
+                  [0.0, 0.0, b, 0.0],
+                  [0.0, 0.0, -w, 0.0],
+                  [1.0, 0.0, 0.0, 0.0]])
+    B = np.array([[0.0], [0.0], [w], [0.0]])
+    return A, B
+
+
+def lqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Continuous-time LQR gain K (u = -K x)."""
+    P = solve_continuous_are(A, B, Q, R)
+    return np.linalg.solve(R, B.T @ P)
+
+
+def attitude_lqr_gain(vehicle: VehicleConfig, axis: str, q, r: float) -> np.ndarray:
+    """The four gains [k_angle, k_rate, k_actuator, k_integral] of one inner loop."""
+    A, B = attitude_model(vehicle, axis)
+    return lqr(A, B, np.diag(np.asarray(q, float)), np.array([[float(r)]]))[0]
+
+
+def closed_loop_poles(vehicle: VehicleConfig, axis: str, q, r: float) -> np.ndarray:
+    A, B = attitude_model(vehicle, axis)
+    K = attitude_lqr_gain(vehicle, axis, q, r)[None, :]
+    return np.linalg.eigvals(A - B @ K)

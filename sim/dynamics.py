@@ -1,0 +1,231 @@
+"""The Qball-X4 6DOF equations of motion (model.md), compiled with numba.
+
+Pure functions on flat arrays (layout in `sim/layout.py`): no I/O, no globals.
+`derivatives` is the continuous model; `step` advances one fixed step with
+explicit Euler (the thesis' Simulink ode1) or RK4 and applies the floor
+constraint; `step_batch` steps N independent vehicles.
+
+Inputs held over a step: the four PWM duties `u` (rotor 1 rear, 2 front, 3 left,
+4 right) and an external force `f_ext` in W (wind and gusts, N).
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+from sim import layout as L
+from sim.rotation import rotmat_from_euler, rotmat_from_quat
+
+GROUND_EPS_M = 1e-9  # below this height the vehicle is in contact with the floor
+
+
+@njit(cache=True)
+def battery_voltage(energy_drawn_j, p):
+    """Open-circuit pack voltage, falling linearly with the energy drawn (V)."""
+    frac = energy_drawn_j / p[L.E_CAP]
+    if frac > 1.0:
+        frac = 1.0
+    return p[L.V_FULL] - (p[L.V_FULL] - p[L.V_EMPTY]) * frac
+
+
+@njit(cache=True)
+def ground_effect_factor(z, p):
+    """Thrust multiplier 1/(1 - (R/(4h))^2), h = z + rotor height, h >= R/2 (diagnosis.md)."""
+    R = p[L.GE_RADIUS]
+    if R <= 0.0:
+        return 1.0
+    h = z + p[L.ROTOR_H]
+    if h < 0.5 * R:
+        h = 0.5 * R
+    r = R / (4.0 * h)
+    return 1.0 / (1.0 - r * r)
+
+
+@njit(cache=True)
+def thrust_scale(x, p):
+    """Thrust and torque multiplier from the battery voltage: (V/V_ref)^n (diagnosis.md battery_sag)."""
+    n = p[L.BAT_EXP]
+    if n == 0.0:
+        return 1.0
+    return (battery_voltage(x[L.E], p) / p[L.V_REF]) ** n
+
+
+@njit(cache=True)
+def rotor_forces(x, p, F, tau):
+    """Fill F (thrust, N, along body +z) and tau (reaction torque magnitude, N m) per rotor."""
+    s = thrust_scale(x, p)
+    ge = ground_effect_factor(x[L.Z], p)
+    for i in range(4):
+        v = x[L.V1 + i]
+        if v < 0.0:
+            v = 0.0
+        F[i] = p[L.K1 + i] * v * s * ge
+        tau[i] = p[L.KY1 + i] * v * s
+
+
+@njit(cache=True)
+def rotation(x, p):
+    """Body-to-world rotation matrix of the state's attitude."""
+    if p[L.KINEMATICS] == L.KIN_THESIS:
+        return rotmat_from_euler(x[L.Q0], x[L.Q1], x[L.Q2])
+    return rotmat_from_quat(x[L.Q0], x[L.Q1], x[L.Q2], x[L.Q3])
+
+
+@njit(cache=True)
+def derivatives(x, u, f_ext, p, xd):
+    """Write dx/dt into xd for state x, PWM duties u (4) and external force f_ext (3, N, in W)."""
+    F = np.empty(4)
+    tau = np.empty(4)
+    # motors: first-order lag on the saturated duty above the idle duty (eq. 20-21)
+    for i in range(4):
+        ui = u[i]
+        if ui < p[L.PWM_MIN]:
+            ui = p[L.PWM_MIN]
+        elif ui > p[L.PWM_MAX]:
+            ui = p[L.PWM_MAX]
+        c = ui - p[L.IDLE]
+        if c < 0.0:
+            c = 0.0
+        xd[L.V1 + i] = p[L.W1 + i] * (c - x[L.V1 + i])
+    rotor_forces(x, p, F, tau)
+    T = F[0] + F[1] + F[2] + F[3]
+
+    # battery: electrical power from momentum theory, P = c * F^1.5 per rotor
+    power = p[L.P_IDLE]
+    for i in range(4):
+        power += p[L.P_COEFF] * F[i] ** 1.5
+    xd[L.E] = power
+
+    # translation (eq. 3-7): thrust along body z, gravity, drag and external force in W
+    R = rotation(x, p)
+    m = p[L.MASS]
+    vx, vy, vz = x[L.VX], x[L.VY], x[L.VZ]
+    ax = (R[0, 2] * T + f_ext[0] - p[L.DRAG_XY] * vx) / m
+    ay = (R[1, 2] * T + f_ext[1] - p[L.DRAG_XY] * vy) / m
+    az = (R[2, 2] * T + f_ext[2] - p[L.DRAG_Z] * vz) / m - p[L.G]
+
+    # rotation (eq. 11, with gyroscopic terms); thrust moments about the CG at (dx, dy, 0)
+    l = p[L.ARM]
+    Lm = l * (F[2] - F[3]) - p[L.CG_DY] * T
+    Mm = l * (F[0] - F[1]) + p[L.CG_DX] * T
+    Nm = tau[2] + tau[3] - tau[0] - tau[1]
+    jx, jy, jz = p[L.JXX], p[L.JYY], p[L.JZZ]
+    wp, wq, wr = x[L.P], x[L.Q], x[L.R]
+    pd = Lm / jx + wq * wr * (jy - jz) / jx
+    qd = Mm / jy + wp * wr * (jz - jx) / jy
+    rd = Nm / jz + wp * wq * (jx - jy) / jz
+
+    # floor: resting on it, the normal force and friction cancel what would push it down
+    if x[L.Z] <= GROUND_EPS_M and vz <= 0.0 and az <= 0.0:
+        ax = 0.0
+        ay = 0.0
+        az = 0.0
+        pd = 0.0
+        qd = 0.0
+        rd = 0.0
+
+    xd[L.X] = vx
+    xd[L.Y] = vy
+    xd[L.Z] = vz
+    xd[L.VX] = ax
+    xd[L.VY] = ay
+    xd[L.VZ] = az
+    xd[L.P] = pd
+    xd[L.Q] = qd
+    xd[L.R] = rd
+
+    if p[L.KINEMATICS] == L.KIN_THESIS:
+        # thesis eq. 10: Euler rates equal body rates near hover
+        xd[L.Q0] = wp
+        xd[L.Q1] = wq
+        xd[L.Q2] = wr
+        xd[L.Q3] = 0.0
+    else:
+        qw, qx, qy, qz = x[L.Q0], x[L.Q1], x[L.Q2], x[L.Q3]
+        xd[L.Q0] = 0.5 * (-qx * wp - qy * wq - qz * wr)
+        xd[L.Q1] = 0.5 * (qw * wp + qy * wr - qz * wq)
+        xd[L.Q2] = 0.5 * (qw * wq + qz * wp - qx * wr)
+        xd[L.Q3] = 0.5 * (qw * wr + qx * wq - qy * wp)
+
+
+@njit(cache=True)
+def _constrain(x, p):
+    """Renormalise the quaternion and apply the floor: no sinking, no bouncing."""
+    if p[L.KINEMATICS] != L.KIN_THESIS:
+        n = math.sqrt(x[L.Q0] ** 2 + x[L.Q1] ** 2 + x[L.Q2] ** 2 + x[L.Q3] ** 2)
+        for i in range(4):
+            x[L.Q0 + i] /= n
+    if x[L.Z] < 0.0:
+        x[L.Z] = 0.0
+        if x[L.VZ] < 0.0:
+            # touch-down is perfectly inelastic; the cage sits level on the floor
+            x[L.VX] = 0.0
+            x[L.VY] = 0.0
+            x[L.VZ] = 0.0
+            x[L.P] = 0.0
+            x[L.Q] = 0.0
+            x[L.R] = 0.0
+            _level(x, p)
+
+
+@njit(cache=True)
+def _level(x, p):
+    """Keep the heading, zero roll and pitch."""
+    if p[L.KINEMATICS] == L.KIN_THESIS:
+        x[L.Q0] = 0.0
+        x[L.Q1] = 0.0
+        return
+    w, qx, qy, qz = x[L.Q0], x[L.Q1], x[L.Q2], x[L.Q3]
+    psi = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    x[L.Q0] = math.cos(0.5 * psi)
+    x[L.Q1] = 0.0
+    x[L.Q2] = 0.0
+    x[L.Q3] = math.sin(0.5 * psi)
+
+
+@njit(cache=True)
+def step(x, u, f_ext, p, dt, method):
+    """Advance x in place by dt (s) with method EULER (0) or RK4 (1); return dx/dt at the start."""
+    n = x.shape[0]
+    k1 = np.empty(n)
+    derivatives(x, u, f_ext, p, k1)
+    if method == L.EULER:
+        for i in range(n):
+            x[i] += dt * k1[i]
+    else:
+        k2 = np.empty(n)
+        k3 = np.empty(n)
+        k4 = np.empty(n)
+        xt = np.empty(n)
+        for i in range(n):
+            xt[i] = x[i] + 0.5 * dt * k1[i]
+        derivatives(xt, u, f_ext, p, k2)
+        for i in range(n):
+            xt[i] = x[i] + 0.5 * dt * k2[i]
+        derivatives(xt, u, f_ext, p, k3)
+        for i in range(n):
+            xt[i] = x[i] + dt * k3[i]
+        derivatives(xt, u, f_ext, p, k4)
+        for i in range(n):
+            x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    _constrain(x, p)
+    return k1
+
+
+@njit(cache=True)
+def step_batch(X, U, F_ext, Pm, dt, method, n_steps):
+    """Step N vehicles n_steps times: X (N, NX) in place, U (N, 4), F_ext (N, 3), Pm (N, NP)."""
+    for _ in range(n_steps):
+        for j in range(X.shape[0]):
+            step(X[j], U[j], F_ext[j], Pm[j], dt, method)
+
+
+@njit(cache=True)
+def simulate(x, U, f_ext, p, dt, method):
+    """Open-loop run: apply U[k] (n_steps, 4) in turn; return the states (n_steps + 1, NX)."""
+    out = np.empty((U.shape[0] + 1, x.shape[0]))
+    out[0] = x
+    for k in range(U.shape[0]):
+        step(x, U[k], f_ext, p, dt, method)
+        out[k + 1] = x
+    return out

@@ -1,0 +1,251 @@
+"""One simulated flight: vehicle + sensors + onboard flight software, ticked at 200 Hz.
+
+`tick` (compiled) is the whole loop of one control period: sample the sensors
+at the current state, estimate, run the state machine and the controllers, mix
+to PWM, log the row, then advance the plant by one step with that PWM.  It is
+a pure function of its arrays, so the server, the emulator, the tests and the
+benchmarks all run exactly this code; `Flight` holds the arrays.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from sim import layout as L
+from sim import sensors as S
+from sim.config import SimConfig, load_sim_config
+from sim.control import gains as G
+from sim.control import memory as M
+from sim.control.altitude import altitude_control, sigmoid_command
+from sim.control.attitude import lqr_axis, pid_axis
+from sim.control.estimator import update as estimator_update
+from sim.control.gains import GainsConfig, load_gains, pack_gains
+from sim.control.heading import heading_control
+from sim.control.mixer import mix
+from sim.control.position import position_control
+from sim.dynamics import derivatives, rotation, step
+from sim.environment import external_force, wind_params
+from sim.guidance import waypoints as W
+from sim.rotation import euler_from_rotmat
+from sim.sensors import NoiseSource, history_length, measure, sensor_params
+from sim.vehicle import initial_state, integrator_code, vehicle_params
+
+LOG_COLUMNS = (
+    ["t", "pwm1", "pwm2", "pwm3", "pwm4",
+     "gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z",
+     "mocap_x", "mocap_y", "mocap_z", "mocap_roll", "mocap_pitch", "mocap_yaw",
+     "sonar", "battery_v", "mag_heading",
+     "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "cmd_roll", "cmd_pitch", "cmd_z_sigmoid",
+     "est_roll", "est_pitch", "est_vx", "est_vy", "est_vz",
+     "u_th", "u_roll", "u_pitch", "u_yaw",
+     "throttle_stick", "fsm_state", "wp_index", "guidance",
+     "flag_mocap_lost", "flag_link_timeout", "flag_land", "land_reason",
+     "true_x", "true_y", "true_z", "true_vx", "true_vy", "true_vz",
+     "true_roll", "true_pitch", "true_yaw", "true_p", "true_q", "true_r",
+     "true_v1", "true_v2", "true_v3", "true_v4", "true_battery_v", "true_fx_ext", "true_fy_ext"]
+)
+NLOG = len(LOG_COLUMNS)
+
+
+@njit(cache=True)
+def tick(x, p, method, dt, sp, hist, ss, noise, wp, gust, g, m, fp, fm, wps, inp, y, u, log):
+    """One control period (see module doc).  Returns the number of log values written."""
+    # --- sensors at the current state, with the PWM being applied (true acceleration for the IMU)
+    xd = np.empty(x.shape[0])
+    f_ext = np.empty(3)
+    external_force(wp, gust, noise[S.N_GUST], noise[S.N_GUST + 1], f_ext)
+    derivatives(x, u, f_ext, p, xd)
+    measure(x, xd, p, sp, hist, ss, noise, y)
+
+    # --- onboard flight software
+    estimator_update(y, g, m, dt)
+    fo = np.empty(W.NFO)
+    W.fsm_step(fm, fp, wps, inp, m[M.M_POS_X], m[M.M_POS_Y], m[M.M_HEIGHT], m[M.M_YAW], m[M.M_MOCAP_AGE], dt, fo)
+    enabled = fo[W.FO_MOTORS] > 0.5
+    phase = int(fo[W.FO_PHASE])
+    psi = m[M.M_YAW]
+    if enabled:
+        if fo[W.FO_POS_CTRL] > 0.5:
+            roll_c, pitch_c = position_control(
+                fo[W.FO_CMD_X] - m[M.M_POS_X], fo[W.FO_CMD_Y] - m[M.M_POS_Y], m[M.M_VX], m[M.M_VY],
+                fo[W.FO_VX_FF], fo[W.FO_VY_FF], fo[W.FO_AX_FF], fo[W.FO_AY_FF], psi, p[L.G], g, m, dt)
+        else:
+            roll_c, pitch_c = 0.0, 0.0
+        if g[G.G_CONTROLLER] == 0.0:
+            u_phi = lqr_axis(m[M.M_PHI], roll_c, y[S.GYRO_X], g, G.G_LQR_ROLL, m, M.M_S_PHI, M.M_V_PHI, dt)
+            u_theta = lqr_axis(m[M.M_THETA], pitch_c, y[S.GYRO_Y], g, G.G_LQR_PITCH, m, M.M_S_THETA, M.M_V_THETA, dt)
+        else:
+            u_phi = pid_axis(m[M.M_PHI], roll_c, y[S.GYRO_X], g, m, M.M_I_PHI, dt)
+            u_theta = pid_axis(m[M.M_THETA], pitch_c, y[S.GYRO_Y], g, m, M.M_I_THETA, dt)
+        h_cmd = sigmoid_command(fo[W.FO_CMD_H], g, m, dt)
+        u_th = altitude_control(h_cmd, m[M.M_HEIGHT], m[M.M_VZ], phase, g, m, dt, p[L.PWM_MAX] - p[L.PWM_MIN])
+        u_psi = heading_control(fo[W.FO_CMD_YAW], psi, y[S.GYRO_Z], g)
+    else:
+        # motors stopped: integrators and actuator models reset, the sigmoid restarts from the floor
+        roll_c = pitch_c = u_phi = u_theta = u_th = u_psi = 0.0
+        for k in (M.M_IX, M.M_IY, M.M_IH, M.M_S_PHI, M.M_S_THETA, M.M_V_PHI, M.M_V_THETA, M.M_I_PHI, M.M_I_THETA):
+            m[k] = 0.0
+        m[M.M_SIG_FROM] = 0.0
+        m[M.M_SIG_TO] = 0.0
+        m[M.M_H_CMD] = 0.0
+        h_cmd = 0.0
+    mix(u_th, u_phi, u_theta, u_psi, p[L.PWM_MIN], p[L.PWM_MAX], enabled, u)
+
+    # --- log the row of this tick
+    R = rotation(x, p)
+    phi, theta, psi_true = euler_from_rotmat(R)
+    j = 0
+    log[j] = fm[W.FM_T] - dt; j += 1
+    for i in range(4):
+        log[j] = u[i]; j += 1
+    for i in range(3):
+        log[j] = y[S.GYRO_X + i]; j += 1
+    for i in range(3):
+        log[j] = y[S.ACC_X + i]; j += 1
+    for i in range(6):
+        log[j] = y[S.MOCAP_X + i]; j += 1
+    log[j] = y[S.SONAR]; j += 1
+    log[j] = y[S.BATTERY_V]; j += 1
+    log[j] = y[S.MAG_HEADING]; j += 1
+    log[j] = fo[W.FO_CMD_X]; j += 1
+    log[j] = fo[W.FO_CMD_Y]; j += 1
+    log[j] = fo[W.FO_CMD_H]; j += 1
+    log[j] = fo[W.FO_CMD_YAW]; j += 1
+    log[j] = roll_c; j += 1
+    log[j] = pitch_c; j += 1
+    log[j] = h_cmd; j += 1
+    log[j] = m[M.M_PHI]; j += 1
+    log[j] = m[M.M_THETA]; j += 1
+    log[j] = m[M.M_VX]; j += 1
+    log[j] = m[M.M_VY]; j += 1
+    log[j] = m[M.M_VZ]; j += 1
+    log[j] = u_th; j += 1
+    log[j] = u_phi; j += 1
+    log[j] = u_theta; j += 1
+    log[j] = u_psi; j += 1
+    log[j] = inp[W.IN_THROTTLE]; j += 1
+    log[j] = fm[W.FM_STATE]; j += 1
+    log[j] = fm[W.FM_WP]; j += 1
+    log[j] = inp[W.IN_GUIDANCE]; j += 1
+    log[j] = 1.0 if y[S.MOCAP_VALID] < 0.5 else 0.0; j += 1
+    log[j] = 1.0 if inp[W.IN_LINK_TIMEOUT] > 0.5 else 0.0; j += 1
+    st = fm[W.FM_STATE]
+    log[j] = 1.0 if (st == W.ST_LANDING or st == W.ST_LANDED) else 0.0; j += 1
+    log[j] = fm[W.FM_LAND_REASON]; j += 1
+    for i in range(6):
+        log[j] = x[L.X + i]; j += 1
+    log[j] = phi; j += 1
+    log[j] = theta; j += 1
+    log[j] = psi_true; j += 1
+    for i in range(3):
+        log[j] = x[L.P + i]; j += 1
+    for i in range(4):
+        log[j] = x[L.V1 + i]; j += 1
+    frac = min(x[L.E] / p[L.E_CAP], 1.0)
+    log[j] = p[L.V_FULL] - (p[L.V_FULL] - p[L.V_EMPTY]) * frac; j += 1
+    log[j] = f_ext[0]; j += 1
+    log[j] = f_ext[1]; j += 1
+
+    # --- plant: one step with the new PWM
+    step(x, u, f_ext, p, dt, method)
+    return j
+
+
+@njit(cache=True)
+def run_ticks(x, p, method, dt, sp, hist, ss, noise, wp, gust, g, m, fp, fm, wps, inp, y, u, log):
+    """Run noise.shape[0] ticks with constant operator inputs, one log row per tick."""
+    for k in range(noise.shape[0]):
+        tick(x, p, method, dt, sp, hist, ss, noise[k], wp, gust, g, m, fp, fm, wps, inp, y, u, log[k])
+
+
+@dataclass
+class Waypoint:
+    x_m: float
+    y_m: float
+    height_m: float
+    heading_rad: float = 0.0
+    wait_s: float = 0.0
+
+
+class Flight:
+    """A simulated vehicle with its onboard flight software; all state in numpy arrays.
+
+    `set_gains` swaps the whole gains array between ticks (atomic); `tick` runs
+    one 5 ms period and returns its log row; `run` runs many in compiled code.
+    """
+
+    def __init__(self, sim: SimConfig | None = None, gains: GainsConfig | None = None,
+                 waypoints: list[Waypoint] | None = None, seed: int = 0, land_at_end: bool = False,
+                 fsm=None, start_position=(0.0, 0.0, 0.0), start_yaw_rad: float = 0.0):
+        self.sim = sim or load_sim_config()
+        self.gains_cfg = gains or load_gains()
+        self.dt = self.sim.settings.dt_s
+        self.p = vehicle_params(self.sim)
+        self.method = integrator_code(self.sim)
+        self.x = initial_state(self.p, position=start_position, euler=(0.0, 0.0, start_yaw_rad))
+        self.sp = sensor_params(self.sim)
+        self.hist = np.zeros((history_length(self.sp), 6))
+        self.ss = np.zeros(S.NSS)
+        self.wind = wind_params(self.sim)
+        self.gust = np.zeros(2)
+        self.g = pack_gains(self.gains_cfg, self.sim.vehicle)
+        self.m = np.zeros(M.NM)
+        self.fp = W.fsm_params(fsm or W.load_fsm_config(), land_at_end)
+        self.fm = np.zeros(W.NFM)
+        self.set_waypoints(waypoints or [])
+        self.inp = np.zeros(W.NIN)
+        self.y = np.zeros(S.NY)
+        self.u = np.full(4, self.p[L.PWM_MIN])
+        self.noise = NoiseSource(seed)
+        self._row = np.zeros(NLOG)
+
+    # ------------------------------------------------------------ operator side
+    def set_waypoints(self, waypoints: list[Waypoint]) -> None:
+        self.wps = np.array([[w.x_m, w.y_m, w.height_m, w.heading_rad, w.wait_s] for w in waypoints],
+                            dtype=float).reshape(-1, 5)
+
+    def set_gains(self, gains: GainsConfig) -> None:
+        """Replace all gains at once; takes effect at the next tick."""
+        new = pack_gains(gains, self.sim.vehicle)
+        self.gains_cfg = gains
+        self.g = new
+
+    def set_input(self, name: str, value: float) -> None:
+        idx = {"throttle": W.IN_THROTTLE, "land": W.IN_LAND, "abort": W.IN_ABORT,
+               "link_timeout": W.IN_LINK_TIMEOUT, "guidance": W.IN_GUIDANCE}[name]
+        self.inp[idx] = float(value)
+
+    def set_reference(self, pos, vel, acc, yaw: float) -> None:
+        """Trajectory reference for guidance source 1 (W frame, m, m/s, m/s^2, rad)."""
+        self.inp[W.IN_REF:W.IN_REF + 3] = pos
+        self.inp[W.IN_REF + 3:W.IN_REF + 6] = vel
+        self.inp[W.IN_REF + 6:W.IN_REF + 9] = acc
+        self.inp[W.IN_REF + 9] = yaw
+
+    # ------------------------------------------------------------ stepping
+    @property
+    def t(self) -> float:
+        return float(self.fm[W.FM_T])
+
+    @property
+    def state(self) -> int:
+        return int(self.fm[W.FM_STATE])
+
+    def tick(self) -> np.ndarray:
+        """One control period; returns the log row (LOG_COLUMNS), a fresh array."""
+        row = np.empty(NLOG)
+        tick(self.x, self.p, self.method, self.dt, self.sp, self.hist, self.ss, self.noise.take(1)[0],
+             self.wind, self.gust, self.g, self.m, self.fp, self.fm, self.wps, self.inp, self.y, self.u, row)
+        return row
+
+    def run(self, duration_s: float) -> np.ndarray:
+        """Run duration_s with the current inputs; returns the log rows (n, NLOG)."""
+        n = int(round(duration_s / self.dt))
+        log = np.empty((n, NLOG))
+        noise = self.noise.take(n)
+        run_ticks(self.x, self.p, self.method, self.dt, self.sp, self.hist, self.ss, noise,
+                  self.wind, self.gust, self.g, self.m, self.fp, self.fm, self.wps, self.inp, self.y, self.u, log)
+        return log

@@ -1,0 +1,252 @@
+"""Waypoint management state machine (gnc.md, Fig. 16-17), with landing, abort and failsafes.
+
+States 0-4 are the thesis': Initialize, Take off, Go to waypoint, Hover at
+waypoint, Continuous hover.  Around them what an operator needs: 5 Landing
+(throttle down, a land command, the mission's end, or a failsafe: Optitrack
+lost or link timeout), 6 Landed (motors stopped), 7 Aborted (motors off at
+once).  Precedence each tick: abort, then landing triggers, then the normal
+transitions.
+
+Waypoints are rows (x m, y m, height m, heading rad, wait s) in W.  Deviation
+from the thesis: take-off holds the horizontal position the vehicle had when it
+left state 0 (the thesis commands x = z = 0; the same when it starts at the
+origin, which its flights did).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+from pydantic import Field, model_validator
+
+from sim.config import CONFIG_DIR, _Strict, load
+
+ST_INIT, ST_TAKEOFF, ST_GOTO, ST_HOVER, ST_CONT_HOVER, ST_LANDING, ST_LANDED, ST_ABORTED = range(8)
+STATE_NAMES = ["initialize", "take_off", "go_to_waypoint", "hover_at_waypoint",
+               "continuous_hover", "landing", "landed", "aborted"]
+
+# land reasons (flag_land is set for any of them)
+LAND_NONE, LAND_THROTTLE, LAND_COMMAND, LAND_MISSION_END, LAND_MOCAP_LOST, LAND_LINK_TIMEOUT = range(6)
+LAND_REASONS = ["", "throttle_down", "land_command", "mission_end", "mocap_lost", "link_timeout"]
+
+
+class FsmConfig(_Strict):
+    init_time_s: float = Field(ge=0)
+    throttle_threshold: float = Field(gt=0, lt=1)
+    takeoff_tolerance_m: float = Field(gt=0)
+    takeoff_hold_s: float = Field(ge=0)
+    position_tolerance_m: float = Field(gt=0)
+    mocap_timeout_s: float = Field(gt=0)
+    landed_height_m: float = Field(ge=0)
+    landed_hold_s: float = Field(ge=0)
+    x_limits_m: list[float] = Field(min_length=2, max_length=2)
+    y_limits_m: list[float] = Field(min_length=2, max_length=2)
+    height_limits_m: list[float] = Field(min_length=2, max_length=2)
+    heading_limit_deg: float = Field(gt=0, le=180)
+    command_rate_limit_m_s: float = Field(gt=0)
+    heading_rate_limit_deg_s: float = Field(gt=0)
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        for name in ("x_limits_m", "y_limits_m", "height_limits_m"):
+            lo, hi = getattr(self, name)
+            if not lo < hi:
+                raise ValueError(f"{name}: lower limit {lo} must be below upper limit {hi}")
+        return self
+
+
+def load_fsm_config(path: str | Path | None = None) -> FsmConfig:
+    return load(FsmConfig, path or CONFIG_DIR / "guidance" / "waypoint_fsm.yaml")
+
+
+# parameter array
+(FP_INIT_T, FP_THR, FP_TO_TOL, FP_TO_HOLD, FP_POS_TOL, FP_MOCAP_TO, FP_LANDED_H, FP_LANDED_HOLD,
+ FP_XMIN, FP_XMAX, FP_YMIN, FP_YMAX, FP_HMIN, FP_HMAX, FP_HDG_MAX, FP_RATE, FP_LAND_AT_END, FP_HDG_RATE) = range(18)
+NFP = 18
+
+# memory array
+(FM_STATE, FM_WP, FM_T, FM_T_STATE, FM_T_COND, FM_HOLD_X, FM_HOLD_Y, FM_HOLD_YAW,
+ FM_THR_UP, FM_LAND_REASON, FM_CMD_X, FM_CMD_Y, FM_CMD_INIT, FM_CMD_YAW) = range(14)
+NFM = 14
+
+# inputs from the operator / link
+IN_THROTTLE, IN_LAND, IN_ABORT, IN_LINK_TIMEOUT, IN_GUIDANCE = 0, 1, 2, 3, 4
+IN_REF = 5   # trajectory reference: x, y, z, vx, vy, vz, ax, ay, az, yaw (slots 5-14)
+NIN = 15
+
+# outputs
+(FO_CMD_X, FO_CMD_Y, FO_CMD_H, FO_CMD_YAW, FO_MOTORS, FO_PHASE, FO_POS_CTRL,
+ FO_VX_FF, FO_VY_FF, FO_AX_FF, FO_AY_FF, FO_AZ_FF) = range(12)
+NFO = 12
+
+
+def fsm_params(cfg: FsmConfig, land_at_end: bool = False) -> np.ndarray:
+    fp = np.zeros(NFP)
+    fp[FP_INIT_T], fp[FP_THR] = cfg.init_time_s, cfg.throttle_threshold
+    fp[FP_TO_TOL], fp[FP_TO_HOLD], fp[FP_POS_TOL] = cfg.takeoff_tolerance_m, cfg.takeoff_hold_s, cfg.position_tolerance_m
+    fp[FP_MOCAP_TO], fp[FP_LANDED_H], fp[FP_LANDED_HOLD] = cfg.mocap_timeout_s, cfg.landed_height_m, cfg.landed_hold_s
+    fp[FP_XMIN], fp[FP_XMAX] = cfg.x_limits_m
+    fp[FP_YMIN], fp[FP_YMAX] = cfg.y_limits_m
+    fp[FP_HMIN], fp[FP_HMAX] = cfg.height_limits_m
+    fp[FP_HDG_MAX] = math.radians(cfg.heading_limit_deg)
+    fp[FP_RATE] = cfg.command_rate_limit_m_s
+    fp[FP_LAND_AT_END] = 1.0 if land_at_end else 0.0
+    fp[FP_HDG_RATE] = math.radians(cfg.heading_rate_limit_deg_s)
+    return fp
+
+
+@njit(cache=True)
+def _enter(fm, state):
+    fm[FM_STATE] = state
+    fm[FM_T_STATE] = 0.0
+    fm[FM_T_COND] = 0.0
+
+
+@njit(cache=True)
+def _clip(v, lo, hi):
+    return min(max(v, lo), hi)
+
+
+@njit(cache=True)
+def fsm_step(fm, fp, wps, inp, pos_x, pos_y, height, yaw, mocap_age, dt, out):
+    """One 200 Hz tick of the state machine: update fm, write commands into out (FO_* layout)."""
+    fm[FM_T] += dt
+    fm[FM_T_STATE] += dt
+    st = int(fm[FM_STATE])
+    n_wp = wps.shape[0]
+    wp = int(fm[FM_WP])
+    airborne = st == ST_TAKEOFF or st == ST_GOTO or st == ST_HOVER or st == ST_CONT_HOVER
+    if inp[IN_THROTTLE] > fp[FP_THR]:
+        fm[FM_THR_UP] = 1.0
+
+    # 1. abort: motors off now, whatever the state
+    if inp[IN_ABORT] > 0.5 and st != ST_ABORTED:
+        _enter(fm, ST_ABORTED)
+        st = ST_ABORTED
+    # 2. landing triggers, in order of precedence
+    elif airborne:
+        reason = LAND_NONE
+        if inp[IN_LINK_TIMEOUT] > 0.5:
+            reason = LAND_LINK_TIMEOUT
+        elif mocap_age > fp[FP_MOCAP_TO]:
+            reason = LAND_MOCAP_LOST
+        elif inp[IN_LAND] > 0.5:
+            reason = LAND_COMMAND
+        elif fm[FM_THR_UP] > 0.5 and inp[IN_THROTTLE] < fp[FP_THR]:
+            reason = LAND_THROTTLE
+        if reason != LAND_NONE:
+            fm[FM_LAND_REASON] = reason
+            fm[FM_HOLD_X] = pos_x
+            fm[FM_HOLD_Y] = pos_y
+            fm[FM_HOLD_YAW] = yaw
+            _enter(fm, ST_LANDING)
+            st = ST_LANDING
+            airborne = False
+
+    # 3. normal transitions
+    if st == ST_INIT:
+        fm[FM_HOLD_X] = pos_x
+        fm[FM_HOLD_Y] = pos_y
+        fm[FM_HOLD_YAW] = yaw
+        if fm[FM_T] > fp[FP_INIT_T] and inp[IN_THROTTLE] > fp[FP_THR] and n_wp > 0:
+            fm[FM_WP] = 0.0
+            wp = 0
+            _enter(fm, ST_TAKEOFF)
+            st = ST_TAKEOFF
+    elif st == ST_TAKEOFF:
+        if abs(height - wps[wp, 2]) < fp[FP_TO_TOL]:
+            fm[FM_T_COND] += dt
+        else:
+            fm[FM_T_COND] = 0.0
+        if fm[FM_T_COND] >= fp[FP_TO_HOLD]:
+            _enter(fm, ST_GOTO)
+            st = ST_GOTO
+    elif st == ST_GOTO:
+        if inp[IN_GUIDANCE] < 0.5:
+            err = math.sqrt((wps[wp, 0] - pos_x) ** 2 + (wps[wp, 1] - pos_y) ** 2 + (wps[wp, 2] - height) ** 2)
+            if err < fp[FP_POS_TOL]:
+                _enter(fm, ST_HOVER)
+                st = ST_HOVER
+    elif st == ST_HOVER:
+        if fm[FM_T_STATE] > wps[wp, 4]:
+            if wp < n_wp - 1:
+                wp += 1
+                fm[FM_WP] = wp
+                _enter(fm, ST_GOTO)
+                st = ST_GOTO
+            else:
+                _enter(fm, ST_CONT_HOVER)
+                st = ST_CONT_HOVER
+    elif st == ST_CONT_HOVER:
+        if fp[FP_LAND_AT_END] > 0.5 and inp[IN_GUIDANCE] < 0.5:
+            fm[FM_LAND_REASON] = LAND_MISSION_END
+            fm[FM_HOLD_X] = pos_x
+            fm[FM_HOLD_Y] = pos_y
+            fm[FM_HOLD_YAW] = yaw
+            _enter(fm, ST_LANDING)
+            st = ST_LANDING
+    elif st == ST_LANDING:
+        if height <= fp[FP_LANDED_H]:
+            fm[FM_T_COND] += dt
+        else:
+            fm[FM_T_COND] = 0.0
+        if fm[FM_T_COND] >= fp[FP_LANDED_HOLD]:
+            _enter(fm, ST_LANDED)
+            st = ST_LANDED
+
+    # 4. commands of the state
+    for i in range(NFO):
+        out[i] = 0.0
+    out[FO_POS_CTRL] = 1.0
+    out[FO_PHASE] = 0.0
+    if st == ST_INIT or st == ST_LANDED or st == ST_ABORTED:
+        cx, cy, ch, cyaw = fm[FM_HOLD_X], fm[FM_HOLD_Y], 0.0, yaw
+        out[FO_MOTORS] = 0.0
+        out[FO_POS_CTRL] = 0.0
+    elif st == ST_TAKEOFF:
+        cx, cy, ch, cyaw = fm[FM_HOLD_X], fm[FM_HOLD_Y], wps[wp, 2], fm[FM_HOLD_YAW]
+        out[FO_MOTORS] = 1.0
+        out[FO_PHASE] = 1.0
+    elif st == ST_LANDING:
+        cx, cy, ch, cyaw = fm[FM_HOLD_X], fm[FM_HOLD_Y], 0.0, fm[FM_HOLD_YAW]
+        out[FO_MOTORS] = 1.0
+        out[FO_PHASE] = 2.0
+        if mocap_age > fp[FP_MOCAP_TO]:
+            out[FO_POS_CTRL] = 0.0   # no position: descend level
+    elif inp[IN_GUIDANCE] > 0.5:
+        cx, cy, ch, cyaw = inp[IN_REF], inp[IN_REF + 1], inp[IN_REF + 2], inp[IN_REF + 9]
+        out[FO_VX_FF] = inp[IN_REF + 3]
+        out[FO_VY_FF] = inp[IN_REF + 4]
+        out[FO_AX_FF] = inp[IN_REF + 6]
+        out[FO_AY_FF] = inp[IN_REF + 7]
+        out[FO_AZ_FF] = inp[IN_REF + 8]
+        out[FO_MOTORS] = 1.0
+    else:
+        cx, cy, ch, cyaw = wps[wp, 0], wps[wp, 1], wps[wp, 2], wps[wp, 3]
+        out[FO_MOTORS] = 1.0
+
+    # command limits and the rate limiter on the position commands
+    cx = _clip(cx, fp[FP_XMIN], fp[FP_XMAX])
+    cy = _clip(cy, fp[FP_YMIN], fp[FP_YMAX])
+    ch = _clip(ch, fp[FP_HMIN], fp[FP_HMAX])
+    cyaw = _clip(cyaw, -fp[FP_HDG_MAX], fp[FP_HDG_MAX])
+    if fm[FM_CMD_INIT] == 0.0:
+        fm[FM_CMD_X] = cx
+        fm[FM_CMD_Y] = cy
+        fm[FM_CMD_YAW] = cyaw
+        fm[FM_CMD_INIT] = 1.0
+    step = fp[FP_RATE] * dt
+    fm[FM_CMD_X] += _clip(cx - fm[FM_CMD_X], -step, step)
+    fm[FM_CMD_Y] += _clip(cy - fm[FM_CMD_Y], -step, step)
+    out[FO_CMD_X] = fm[FM_CMD_X]
+    out[FO_CMD_Y] = fm[FM_CMD_Y]
+    out[FO_CMD_H] = ch
+    # heading slews at a bounded rate: a 120 deg step would spin the vehicle past the gyro's
+    # +-75 deg/s range, where the yaw damper goes blind and the turn overshoots
+    dyaw = math.atan2(math.sin(cyaw - fm[FM_CMD_YAW]), math.cos(cyaw - fm[FM_CMD_YAW]))
+    ystep = fp[FP_HDG_RATE] * dt
+    fm[FM_CMD_YAW] = math.atan2(math.sin(fm[FM_CMD_YAW] + _clip(dyaw, -ystep, ystep)),
+                                math.cos(fm[FM_CMD_YAW] + _clip(dyaw, -ystep, ystep)))
+    out[FO_CMD_YAW] = fm[FM_CMD_YAW]

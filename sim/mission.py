@@ -1,0 +1,99 @@
+"""Waypoint missions (`configs/missions/*.yaml` with `kind: waypoints`): typed, validated, loadable.
+
+A mission lists waypoints in W (x North, y West, height above the floor, heading
+in degrees, wait time) and how the operator flies it: when the throttle goes up,
+whether to land at the end, how long to run.  `sim_overrides` and
+`gains_overrides` patch the simulator or gains config for this mission (e.g. the
+thesis' Optitrack height error in scenario 2), validated like the configs.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import Field, model_validator
+
+from sim.config import CONFIG_DIR, ConfigError, SimConfig, _Strict, read_yaml, validate
+from sim.control.gains import GainsConfig
+from sim.flight import Waypoint
+
+MISSION_DIR = CONFIG_DIR / "missions"
+
+
+class WaypointSpec(_Strict):
+    x_m: float
+    y_m: float
+    height_m: float = Field(gt=0)
+    heading_deg: float = Field(0.0, ge=-180, le=180)
+    wait_s: float = Field(0.0, ge=0)
+
+    def to_waypoint(self) -> Waypoint:
+        return Waypoint(self.x_m, self.y_m, self.height_m, math.radians(self.heading_deg), self.wait_s)
+
+
+class WaypointMission(_Strict):
+    name: str
+    kind: Literal["waypoints"] = "waypoints"
+    description: str = ""
+    waypoints: list[WaypointSpec] = Field(min_length=1)
+    throttle_up_s: float = Field(1.0, ge=0, description="when the operator raises the throttle stick")
+    duration_s: float = Field(gt=0, le=3600)
+    land_at_end: bool = False
+    start_position_m: list[float] = Field(default_factory=lambda: [0.0, 0.0, 0.0], min_length=3, max_length=3)
+    sweep: dict[str, list[float]] | None = Field(None, description="run once per value of one gains.limits field")
+    sim_overrides: dict[str, Any] = Field(default_factory=dict)
+    gains_overrides: dict[str, Any] = Field(default_factory=dict)
+
+    @model_validator(mode="after")
+    def _sweep_one(self):
+        if self.sweep is not None:
+            if len(self.sweep) != 1:
+                raise ValueError("sweep: give exactly one field to sweep")
+            (key, values), = self.sweep.items()
+            if key not in ("vlimit", "tlimit", "climit", "vlimith"):
+                raise ValueError(f"sweep: '{key}' is not a gains.limits field")
+            if not values:
+                raise ValueError("sweep: no values")
+        return self
+
+    def waypoint_list(self) -> list[Waypoint]:
+        return [w.to_waypoint() for w in self.waypoints]
+
+
+def _merge(base: dict, patch: dict) -> dict:
+    out = dict(base)
+    for k, v in patch.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def apply_overrides(model, patch: dict, source: str):
+    """A copy of a config model with a nested patch applied, validated again."""
+    if not patch:
+        return model
+    return validate(type(model), _merge(model.model_dump(), patch), source)
+
+
+def resolve_mission_path(name_or_path: str) -> Path:
+    p = Path(name_or_path)
+    if p.suffix in (".yaml", ".yml", ".json") and p.exists():
+        return p
+    cand = MISSION_DIR / f"{name_or_path}.yaml"
+    if cand.exists():
+        return cand
+    known = sorted(q.stem for q in MISSION_DIR.glob("*.yaml"))
+    raise ConfigError(f"unknown mission '{name_or_path}': not a file, and not one of {', '.join(known)}")
+
+
+def load_waypoint_mission(name_or_path: str) -> WaypointMission:
+    path = resolve_mission_path(name_or_path)
+    data = read_yaml(path)
+    if data.get("kind", "waypoints") != "waypoints":
+        raise ConfigError(f"{path}: field 'kind': '{data.get('kind')}' is not a waypoint mission")
+    return validate(WaypointMission, data, path)
+
+
+def mission_configs(m: WaypointMission, sim: SimConfig, gains: GainsConfig) -> tuple[SimConfig, GainsConfig]:
+    src = f"mission '{m.name}'"
+    return apply_overrides(sim, m.sim_overrides, src + " sim_overrides"), apply_overrides(gains, m.gains_overrides, src + " gains_overrides")

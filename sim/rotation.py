@@ -1,0 +1,85 @@
+"""Attitude conversions (compiled).  Quaternions are (w, x, y, z), body to world.
+
+Euler angles follow model.md: yaw psi about z, then pitch theta about the new y,
+then roll phi about the new x; world-to-body DCM B = R_x(phi) R_y(theta) R_z(psi),
+so body-to-world is R = B^T.
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def quat_from_euler(phi, theta, psi):
+    """Quaternion (w, x, y, z) of body-to-world for Euler angles (rad)."""
+    cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)
+    cp, sp = math.cos(0.5 * theta), math.sin(0.5 * theta)
+    cy, sy = math.cos(0.5 * psi), math.sin(0.5 * psi)
+    q = np.empty(4)
+    q[0] = cy * cp * cr + sy * sp * sr
+    q[1] = cy * cp * sr - sy * sp * cr
+    q[2] = cy * sp * cr + sy * cp * sr
+    q[3] = sy * cp * cr - cy * sp * sr
+    return q
+
+
+@njit(cache=True)
+def rotmat_from_quat(w, x, y, z):
+    """Body-to-world rotation matrix R (3x3) of a unit quaternion."""
+    R = np.empty((3, 3))
+    R[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    R[0, 1] = 2.0 * (x * y - w * z)
+    R[0, 2] = 2.0 * (x * z + w * y)
+    R[1, 0] = 2.0 * (x * y + w * z)
+    R[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    R[1, 2] = 2.0 * (y * z - w * x)
+    R[2, 0] = 2.0 * (x * z - w * y)
+    R[2, 1] = 2.0 * (y * z + w * x)
+    R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+    return R
+
+
+@njit(cache=True)
+def rotmat_from_euler(phi, theta, psi):
+    """Body-to-world R = B^T with B the DCM of model.md."""
+    cph, sph = math.cos(phi), math.sin(phi)
+    cth, sth = math.cos(theta), math.sin(theta)
+    cps, sps = math.cos(psi), math.sin(psi)
+    R = np.empty((3, 3))
+    # rows of R are the columns of B
+    R[0, 0] = cth * cps
+    R[1, 0] = cth * sps
+    R[2, 0] = -sth
+    R[0, 1] = sph * sth * cps - cph * sps
+    R[1, 1] = sph * sth * sps + cph * cps
+    R[2, 1] = sph * cth
+    R[0, 2] = cph * sth * cps + sph * sps
+    R[1, 2] = cph * sth * sps - sph * cps
+    R[2, 2] = cph * cth
+    return R
+
+
+@njit(cache=True)
+def euler_from_rotmat(R):
+    """Exact (phi, theta, psi) of a body-to-world rotation matrix; theta in [-pi/2, pi/2]."""
+    s = -R[2, 0]
+    if s > 1.0:
+        s = 1.0
+    elif s < -1.0:
+        s = -1.0
+    theta = math.asin(s)
+    phi = math.atan2(R[2, 1], R[2, 2])
+    psi = math.atan2(R[1, 0], R[0, 0])
+    return phi, theta, psi
+
+
+@njit(cache=True)
+def euler_from_quat(w, x, y, z):
+    return euler_from_rotmat(rotmat_from_quat(w, x, y, z))
+
+
+@njit(cache=True)
+def wrap_angle(a):
+    """Wrap to (-pi, pi]."""
+    return math.atan2(math.sin(a), math.cos(a))

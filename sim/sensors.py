@@ -1,0 +1,197 @@
+"""Sensor models (model.md "Sensors"), compiled: IMU, magnetometer, sonar, Optitrack, battery.
+
+All randomness comes in as pre-drawn noise rows (`NoiseSource`), so a run is
+reproducible from its seed and the compiled code keeps no hidden generator.
+
+Measurement vector y (indices below): accelerometer (body specific force,
+m/s^2), gyro (body rates, rad/s), magnetometer heading (rad), sonar (m),
+Optitrack position in W (m) and attitude (rad), Optitrack valid flag, a "new
+Optitrack sample" flag, battery voltage (V).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from sim import layout as L
+from sim.config import SimConfig
+from sim.dynamics import battery_voltage, rotation
+from sim.rotation import euler_from_rotmat, wrap_angle
+
+# ---------------------------------------------------------------- measurement vector
+ACC_X, ACC_Y, ACC_Z = 0, 1, 2
+GYRO_X, GYRO_Y, GYRO_Z = 3, 4, 5
+MAG_HEADING = 6
+SONAR = 7
+MOCAP_X, MOCAP_Y, MOCAP_Z = 8, 9, 10
+MOCAP_ROLL, MOCAP_PITCH, MOCAP_YAW = 11, 12, 13
+MOCAP_VALID = 14
+MOCAP_NEW = 15
+BATTERY_V = 16
+NY = 17
+
+# ---------------------------------------------------------------- sensor parameters
+S_ACC_LSB, S_ACC_STD, S_ACC_B = 0, 1, 2            # bias: 2, 3, 4
+S_GYRO_LSB, S_GYRO_RANGE, S_GYRO_STD, S_GYRO_B = 5, 6, 7, 8   # bias: 8, 9, 10
+S_MAG_STD, S_MAG_B = 11, 12
+S_SON_RES, S_SON_MIN, S_SON_MAX, S_SON_STD0, S_SON_GROW, S_SON_OFF = 13, 14, 15, 16, 17, 18
+S_MC_DECIM, S_MC_DELAY = 19, 20                    # steps per sample, delay in steps (fractional)
+S_MC_POS_STD, S_MC_ATT_STD, S_MC_SCALE, S_MC_OFFSET = 21, 22, 23, 24
+S_MC_P_LOSE, S_MC_P_REGAIN = 25, 26                # per-sample probabilities of the dropout Markov chain
+S_BAT_STD = 27
+S_NOISE_ON = 28
+NS = 29
+
+# ---------------------------------------------------------------- noise row
+N_ACC, N_GYRO, N_MAG, N_SONAR, N_MOCAP, N_BAT = 0, 3, 6, 7, 8, 14   # standard normals
+N_GUST = 15                                                          # 2 standard normals for the wind gusts
+N_UNIFORM = 17                                                       # 1 uniform [0, 1) for dropouts
+NNOISE = 18
+
+# ---------------------------------------------------------------- sensor state
+SS_STEP, SS_LOST = 0, 1
+SS_HELD = 2            # held Optitrack output (6 values), slots 2-7
+NSS = 8
+
+
+def sensor_params(cfg: SimConfig) -> np.ndarray:
+    s, dt = cfg.sensors, cfg.settings.dt_s
+    sp = np.zeros(NS)
+    sp[S_ACC_LSB], sp[S_ACC_STD] = s.imu.accel_lsb_m_s2, s.imu.accel_noise_std_m_s2
+    sp[S_ACC_B:S_ACC_B + 3] = s.imu.accel_bias_m_s2
+    sp[S_GYRO_LSB], sp[S_GYRO_RANGE], sp[S_GYRO_STD] = s.imu.gyro_lsb_rad_s, s.imu.gyro_range_rad_s, s.imu.gyro_noise_std_rad_s
+    sp[S_GYRO_B:S_GYRO_B + 3] = s.imu.gyro_bias_rad_s
+    sp[S_MAG_STD], sp[S_MAG_B] = s.magnetometer.heading_noise_std_rad, s.magnetometer.heading_bias_rad
+    so = s.sonar
+    sp[S_SON_RES], sp[S_SON_MIN], sp[S_SON_MAX] = so.resolution_m, so.min_range_m, so.max_range_m
+    sp[S_SON_STD0], sp[S_SON_GROW], sp[S_SON_OFF] = so.noise_std_m, so.noise_growth_per_m, so.mount_offset_m
+    mc = s.mocap
+    sp[S_MC_DECIM] = max(1, round(1.0 / (mc.rate_hz * dt)))
+    sp[S_MC_DELAY] = mc.latency_s / dt
+    sp[S_MC_POS_STD], sp[S_MC_ATT_STD] = mc.position_noise_std_m, mc.attitude_noise_std_rad
+    sp[S_MC_SCALE], sp[S_MC_OFFSET] = mc.height_scale, mc.height_offset_m
+    sample_dt = sp[S_MC_DECIM] * dt
+    sp[S_MC_P_LOSE] = 1.0 - math.exp(-mc.dropout_rate_hz * sample_dt)
+    sp[S_MC_P_REGAIN] = 1.0 if mc.dropout_duration_s <= 0 else 1.0 - math.exp(-sample_dt / mc.dropout_duration_s)
+    sp[S_BAT_STD] = s.battery.noise_std_v
+    sp[S_NOISE_ON] = 1.0 if s.noise else 0.0
+    return sp
+
+
+def history_length(sp: np.ndarray) -> int:
+    """Rows of the Optitrack pose history ring buffer needed for the configured latency."""
+    return int(math.ceil(sp[S_MC_DELAY])) + 2
+
+
+class NoiseSource:
+    """Seeded blocks of noise rows for the compiled sensors (one row per control tick)."""
+
+    def __init__(self, seed: int, block: int = 4096):
+        self.rng = np.random.default_rng(seed)
+        self.block = block
+        self.rows = self._draw()
+        self.i = 0
+
+    def _draw(self) -> np.ndarray:
+        rows = self.rng.standard_normal((self.block, NNOISE))
+        rows[:, N_UNIFORM] = self.rng.random(self.block)
+        return rows
+
+    def take(self, n: int) -> np.ndarray:
+        """The next n rows (a fresh block when the current one runs out)."""
+        if self.i + n > self.block:
+            if n > self.block:
+                self.block = n
+            self.rows = self._draw()
+            self.i = 0
+        out = self.rows[self.i:self.i + n]
+        self.i += n
+        return out
+
+
+@njit(cache=True)
+def _quantize(v, lsb):
+    return lsb * math.floor(v / lsb + 0.5)
+
+
+@njit(cache=True)
+def measure(x, xd, p, sp, hist, ss, noise, y):
+    """Sample all sensors at the current state into y.
+
+    x, xd: state and its derivative (xd gives the true acceleration for the
+    accelerometer); hist (H, 6): ring buffer of true poses for the Optitrack
+    latency; ss: sensor state (step counter, dropout state, held sample).
+    """
+    on = sp[S_NOISE_ON]
+    R = rotation(x, p)
+    phi, theta, psi = euler_from_rotmat(R)
+
+    # accelerometer: specific force in B = R^T (a_W + g e_z)
+    aw0, aw1, aw2 = xd[L.VX], xd[L.VY], xd[L.VZ] + p[L.G]
+    for i in range(3):
+        f = R[0, i] * aw0 + R[1, i] * aw1 + R[2, i] * aw2
+        f += sp[S_ACC_B + i] + on * sp[S_ACC_STD] * noise[N_ACC + i]
+        y[ACC_X + i] = _quantize(f, sp[S_ACC_LSB])
+    # gyroscope: body rates, saturated at the range
+    rng = sp[S_GYRO_RANGE]
+    for i in range(3):
+        w = x[L.P + i] + sp[S_GYRO_B + i] + on * sp[S_GYRO_STD] * noise[N_GYRO + i]
+        w = min(max(w, -rng), rng)
+        y[GYRO_X + i] = _quantize(w, sp[S_GYRO_LSB])
+    # magnetometer heading
+    y[MAG_HEADING] = wrap_angle(psi + sp[S_MAG_B] + on * sp[S_MAG_STD] * noise[N_MAG])
+    # sonar: slant range to the floor along body -z
+    h = x[L.Z] + sp[S_SON_OFF]
+    c = R[2, 2] if R[2, 2] > 0.1 else 0.1
+    rng_m = h / c
+    rng_m += on * (sp[S_SON_STD0] + sp[S_SON_GROW] * max(h, 0.0)) * noise[N_SONAR]
+    rng_m = min(max(rng_m, sp[S_SON_MIN]), sp[S_SON_MAX])
+    y[SONAR] = _quantize(rng_m, sp[S_SON_RES])
+    # battery
+    y[BATTERY_V] = battery_voltage(x[L.E], p) + on * sp[S_BAT_STD] * noise[N_BAT]
+
+    # Optitrack: pose history for the latency, a new sample every DECIM steps, held between
+    k = int(ss[SS_STEP])
+    H = hist.shape[0]
+    row = k % H
+    hist[row, 0] = x[L.X]
+    hist[row, 1] = x[L.Y]
+    hist[row, 2] = x[L.Z]
+    hist[row, 3] = phi
+    hist[row, 4] = theta
+    hist[row, 5] = psi
+    y[MOCAP_NEW] = 0.0
+    decim = int(sp[S_MC_DECIM])
+    if k % decim == 0:
+        d = sp[S_MC_DELAY]
+        di = int(math.floor(d))
+        fr = d - di
+        k0 = max(k - di, 0)
+        k1 = max(k - di - 1, 0)
+        r0 = k0 % H
+        r1 = k1 % H
+        for j in range(6):
+            ss[SS_HELD + j] = (1.0 - fr) * hist[r0, j] + fr * hist[r1, j]
+        # angle interpolation across the +-pi seam is not needed at 200 Hz: keep the newer sample there
+        if abs(hist[r0, 5] - hist[r1, 5]) > math.pi:
+            ss[SS_HELD + 5] = hist[r0, 5]
+        for j in range(3):
+            ss[SS_HELD + j] += on * sp[S_MC_POS_STD] * noise[N_MOCAP + j]
+            ss[SS_HELD + 3 + j] += on * sp[S_MC_ATT_STD] * noise[N_MOCAP + 3 + j]
+        ss[SS_HELD + 2] = sp[S_MC_SCALE] * ss[SS_HELD + 2] + sp[S_MC_OFFSET]
+        ss[SS_HELD + 5] = wrap_angle(ss[SS_HELD + 5])
+        # dropouts: two-state Markov chain stepped once per Optitrack sample
+        u = noise[N_UNIFORM]
+        if ss[SS_LOST] == 0.0:
+            if u < sp[S_MC_P_LOSE]:
+                ss[SS_LOST] = 1.0
+        elif u < sp[S_MC_P_REGAIN]:
+            ss[SS_LOST] = 0.0
+        y[MOCAP_NEW] = 1.0 - ss[SS_LOST]
+    lost = ss[SS_LOST] != 0.0
+    for j in range(6):
+        y[MOCAP_X + j] = math.nan if lost else ss[SS_HELD + j]
+    y[MOCAP_VALID] = 0.0 if lost else 1.0
+    ss[SS_STEP] = k + 1
