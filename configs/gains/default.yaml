@@ -13,14 +13,18 @@ position:                    # Quanser outer loop, Table 8 "roll/pitch channel, 
   kd: 0.6901                 # rad per m/s
   integrator_limit_rad: 0.03 # anti-windup clamp of ki * integral
 cascade:                     # proposed PID cascade (gnc.md): position -> velocity -> attitude
-  kpos: 1.1575               # (m/s) per m; = kp/kd of Table 8, the same linear loop as the Quanser structure
-  kv_p: 0.6901               # rad per m/s
+  # Table 8's kp/kd (1.16 1/s) and kd (0.69 rad per m/s) limit-cycle at about 0.7 Hz over the slower PID
+  # inner loop (5 deg conical motion in hover, measured); retuned down until the hover is quiet:
+  kpos: 1.0                  # (m/s) per m
+  kv_p: 0.45                 # rad per m/s
   kv_i: 0.1                  # rad per m
   integrator_limit_rad: 0.03
-  # inner roll/pitch PID: poles placed at -5+-5j, -3.5, -1.5 rad/s on the model of sim/control/lqr.py
-  inner_kp: 0.0126           # PWM duty per rad
-  inner_ki: 0.0109           # PWM duty per rad s
-  inner_kd: 0.00439          # PWM duty per rad/s
+  # inner roll/pitch PID: poles placed at -4+-12j, -6, -1 rad/s on the model of sim/control/lqr.py
+  # (without actuator-state feedback the poles must sum to -omega = -15 rad/s, so the PID cannot be
+  # as fast and as damped as the LQR; slower placements let the cascade limit-cycle in hover)
+  inner_kp: 0.0487           # PWM duty per rad
+  inner_ki: 0.04             # PWM duty per rad s
+  inner_kd: 0.00925          # PWM duty per rad/s
   inner_integrator_limit: 0.005   # duty
 heading:                     # Table 8 heading channel: PD with yaw damper, on the Optitrack yaw
   kp: 0.0316                 # PWM per rad

@@ -1,7 +1,7 @@
 # Onboard sensors and Optitrack, model.md section "Sensors" (thesis section VI.B, appendix A).
 noise: true
 imu:
-  accel_lsb_m_s2: 0.0326565      # 3.33 mg/LSB * 9.80665
+  accel_lsb_m_s2: 0.0326561445   # 3.33 mg/LSB * 9.80665
   accel_noise_std_m_s2: 0.05
   accel_bias_m_s2: [0.0, 0.0, 0.0]
   gyro_lsb_rad_s: 0.000218166    # 0.0125 deg/s/LSB
