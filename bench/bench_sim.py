@@ -1,0 +1,122 @@
+"""Simulator speed: simulated seconds per wall second, and vehicle-steps per second.
+
+    python bench/bench_sim.py [--seconds 60] [--no-rotorpy]
+
+Measures, in one run: the open-loop 6DOF (RK4 and Euler), the closed loop with
+sensors and the full flight software (compiled loop, and the per-tick path the
+server uses), the batched stepper at N = 1, 100, 10 000, and RotorPy's
+closed-loop hover (installed on first use into bench/.venv-rotorpy, its own
+environment, never a project dependency).  Prints ratios against RotorPy and
+against real time.  Timings are wall clock: nothing here is asserted.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from sim import layout as L  # noqa: E402
+from sim.config import load_sim_config  # noqa: E402
+from sim.dynamics import simulate, step_batch  # noqa: E402
+from sim.flight import Flight, Waypoint  # noqa: E402
+from sim.vehicle import initial_state, vehicle_params  # noqa: E402
+
+DT = 0.005
+
+
+def best_of(fn, repeats=3):
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def open_loop(seconds, method):
+    cfg = load_sim_config()
+    p = vehicle_params(cfg)
+    x = initial_state(p, position=(0, 0, 1000.0), motors=0.0286)
+    n = int(seconds / DT)
+    U = np.tile([0.0787, 0.0785, 0.0786, 0.0786], (n, 1))
+    simulate(x.copy(), U[:10], np.zeros(3), p, DT, method)     # compile
+    return n / best_of(lambda: simulate(x.copy(), U, np.zeros(3), p, DT, method))
+
+
+def closed_loop(seconds):
+    f = Flight(waypoints=[Waypoint(0.0, 0.0, 0.5)], seed=0)
+    f.set_input("throttle", 0.6)
+    f.run(5.0)                                                # compile + take off
+    n = int(seconds / DT)
+    return n / best_of(lambda: f.run(seconds))
+
+
+def per_tick(n_ticks):
+    f = Flight(waypoints=[Waypoint(0.0, 0.0, 0.5)], seed=0)
+    f.set_input("throttle", 0.6)
+    f.run(5.0)
+    for _ in range(100):
+        f.tick()
+    return n_ticks / best_of(lambda: [f.tick() for _ in range(n_ticks)])
+
+
+def batched(n_vehicles, n_steps):
+    cfg = load_sim_config()
+    p = vehicle_params(cfg)
+    X = np.tile(initial_state(p, position=(0, 0, 1000.0), motors=0.0286), (n_vehicles, 1))
+    rng = np.random.default_rng(0)
+    U = 0.0786 + 0.0005 * rng.standard_normal((n_vehicles, 4))
+    F = np.zeros((n_vehicles, 3))
+    P = np.tile(p, (n_vehicles, 1))
+    step_batch(X, U, F, P, DT, L.RK4, 1)
+    return n_vehicles * n_steps / best_of(lambda: step_batch(X, U, F, P, DT, L.RK4, n_steps))
+
+
+def rotorpy(steps):
+    env = ROOT / "bench" / ".venv-rotorpy"
+    py = env / "bin" / "python"
+    if not py.exists():
+        print("installing RotorPy into bench/.venv-rotorpy (first run only) ...", file=sys.stderr)
+        subprocess.run([sys.executable, "-m", "venv", str(env)], check=True)
+        subprocess.run([str(py), "-m", "pip", "install", "-q", "rotorpy"], check=True)
+    out = subprocess.run([str(py), str(ROOT / "bench" / "rotorpy_worker.py"), str(steps)],
+                         capture_output=True, text=True, check=True, env={**os.environ, "MPLBACKEND": "Agg"})
+    return json.loads(out.stdout.strip().splitlines()[-1])["steps_per_s"]
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seconds", type=float, default=60.0, help="simulated seconds per single-vehicle case")
+    ap.add_argument("--no-rotorpy", action="store_true")
+    a = ap.parse_args()
+    rt = 1.0 / DT   # steps per second of real time
+    rows = []
+    base = None
+    if not a.no_rotorpy:
+        base = rotorpy(2000)
+        rows.append(("RotorPy closed-loop hover (SE3 control), baseline", base))
+    rows.append(("open loop 6DOF, RK4", open_loop(a.seconds, L.RK4)))
+    rows.append(("open loop 6DOF, Euler", open_loop(a.seconds, L.EULER)))
+    rows.append(("closed loop + sensors + flight software, compiled run()", closed_loop(a.seconds)))
+    rows.append(("closed loop + sensors, per-tick Flight.tick() (server path)", per_tick(20000)))
+    print(f"{'case':64s} {'steps/s':>12s} {'x real time':>12s} {'x RotorPy':>10s}")
+    for name, sps in rows:
+        ratio = f"{sps / base:10.0f}" if base else f"{'-':>10s}"
+        print(f"{name:64s} {sps:12.0f} {sps / rt:12.0f} {ratio}")
+    print()
+    print(f"{'batched RK4 stepper, N vehicles':64s} {'veh-steps/s':>12s}")
+    for n, steps in ((1, 20000), (100, 400), (10000, 10)):
+        print(f"{'  N = ' + str(n):64s} {batched(n, steps):12.0f}")
+
+
+if __name__ == "__main__":
+    main()
