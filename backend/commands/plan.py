@@ -13,7 +13,7 @@ import argparse
 from pathlib import Path
 
 from backend.cli import UserError
-from sim.config import load_sim_config
+from sim.config import ConfigError, load_sim_config
 
 
 def register(subparsers) -> None:
@@ -27,12 +27,12 @@ def register(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _writable_dir(path: str) -> Path:
+def _writable_dir(path: str, option: str = "--out") -> Path:
     d = Path(path)
     try:
         d.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise UserError(f"--out {path}: cannot create directory: {e.strerror or e}") from None
+        raise UserError(f"{option} {path}: cannot create directory: {e.strerror or e}") from None
     return d
 
 
@@ -40,11 +40,17 @@ def run(args) -> int:
     # imported here so that `qball --help` stays fast (numba compiles on first use)
     from sim.planning import load_mission, plan_mission, write_reference_csv
 
-    mission = load_mission(args.mission)
-    cfg = load_sim_config(args.config)
+    try:
+        mission = load_mission(args.mission)
+        cfg = load_sim_config(args.config)
+    except ConfigError as e:
+        # one line per error in sim.config; the CLI prints one line in all
+        raise UserError("; ".join(line.strip() for line in str(e).splitlines() if line.strip())) from None
     json_path = Path(args.json) if args.json else None
-    if json_path is not None and not json_path.parent.exists():
-        raise UserError(f"--json {args.json}: directory {json_path.parent} does not exist")
+    if json_path is not None:
+        if json_path.is_dir():
+            raise UserError(f"--json {args.json}: is a directory, expected a file name")
+        _writable_dir(str(json_path.parent), "--json")
     out_dir = _writable_dir(args.out) if args.out else None
 
     result = plan_mission(mission, cfg)

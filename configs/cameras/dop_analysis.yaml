@@ -21,7 +21,7 @@ exchange:                 # thesis Fig. 39; see sim/dop/exchange.py
   rate_hz: 50.0
 figures:
   dpi: 110
-  dop_levels: [1.0, 1.25, 1.5, 2.0, 3.0, 5.0, 10.0, 20.0]
+  dop_levels: [0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 3.0, 5.0, 10.0, 20.0]
   sigma_levels_mm: [1.0, 2.0, 3.0, 5.0, 10.0, 20.0, 50.0]
 placement:
   # Objective: primary the fraction of these samples seen by >= min_cameras
@@ -29,7 +29,7 @@ placement:
   sample_heights_m: [0.3, 0.8, 1.3, 1.8, 2.3, 2.8]   # the whole flight envelope of the exchange (up to 2.8 m)
   sample_spacing_m: 0.15
   min_cameras: 3
-  pdop_percentile: 95
+  pdop_percentile: 100    # 100 = the worst PDOP (95 lets a few samples blow up, see docs/experiments_dop.md)
   mounts:
     wall_spacing_m: 0.5
     wall_heights_m: [3.6]   # just under the 3.7 m mounting limit: "mount them high"

@@ -1,7 +1,9 @@
 # The thesis' IDVD mission (chapter VIII, appendix C): fly from (-1.5, 0, 1) to
 # (1.5, 0, 1) m, at rest at both ends, around a 0.5 x 0.5 x 2 m box at the origin.
-# The script models the box as a vertical cylinder of radius 0.4 m; with the
-# Qball's 0.3 m radius (vehicle config) the safe radius is 0.8 m.
+# The script models the box as a vertical cylinder of radius 0.4 m (the box's
+# half-diagonal is 0.35 m) and uses a safe radius rsafe = 0.8 m, which it
+# explains as "r obstacle 0.4 + Qball radius 0.3" (= 0.7): the extra 0.1 m is
+# kept here as an explicit clearance margin, so 0.4 + 0.3 + 0.1 = 0.8 m.
 # World frame W: x North, y West, z Up.
 kind: idvd
 name: idvd_obstacle
@@ -11,6 +13,7 @@ arrival_tolerance_s: 0.5      # |t_f - T_des| accepted as on time
 hover_before_s: 20.0          # the thesis hovers 20 s at the start before the manoeuvre
 sample_rate_hz: 200.0         # the controller rate
 vehicle_radius_m: null        # null: the vehicle config's radius_m (0.3 m)
+clearance_margin_m: 0.1       # beyond the vehicle radius: r_safe = 0.4 + 0.3 + 0.1 = 0.8 m (the script's rsafe)
 bounds:                       # lab drawing (the Optitrack flyable zone is smaller: x -1.5..2, y -1.5..1)
   x_m: [-3.0, 3.0]
   y_m: [-2.0, 2.0]
@@ -32,8 +35,8 @@ planner: &planner
   max_starts: 4               # Nelder-Mead runs at most (best guess, best on the other side, ...)
   stop_when_feasible: true
   max_evaluations: 600        # per run
-  xatol: 0.05                 # in units of simplex_step
-  fatol: 0.001                # cost units
+  xatol: 0.3                  # in units of simplex_step (loose, like the thesis TolX = 0.1)
+  fatol: 0.01                 # cost units (the thesis: TolFun = 0.1)
   # initial simplex edges of the internal parameters: lambda''(0), lambda''(1) (per s^2),
   # start jerk (per m, s units), its angle (rad), goal jerk, its angle, arrival/T_des
   simplex_step: [2.0, 2.0, 10.0, 0.1, 10.0, 0.1, 0.01]

@@ -54,6 +54,13 @@ def pan(rotation: np.ndarray, angle_rad: float) -> np.ndarray:
     return np.stack([c * right - s * fwd, down, c * fwd + s * right], axis=-1)
 
 
+def tilt(rotation: np.ndarray, angle_rad: float) -> np.ndarray:
+    """Turn a camera about its own image-horizontal (x, right) axis; positive raises the optical axis."""
+    c, s = math.cos(angle_rad), math.sin(angle_rad)
+    right, down, fwd = rotation[:, 0], rotation[:, 1], rotation[:, 2]
+    return np.stack([right, c * down + s * fwd, c * fwd - s * down], axis=-1)
+
+
 def _entry_rotation(entry: CameraEntry, default_aim) -> np.ndarray:
     if entry.rotation_world_from_camera is not None:
         r = np.array(entry.rotation_world_from_camera, dtype=float)
@@ -66,6 +73,8 @@ def _entry_rotation(entry: CameraEntry, default_aim) -> np.ndarray:
         r = rotation_from_yaw_pitch_roll(yaw, pitch)
     if entry.pan_offset_deg:
         r = pan(r, math.radians(entry.pan_offset_deg))
+    if entry.tilt_offset_deg:
+        r = tilt(r, math.radians(entry.tilt_offset_deg))
     return r
 
 

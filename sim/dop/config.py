@@ -140,7 +140,9 @@ class CameraEntry(_Strict):
     camera x right, y down, z forward in W). Neither: the file's
     ``default_aim_point_m``. ``pan_offset_deg`` then turns the camera about its
     own image-vertical axis (positive toward the image's right): this is how
-    the doubled-FOV what-if splits a pair left and right.
+    the doubled-FOV what-if splits a pair left and right; ``tilt_offset_deg``
+    after that turns it about its own image-horizontal axis (positive raises
+    the optical axis), for an up/down split.
     """
 
     name: str
@@ -149,6 +151,7 @@ class CameraEntry(_Strict):
     orientation_deg: OrientationDeg | None = None
     rotation_world_from_camera: tuple[Vec3, Vec3, Vec3] | None = None
     pan_offset_deg: float = Field(0.0, ge=-180, le=180)
+    tilt_offset_deg: float = Field(0.0, ge=-90, le=90)
 
     @model_validator(mode="after")
     def _one_orientation(self):

@@ -113,7 +113,8 @@ def sym3_inverse_diag(xx, yy, zz, xy, xz, yz, rcond=DEFAULT_RCOND):
     cyy = xx * zz - xz * xz
     czz = xx * yy - xy * xy
     det = xx * cxx - xy * (xy * zz - yz * xz) + xz * (xy * yz - yy * xz)
-    ok = det > rcond * ((xx + yy + zz) / 3.0) ** 3
+    scale = ((xx + yy + zz) / 3.0) ** 3
+    ok = (scale > 0) & (det > rcond * scale)  # scale > 0: rounding can leave an empty matrix at -1e-17
     inv_det = np.where(ok, 1.0 / np.where(ok, det, 1.0), np.nan)
     return cxx * inv_det, cyy * inv_det, czz * inv_det, ok
 

@@ -39,11 +39,11 @@ def _draw_obstacles(ax, result: PlanResult) -> None:
         if kind == BOX:
             ax.add_patch(Polygon(_box_corners(row, 0.0), closed=True, color="0.4", alpha=0.8))
             # the safe zone of a box is a rounded box; its corners are drawn square (conservative outline)
-            ax.add_patch(Polygon(_box_corners(row, pb.radius_m), closed=True, fill=False, ls="--", color="tab:red"))
+            ax.add_patch(Polygon(_box_corners(row, pb.radius_m + pb.clearance_margin_m), closed=True, fill=False, ls="--", color="tab:red"))
         else:
             r = row[4]
             ax.add_patch(Circle((row[1], row[2]), r, color="0.4", alpha=0.8))
-            ax.add_patch(Circle((row[1], row[2]), r + pb.radius_m, fill=False, ls="--", color="tab:red"))
+            ax.add_patch(Circle((row[1], row[2]), r + pb.radius_m + pb.clearance_margin_m, fill=False, ls="--", color="tab:red"))
     (x0, x1), (y0, y1) = pb.bounds[0], pb.bounds[1]
     ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, color="k", lw=1.0))
 
@@ -57,7 +57,7 @@ def ground_track(result: PlanResult, path: Path) -> Path:
         ax.plot(pos[:, 0], pos[:, 1], color=c, lw=2, label=f"{p.problem.name}")
         ax.plot(*pos[0, :2], "o", color=c)
         ax.plot(*pos[-1, :2], "x", color=c, ms=9)
-    ax.plot([], [], ls="--", color="tab:red", label="safe zone (obstacle + vehicle radius)")
+    ax.plot([], [], ls="--", color="tab:red", label="safe zone (obstacle + vehicle radius + margin)")
     ax.set_aspect("equal")
     ax.set_xlabel("x (North), m")
     ax.set_ylabel("y (West), m")
@@ -139,7 +139,7 @@ def view_3d(result: PlanResult, path: Path) -> Path:
             lo = row[5] if math.isfinite(row[5]) else zlo
             hi = row[6] if math.isfinite(row[6]) else zhi
             zz = np.array([lo, hi])
-            for r, alpha in ((row[4], 0.5), (row[4] + pb.radius_m, 0.12)):
+            for r, alpha in ((row[4], 0.5), (row[4] + pb.radius_m + pb.clearance_margin_m, 0.12)):
                 uu, z2 = np.meshgrid(u, zz)
                 ax.plot_surface(row[1] + r * np.cos(uu), row[2] + r * np.sin(uu), z2, color="0.4", alpha=alpha)
         elif kind == BOX:

@@ -89,8 +89,11 @@ def thesis_parameters(problem: Problem, z: np.ndarray) -> dict:
                tau_f_over_1000=tau_f / 1000.0)
     for e, name in ((0, "start"), (1, "goal")):
         if problem.jerk_free[e]:
-            out[f"jerk_{name}_tau"] = z[2 + 2 * e] * problem.length_scale_m / tau_f**3
-            out[f"jerk_{name}_angle_deg"] = math.degrees(z[3 + 2 * e])
+            mag, ang = z[2 + 2 * e], math.degrees(z[3 + 2 * e])
+            if mag < 0:  # the search may pass through zero: report a positive magnitude
+                mag, ang = -mag, ang + 180.0
+            out[f"jerk_{name}_tau"] = mag * problem.length_scale_m / tau_f**3
+            out[f"jerk_{name}_angle_deg"] = (ang + 180.0) % 360.0 - 180.0
         else:
             out[f"jerk_{name}_tau"] = None
             out[f"jerk_{name}_angle_deg"] = None

@@ -63,7 +63,8 @@ S_SC_BOUNDS = 28     # m
 S_SC_SPEED = 29      # -
 S_SC_SEP = 30        # m
 S_EFFORT_REF = 31    # int |a|^2 dt reference, m^2/s^3
-N_SCAL = 32
+S_OBS_MARGIN = 32    # clearance required beyond the vehicle radius from obstacles, m
+N_SCAL = 33
 
 # --- cost terms returned in `terms` ----------------------------------------------
 TERM_NAMES = ("time", "effort", "clearance", "attitude", "thrust", "bounds", "speed_factor", "separation")
@@ -192,7 +193,7 @@ def _sdf(ob, x, y, z):
 def evaluate(z, bc, jerk_free, scal, obstacles, bounds, others, others_meta, s_nodes, terms, margins):
     """Cost terms (terms, N_TERMS) and margins (margins, N_MARGINS) of parameters z; returns the total cost.
 
-    obstacles (K, 9) packed rows; bounds (3, 2) lab box (the vehicle's sphere must
+    obstacles (K, 9) packed rows (clearance = distance - radius - obstacle margin); bounds (3, 2) lab box (the vehicle's sphere must
     stay inside); others (V, M, 3) positions of other vehicles sampled every
     others_meta[v, 0] seconds from t = 0, others_meta[v, 1] the required
     centre-to-centre separation (m), others_meta[v, 2] the number of valid samples;
@@ -298,7 +299,7 @@ def evaluate(z, bc, jerk_free, scal, obstacles, bounds, others, others_meta, s_n
             if hi < bnd_min:
                 bnd_min = hi
         for j in range(n_obs):
-            d = _sdf(obstacles[j], pos[0], pos[1], pos[2]) - rad
+            d = _sdf(obstacles[j], pos[0], pos[1], pos[2]) - rad - scal[S_OBS_MARGIN]
             if d < clear_min[j]:
                 clear_min[j] = d
         for v in range(n_oth):

@@ -9,7 +9,7 @@ check on the dense samples (`report.py`) read the same numbers.
 Row layout (ROW_LEN columns):
 ``[type, cx, cy, cz, p1, p2, p3, cos(yaw), sin(yaw)]``
 * cylinder (type 0): axis through (cx, cy), radius p1, from z = p2 to z = p3
-  (use +-inf for an unbounded one); cz unused.
+  (if either is infinite the cylinder is unbounded in height); cz unused.
 * box (type 1): centre (cx, cy, cz), half sizes p1, p2, p3 along its own axes,
   rotated by yaw about z.
 * sphere (type 2): centre (cx, cy, cz), radius p1.
@@ -44,9 +44,9 @@ def signed_distance(row: np.ndarray, p: np.ndarray) -> np.ndarray:
     dy = p[..., 1] - row[2]
     if kind == CYLINDER:
         qr = np.hypot(dx, dy) - row[4]
-        mid = 0.5 * (row[5] + row[6]) if math.isfinite(row[5] + row[6]) else 0.0
-        half = 0.5 * (row[6] - row[5])
-        qz = np.abs(p[..., 2] - mid) - half if math.isfinite(half) else np.full_like(qr, -np.inf)
+        if not (math.isfinite(row[5]) and math.isfinite(row[6])):
+            return qr  # unbounded in height (the kernel does the same)
+        qz = np.abs(p[..., 2] - 0.5 * (row[5] + row[6])) - 0.5 * (row[6] - row[5])
         out = np.maximum(qr, 0.0) ** 2 + np.maximum(qz, 0.0) ** 2
         return np.sqrt(out) + np.minimum(np.maximum(qr, qz), 0.0)
     if kind == BOX:

@@ -107,7 +107,10 @@ def eval_normalized(c: np.ndarray, s: np.ndarray, max_order: int = 3) -> np.ndar
     c = np.asarray(c, dtype=float)
     s = np.asarray(s, dtype=float)
     n = c.shape[-1]
-    powers = s[None, :] ** np.arange(n)[:, None]  # (n, M)
+    powers = np.empty((n, s.size))  # s^k by repeated products (much cheaper than a float power)
+    powers[0] = 1.0
+    for k in range(1, n):
+        np.multiply(powers[k - 1], s, out=powers[k])
     out = []
     for m in range(max_order + 1):
         k = np.arange(m, n)

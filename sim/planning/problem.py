@@ -18,9 +18,10 @@ from pathlib import Path
 from typing import Annotated, Literal, Union
 
 import numpy as np
+import yaml
 from pydantic import AfterValidator, Field, model_validator
 
-from sim.config import CONFIG_DIR, ConfigError, VehicleConfig, _Strict, read_yaml, validate
+from sim.config import CONFIG_DIR, ConfigError, VehicleConfig, _Strict, validate
 
 from . import kernel as K
 from .obstacles import ROW_LEN, box_row, cylinder_row, describe, sphere_row
@@ -186,6 +187,7 @@ class IdvdMission(_Strict):
     hover_before_s: float = Field(ge=0, description="hover at the start before the manoeuvre (the thesis: 20 s)")
     sample_rate_hz: float = Field(gt=0, description="rate of the output reference (the controller's 200 Hz)")
     vehicle_radius_m: float | None = Field(None, gt=0, description="null: the vehicle config's radius_m")
+    clearance_margin_m: float = Field(ge=0, description="clearance from obstacles required beyond the vehicle radius")
     bounds: Bounds
     limits: Limits
     obstacles: list[Obstacle] = []
@@ -214,10 +216,26 @@ def resolve_mission_path(mission: str | Path) -> Path:
     raise ConfigError(f"{mission}: no such mission file (looked in the current directory and {MISSION_DIR})")
 
 
+def _read_mission_yaml(path: Path) -> dict:
+    """read_yaml, with a YAML syntax error reduced to one line (where and what)."""
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as e:
+        raise ConfigError(f"{path}: cannot read: {e.strerror or e}") from None
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        what = getattr(e, "problem", None) or str(e).splitlines()[0]
+        raise ConfigError(f"{path}: not valid YAML{where}: {what}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping at the top level")
+    return data
+
+
 def load_mission(mission: str | Path) -> IdvdMission:
     """Load and validate an IDVD mission file; ConfigError names the file, field and reason."""
     path = resolve_mission_path(mission)
-    data = read_yaml(path)
+    data = _read_mission_yaml(path)
     kind = data.get("kind")
     if kind != "idvd":
         raise ConfigError(f"{path}: field 'kind': {kind!r} is not an IDVD mission (expected 'idvd')")
@@ -253,6 +271,7 @@ class Problem:
     gravity_m_s2: float
     mass_kg: float
     radius_m: float
+    clearance_margin_m: float
     tilt_limit_rad: float
     thrust_min_n: float
     thrust_max_n: float
@@ -320,6 +339,7 @@ class Problem:
         scal[K.S_SC_SEP] = sc.separation_m
         # int |a|^2 dt of the order of a rest-to-rest move over L in T: (L/T^2)^2 T
         scal[K.S_EFFORT_REF] = self.length_scale_m**2 / self.desired_time_s**3
+        scal[K.S_OBS_MARGIN] = self.clearance_margin_m
         bc = np.stack([self.start, self.goal]).astype(float)
         if self.others:
             m = max(o.positions.shape[0] for o in self.others)
@@ -376,7 +396,8 @@ def build_problem(mission: IdvdMission, vehicle: VehicleConfig, index: int = 0,
         desired_time_s=vm.desired_time_s or mission.desired_time_s,
         arrival_tolerance_s=mission.arrival_tolerance_s, heading_rad=math.radians(vm.heading_deg),
         gravity_m_s2=vehicle.gravity_m_s2, mass_kg=vehicle.mass_kg,
-        radius_m=mission.vehicle_radius_m or vehicle.radius_m, tilt_limit_rad=math.radians(tilt),
+        radius_m=mission.vehicle_radius_m or vehicle.radius_m, clearance_margin_m=mission.clearance_margin_m,
+        tilt_limit_rad=math.radians(tilt),
         thrust_min_n=mission.limits.thrust_min_fraction * tmax, thrust_max_n=mission.limits.thrust_max_fraction * tmax,
         bounds=np.array([mission.bounds.x_m, mission.bounds.y_m, mission.bounds.z_m], dtype=float),
         obstacles=rows, obstacle_names=names, settings=mission.planner, sample_rate_hz=mission.sample_rate_hz,

@@ -42,14 +42,35 @@ def check(problem: Problem, ref: Reference) -> dict:
     viol: list[dict] = []
     rad = problem.radius_m
 
-    clear = {}
+    clear, gap = {}, {}
+    safe = rad + problem.clearance_margin_m  # required distance from each obstacle's surface
     for name, row in zip(problem.obstacle_names, problem.obstacles):
-        d = signed_distance(row, ref.position) - rad
+        surf = signed_distance(row, ref.position) - rad  # gap between the vehicle's sphere and the obstacle
+        d = surf - problem.clearance_margin_m
         i = int(np.argmin(d))
         clear[name] = float(d[i])
+        gap[name] = float(surf[i])
         if d[i] < -NUMERIC_SLACK:
             viol.append(dict(constraint="clearance", item=name, margin=float(d[i]),
-                             detail=f"{name}: vehicle (radius {rad:.2f} m) penetrates by {-d[i]:.3f} m at {_where(ref, i)}"))
+                             detail=f"{name}: {-d[i]:.3f} m inside its safe zone (the obstacle grown by the "
+                                    f"vehicle radius {rad:.2f} m + margin {problem.clearance_margin_m:.2f} m) "
+                                    f"at {_where(ref, i)}"))
+
+    # the ends themselves: if the start or the goal is not admissible, no trajectory can be
+    for label, state in (("start", problem.start), ("goal", problem.goal)):
+        p = state[0]
+        for name, row in zip(problem.obstacle_names, problem.obstacles):
+            d = float(signed_distance(row, p[None, :])[0]) - rad - problem.clearance_margin_m
+            if d < -NUMERIC_SLACK:
+                viol.append(dict(constraint="clearance", item=name, margin=d, endpoint=label,
+                                 detail=f"the {label} ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) is {-d:.3f} m inside the "
+                                        f"safe zone of {name}: no trajectory can be feasible"))
+        lo = problem.bounds[:, 0] + rad
+        hi = problem.bounds[:, 1] - rad
+        if np.any(p < lo - NUMERIC_SLACK) or np.any(p > hi + NUMERIC_SLACK):
+            viol.append(dict(constraint="bounds", item=label, margin=float(np.min(np.minimum(p - lo, hi - p))),
+                             endpoint=label, detail=f"the {label} ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) is outside the "
+                                                    f"lab box shrunk by the vehicle radius: no trajectory can be feasible"))
 
     sep = {}
     for o, pos in zip(problem.others, other_positions(problem, ref.t)):
@@ -108,6 +129,8 @@ def check(problem: Problem, ref: Reference) -> dict:
         violations=viol,
         min_clearance_m=min(clear.values()) if clear else None,
         clearance_m=clear,
+        min_gap_to_obstacle_m=min(gap.values()) if gap else None,
+        safe_distance_from_surface_m=safe,
         separation=sep,
         min_separation_margin_m=min((v["margin_m"] for v in sep.values()), default=None),
         max_tilt_deg=max_tilt,
