@@ -6,7 +6,10 @@ COPY pyproject.toml README.md ./
 COPY sim ./sim
 COPY backend ./backend
 COPY configs ./configs
+COPY frontend ./frontend
 RUN pip install --no-cache-dir -e .  # editable: the configs/ folder is read from the source tree
 EXPOSE 8000 8080
-# until the server lands (issue 6) the image runs the thesis' scenario 1 and keeps its output
-CMD ["qball", "sim", "scenario1", "--out", "/app/runs/scenario1"]
+# the console on the embedded simulator; the operator token is printed once at start
+# (or set one: docker run -e QBALL_TOKEN=...); recordings are kept in /app/runs/server
+VOLUME /app/runs
+CMD ["qball", "serve", "--host", "0.0.0.0", "--port", "8000", "--viser-port", "8080"]

@@ -51,4 +51,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # run through the imported module, so the command modules' `backend.cli.UserError` is the one caught here
+    from backend.cli import main as _main
+    sys.exit(_main())

@@ -114,3 +114,15 @@ def test_gain_change_takes_effect_next_tick_and_bad_value_rejected():
     with pytest.raises(ConfigError, match="climit"):
         f.set_gains(apply_overrides(f.gains_cfg, {"limits": {"climit": -1}}, "operator"))
     assert f.g is before                                 # rejected: the old gains stay in force
+
+
+def test_no_limit_cycle_after_a_tilt_limited_leg():
+    """A 1 m leg saturates the 5 deg tilt limit; afterwards the hover must be quiet again.
+
+    Regression: with a strong LQR integral (q = 900, pole at -1.5 rad/s) the loop locked into a
+    +-5 deg, 0.8 Hz limit cycle here (pitch std 3.5 deg); the design value gives about 0.1 deg.
+    """
+    _, log = fly([Waypoint(0.0, 0.0, 0.5, 0.0, 8.0), Waypoint(-1.0, 0.0, 0.5)], 40.0, seed=1)
+    late = log[:, C["t"]] > 32
+    assert np.degrees(np.std(log[late, C["true_pitch"]])) < 0.5
+    assert abs(np.mean(log[late, C["true_x"]]) + 1.0) < 0.03

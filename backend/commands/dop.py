@@ -23,7 +23,9 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "dop", help="motion-capture DOP maps, DOP along a path, camera placement",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("action", nargs="?", default="map", choices=ACTIONS, help="what to do (default: map)")
+    # no argparse `choices`: an unknown action is then a one-line UserError like every other bad value
+    p.add_argument("action", nargs="?", default="map", metavar="ACTION",
+                   help="map (default) | trajectory | optimize")
     p.add_argument("target", nargs="?", default=None,
                    help="trajectory only: 'exchange' (default) or a recording CSV / planned path JSON or NPZ")
     p.add_argument("--cameras", default=None, metavar="FILE", help="camera file (default configs/cameras/aseil.yaml)")
@@ -79,6 +81,8 @@ def run(args) -> int:
     from sim.dop.dop import MODELS
     from sim.dop.trajectory_io import TrajectoryError, load_trajectory
 
+    if args.action not in ACTIONS:
+        raise UserError(f"unknown action {args.action!r}; choose from {', '.join(ACTIONS)}")
     if args.model not in MODELS:
         raise UserError(f"--model must be one of {', '.join(MODELS)}, got {args.model!r}")
     if args.action != "optimize" and (args.cameras_budget is not None or args.keep_existing or args.sample_heights):

@@ -22,7 +22,8 @@ def register(subparsers) -> None:
     p.add_argument("mission", help="mission file path, or a name in configs/missions/")
     p.add_argument("--json", metavar="OUT.json", help="write the report as JSON")
     p.add_argument("--out", metavar="DIR", help="write figures (PNG) and the 200 Hz reference (CSV) into DIR")
-    p.add_argument("--config", metavar="SIM.yaml", help="simulation config giving the vehicle (default configs/sim/default.yaml)")
+    p.add_argument("--config", metavar="SIM.yaml",
+                   help="simulation config giving the vehicle (default configs/sim/default.yaml)")
     p.add_argument("--include-reference", action="store_true", help="also put the 200 Hz reference arrays in the JSON")
     p.set_defaults(func=run)
 

@@ -1,0 +1,53 @@
+"""The FastAPI application: routers, the console's static files, errors as clear JSON."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from fastapi import Depends, FastAPI, Query, Request
+from fastapi.responses import FileResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+from backend.api import missions, params, recordings, system, telemetry, vehicle
+from backend.api.deps import get_state
+from backend.state import ServerState
+from sim.config import ConfigError
+
+FRONTEND = Path(__file__).resolve().parent.parent / "frontend"
+
+
+def create_app(state: ServerState) -> FastAPI:
+    app = FastAPI(title="Qball-X4 ground control station",
+                  description="Missions, vehicle commands, live parameters, recordings and telemetry for the "
+                              "Quanser Qball-X4 (embedded simulator or the real vehicle over QuaRC).",
+                  version="0.1.0")
+    app.state.qball = state
+    for r in (system.router, vehicle.router, missions.router, params.router, recordings.router, telemetry.router):
+        app.include_router(r)
+    for name in ("planning", "dop", "diagnosis"):
+        try:
+            mod = __import__(f"backend.api.{name}", fromlist=["router"])
+        except ImportError:
+            continue   # that analysis is not installed in this build
+        app.include_router(mod.router)
+
+    @app.get("/api/history", tags=["telemetry"])
+    def history(seconds: float = Query(20.0, gt=0, le=30), st: ServerState = Depends(get_state)):
+        """Recent telemetry (50 Hz) for charts."""
+        return telemetry.history_json(st.session, seconds)
+
+    @app.get("/api/config", tags=["system"])
+    def client_config(request: Request, st: ServerState = Depends(get_state)):
+        """What the console needs to know: the 3D view's port, the flyable zone, the telemetry rate."""
+        return {"viser_port": st.view.port if st.view else None, "flyable_zone": st.settings.flyable_zone.model_dump(),
+                "telemetry_rate_hz": st.settings.telemetry_rate_hz, "vehicle": st.session.kind}
+
+    @app.exception_handler(ConfigError)
+    async def config_error(_request, exc: ConfigError):
+        return JSONResponse({"detail": str(exc)}, status_code=422)
+
+    @app.get("/", include_in_schema=False)
+    def index():
+        return FileResponse(FRONTEND / "index.html")
+
+    app.mount("/static", StaticFiles(directory=FRONTEND), name="static")
+    return app

@@ -1,0 +1,84 @@
+"""`qball emulate --connect URI | --listen URI`: a stand-in Qball-X4 on the QuaRC stream.
+
+The simulator with the vehicle's onboard software (backend/emulator), speaking
+the link layouts of `--layout` (default configs/link/default.yaml) in either
+role, at 200 Hz real time (x `--rate-factor`).  Prints one JSON line when it
+is up (`{"event": "started", ..., "port": N}`: the bound port when listening on
+port 0) and one when it stops (`{"event": "stopped", ...}` with its counters and
+loop timing).  Ctrl-C (or SIGTERM) stops it cleanly.
+"""
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import threading
+from pathlib import Path
+
+from backend.cli import UserError
+
+
+def register(sub) -> None:
+    p = sub.add_parser("emulate", help="run an emulated Qball-X4 on the QuaRC TCP stream",
+                       description="A stand-in Qball process: the simulator plus the onboard flight software, "
+                                   "speaking the link layouts, connecting to or listening for the ground station.")
+    role = p.add_mutually_exclusive_group(required=True)
+    role.add_argument("--connect", metavar="URI", help="connect to the station's stream server, "
+                                                       "e.g. tcpip://localhost:18005 (the thesis' setup)")
+    role.add_argument("--listen", metavar="URI", help="listen for the station, e.g. tcpip://0.0.0.0:18005 "
+                                                      "(port 0: any free port, printed at start)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every random generator (default 0)")
+    p.add_argument("--config", type=Path, default=None, help="simulator config YAML (default configs/sim/default.yaml)")
+    p.add_argument("--gains", type=Path, default=None, help="gains YAML (default configs/gains/default.yaml)")
+    p.add_argument("--layout", type=Path, default=None, help="link config YAML (default configs/link/default.yaml)")
+    p.add_argument("--byte-order", choices=["little", "big"], default=None, help="override the layout's byte order")
+    p.add_argument("--rate-factor", type=float, default=1.0, help="run k times faster than real time (default 1)")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many simulated seconds")
+    p.add_argument("--record", type=Path, default=None, help="write the emulator's own recording (with true_ columns)")
+    p.add_argument("--start", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("X", "Y", "Z"),
+                   help="start position in W, m")
+    p.add_argument("--status-every", type=float, default=5.0, help="seconds between status lines on stderr (0: none)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from backend.emulator.runner import Emulator
+    from backend.link.layout import load_link_config
+    from backend.link.stream import LinkError
+    from backend.link.uri import UriError, parse_uri
+    from sim.control.gains import load_gains
+    from sim.config import load_sim_config
+
+    if not args.rate_factor > 0:
+        raise UserError(f"--rate-factor must be > 0 (got {args.rate_factor})")
+    if args.duration is not None and not args.duration > 0:
+        raise UserError(f"--duration must be > 0 (got {args.duration})")
+    role, uri = ("client", args.connect) if args.connect else ("server", args.listen)
+    try:
+        parse_uri(uri, allow_port_zero=role == "server")
+    except UriError as e:
+        raise UserError(f"--{'connect' if args.connect else 'listen'}: {e}") from None
+    link = load_link_config(args.layout)
+    if args.byte_order:
+        link = link.with_byte_order(args.byte_order)
+    emu = Emulator(role, uri, link, load_sim_config(args.config), load_gains(args.gains), seed=args.seed,
+                   rate_factor=args.rate_factor, record_path=args.record, start_position=tuple(args.start))
+    try:
+        emu.start()
+    except LinkError as e:
+        emu.close()
+        raise UserError(str(e)) from None
+    stop = threading.Event()
+    old = {s: signal.signal(s, lambda *_: stop.set()) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        print(json.dumps({"event": "started", "emulated": True, "role": role, "uri": uri, "port": emu.port,
+                          "layout": link.name, "byte_order": link.byte_order, "seed": args.seed,
+                          "rate_factor": args.rate_factor}), flush=True)
+        summary = emu.run(args.duration, stop, status=lambda s: print(s, file=sys.stderr, flush=True),
+                          status_every_s=args.status_every)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        emu.close()
+    print(json.dumps({"event": "stopped", **summary}), flush=True)
+    return 0

@@ -1,0 +1,114 @@
+"""`qball serve`: the ground control station on the embedded simulator (or the real Qball over QuaRC)."""
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+from backend.cli import UserError
+
+
+def register(sub) -> None:
+    p = sub.add_parser("serve", help="run the ground control station (console, REST API, 3D view)",
+                       description="Start the console on http://HOST:PORT/ (REST API, OpenAPI at /openapi.json, "
+                                   "telemetry WebSocket at /ws/telemetry) and the viser 3D view on VISER_PORT. "
+                                   "Defaults come from configs/server.yaml (127.0.0.1, 8000, 8080).")
+    p.add_argument("--host", default=None, help="address to listen on (default 127.0.0.1; 0.0.0.0 for the lab network)")
+    p.add_argument("--port", type=int, default=None, help="console and API port (default 8000)")
+    p.add_argument("--viser-port", type=int, default=None, help="3D view port (default 8080)")
+    p.add_argument("--no-view", action="store_true", help="do not start the 3D view")
+    p.add_argument("--data-dir", type=Path, default=None, help="where recordings, missions and presets are kept")
+    p.add_argument("--token", default=os.environ.get("QBALL_TOKEN"),
+                   help="operator token (default: $QBALL_TOKEN, then configs/server.yaml, else generated and printed)")
+    p.add_argument("--settings", type=Path, default=None, help="server settings YAML")
+    p.add_argument("--config", type=Path, default=None, help="simulator config YAML")
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulator's noise")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="simulated seconds per wall second (training and tests; the real Qball is always 1)")
+    p.add_argument("--vehicle", choices=["sim", "qball"], default="sim",
+                   help="sim: the embedded simulator; qball: the real vehicle (or `qball emulate`) over --link")
+    p.add_argument("--link", default=None, help="QuaRC URI, e.g. tcpip://localhost:18005")
+    p.add_argument("--link-role", choices=["server", "client"], default="server",
+                   help="server: listen for the vehicle (the thesis' host model); client: connect to it")
+    p.add_argument("--link-layout", type=Path, default=None, help="link layout YAML (default configs/link/)")
+    p.set_defaults(func=run)
+
+
+def build(args):
+    """Settings, state, app (no threads started)."""
+    from backend.app import create_app
+    from backend.settings import load_settings
+    from backend.state import build_state
+    from sim.config import load_sim_config, validate
+    from backend.settings import ServerSettings
+
+    settings = load_settings(args.settings)
+    over = {k: v for k, v in (("host", args.host), ("port", args.port), ("viser_port", args.viser_port),
+                              ("data_dir", args.data_dir), ("operator_token", args.token)) if v is not None}
+    if over:
+        settings = validate(ServerSettings, {**settings.model_dump(), **over}, "command line")
+    sim = load_sim_config(args.config)
+    session = None
+    if args.vehicle == "qball":
+        if not args.link:
+            raise UserError("--vehicle qball needs --link tcpip://HOST:PORT")
+        session = _link_session(args, settings, sim)
+    if not 0 < args.speed <= 100:
+        raise UserError(f"--speed must be in (0, 100] (got {args.speed})")
+    state = build_state(settings, sim=sim, session=session, seed=args.seed, speed=args.speed)
+    seed_missions(state)
+    return state, create_app(state)
+
+
+def _link_session(args, settings, sim):
+    try:
+        from backend.link.vehicle import LinkVehicle
+    except ImportError:
+        raise UserError("the QuaRC link is not installed in this build") from None
+    from backend.session import VehicleSession
+    from sim.control.gains import load_gains
+
+    gains = load_gains()
+    vehicle = LinkVehicle.from_args(uri=args.link, role=args.link_role, layout=args.link_layout, sim=sim)
+    return VehicleSession(lambda wps, g: vehicle, gains, Path(settings.data_dir) / "recordings",
+                          dt=sim.settings.dt_s, record_tail_s=settings.record_tail_s, kind="qball")
+
+
+def seed_missions(state) -> None:
+    """The repository's missions (configs/missions/) are available in a new data folder."""
+    from sim.config import read_yaml
+    from sim.mission import MISSION_DIR
+    from backend.store import MissionRejected, validate_mission
+
+    for f in sorted(MISSION_DIR.glob("*.yaml")):
+        if f.stem in state.missions.names():
+            continue
+        try:
+            m = validate_mission(read_yaml(f), state.settings.flyable_zone, state.fsm)
+        except (MissionRejected, ValueError):
+            continue   # e.g. a sweep mission outside this lab's zone: not offered
+        state.missions.save(m.name, m.model_dump(mode="json"))
+
+
+def run(args) -> int:
+    import uvicorn
+
+    state, app = build(args)
+    s = state.settings
+    state.session.start()
+    if not args.no_view:
+        from backend.view3d import View3D
+        state.view = View3D(state, host=s.host, port=s.viser_port)
+        state.view.start()
+    if state.token_generated:
+        print(f"operator token (shown once): {state.authority.token}", file=sys.stderr, flush=True)
+    print(f"console: http://{s.host}:{s.port}/   3D view: "
+          f"{'off' if args.no_view else f'http://{s.host}:{s.viser_port}/'}   vehicle: {state.session.kind}",
+          file=sys.stderr, flush=True)
+    try:
+        uvicorn.run(app, host=s.host, port=s.port, log_level="warning")
+    finally:
+        if state.view:
+            state.view.stop()
+        state.session.stop()
+    return 0

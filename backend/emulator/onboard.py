@@ -1,0 +1,113 @@
+"""The emulated vehicle's onboard side: command message in, one control period, telemetry message out.
+
+It reuses `sim.flight.Flight` whole (sensors, estimator, the onboard state
+machine, controllers, mixer, plant), so the emulator flies exactly the code the
+simulator flies.  What the station's commands mean to it (the onboard
+contract of backend/link/vehicle.py):
+
+- the commanded point (W frame, m, rad) is the onboard machine's single
+  waypoint, so with `mode` 0 (guidance source 0) the vehicle's own waypoint
+  controllers fly it exactly as the simulator flies a waypoint, and its
+  take-off climbs to the commanded height;
+- with `mode` 1 it is also the trajectory reference (`set_reference`, with the
+  velocity/acceleration feed-forward `cmd_vx` ... `cmd_az` when the layout has
+  them, else zero) for the onboard trajectory follower;
+- `throttle_stick` reaches the onboard machine only while the station's
+  `fsm_state` is airborne (1-4): the vehicle takes off when the station does,
+  not when its own clock says so;
+- `land`, `abort` as the onboard inputs; the onboard link watchdog feeds
+  `link_timeout` (the vehicle lands on its own when the station goes silent).
+
+It also plays the Optitrack (there are no cameras): the pose its simulated
+tracker measures is used onboard and sent in the telemetry; the pose the
+station forwards back in its commands is recorded, not flown on (the round
+trip would only add latency).  Telemetry says `emulated = 1`.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from backend.link.layout import Codec, LinkConfig, check_vehicle
+from sim.config import ConfigError, SimConfig, load_sim_config
+from sim.flight import LOG_COLUMNS, Flight, Waypoint
+from sim.guidance import waypoints as W
+
+EMULATOR_NEEDS = ("throttle_stick", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "fsm_state")
+_COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
+_AIRBORNE = (W.ST_TAKEOFF, W.ST_GOTO, W.ST_HOVER, W.ST_CONT_HOVER)
+_FF = ("cmd_vx", "cmd_vy", "cmd_vz", "cmd_ax", "cmd_ay", "cmd_az")
+
+
+class EmulatedQball:
+    def __init__(self, link: LinkConfig, sim: SimConfig | None = None, gains=None, seed: int = 0,
+                 start_position=(0.0, 0.0, 0.0), fsm=None):
+        self.sim = sim or load_sim_config()
+        check_vehicle(link, self.sim)
+        self.link = link
+        self.commands = Codec(link.host_to_qball, link.byte_order)     # what it receives
+        self.telemetry_codec = Codec(link.qball_to_host, link.byte_order)  # what it sends
+        missing = [n for n in EMULATOR_NEEDS if n not in self.commands.index]
+        if missing:
+            raise ConfigError(f"link config '{link.name}': host_to_qball lacks {', '.join(missing)}, "
+                              f"which the emulated vehicle needs")
+        self.flight = Flight(self.sim, gains, [Waypoint(*start_position[:2], 0.0)], seed=seed,
+                             land_at_end=False, fsm=fsm, start_position=tuple(start_position))
+        ci = self.commands.index
+        self._c = {n: ci.get(n) for n in ("throttle_stick", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "mode",
+                                          "land", "abort", "fsm_state") + _FF}
+        # telemetry: each field from the log row, or a value only the emulator knows
+        src, nan_fill, unknown = [], [], []
+        for f in link.qball_to_host.fields:
+            if f.name in _COL:
+                src.append(_COL[f.name])
+            elif f.name in ("emulated", "mocap_valid"):
+                src.append(0)       # filled below
+            elif f.nan_ok:
+                src.append(0)
+                nan_fill.append(len(src) - 1)
+            else:
+                unknown.append(f.name)
+        if unknown:
+            raise ConfigError(f"link config '{link.name}': the emulator cannot produce telemetry field(s) "
+                              f"{', '.join(unknown)} (mark them nan_ok to send NaN)")
+        self._src = np.array(src, dtype=int)
+        self._nan = np.array(nan_fill, dtype=int)
+        ti = self.telemetry_codec.index
+        self._i_emulated, self._i_valid = ti.get("emulated"), ti.get("mocap_valid")
+        self.last_command: np.ndarray | None = None
+        self.commands_applied = 0
+
+    def apply(self, values: np.ndarray) -> None:
+        """Take one (accepted) command message into the onboard inputs."""
+        c, f = self._c, self.flight
+        g = lambda name, default=0.0: values[c[name]] if c[name] is not None else default  # noqa: E731
+        station_state = int(round(g("fsm_state")))
+        f.set_input("throttle", g("throttle_stick") if station_state in _AIRBORNE else 0.0)
+        f.set_input("guidance", g("mode"))
+        f.set_input("land", g("land"))
+        f.set_input("abort", g("abort"))
+        pos = (g("cmd_x"), g("cmd_y"), g("cmd_z"))
+        yaw = g("cmd_yaw")
+        f.set_reference(pos, (g("cmd_vx"), g("cmd_vy"), g("cmd_vz")), (g("cmd_ax"), g("cmd_ay"), g("cmd_az")), yaw)
+        f.wps[0, :4] = (pos[0], pos[1], pos[2], yaw)     # take-off climbs to the commanded height
+        self.last_command = values
+        self.commands_applied += 1
+
+    def set_link_ok(self, ok: bool) -> None:
+        self.flight.set_input("link_timeout", 0.0 if ok else 1.0)
+
+    def step(self) -> np.ndarray:
+        """One control period of the vehicle; its log row (LOG_COLUMNS)."""
+        return self.flight.tick()
+
+    def telemetry(self, row: np.ndarray) -> np.ndarray:
+        v = row[self._src]
+        if self._nan.size:
+            v[self._nan] = math.nan
+        if self._i_emulated is not None:
+            v[self._i_emulated] = 1.0
+        if self._i_valid is not None:
+            v[self._i_valid] = 1.0 - row[_COL["flag_mocap_lost"]]
+        return v

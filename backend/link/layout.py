@@ -1,0 +1,236 @@
+"""Link configuration (`configs/link/*.yaml`): message layouts of both directions, byte order, timing.
+
+A QuaRC stream carries fixed-size messages of float64 with no header (link.md),
+so the two ends agree on the layouts out of band: this file is that agreement.
+A layout is an ordered list of named fields, each with plausibility limits; a
+received message with a value outside its field's limits (or NaN where NaN is
+not a legal "missing" marker) is rejected whole and never flown on.
+
+Names follow the recording columns (recording.md) where a field is one, so
+telemetry maps onto a recording by name; other names are carried through and
+recorded as they are.  Units are those of the recording: SI, radians, W frame
+(x North, y West, z Up).
+
+`check_vehicle` checks a link config against a vehicle config (the rotors and
+sensors the fields name exist, their limits admit the vehicle's full range, the
+telemetry rate is the vehicle's control rate), so a mismatch fails at load,
+not in flight.
+"""
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, field_validator, model_validator
+
+from sim.config import CONFIG_DIR, ConfigError, SimConfig, _Strict, load
+
+LINK_DIR = CONFIG_DIR / "link"
+DEFAULT_LINK = LINK_DIR / "default.yaml"
+BYTES_PER_VALUE = 8   # float64, QuaRC's "double"
+
+# The contract of this design (backend/link/vehicle.py): the ground station runs the waypoint
+# state machine, so it must send commands and throttle, and receive what the machine reads.
+STATION_TX_REQUIRED = ("throttle_stick", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw")
+STATION_RX_REQUIRED = ("pwm1", "pwm2", "pwm3", "pwm4", "mocap_x", "mocap_y", "mocap_yaw", "sonar")
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+class FieldSpec(_Strict):
+    """One float64 of a message: its name and what values are plausible."""
+
+    name: str
+    min: float | None = Field(None, description="smallest plausible value (unit of the field)")
+    max: float | None = Field(None, description="largest plausible value")
+    nan_ok: bool = Field(False, description="NaN means 'missing' here (e.g. Optitrack lost), not an error")
+    unit: str = ""
+
+    @field_validator("name")
+    @classmethod
+    def _identifier(cls, v):
+        if not _NAME.match(v):
+            raise ValueError(f"field name '{v}' must be an identifier (letters, digits, _)")
+        return v
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.min is not None and self.max is not None and not self.min < self.max:
+            raise ValueError(f"field '{self.name}': min {self.min} must be below max {self.max}")
+        return self
+
+
+class MessageLayout(_Strict):
+    """The ordered fields of one direction, the sender's nominal rate and the declared size."""
+
+    rate_hz: float = Field(gt=0, description="messages per second the sender sends")
+    message_bytes: int | None = Field(None, gt=0, description="size the other end's model expects; checked "
+                                                             "against 8 x number of fields")
+    fields: list[FieldSpec] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _unique_and_sized(self):
+        seen = set()
+        for f in self.fields:
+            if f.name in seen:
+                raise ValueError(f"field '{f.name}' appears twice")
+            seen.add(f.name)
+        n = len(self.fields)
+        if self.message_bytes is not None and self.message_bytes != BYTES_PER_VALUE * n:
+            raise ValueError(f"layout mismatch: message_bytes is {self.message_bytes} but {n} float64 fields "
+                             f"make {BYTES_PER_VALUE * n} bytes")
+        return self
+
+    @property
+    def names(self) -> list[str]:
+        return [f.name for f in self.fields]
+
+    @property
+    def size(self) -> int:
+        return BYTES_PER_VALUE * len(self.fields)
+
+    def field(self, name: str) -> FieldSpec | None:
+        return next((f for f in self.fields if f.name == name), None)
+
+
+class LinkTiming(_Strict):
+    """Every time, rate and count the link machinery uses (seconds of wall time at rate factor 1)."""
+
+    watchdog_s: float = Field(gt=0, description="no valid message for this long -> link lost (failsafe: land)")
+    connect_timeout_s: float = Field(gt=0, description="a TCP connect still pending after this fails")
+    backoff_initial_s: float = Field(gt=0, description="first wait before reconnecting")
+    backoff_factor: float = Field(ge=1, description="wait grows by this factor after each failure")
+    backoff_max_s: float = Field(gt=0, description="wait never exceeds this")
+    peer_idle_timeout_s: float = Field(gt=0, description="a connected peer silent this long is dropped (frees "
+                                                         "the server for a new client; the client reconnects)")
+    poll_interval_s: float = Field(gt=0, le=0.1, description="longest sleep of the I/O thread")
+    tx_buffer_messages: int = Field(ge=1, description="outgoing messages buffered while the socket is full; "
+                                                      "more are dropped and counted")
+    mismatch_window: int = Field(ge=2, description="recent messages (and quiet points) judged for a layout mismatch")
+    mismatch_min_messages: int = Field(ge=1, description="judge only after this many on a connection")
+    mismatch_fraction: float = Field(gt=0, le=1, description="rejected (or misaligned) share that means "
+                                                             "'layout mismatch'")
+    residue_check: bool = Field(True, description="also flag a mismatch when the stream keeps pausing "
+                                                  "with part of a message pending")
+    loop_max_lag_s: float = Field(gt=0, description="a paced loop further behind than this skips ahead "
+                                                    "instead of bursting to catch up")
+
+    @model_validator(mode="after")
+    def _order(self):
+        if self.backoff_max_s < self.backoff_initial_s:
+            raise ValueError("backoff_max_s must be at least backoff_initial_s")
+        if self.mismatch_min_messages > self.mismatch_window:
+            raise ValueError("mismatch_min_messages must not exceed mismatch_window")
+        return self
+
+
+class LinkConfig(_Strict):
+    """Both directions of one vehicle's stream, as the ground station and the onboard model agree."""
+
+    name: str
+    description: str = ""
+    byte_order: Literal["little", "big"] = "little"
+    host_uri: str = Field("tcpip://localhost:18005", description="the host's stream server (appendix A)")
+    host_to_qball: MessageLayout
+    qball_to_host: MessageLayout
+    timing: LinkTiming
+
+    @model_validator(mode="after")
+    def _station_contract(self):
+        for direction, names in (("host_to_qball", STATION_TX_REQUIRED), ("qball_to_host", STATION_RX_REQUIRED)):
+            have = set(getattr(self, direction).names)
+            missing = [n for n in names if n not in have]
+            if missing:
+                raise ValueError(f"{direction}: missing field(s) {', '.join(missing)}, which the ground station's "
+                                 f"state machine needs")
+        return self
+
+    def with_byte_order(self, order: str) -> "LinkConfig":
+        return self.model_copy(update={"byte_order": order})
+
+
+def load_link_config(path: str | Path | None = None) -> LinkConfig:
+    """Load a link config (default `configs/link/default.yaml`, the thesis' setup); ConfigError if bad."""
+    return load(LinkConfig, Path(path) if path is not None else DEFAULT_LINK)
+
+
+# --------------------------------------------------------------------------- codec
+class Codec:
+    """Encode/decode/check one direction's messages: fixed size, no framing, the configured byte order."""
+
+    def __init__(self, layout: MessageLayout, byte_order: str):
+        self.layout = layout
+        self.names = layout.names
+        self.n = len(self.names)
+        self.size = layout.size
+        self.dtype = np.dtype("<f8" if byte_order == "little" else ">f8")
+        self.index = {n: i for i, n in enumerate(self.names)}
+        self.lo = np.array([-math.inf if f.min is None else f.min for f in layout.fields])
+        self.hi = np.array([math.inf if f.max is None else f.max for f in layout.fields])
+        self.nan_ok = np.array([f.nan_ok for f in layout.fields])
+
+    def encode(self, values: np.ndarray) -> bytes:
+        v = np.asarray(values, float)
+        if v.shape != (self.n,):
+            raise ValueError(f"message needs {self.n} values, got shape {v.shape}")
+        return v.astype(self.dtype).tobytes()
+
+    def decode(self, data, offset: int = 0) -> np.ndarray:
+        return np.frombuffer(data, dtype=self.dtype, count=self.n, offset=offset).astype(float)
+
+    def first_bad(self, values: np.ndarray) -> int:
+        """Index of the first implausible field, or -1 when every field is plausible."""
+        nan = np.isnan(values)
+        bad = (nan & ~self.nan_ok) | np.isinf(values) | (values < self.lo) | (values > self.hi)
+        idx = np.flatnonzero(bad)
+        return int(idx[0]) if idx.size else -1
+
+    def describe_bad(self, values: np.ndarray, i: int) -> str:
+        f = self.layout.fields[i]
+        return f"{f.name} = {values[i]!r} outside [{f.min}, {f.max}]" + ("" if f.nan_ok else " (NaN not allowed)")
+
+
+# --------------------------------------------------------------------------- vehicle agreement
+_SENSOR_PREFIXES = ("gyro_", "acc_", "mocap_")
+_KNOWN_SENSOR_FIELDS = {"gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z", "mocap_x", "mocap_y", "mocap_z",
+                        "mocap_roll", "mocap_pitch", "mocap_yaw", "mocap_valid"}
+
+
+def _admits(spec: FieldSpec, lo: float, hi: float) -> bool:
+    return (spec.min is None or spec.min <= lo) and (spec.max is None or spec.max >= hi)
+
+
+def check_vehicle(cfg: LinkConfig, sim: SimConfig, source: str | Path = "<link config>") -> None:
+    """Raise ConfigError when the link config and the vehicle config disagree (see module doc)."""
+    problems = []
+    v, s = sim.vehicle, sim.sensors
+    n_rotors = len(v.motors)
+    for direction in ("host_to_qball", "qball_to_host"):
+        layout: MessageLayout = getattr(cfg, direction)
+        for f in layout.fields:
+            where = f"{direction}.{f.name}"
+            m = re.fullmatch(r"(?:pwm|true_v)(\d+)", f.name)
+            if m and not 1 <= int(m.group(1)) <= n_rotors:
+                problems.append(f"field '{where}': the vehicle has rotors 1..{n_rotors}, no rotor {m.group(1)}")
+            if f.name.startswith(_SENSOR_PREFIXES) and f.name not in _KNOWN_SENSOR_FIELDS:
+                problems.append(f"field '{where}': no such sensor signal (known: {', '.join(sorted(_KNOWN_SENSOR_FIELDS))})")
+            if f.name.startswith("pwm") and m and not _admits(f, v.pwm_min, v.pwm_max):
+                problems.append(f"field '{where}': limits [{f.min}, {f.max}] reject the vehicle's PWM range "
+                                f"[{v.pwm_min}, {v.pwm_max}]")
+            if f.name.startswith("gyro_") and not _admits(f, -s.imu.gyro_range_rad_s, s.imu.gyro_range_rad_s):
+                problems.append(f"field '{where}': limits [{f.min}, {f.max}] reject the gyro's range "
+                                f"+-{s.imu.gyro_range_rad_s} rad/s")
+            if f.name == "sonar" and not _admits(f, s.sonar.min_range_m, s.sonar.max_range_m):
+                problems.append(f"field '{where}': limits [{f.min}, {f.max}] reject the sonar's range "
+                                f"[{s.sonar.min_range_m}, {s.sonar.max_range_m}] m")
+            if f.name == "battery_v" and not _admits(f, sim.battery.v_empty_v, sim.battery.v_full_v):
+                problems.append(f"field '{where}': limits [{f.min}, {f.max}] reject the battery's range "
+                                f"[{sim.battery.v_empty_v}, {sim.battery.v_full_v}] V")
+    rate = 1.0 / sim.settings.dt_s
+    if abs(cfg.qball_to_host.rate_hz - rate) > 1e-6 * rate:
+        problems.append(f"field 'qball_to_host.rate_hz': {cfg.qball_to_host.rate_hz:g} Hz, but the vehicle runs at "
+                        f"{rate:g} Hz (one telemetry message per control period)")
+    if problems:
+        raise ConfigError("\n".join(f"{source}: {p}" for p in problems))

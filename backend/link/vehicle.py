@@ -1,0 +1,335 @@
+"""`LinkVehicle`: a real (or emulated) Qball-X4 over its QuaRC stream, with the surface of `sim.flight.Flight`.
+
+The server's 200 Hz loop drives a vehicle through `tick()`, `set_input`,
+`set_waypoints`, `set_gains`, `set_reference`, `t`, `state`; this class gives
+it the same surface for a vehicle at the other end of a TCP stream, so the
+server does not care whether it flies the simulator or a Qball.
+
+Design: where the waypoint state machine runs
+---------------------------------------------
+The ground station runs it.  Every `tick()` it steps `sim.guidance.waypoints.
+fsm_step` (the same compiled machine as onboard the simulator) on the latest
+telemetry: position and heading from the Optitrack pose the vehicle reports
+(held at the last valid sample), height from its sonar, the Optitrack age from
+its tracking flag.  It sends the result as position/height/heading commands
+`cmd_x, cmd_y, cmd_z, cmd_yaw` (W frame, m, rad) plus `throttle_stick`,
+`mode` (the guidance source: 0 set-points for the vehicle's waypoint
+controllers, 1 a trajectory reference for its follower, with feed-forward
+`cmd_vx` ... `cmd_az` when the layout has them), `land`, `abort` and its own
+`fsm_state`.
+The vehicle keeps only its inner loops, estimator, mixer and its own
+failsafes (Optitrack timeout, link watchdog).  Why here: waypoints, gains of
+the mission and the operator's land/abort are edited at the station during a
+flight; the thesis' onboard model need not be rebuilt for a new mission; and a
+lost link is handled twice, independently (station: its state machine lands;
+vehicle: its watchdog lands).
+
+The onboard side's contract (what `qball emulate` implements and a real
+onboard model must): take off when `throttle_stick` is up and `fsm_state` is
+an airborne state (1-4), climbing to `cmd_z`; fly the commands as `mode`
+says; land when `land` = 1; stop the
+motors when `abort` = 1; land when no valid command arrived for the watchdog
+time.
+
+Link loss: no valid telemetry for `timing.watchdog_s` (default 200 ms) sets the
+state machine's `link_timeout` input, so an airborne session goes to Landing
+(land reason `link_timeout`).  Before take-off the throttle is held down while
+the link is down, so the vehicle cannot be launched blind.
+
+Rows and recording
+------------------
+`tick()` returns a row in `sim.flight.LOG_COLUMNS` order: telemetry fields are
+mapped by name, the station's own columns (t, commands, throttle, state
+machine, link-timeout and land flags) come from the station, NaN for columns
+the vehicle does not send.  With `record_path` the station also records, per
+tick, that row plus every telemetry field the row does not hold (a field the
+station owns, e.g. the vehicle's own `fsm_state`, as `rx_<name>`; unknown
+fields under their own name), every command field as `tx_<name>`, and the
+link's state (`link_connected`, `link_ok`, `link_rx_age_s`, `link_rx_new`).
+Time `t` is station time: one `dt` per tick.
+"""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from backend.link.layout import Codec, LinkConfig, check_vehicle, load_link_config
+from backend.link.recorder import BackgroundRecorder
+from backend.link.stream import StreamEndpoint
+from backend.link.watchdog import Watchdog
+from sim.config import ConfigError, SimConfig, load_sim_config
+from sim.flight import LOG_COLUMNS, NLOG, Waypoint
+from sim.guidance import waypoints as W
+
+# columns of a tick's row that the station computes, whatever the telemetry says
+STATION_COLUMNS = ("t", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "throttle_stick", "fsm_state", "wp_index",
+                   "guidance", "flag_link_timeout", "flag_land", "land_reason")
+LINK_COLUMNS = ("link_connected", "link_ok", "link_rx_age_s", "link_rx_new")
+INPUTS = {"throttle": W.IN_THROTTLE, "land": W.IN_LAND, "abort": W.IN_ABORT,
+          "link_timeout": W.IN_LINK_TIMEOUT, "guidance": W.IN_GUIDANCE}
+AIRBORNE = (W.ST_TAKEOFF, W.ST_GOTO, W.ST_HOVER, W.ST_CONT_HOVER)
+_COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
+# command fields filled from the state machine's outputs (W frame, m, rad, m/s, m/s^2)
+_FO_FIELDS = {"cmd_x": W.FO_CMD_X, "cmd_y": W.FO_CMD_Y, "cmd_z": W.FO_CMD_H, "cmd_yaw": W.FO_CMD_YAW,
+              "cmd_vx": W.FO_VX_FF, "cmd_vy": W.FO_VY_FF, "cmd_ax": W.FO_AX_FF, "cmd_ay": W.FO_AY_FF,
+              "cmd_az": W.FO_AZ_FF}
+_MOCAP = ("mocap_x", "mocap_y", "mocap_z", "mocap_roll", "mocap_pitch", "mocap_yaw")
+
+
+class LinkVehicle:
+    """A vehicle on a QuaRC stream (see module doc).  All methods are non-blocking."""
+
+    def __init__(self, role: str = "server", uri: str | None = None, link: LinkConfig | str | Path | None = None,
+                 sim: SimConfig | None = None, waypoints: list[Waypoint] | None = None, fsm=None,
+                 land_at_end: bool = False, record_path: str | Path | None = None, rate_factor: float = 1.0,
+                 byte_order: str | None = None, gains=None, meta: dict | None = None):
+        if not rate_factor > 0:
+            raise ValueError(f"rate_factor must be > 0 (got {rate_factor})")
+        cfg = link if isinstance(link, LinkConfig) else load_link_config(link)
+        if byte_order is not None:
+            cfg = cfg.with_byte_order(byte_order)
+        self.link = cfg
+        self.sim = sim or load_sim_config()
+        check_vehicle(cfg, self.sim)
+        self.gains_cfg = gains
+        self.dt = self.sim.settings.dt_s
+        self.rate_factor = float(rate_factor)
+        self.rx = Codec(cfg.qball_to_host, cfg.byte_order)
+        self.tx = Codec(cfg.host_to_qball, cfg.byte_order)
+
+        # the station's state machine (same arrays as Flight's)
+        self.fp = W.fsm_params(fsm or W.load_fsm_config(), land_at_end)
+        self.fm = np.zeros(W.NFM)
+        self.inp = np.zeros(W.NIN)
+        self.fo = np.zeros(W.NFO)
+        self.set_waypoints(waypoints or [])
+        # load the compiled state machine now: its first call costs ~0.1 s, too long for a 5 ms tick
+        W.fsm_step(np.zeros(W.NFM), self.fp, np.zeros((0, 5)), np.zeros(W.NIN), 0.0, 0.0, 0.0, 0.0, 0.0,
+                   self.dt, np.zeros(W.NFO))
+        self._manual_link_timeout = 0.0
+        self._extra = {n: 0.0 for n in self.tx.names}      # operator-set command fields (sticks, ...)
+        self._pos = [0.0, 0.0, 0.0, 0.0]                  # x, y, height, yaw the machine reads
+        self._mocap_age = math.inf                       # s since the last valid pose (none yet)
+        self._mocap_valid = False
+        self._telemetry = np.full(self.rx.n, math.nan)
+        self._have_telemetry = False
+        self._seq = 0
+        self._ticks = 0
+        self._superseded = 0
+        self._tx_rejected = 0
+        self._gains_ignored = 0
+        self._closed = False
+        self._row_map = [(i, _COL[n]) for i, n in enumerate(self.rx.names)
+                         if n in _COL and n not in STATION_COLUMNS]
+        self._i_lost = self.rx.index.get("flag_mocap_lost")
+        self._i_valid = self.rx.index.get("mocap_valid")
+        self._i_mocap = [self.rx.index[n] if n in self.rx.index else None for n in _MOCAP]
+        self._i_sonar = self.rx.index["sonar"]
+        self._i_emulated = self.rx.index.get("emulated")
+
+        self._endpoint = StreamEndpoint(role, uri or cfg.host_uri, self.rx, self.tx, cfg.timing,
+                                        tx_rate_hz=cfg.host_to_qball.rate_hz * self.rate_factor,
+                                        name=f"link-{role}")
+        self._watchdog = Watchdog(cfg.timing.watchdog_s / self.rate_factor)
+        self._recorder = None
+        self._record_extra = [(i, n if n not in _COL else f"rx_{n}") for i, n in enumerate(self.rx.names)
+                              if n not in _COL or n in STATION_COLUMNS]
+        if record_path is not None:
+            names = list(LOG_COLUMNS) + [n for _, n in self._record_extra] + [f"tx_{n}" for n in self.tx.names] \
+                + list(LINK_COLUMNS)
+            if len(set(names)) != len(names):
+                dup = sorted({n for n in names if names.count(n) > 1})
+                raise ConfigError(f"link config '{cfg.name}': recording columns collide: {', '.join(dup)}")
+            m = {"vehicle": self.sim.vehicle.name, "source": "link", "rate_hz": f"{1.0 / self.dt:g}",
+                 "link_layout": cfg.name, "link_role": role, "link_uri": str(self._endpoint.uri),
+                 "byte_order": cfg.byte_order, "rate_factor": f"{self.rate_factor:g}"}
+            m.update(meta or {})
+            self._recorder = BackgroundRecorder(record_path, names, m)
+        try:
+            self._endpoint.start()
+        except Exception:
+            if self._recorder:
+                self._recorder.close()
+            raise
+
+    # ------------------------------------------------------------------ operator side
+    def set_waypoints(self, waypoints: list[Waypoint]) -> None:
+        self.wps = np.array([[w.x_m, w.y_m, w.height_m, w.heading_rad, w.wait_s] for w in waypoints],
+                            dtype=float).reshape(-1, 5)
+
+    def set_gains(self, gains) -> None:
+        """The default layout carries no gains: kept for the record, not sent (health()['warnings'] says so)."""
+        self.gains_cfg = gains
+        self._gains_ignored += 1
+
+    def set_input(self, name: str, value: float) -> None:
+        """throttle | land | abort | link_timeout | guidance (as Flight), or any command field of the layout."""
+        if name == "link_timeout":
+            self._manual_link_timeout = float(value)      # OR-ed with the watchdog
+        elif name in INPUTS:
+            self.inp[INPUTS[name]] = float(value)
+        elif name in self._extra:
+            self._extra[name] = float(value)
+        else:
+            raise KeyError(f"unknown input '{name}': use one of {', '.join(INPUTS)} or a command field of "
+                           f"layout '{self.link.name}' ({', '.join(self.tx.names)})")
+
+    def set_reference(self, pos, vel, acc, yaw: float) -> None:
+        """Trajectory reference for guidance source 1 (W frame, m, m/s, m/s^2, rad)."""
+        self.inp[W.IN_REF:W.IN_REF + 3] = pos
+        self.inp[W.IN_REF + 3:W.IN_REF + 6] = vel
+        self.inp[W.IN_REF + 6:W.IN_REF + 9] = acc
+        self.inp[W.IN_REF + 9] = yaw
+
+    # ------------------------------------------------------------------ stepping
+    @property
+    def t(self) -> float:
+        return float(self.fm[W.FM_T])
+
+    @property
+    def state(self) -> int:
+        return int(self.fm[W.FM_STATE])
+
+    @property
+    def port(self) -> int:
+        """The bound port (a server given port 0 gets a free one) or the port connected to."""
+        return self._endpoint.port
+
+    def _take_telemetry(self) -> tuple[int, bool]:
+        """Take the newest telemetry: (messages since the last tick, link healthy)."""
+        seq, values, at = self._endpoint.latest()
+        ok = self._watchdog.check(at, time.monotonic())
+        new = seq - self._seq
+        self._seq = seq
+        fresh_mocap = False
+        if new > 0 and values is not None:
+            self._superseded += new - 1
+            tm = self._telemetry = values
+            self._have_telemetry = True
+            x = tm[self._i_mocap[0]]
+            valid = math.isfinite(x)
+            if self._i_lost is not None:
+                valid = valid and tm[self._i_lost] < 0.5
+            elif self._i_valid is not None:
+                valid = valid and tm[self._i_valid] > 0.5
+            self._mocap_valid = valid
+            if valid:
+                self._pos[0] = x
+                self._pos[1] = tm[self._i_mocap[1]]
+                self._pos[3] = tm[self._i_mocap[5]]
+                fresh_mocap = True
+            self._pos[2] = tm[self._i_sonar]
+        # time since the last valid Optitrack pose, as the vehicle's estimator counts it
+        self._mocap_age = 0.0 if fresh_mocap else self._mocap_age + self.dt
+        return new, ok
+
+    def tick(self) -> np.ndarray:
+        """One station period: read the latest telemetry, step the state machine, queue the commands.
+
+        Returns the row (LOG_COLUMNS order, NaN where the vehicle sends nothing); never blocks.
+        """
+        new, link_ok = self._take_telemetry()
+        inp = self.inp
+        throttle = inp[W.IN_THROTTLE]
+        if not link_ok and self.state == W.ST_INIT:
+            inp[W.IN_THROTTLE] = 0.0                      # no launch without a link
+        inp[W.IN_LINK_TIMEOUT] = 1.0 if (not link_ok or self._manual_link_timeout > 0.5) else 0.0
+        W.fsm_step(self.fm, self.fp, self.wps, inp, self._pos[0], self._pos[1], self._pos[2], self._pos[3],
+                   self._mocap_age, self.dt, self.fo)
+        inp[W.IN_THROTTLE] = throttle
+        st = self.state
+        txv = self._commands(throttle, st)
+        if not self._endpoint.set_tx(txv):
+            self._tx_rejected += 1
+        self._ticks += 1
+
+        row = np.full(NLOG, math.nan)
+        tm = self._telemetry
+        for i, j in self._row_map:
+            row[j] = tm[i]
+        fo = self.fo
+        row[_COL["t"]] = self.fm[W.FM_T] - self.dt
+        row[_COL["cmd_x"]], row[_COL["cmd_y"]] = fo[W.FO_CMD_X], fo[W.FO_CMD_Y]
+        row[_COL["cmd_z"]], row[_COL["cmd_yaw"]] = fo[W.FO_CMD_H], fo[W.FO_CMD_YAW]
+        row[_COL["throttle_stick"]] = throttle
+        row[_COL["fsm_state"]] = st
+        row[_COL["wp_index"]] = self.fm[W.FM_WP]
+        row[_COL["guidance"]] = inp[W.IN_GUIDANCE]
+        row[_COL["flag_link_timeout"]] = inp[W.IN_LINK_TIMEOUT]
+        row[_COL["flag_land"]] = 1.0 if st in (W.ST_LANDING, W.ST_LANDED) else 0.0
+        row[_COL["land_reason"]] = self.fm[W.FM_LAND_REASON]
+        if self._recorder is not None:
+            seq, _, at = self._endpoint.latest()
+            age = time.monotonic() - at if at is not None else math.nan
+            extra = [tm[i] for i, _ in self._record_extra]
+            link = [1.0 if self._endpoint.connected else 0.0, 1.0 if link_ok else 0.0, age, float(new)]
+            self._recorder.put(np.concatenate([row, extra, txv, link]))
+        return row
+
+    def _commands(self, throttle: float, st: int) -> np.ndarray:
+        tm = self._telemetry
+        v = np.empty(self.tx.n)
+        for i, name in enumerate(self.tx.names):
+            if name in _FO_FIELDS:
+                v[i] = self.fo[_FO_FIELDS[name]]
+            elif name == "throttle_stick":
+                v[i] = throttle
+            elif name in _MOCAP:
+                # the station forwards the Optitrack pose; here the vehicle's own report of it
+                k = self._i_mocap[_MOCAP.index(name)]
+                v[i] = tm[k] if k is not None else math.nan
+            elif name == "mocap_valid":
+                v[i] = 1.0 if self._mocap_valid else 0.0
+            elif name == "land":
+                v[i] = 1.0 if st in (W.ST_LANDING, W.ST_LANDED) else 0.0
+            elif name == "abort":
+                v[i] = 1.0 if st == W.ST_ABORTED else 0.0
+            elif name == "fsm_state":
+                v[i] = st
+            elif name == "mode":
+                v[i] = self.inp[W.IN_GUIDANCE]
+            elif name == "cmd_vz":
+                # the machine has no vertical feed-forward output: the reference's, while it is flown
+                following = self.inp[W.IN_GUIDANCE] > 0.5 and st in (W.ST_GOTO, W.ST_HOVER, W.ST_CONT_HOVER)
+                v[i] = self.inp[W.IN_REF + 5] if following else 0.0
+            else:
+                v[i] = self._extra[name]
+        return v
+
+    # ------------------------------------------------------------------ health and lifecycle
+    def health(self) -> dict:
+        """Counters and state for the operator's console (all JSON-serialisable)."""
+        h = self._endpoint.health()
+        age = h["last_rx_age_s"]
+        h.update(link_ok=age is not None and age <= self._watchdog.timeout_s,
+                 watchdog_s=self._watchdog.timeout_s, link_lost_events=self._watchdog.lost_events,
+                 ticks=self._ticks, rx_superseded=self._superseded, tx_invalid=self._tx_rejected,
+                 state=self.state, t=self.t, layout=self.link.name, byte_order=self.link.byte_order,
+                 emulated=(bool(self._telemetry[self._i_emulated] > 0.5)
+                           if self._i_emulated is not None and self._have_telemetry else None),
+                 recording=str(self._recorder.path) if self._recorder else None,
+                 recording_error=self._recorder.error if self._recorder else "",
+                 warnings=(["set_gains: the link layout carries no gains; the vehicle keeps its own"]
+                           if self._gains_ignored else []), gains_ignored=self._gains_ignored)
+        return h
+
+    def wait_for(self, predicate, timeout_s: float) -> bool:
+        """Wait (in a test or a console command, never in the 200 Hz loop) until predicate() holds."""
+        return self._endpoint.wait_for(predicate, timeout_s)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._endpoint.close()
+        if self._recorder is not None:
+            self._recorder.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

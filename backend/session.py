@@ -1,0 +1,268 @@
+"""A vehicle session: the 200 Hz loop on its own thread, commands applied between ticks, every flight recorded.
+
+The loop owns the vehicle (a `sim.flight.Flight`, or a link to the real Qball
+with the same surface).  Everything else talks to it through `submit`, which
+queues a function to run at the next tick boundary, so a command or a gain
+change is never applied mid-tick.  Readers get `snapshot()` (the latest
+telemetry) and `history()` (a decimated ring of recent rows); neither ever
+blocks the loop.  Each flight (from arm to landed/aborted) streams to its own
+CSV in the recording.md format, flushed every second.
+"""
+from __future__ import annotations
+
+import collections
+import concurrent.futures as cf
+import datetime as _dt
+import math
+import queue
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from sim.control.gains import GainsConfig
+from sim.flight import LOG_COLUMNS, Flight, Waypoint
+from sim.guidance.waypoints import ST_ABORTED, ST_LANDED, STATE_NAMES, LAND_REASONS
+from sim.recording import RecordingWriter
+
+COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
+HISTORY_DECIMATION = 4          # one history row every 4 ticks: 50 Hz at a 200 Hz loop
+TELEMETRY_FIELDS = ["t", "true_x", "true_y", "true_z", "mocap_x", "mocap_y", "mocap_z", "sonar",
+                    "true_roll", "true_pitch", "true_yaw", "est_roll", "est_pitch", "mocap_yaw",
+                    "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "cmd_roll", "cmd_pitch", "cmd_z_sigmoid",
+                    "pwm1", "pwm2", "pwm3", "pwm4", "battery_v", "fsm_state", "wp_index", "guidance",
+                    "flag_mocap_lost", "flag_link_timeout", "flag_land", "land_reason", "throttle_stick"]
+
+
+class LoopTiming:
+    """Tick compute time and lateness against the monotonic schedule, over a sliding window."""
+
+    def __init__(self, dt: float, window: int = 2000):
+        self.dt = dt
+        self.compute = collections.deque(maxlen=window)
+        self.late = collections.deque(maxlen=window)
+        self.ticks = 0
+        self.deadline_misses = 0
+        self.worst_compute_s = 0.0
+
+    def add(self, compute_s: float, late_s: float) -> None:
+        self.ticks += 1
+        self.compute.append(compute_s)
+        self.late.append(late_s)
+        self.worst_compute_s = max(self.worst_compute_s, compute_s)
+        if compute_s > self.dt or late_s > self.dt:
+            self.deadline_misses += 1
+
+    def stats(self) -> dict:
+        c = np.array(self.compute) if self.compute else np.zeros(1)
+        lt = np.array(self.late) if self.late else np.zeros(1)
+        return {"ticks": self.ticks, "rate_hz": 1.0 / self.dt, "deadline_misses": self.deadline_misses,
+                "tick_mean_ms": float(c.mean() * 1e3), "tick_p99_ms": float(np.percentile(c, 99) * 1e3),
+                "tick_worst_ms": float(c.max() * 1e3), "tick_worst_ever_ms": float(self.worst_compute_s * 1e3),
+                "lateness_mean_ms": float(lt.mean() * 1e3), "lateness_p99_ms": float(np.percentile(lt, 99) * 1e3)}
+
+
+class VehicleSession:
+    """Runs `vehicle.tick()` every dt seconds on a thread; see the module docstring."""
+
+    def __init__(self, make_vehicle: Callable[[list[Waypoint], GainsConfig], Any], gains: GainsConfig,
+                 recordings_dir: Path, dt: float = 0.005, record_tail_s: float = 2.0, kind: str = "sim",
+                 realtime: bool = True, speed: float = 1.0):
+        self._make = make_vehicle
+        self.gains = gains
+        self.recordings_dir = Path(recordings_dir)
+        self.recordings_dir.mkdir(parents=True, exist_ok=True)
+        self.dt = dt
+        self.kind = kind
+        self.realtime = realtime
+        self.period = dt / speed      # wall seconds per tick: speed > 1 flies the simulator faster than real time
+        self.record_tail_s = record_tail_s
+        self.vehicle = make_vehicle([], gains)
+        self.mission_name: str | None = None
+        self.waypoints: list[Waypoint] = []
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._snapshot: dict | None = None
+        self._history: collections.deque = collections.deque(maxlen=int(30.0 / (dt * HISTORY_DECIMATION)))
+        self.timing = LoopTiming(self.period)
+        self._writer: RecordingWriter | None = None
+        self._tail_ticks = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="vehicle-loop", daemon=True)
+        self.running = threading.Event()
+        self.error: str | None = None
+
+    # ------------------------------------------------------------ lifecycle
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5)
+        self._close_recording()
+        close = getattr(self.vehicle, "close", None)
+        if close:
+            close()
+
+    # ------------------------------------------------------------ commands (any thread)
+    def submit(self, fn: Callable[[], Any]) -> cf.Future:
+        """Run fn on the loop thread before the next tick; the future gets its result or exception."""
+        fut: cf.Future = cf.Future()
+        if not self._thread.is_alive():
+            # not started (tests) or stopped: apply directly, the loop is not running
+            try:
+                fut.set_result(fn())
+            except Exception as e:  # noqa: BLE001 - handed to the caller through the future
+                fut.set_exception(e)
+            return fut
+        self._queue.put((fn, fut))
+        return fut
+
+    def call(self, fn: Callable[[], Any], timeout: float = 2.0):
+        return self.submit(fn).result(timeout=timeout)
+
+    def arm(self, mission_name: str, waypoints: list[Waypoint]) -> str:
+        """A fresh vehicle on the floor with this mission; a new recording starts. Returns its file name."""
+        def do():
+            self._close_recording()
+            close = getattr(self.vehicle, "close", None)
+            if self.kind == "sim":
+                if close:
+                    close()
+                self.vehicle = self._make(waypoints, self.gains)
+            else:
+                self.vehicle.set_waypoints(waypoints)
+            self.mission_name = mission_name
+            self.waypoints = list(waypoints)
+            self._history.clear()
+            return self._open_recording(mission_name)
+        return self.call(do)
+
+    def set_input(self, name: str, value: float) -> None:
+        self.call(lambda: self.vehicle.set_input(name, value))
+
+    def set_gains(self, gains: GainsConfig) -> None:
+        def do():
+            self.vehicle.set_gains(gains)
+            self.gains = gains
+        self.call(do)
+
+    def set_reference(self, pos, vel, acc, yaw) -> None:
+        self.submit(lambda: self.vehicle.set_reference(pos, vel, acc, yaw))
+
+    # ------------------------------------------------------------ readers (any thread)
+    def snapshot(self) -> dict | None:
+        return self._snapshot
+
+    def history(self) -> np.ndarray:
+        rows = list(self._history)
+        return np.array(rows) if rows else np.zeros((0, len(LOG_COLUMNS)))
+
+    @property
+    def recording_name(self) -> str | None:
+        return self._writer.path.name if self._writer else None
+
+    # ------------------------------------------------------------ the loop
+    def _open_recording(self, mission_name: str) -> str:
+        stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+        name = f"{stamp}_{mission_name}.csv"
+        k = 1
+        while (self.recordings_dir / name).exists():
+            name = f"{stamp}_{mission_name}_{k}.csv"
+            k += 1
+        meta = {"vehicle": "qball_x4", "source": self.kind, "rate_hz": f"{1 / self.dt:g}",
+                "mission": mission_name, "controller": self.gains.controller,
+                "started": _dt.datetime.now().isoformat(timespec="seconds")}
+        self._writer = RecordingWriter(self.recordings_dir / name, LOG_COLUMNS, meta, flush_every=int(1 / self.dt))
+        self._tail_ticks = -1
+        return name
+
+    def _close_recording(self) -> None:
+        if self._writer:
+            self._writer.close()
+            self._writer = None
+
+    def _drain(self) -> None:
+        while True:
+            try:
+                fn, fut = self._queue.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                fut.set_result(fn())
+            except Exception as e:  # noqa: BLE001 - the caller sees it
+                fut.set_exception(e)
+
+    def _record(self, row: np.ndarray) -> None:
+        w = self._writer
+        if w is None:
+            return
+        try:
+            w.write_rows(row[None, :])
+        except OSError as e:  # disk full or gone: keep flying, say so
+            self.error = f"recording stopped: {e}"
+            self._writer = None
+            return
+        st = int(row[COL["fsm_state"]])
+        if st in (ST_LANDED, ST_ABORTED):
+            if self._tail_ticks < 0:
+                self._tail_ticks = int(self.record_tail_s / self.dt)
+            self._tail_ticks -= 1
+            if self._tail_ticks == 0:
+                self._close_recording()
+
+    def tick_once(self) -> np.ndarray:
+        """One loop iteration without the clock (the thread calls this; tests may too)."""
+        self._drain()
+        row = self.vehicle.tick()
+        self._record(row)
+        if self.timing.ticks % HISTORY_DECIMATION == 0:
+            self._history.append(row)
+        self._snapshot = self._make_snapshot(row)
+        return row
+
+    def _make_snapshot(self, row: np.ndarray) -> dict:
+        snap = {k: (None if math.isnan(v := float(row[COL[k]])) else v) for k in TELEMETRY_FIELDS}
+        st = int(row[COL["fsm_state"]])
+        snap["fsm_state_name"] = STATE_NAMES[st] if 0 <= st < len(STATE_NAMES) else str(st)
+        lr = int(row[COL["land_reason"]])
+        snap["land_reason_name"] = LAND_REASONS[lr] if 0 <= lr < len(LAND_REASONS) else str(lr)
+        snap["mission"] = self.mission_name
+        snap["recording"] = self.recording_name
+        snap["vehicle_kind"] = self.kind
+        health = getattr(self.vehicle, "health", None)
+        snap["link"] = health() if health else {"connected": True, "kind": "embedded simulator"}
+        return snap
+
+    def _run(self) -> None:
+        try:
+            self.tick_once()            # the first tick loads the compiled code: not a timed tick
+            self.running.set()
+            next_t = time.monotonic()
+            while not self._stop.is_set():
+                start = time.monotonic()
+                late = max(0.0, start - next_t)
+                self.tick_once()
+                self.timing.add(time.monotonic() - start, late)
+                next_t += self.period
+                if self.realtime:
+                    now = time.monotonic()
+                    if now - next_t > 5 * self.period:
+                        next_t = now      # far behind (debugger, suspended machine): resynchronise
+                    elif next_t > now:
+                        time.sleep(next_t - now)
+        except Exception as e:  # noqa: BLE001 - the loop must report, not vanish
+            self.error = f"vehicle loop stopped: {type(e).__name__}: {e}"
+            raise
+        finally:
+            self.running.clear()
+            self._close_recording()
+
+
+def sim_vehicle_factory(sim_cfg, fsm_cfg=None, seed: int = 0):
+    """make_vehicle for the embedded simulator: a fresh Flight with these waypoints and gains."""
+    def make(waypoints: list[Waypoint], gains: GainsConfig) -> Flight:
+        return Flight(sim_cfg, gains, waypoints, seed=seed, fsm=fsm_cfg)
+    return make

@@ -1,0 +1,51 @@
+"""Server settings (`configs/server.yaml`), typed."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field, model_validator
+
+from sim.config import CONFIG_DIR, _Strict, load
+
+
+class Zone(_Strict):
+    x_m: tuple[float, float]
+    y_m: tuple[float, float]
+    height_m: tuple[float, float]
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        for k in ("x_m", "y_m", "height_m"):
+            lo, hi = getattr(self, k)
+            if not lo < hi:
+                raise ValueError(f"{k}: {lo} must be below {hi}")
+        return self
+
+
+class LabBounds(_Strict):
+    x: tuple[float, float]
+    y: tuple[float, float]
+    z: tuple[float, float]
+
+
+class ViewSettings(_Strict):
+    trail_s: float = Field(gt=0, le=600)
+    update_hz: float = Field(gt=0, le=120)
+    lab_bounds_m: LabBounds
+
+
+class ServerSettings(_Strict):
+    host: str
+    port: int = Field(ge=0, le=65535)
+    viser_port: int = Field(ge=0, le=65535)
+    data_dir: Path
+    operator_token: str | None = Field(None, min_length=8)
+    telemetry_rate_hz: float = Field(gt=0, le=200)
+    control_lease_s: float = Field(gt=0)
+    record_tail_s: float = Field(ge=0)
+    flyable_zone: Zone
+    view: ViewSettings
+
+
+def load_settings(path: str | Path | None = None) -> ServerSettings:
+    return load(ServerSettings, path or CONFIG_DIR / "server.yaml")

@@ -1,0 +1,236 @@
+"""The live 3D view (viser, its own port): vehicle, trail, waypoints, plan, obstacles, lab, cameras, DOP isolines.
+
+It reads the session's snapshot and history on its own thread at `view.update_hz`
+and never touches the control loop.  Its GUI panel changes gains through the
+same validated path as `PATCH /api/params`, and the guidance source through
+the session, so a slider cannot do what the API refuses.
+World frame W (x North, y West, z Up) is viser's frame as it is.
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+
+from backend.session import COL
+from sim.flight import Waypoint
+
+CAGE_RADIUS_M = 0.3
+ROTOR_RADIUS_M = 0.1
+ARM_M = 0.2
+ISO_LEVELS = (1.5, 2.0, 3.0, 5.0, 8.0)
+
+
+def _quat_wxyz(roll, pitch, yaw):
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (cy * cp * cr + sy * sp * sr, cy * cp * sr - sy * sp * cr, cy * sp * cr + sy * cp * sr,
+            sy * cp * cr - cy * sp * sr)
+
+
+def contour_segments(xs, ys, values, level) -> np.ndarray:
+    """Isoline segments (n, 2, 2) of a gridded field by marching squares (values NaN where untracked)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure()
+    try:
+        cs = plt.contour(xs, ys, values, levels=[level])
+        segs = []
+        for path in cs.allsegs[0]:
+            if len(path) >= 2:
+                segs.extend(zip(path[:-1], path[1:]))
+        return np.array(segs, float).reshape(-1, 2, 2)
+    finally:
+        plt.close(fig)
+
+
+class View3D:
+    def __init__(self, state, host: str = "127.0.0.1", port: int = 8080):
+        import viser
+
+        self.state = state
+        self.port = port
+        self.server = viser.ViserServer(host=host, port=port, label="Qball-X4", verbose=False)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="view3d", daemon=True)
+        self._gain_sliders: dict = {}
+        self._suppress = False
+        # looking at the flyable zone from the South-East corner, above head height
+        self.server.initial_camera.up = (0.0, 0.0, 1.0)
+        self.server.initial_camera.position = (-4.5, -4.0, 3.5)
+        self.server.initial_camera.look_at = (0.0, 0.0, 0.8)
+        self._build_static()
+        self._build_gui()
+
+    # ------------------------------------------------------------ scene
+    def _build_static(self):
+        sc = self.server.scene
+        v = self.state.settings.view.lab_bounds_m
+        sc.add_grid("/lab/floor", width=v.x[1] - v.x[0], height=v.y[1] - v.y[0], cell_size=0.5,
+                    position=((v.x[0] + v.x[1]) / 2, (v.y[0] + v.y[1]) / 2, 0.0))
+        sc.add_box("/lab/bounds", color=(120, 120, 120), wireframe=True,
+                   dimensions=(v.x[1] - v.x[0], v.y[1] - v.y[0], v.z[1] - v.z[0]),
+                   position=((v.x[0] + v.x[1]) / 2, (v.y[0] + v.y[1]) / 2, (v.z[0] + v.z[1]) / 2))
+        z = self.state.settings.flyable_zone
+        sc.add_box("/lab/flyable_zone", color=(40, 170, 80), wireframe=True,
+                   dimensions=(z.x_m[1] - z.x_m[0], z.y_m[1] - z.y_m[0], z.height_m[1] - z.height_m[0]),
+                   position=((z.x_m[0] + z.x_m[1]) / 2, (z.y_m[0] + z.y_m[1]) / 2, (z.height_m[0] + z.height_m[1]) / 2))
+        # the vehicle: a frame carrying the cage and four rotors (1 rear, 2 front, 3 left, 4 right)
+        self.vehicle = sc.add_frame("/vehicle", axes_length=0.25, axes_radius=0.01)
+        sc.add_icosphere("/vehicle/cage", radius=CAGE_RADIUS_M, color=(90, 90, 200), wireframe=True, subdivisions=2)
+        for i, (x, y) in enumerate(((-ARM_M, 0), (ARM_M, 0), (0, ARM_M), (0, -ARM_M)), start=1):
+            sc.add_cylinder(f"/vehicle/rotor{i}", radius=ROTOR_RADIUS_M, height=0.01,
+                            color=(220, 60, 60) if i == 2 else (60, 60, 60), position=(x, y, 0.02))
+        self._cameras()
+
+    def _cameras(self):
+        """The Optitrack cameras as frusta with their FOV (configs/cameras/aseil.yaml)."""
+        from sim.dop.cameras import CameraArray
+        from sim.dop.config import load_camera_file
+
+        cams = CameraArray.from_config(load_camera_file())
+        self._cams = cams
+        for i in range(len(cams)):
+            # R_world_from_camera with the optical axis along the camera's +z, as viser's frustum expects
+            self.server.scene.add_camera_frustum(
+                f"/cameras/{cams.names[i]}", fov=2 * math.atan(cams.tan_half_v[i]),
+                aspect=float(cams.tan_half_h[i] / cams.tan_half_v[i]), scale=0.25, color=(200, 140, 20),
+                wxyz=_rotmat_to_wxyz(cams.rotations[i]), position=tuple(cams.positions[i]))
+            self.server.scene.add_label(f"/cameras/{cams.names[i]}/label", f"cam {cams.names[i]}")
+
+    def show_mission(self, waypoints: list[Waypoint]):
+        sc = self.server.scene
+        sc.remove_by_name("/mission") if hasattr(sc, "remove_by_name") else None
+        for i, w in enumerate(waypoints):
+            sc.add_icosphere(f"/mission/wp{i}", radius=0.05, color=(30, 120, 220), position=(w.x_m, w.y_m, w.height_m))
+        if len(waypoints) >= 2:
+            pts = np.array([[w.x_m, w.y_m, w.height_m] for w in waypoints])
+            sc.add_line_segments("/mission/path", points=np.stack([pts[:-1], pts[1:]], axis=1),
+                                 colors=(30, 120, 220), thickness=0.01)
+
+    def show_plan(self, positions: np.ndarray, obstacles: list[dict]):
+        sc = self.server.scene
+        pts = np.asarray(positions)[:: max(1, len(positions) // 400)]
+        if len(pts) >= 2:
+            sc.add_line_segments("/plan/path", points=np.stack([pts[:-1], pts[1:]], axis=1),
+                                 colors=(230, 120, 20), thickness=0.015)
+        for i, ob in enumerate(obstacles):
+            kind, c = ob.get("type"), ob.get("center_m")
+            if kind == "cylinder":
+                lo, hi = ob.get("z_range_m") or (0.0, self.state.settings.view.lab_bounds_m.z[1])
+                sc.add_cylinder(f"/plan/obstacle{i}", radius=float(ob["radius_m"]), height=hi - lo,
+                                color=(200, 50, 50), opacity=0.5, position=(c[0], c[1], (lo + hi) / 2))
+            elif kind == "sphere":
+                sc.add_icosphere(f"/plan/obstacle{i}", radius=float(ob["radius_m"]), color=(200, 50, 50),
+                                 opacity=0.5, position=tuple(c))
+            elif kind == "box":
+                sc.add_box(f"/plan/obstacle{i}", dimensions=tuple(ob["size_m"]), color=(200, 50, 50), opacity=0.5,
+                           wxyz=_quat_wxyz(0.0, 0.0, math.radians(ob.get("yaw_deg", 0.0))), position=tuple(c))
+
+    def show_isolines(self, height: float, ideal: bool = False):
+        """PDOP isolines (levels ISO_LEVELS) at this height over the lab, drawn in the plane z = height."""
+        from sim.dop.maps import dop_map
+
+        v = self.state.settings.view.lab_bounds_m
+        xs = np.linspace(v.x[0], v.x[1], 61)
+        ys = np.linspace(v.y[0], v.y[1], 41)
+        pdop = dop_map(self._cams, xs, ys, height, ideal=ideal).result.pdop
+        for k, level in enumerate(ISO_LEVELS):
+            segs = contour_segments(xs, ys, np.where(np.isfinite(pdop), pdop, 99.0), level)
+            name = f"/dop/iso{k}"
+            if len(segs):
+                pts = np.concatenate([segs, np.full((len(segs), 2, 1), height)], axis=2)
+                shade = int(255 * k / len(ISO_LEVELS))
+                self.server.scene.add_line_segments(name, points=pts, colors=(shade, 40, 255 - shade), thickness=0.01)
+            elif hasattr(self.server.scene, "remove_by_name"):
+                self.server.scene.remove_by_name(name)
+
+    # ------------------------------------------------------------ GUI
+    def _build_gui(self):
+        gui = self.server.gui
+        with gui.add_folder("Gains (live)"):
+            specs = [("position.kp", 0.0, 2.0, 0.01), ("position.kd", 0.05, 2.0, 0.01), ("position.ki", 0.0, 0.5, 0.01),
+                     ("limits.vlimit", 0.05, 1.5, 0.05), ("limits.tlimit", 0.01, 0.5, 0.005),
+                     ("height.kp", 0.0, 0.03, 0.0005), ("height.kd", 0.0, 0.03, 0.0005),
+                     ("heading.kp", 0.0, 0.1, 0.001), ("heading.kd", 0.0, 0.05, 0.001)]
+            g = self.state.session.gains.model_dump()
+            for path, lo, hi, step in specs:
+                sec, key = path.split(".")
+                s = gui.add_slider(path, min=lo, max=hi, step=step, initial_value=float(g[sec][key]))
+                s.on_update(self._on_gain(sec, key, s))
+                self._gain_sliders[path] = s
+            self.gain_status = gui.add_markdown("")
+        with gui.add_folder("Guidance"):
+            dd = gui.add_dropdown("source", ["state machine", "trajectory"], initial_value="state machine")
+            dd.on_update(lambda _e: self.state.session.set_input("guidance", 0 if dd.value == "state machine" else 1))
+        with gui.add_folder("DOP isolines"):
+            self.iso_height = gui.add_slider("height (m)", min=0.2, max=2.5, step=0.1, initial_value=1.2)
+            self.iso_ideal = gui.add_checkbox("ignore FOV (ideal)", False)
+            self.iso_height.on_update(lambda _e: self.show_isolines(self.iso_height.value, self.iso_ideal.value))
+            self.iso_ideal.on_update(lambda _e: self.show_isolines(self.iso_height.value, self.iso_ideal.value))
+        with gui.add_folder("Status"):
+            self.status = gui.add_markdown("")
+
+    def _on_gain(self, sec, key, slider):
+        def handler(_event):
+            if self._suppress:
+                return
+            from fastapi import HTTPException
+            from backend.api.params import apply_gains_patch
+            try:
+                apply_gains_patch(self.state, {sec: {key: float(slider.value)}})
+                self.gain_status.content = f"applied {sec}.{key} = {slider.value:g}"
+            except HTTPException as e:
+                self.gain_status.content = f"rejected: {e.detail}"
+        return handler
+
+    def refresh_gains(self, gains):
+        g = gains.model_dump()
+        self._suppress = True
+        try:
+            for path, s in self._gain_sliders.items():
+                sec, key = path.split(".")
+                s.value = float(g[sec][key])
+        finally:
+            self._suppress = False
+
+    # ------------------------------------------------------------ live update
+    def start(self):
+        self._thread.start()
+        self.show_isolines(1.2)
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join(timeout=2)
+        self.server.stop()
+
+    def _run(self):
+        period = 1.0 / self.state.settings.view.update_hz
+        trail_n = int(self.state.settings.view.trail_s * 50)
+        while not self._stop.is_set():
+            snap = self.state.session.snapshot()
+            if snap and snap.get("true_x") is not None:
+                self.vehicle.position = (snap["true_x"], snap["true_y"], snap["true_z"])
+                self.vehicle.wxyz = _quat_wxyz(snap["true_roll"], snap["true_pitch"], snap["true_yaw"])
+                h = self.state.session.history()[-trail_n:]
+                if len(h) >= 2:
+                    pts = h[:, [COL["true_x"], COL["true_y"], COL["true_z"]]]
+                    self.server.scene.add_line_segments("/trail", points=np.stack([pts[:-1], pts[1:]], axis=1),
+                                                        colors=(20, 160, 160), thickness=0.006)
+                self.status.content = (f"**{snap['fsm_state_name']}**, waypoint {int(snap['wp_index'] or 0)}  \n"
+                                       f"battery {snap['battery_v'] or 0:.2f} V, t = {snap['t']:.1f} s")
+            time.sleep(period)
+
+
+def _rotmat_to_wxyz(R):
+    R = np.asarray(R, float)
+    w = math.sqrt(max(0.0, 1 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
+    x = math.copysign(math.sqrt(max(0.0, 1 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
+    y = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
+    z = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
+    return (w, x, y, z)

@@ -1,0 +1,17 @@
+# Ground control station server (`qball serve`). Command-line options override host and ports.
+host: 127.0.0.1
+port: 8000                  # console + REST API + telemetry WebSocket
+viser_port: 8080            # the 3D view (viser), embedded in the console
+data_dir: runs/server       # recordings/, missions/, presets/ live under here
+operator_token: null        # null: a token is generated at start and printed once
+telemetry_rate_hz: 50       # WebSocket telemetry per client
+control_lease_s: 60         # an operator's control lapses after this long without a command or heartbeat
+record_tail_s: 2.0          # keep recording this long after landing / abort
+flyable_zone:               # the lab's flyable zone (idvd.md lab drawing), W frame
+  x_m: [-1.5, 2.0]
+  y_m: [-1.5, 1.0]
+  height_m: [0.2, 2.0]
+view:
+  trail_s: 20.0             # trail length in the 3D view
+  update_hz: 30
+  lab_bounds_m: {x: [-3.0, 3.0], y: [-2.0, 2.0], z: [0.0, 2.0]}
