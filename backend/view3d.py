@@ -21,6 +21,8 @@ CAGE_RADIUS_M = 0.3
 ROTOR_RADIUS_M = 0.1
 ARM_M = 0.2
 ISO_LEVELS = (1.5, 2.0, 3.0, 5.0, 8.0)
+PLOT_EVERY = 6          # live plots refresh every 6th view update (5 Hz at 30 Hz)
+PLOT_POINTS = 500       # the last 10 s of the 50 Hz history
 
 
 def _quat_wxyz(roll, pitch, yaw):
@@ -105,13 +107,30 @@ class View3D:
 
     def show_mission(self, waypoints: list[Waypoint]):
         sc = self.server.scene
-        sc.remove_by_name("/mission") if hasattr(sc, "remove_by_name") else None
-        for i, w in enumerate(waypoints):
-            sc.add_icosphere(f"/mission/wp{i}", radius=0.05, color=(30, 120, 220), position=(w.x_m, w.y_m, w.height_m))
+        for h in getattr(self, "_wp_handles", []):
+            h.remove()
+        self._waypoints = list(waypoints)
+        self._wp_handles = [self._waypoint(i, w, active=False) for i, w in enumerate(waypoints)]
+        self._active_wp = -1
         if len(waypoints) >= 2:
             pts = np.array([[w.x_m, w.y_m, w.height_m] for w in waypoints])
             sc.add_line_segments("/mission/path", points=np.stack([pts[:-1], pts[1:]], axis=1),
                                  colors=(30, 120, 220), thickness=0.01)
+
+    def _waypoint(self, i: int, w: Waypoint, active: bool):
+        return self.server.scene.add_icosphere(
+            f"/mission/wp{i}", radius=0.07 if active else 0.05, color=(250, 170, 0) if active else (30, 120, 220),
+            position=(w.x_m, w.y_m, w.height_m))
+
+    def _highlight(self, wp: int):
+        """The active waypoint in amber, the others in blue."""
+        if wp == getattr(self, "_active_wp", -1) or not getattr(self, "_waypoints", None):
+            return
+        for i in (self._active_wp, wp):
+            if 0 <= i < len(self._waypoints):
+                self._wp_handles[i].remove()
+                self._wp_handles[i] = self._waypoint(i, self._waypoints[i], active=(i == wp))
+        self._active_wp = wp
 
     def show_plan(self, positions: np.ndarray, obstacles: list[dict]):
         sc = self.server.scene
@@ -140,15 +159,16 @@ class View3D:
         xs = np.linspace(v.x[0], v.x[1], 61)
         ys = np.linspace(v.y[0], v.y[1], 41)
         pdop = dop_map(self._cams, xs, ys, height, ideal=ideal).result.pdop
+        for h in getattr(self, "_iso", []):
+            h.remove()
+        self._iso = []
         for k, level in enumerate(ISO_LEVELS):
             segs = contour_segments(xs, ys, np.where(np.isfinite(pdop), pdop, 99.0), level)
-            name = f"/dop/iso{k}"
             if len(segs):
                 pts = np.concatenate([segs, np.full((len(segs), 2, 1), height)], axis=2)
                 shade = int(255 * k / len(ISO_LEVELS))
-                self.server.scene.add_line_segments(name, points=pts, colors=(shade, 40, 255 - shade), thickness=0.01)
-            elif hasattr(self.server.scene, "remove_by_name"):
-                self.server.scene.remove_by_name(name)
+                self._iso.append(self.server.scene.add_line_segments(
+                    f"/dop/iso{k}", points=pts, colors=(shade, 40, 255 - shade), thickness=0.01))
 
     # ------------------------------------------------------------ GUI
     def _build_gui(self):
@@ -175,15 +195,29 @@ class View3D:
             self.iso_ideal.on_update(lambda _e: self.show_isolines(self.iso_height.value, self.iso_ideal.value))
         with gui.add_folder("Status"):
             self.status = gui.add_markdown("")
+        from viser import uplot
+        with gui.add_folder("Live plots"):
+            empty = (np.zeros(2), np.zeros(2), np.zeros(2))
+            self.plot_h = gui.add_uplot(empty, (uplot.Series(label="t (s)"), uplot.Series(label="height", stroke="green"),
+                                                uplot.Series(label="command", stroke="black", dash=(4, 3))),
+                                        title="height (m)", aspect=2.0, scales={"x": uplot.Scale(time=False)})
+            self.plot_att = gui.add_uplot(empty, (uplot.Series(label="t (s)"), uplot.Series(label="roll", stroke="blue"),
+                                                  uplot.Series(label="pitch", stroke="red")),
+                                          title="roll, pitch (deg)", aspect=2.0, scales={"x": uplot.Scale(time=False)})
 
     def _on_gain(self, sec, key, slider):
-        def handler(_event):
-            if self._suppress:
+        def handler(event):
+            # only an operator's move counts: the server setting the slider (after a REST change) must not
+            # echo back, and a value equal to the one in force is no change
+            if self._suppress or event.client is None:
+                return
+            value = float(slider.value)
+            if getattr(getattr(self.state.session.gains, sec), key) == value:
                 return
             from fastapi import HTTPException
             from backend.api.params import apply_gains_patch
             try:
-                apply_gains_patch(self.state, {sec: {key: float(slider.value)}})
+                apply_gains_patch(self.state, {sec: {key: value}})
                 self.gain_status.content = f"applied {sec}.{key} = {slider.value:g}"
             except HTTPException as e:
                 self.gain_status.content = f"rejected: {e.detail}"
@@ -212,6 +246,7 @@ class View3D:
     def _run(self):
         period = 1.0 / self.state.settings.view.update_hz
         trail_n = int(self.state.settings.view.trail_s * 50)
+        k = 0
         while not self._stop.is_set():
             snap = self.state.session.snapshot()
             if snap and snap.get("true_x") is not None:
@@ -224,6 +259,13 @@ class View3D:
                                                         colors=(20, 160, 160), thickness=0.006)
                 self.status.content = (f"**{snap['fsm_state_name']}**, waypoint {int(snap['wp_index'] or 0)}  \n"
                                        f"battery {snap['battery_v'] or 0:.2f} V, t = {snap['t']:.1f} s")
+                self._highlight(int(snap["wp_index"] or 0) if snap["fsm_state"] in (2, 3, 4) else -1)
+                k += 1
+                if k % PLOT_EVERY == 0 and len(h) >= 2:
+                    tail = h[-PLOT_POINTS:]
+                    t = tail[:, COL["t"]]
+                    self.plot_h.data = (t, tail[:, COL["true_z"]], tail[:, COL["cmd_z"]])
+                    self.plot_att.data = (t, np.degrees(tail[:, COL["true_roll"]]), np.degrees(tail[:, COL["true_pitch"]]))
             time.sleep(period)
 
 

@@ -165,36 +165,43 @@ function renderGains(g) {
   gainsInForce = g;
   const form = $("gains");
   form.innerHTML = "";
-  for (const [sec, vals] of Object.entries(g)) {
-    if (typeof vals !== "object") {
-      const l = document.createElement("label");
-      l.innerHTML = `${sec} <input name="${sec}" value="${vals}">`;
-      form.appendChild(l);
-      continue;
+  // nested sections become nested fieldsets; an input's name is its dotted path
+  const add = (parent, obj, prefix) => {
+    for (const [k, v] of Object.entries(obj)) {
+      const path = prefix ? `${prefix}.${k}` : k;
+      if (v !== null && typeof v === "object" && !Array.isArray(v)) {
+        const fs = document.createElement("fieldset");
+        fs.innerHTML = `<legend>${k}</legend>`;
+        add(fs, v, path);
+        parent.appendChild(fs);
+      } else {
+        const l = document.createElement("label");
+        const val = Array.isArray(v) ? v.join(",") : v;
+        l.innerHTML = `${k} <input name="${path}" value="${val}" data-kind="${Array.isArray(v) ? "list" : typeof v}">`;
+        parent.appendChild(l);
+      }
     }
-    const fs = document.createElement("fieldset");
-    fs.innerHTML = `<legend>${sec}</legend>`;
-    for (const [k, v] of Object.entries(vals)) {
-      const l = document.createElement("label");
-      const val = Array.isArray(v) ? v.join(",") : v;
-      l.innerHTML = `${k} <input name="${sec}.${k}" value="${val}" data-kind="${Array.isArray(v) ? "list" : typeof v}">`;
-      fs.appendChild(l);
-    }
-    form.appendChild(fs);
-  }
+  };
+  add(form, g, "");
+}
+
+function getPath(obj, path) { return path.split(".").reduce((o, k) => (o == null ? o : o[k]), obj); }
+function setPath(obj, path, value) {
+  const keys = path.split(".");
+  let o = obj;
+  for (const k of keys.slice(0, -1)) o = o[k] = o[k] || {};
+  o[keys[keys.length - 1]] = value;
 }
 
 function changedGains() {
   const patch = {};
   for (const inp of $("gains").querySelectorAll("input")) {
-    const [sec, key] = inp.name.split(".");
-    const old = key ? gainsInForce[sec][key] : gainsInForce[sec];
+    const old = getPath(gainsInForce, inp.name);
     let v = inp.value.trim();
-    if (inp.dataset.kind === "number") v = v === "" ? NaN : Number(v);
-    else if (inp.dataset.kind === "boolean") v = v === "true";
+    if (inp.dataset.kind === "number") v = v === "" || Number.isNaN(Number(v)) ? inp.value : Number(v);
+    else if (inp.dataset.kind === "boolean") v = v === "true" ? true : v === "false" ? false : v;
     else if (inp.dataset.kind === "list") v = v.split(",").map(Number);
-    if (JSON.stringify(v) === JSON.stringify(old)) continue;
-    if (key) (patch[sec] = patch[sec] || {})[key] = Number.isNaN(v) ? inp.value : v; else patch[sec] = v;
+    if (JSON.stringify(v) !== JSON.stringify(old)) setPath(patch, inp.name, v);
   }
   return patch;
 }
@@ -204,7 +211,7 @@ $("apply-gains").onclick = async () => {
   if (!Object.keys(patch).length) return say("gains-status", "nothing changed");
   try {
     renderGains(await api("PATCH", "/api/params", patch));
-    say("gains-status", "in force: " + JSON.stringify(patch));
+    say("gains-status", "applied, in force now: " + JSON.stringify(patch));
   } catch (e) { say("gains-status", "rejected, old gains stay in force:\n" + e.message, false); }
 };
 $("save-preset").onclick = async () => {

@@ -81,7 +81,7 @@ def test_console_flies_scenario1_and_tunes_a_gain(server, tmp_path):
         # change a gain in the panel; it is in force in the loop's own gains array
         page.fill("input[name='limits.vlimit']", "0.55")
         page.click("#apply-gains")
-        expect(page.locator("#gains-status")).to_contain_text("in force")
+        expect(page.locator("#gains-status")).to_contain_text("applied, in force now")
         from sim.control import gains as G
         assert state.session.vehicle.g[G.G_VLIMIT] == 0.55
         # a bad value is refused and says why

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import socket
 import struct
+import threading
+import time
 
 import numpy as np
 
@@ -64,6 +66,20 @@ class RawPeer:
     def recv_message(self, codec: Codec) -> np.ndarray:
         return codec.decode(self.recv_exact(codec.size))
 
+    @classmethod
+    def refused(cls, port: int, host: str = "127.0.0.1", timeout_s: float = 5.0) -> bool:
+        """Connect and report whether the server refused this client (reset at connect or just after)."""
+        try:
+            peer = cls.connect(port, host, timeout_s)
+        except (ConnectionResetError, ConnectionRefusedError, BrokenPipeError):
+            return True
+        except OSError as e:                 # e.g. setsockopt on a socket the reset already killed
+            return "reset" in str(e).lower() or "invalid" in str(e).lower()
+        try:
+            return peer.is_refused()
+        finally:
+            peer.close()
+
     def is_refused(self) -> bool:
         """True when the other end reset or closed this connection (a refused second client)."""
         try:
@@ -108,3 +124,45 @@ def free_port(host: str = "127.0.0.1") -> int:
         s.bind((host, 0))
         return s.getsockname()[1]
 
+
+
+class Feeder:
+    """Sends messages from a thread: rate_hz on average, in bursts of `burst` back-to-back messages.
+
+    make(k) gives message k (default: `telemetry(codec, t=k*dt)`), encode turns it into bytes
+    (default: the codec's; a test passes another to break the layout).  Stops on `stop()` or when
+    the connection breaks (`error` says why).
+    """
+
+    def __init__(self, peer: RawPeer, codec: Codec, rate_hz: float = 200.0, burst: int = 1, make=None,
+                 dt: float = 0.005, start_k: int = 0, encode=None):
+        self.peer, self.codec, self.burst = peer, codec, burst
+        self.encode = encode or codec.encode
+        self.period = burst / rate_hz
+        self.make = make or (lambda k: telemetry(codec, t=k * dt))
+        self.k = start_k
+        self.error = ""
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="feeder", daemon=True)
+
+    def start(self) -> "Feeder":
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        deadline = time.monotonic()
+        while not self._stop.is_set():
+            try:
+                self.peer.send_raw(b"".join(self.encode(self.make(self.k + i)) for i in range(self.burst)))
+            except OSError as e:
+                self.error = str(e)
+                return
+            self.k += self.burst
+            deadline += self.period
+            self._stop.wait(max(0.0, deadline - time.monotonic()))
+
+    def stop(self) -> int:
+        """Stop; the number of messages sent."""
+        self._stop.set()
+        self._thread.join(5.0)
+        return self.k

@@ -189,7 +189,7 @@ class Codec:
 
     def describe_bad(self, values: np.ndarray, i: int) -> str:
         f = self.layout.fields[i]
-        return f"{f.name} = {values[i]!r} outside [{f.min}, {f.max}]" + ("" if f.nan_ok else " (NaN not allowed)")
+        return f"{f.name} = {float(values[i])!r} outside [{f.min}, {f.max}]" + ("" if f.nan_ok else " (NaN not allowed)")
 
 
 # --------------------------------------------------------------------------- vehicle agreement

@@ -113,6 +113,8 @@ class LinkVehicle:
         self._extra = {n: 0.0 for n in self.tx.names}      # operator-set command fields (sticks, ...)
         self._pos = [0.0, 0.0, 0.0, 0.0]                  # x, y, height, yaw the machine reads
         self._mocap_age = math.inf                       # s since the last valid pose (none yet)
+        self._vt_valid = None                            # vehicle time of the last valid pose, s
+        self._vt_last = 0.0
         self._mocap_valid = False
         self._telemetry = np.full(self.rx.n, math.nan)
         self._have_telemetry = False
@@ -128,6 +130,7 @@ class LinkVehicle:
         self._i_valid = self.rx.index.get("mocap_valid")
         self._i_mocap = [self.rx.index[n] if n in self.rx.index else None for n in _MOCAP]
         self._i_sonar = self.rx.index["sonar"]
+        self._i_t = self.rx.index.get("t")
         self._i_emulated = self.rx.index.get("emulated")
 
         self._endpoint = StreamEndpoint(role, uri or cfg.host_uri, self.rx, self.tx, cfg.timing,
@@ -204,7 +207,6 @@ class LinkVehicle:
         ok = self._watchdog.check(at, time.monotonic())
         new = seq - self._seq
         self._seq = seq
-        fresh_mocap = False
         if new > 0 and values is not None:
             self._superseded += new - 1
             tm = self._telemetry = values
@@ -216,14 +218,19 @@ class LinkVehicle:
             elif self._i_valid is not None:
                 valid = valid and tm[self._i_valid] > 0.5
             self._mocap_valid = valid
+            # Optitrack age on the vehicle's clock: a late message is the link watchdog's business, not
+            # a tracking loss (a stalled link must not read as "Optitrack lost")
+            vt = tm[self._i_t] if self._i_t is not None else self._vt_last + new * self.dt
             if valid:
                 self._pos[0] = x
                 self._pos[1] = tm[self._i_mocap[1]]
                 self._pos[3] = tm[self._i_mocap[5]]
-                fresh_mocap = True
+                self._mocap_age = 0.0
+                self._vt_valid = vt
+            elif self._vt_valid is not None:
+                self._mocap_age = max(vt - self._vt_valid, 0.0)
+            self._vt_last = vt
             self._pos[2] = tm[self._i_sonar]
-        # time since the last valid Optitrack pose, as the vehicle's estimator counts it
-        self._mocap_age = 0.0 if fresh_mocap else self._mocap_age + self.dt
         return new, ok
 
     def tick(self) -> np.ndarray:
