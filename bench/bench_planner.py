@@ -1,6 +1,6 @@
 """Benchmark: the IDVD planner against minimum-snap with waypoint insertion.
 
-    .venv/bin/python bench/bench_planner.py [--variants 100] [--seed 2013] [--repeats 50] [--json OUT.json]
+    .venv/bin/python bench/bench_planner.py [--variants 100] [--seed 2013] [--repeats 50] [--fly 100] [--follower so3] [--json OUT.json]
 
 Scenarios: the thesis mission (configs/missions/idvd_obstacle.yaml) and a seeded
 family of variants of it (sim/planning/variants.py: obstacle offset and radius,
@@ -20,7 +20,8 @@ at rest at both ends; segment times proportional to segment lengths and scaled
 so that the total is the desired arrival time T_des.  Start with no interior
 waypoint; while the sampled path enters an obstacle's safe zone, insert a
 waypoint at the worst point pushed radially out of the zone (straight through
-the centre: to the left of the track), by a push that grows each round.
+the centre: to the left of the track) by a push that grows each round (capped);
+a waypoint close to the new one is replaced.
 
 Metrics per planner: planning time (median, p95), success (clearance >= 0,
 |roll|,|pitch| within the limit, inside the lab bounds shrunk by the vehicle
@@ -29,7 +30,15 @@ int |a|^2 dt = int |thrust/m - g|^2 dt (m^2/s^3) and int |jerk|^2 dt (m^2/s^5),
 minimum clearance.
 
 `variant_references()` returns each variant's 200 Hz references from both
-planners, for flying them in the simulator (tracking RMS, added later).
+planners.  With `--fly N` (default: all the variants), the thesis scenario and the
+first N variants are flown in the simulator for both planners
+(sim/planning/fly.py: take-off, FLY_HOVER_S of hover at the start, then the
+reference with the `--follower`, nominal sensor noise, no re-planning, the same
+seed for every flight), and the table adds the tracking RMS (3D distance true
+position - reference over the manoeuvre), the arrival error (flown arrival -
+T_des, the flown arrival being the planned one plus the lag with which the
+vehicle enters the 5 cm ball around the goal) and the flown clearance (gap
+between the vehicle's sphere and the obstacle).  About 0.25 s per flight.
 """
 from __future__ import annotations
 
@@ -56,9 +65,15 @@ TARGET_MEDIAN_S = 0.020      # the issue's planning-time target on the thesis sc
 TARGET_SUCCESS = 0.95        # the issue's success target on the family
 MINSNAP_DEGREE = 7
 MINSNAP_CHECK_RATE_HZ = 50.0     # worker's clearance check while inserting waypoints
-MINSNAP_MAX_INSERTIONS = 6
+MINSNAP_MAX_INSERTIONS = 8      # rounds of waypoint (re)placement
 MINSNAP_PUSH_M = 0.05            # first extra push beyond the safe radius, m
-MINSNAP_PUSH_GROWTH = 2.0        # push multiplier per round at the same obstacle
+MINSNAP_PUSH_GROWTH = 1.5        # push multiplier per round at the same obstacle
+MINSNAP_PUSH_MAX_M = 0.25        # cap of the push, m
+MINSNAP_MERGE_FRACTION = 0.5     # replace an interior waypoint closer than this x safe radius
+FLY_DEFAULT = DEFAULT_VARIANTS   # family variants flown in the simulator per planner (plus the thesis scenario)
+FLY_HOVER_S = 5.0                # hover at the start before the manoeuvre (lets the take-off settle), s
+FLY_SEED = 0                     # sensor-noise seed of every flight
+TARGET_TRACKING_RMS_M = 0.05     # the issue's tracking target (so3 follower, thesis scenario)
 
 
 # =============================================================================== worker
@@ -85,14 +100,14 @@ def _minsnap_plan(np, ms, pb: dict) -> dict:
     obstacles = pb["obstacles"]  # [{"center": [x, y, z], "safe_radius": r, "vertical": bool}]
     track = goal[:2] - start[:2]
     left = np.array([-track[1], track[0]]) / max(np.linalg.norm(track), 1e-9)
-    interior: list[np.ndarray] = []
+    interior: list[tuple[float, np.ndarray]] = []  # (path fraction, waypoint), in path order
     pushes: dict[int, float] = {}
     for _ in range(MINSNAP_MAX_INSERTIONS + 1):
-        pts = [start, *interior, goal]
+        pts = [start, *[w for _, w in interior], goal]
         seg = np.array([np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:])])
         times = np.concatenate([[0.0], np.cumsum(seg / seg.sum() * t_des)])
         wps = [ms.Waypoint(float(times[0]), start, velocity=np.zeros(3), acceleration=np.zeros(3))]
-        wps += [ms.Waypoint(float(t), p) for t, p in zip(times[1:-1], interior)]
+        wps += [ms.Waypoint(float(t), p) for t, p in zip(times[1:-1], pts[1:-1])]
         wps.append(ms.Waypoint(float(times[-1]), goal, velocity=np.zeros(3), acceleration=np.zeros(3)))
         poly = ms.generate_trajectory(wps, degree=MINSNAP_DEGREE, idx_minimized_orders=4, num_continuous_orders=4)
         ts = np.linspace(0.0, t_des, int(t_des * MINSNAP_CHECK_RATE_HZ) + 1)
@@ -109,23 +124,23 @@ def _minsnap_plan(np, ms, pb: dict) -> dict:
                 worst, worst_j, worst_k = float(dist[k]), j, k
         if worst_j < 0:
             break
+        # insert a waypoint at the worst point pushed radially out of the safe zone (left of the track
+        # when the path goes through the centre); the push grows each round at the same obstacle
         ob = obstacles[worst_j]
         c = np.array(ob["center"], dtype=float)
         p = pos[worst_k].copy()
         radial = p[:2] - c[:2]
-        if np.linalg.norm(radial) < 1e-6:  # straight through the centre: go left of the track
+        if np.linalg.norm(radial) < 1e-6:
             radial = left.copy()
         radial /= np.linalg.norm(radial)
         push = pushes.get(worst_j, MINSNAP_PUSH_M)
-        pushes[worst_j] = push * MINSNAP_PUSH_GROWTH
+        pushes[worst_j] = min(push * MINSNAP_PUSH_GROWTH, MINSNAP_PUSH_MAX_M)
         new = p.copy()
         new[:2] = c[:2] + radial * (ob["safe_radius"] + push)
-        # keep the interior waypoints in path order (by the time of the sample they replace)
-        t_new = ts[worst_k]
-        order = [(t, w) for t, w in zip(times[1:-1], interior)] + [(t_new, new)]
-        # a waypoint already near this one is replaced rather than duplicated
-        order = [(t, w) for t, w in order if w is new or np.linalg.norm(w[:2] - new[:2]) > ob["safe_radius"] * 0.5]
-        interior = [w for _, w in sorted(order, key=lambda tw: tw[0])]
+        # a waypoint already close to the new one is replaced rather than crowded (segments would be tiny)
+        near = MINSNAP_MERGE_FRACTION * ob["safe_radius"]
+        interior = [(f, w) for f, w in interior if np.linalg.norm(w[:2] - new[:2]) > near]
+        interior = sorted(interior + [(float(ts[worst_k] / t_des), new)], key=lambda fw: fw[0])
     return dict(time_reference=poly.time_reference.tolist(), coefficients=poly.coefficients.tolist(),
                 waypoints=len(interior))
 
@@ -240,6 +255,73 @@ def variant_references(n_variants: int = DEFAULT_VARIANTS, seed: int = DEFAULT_S
     return out
 
 
+def fly_benchmark(n_fly: int, seed: int, follower: str = "so3") -> dict:
+    """Fly the thesis scenario and the first n_fly variants with both planners' references; per-flight rows."""
+    import numpy as np
+
+    from sim.config import load_sim_config
+    from sim.control.gains import load_gains
+    from sim.mission import apply_overrides
+    from sim.planning.fly import fly_reference, vehicle_metrics
+
+    sim = load_sim_config()
+    gains = apply_overrides(load_gains(), {"trajectory": {"follower": follower}}, "bench --follower")
+    rows = []
+    t0 = time.perf_counter()
+    for e in variant_references(n_fly, seed):
+        for planner in ("idvd", "minsnap"):
+            v = fly_reference(e["problem"], e[planner], sim, gains, FLY_SEED, FLY_HOVER_S)
+            m = vehicle_metrics(v)
+            rows.append(dict(index=e["index"], name=e["name"], planner=planner,
+                             tracking_rms_m=m["tracking_rms_m"], tracking_max_m=m["tracking_max_m"],
+                             arrival_error_s=m["arrival_error_s"], min_clearance_m=m["min_clearance_m"],
+                             planned_min_clearance_m=m["planned_min_clearance_m"], max_tilt_deg=m["max_tilt_deg"],
+                             aborted=m["aborted"]))
+    def stats(key, rs):
+        """Family median and worst: largest |value|, or the smallest clearance."""
+        if not rs:
+            return None
+        xs = np.array([r[key] for r in rs], dtype=float)
+        worst = float(np.nanmin(xs)) if key == "min_clearance_m" else float(np.nanmax(np.abs(xs)))
+        return dict(median=float(np.nanmedian(xs)), worst=worst)
+
+    summary = {}
+    for planner in ("idvd", "minsnap"):
+        th = next(r for r in rows if r["planner"] == planner and r["index"] == 0)
+        fam = [r for r in rows if r["planner"] == planner and r["index"] > 0]
+        summary[planner] = dict(thesis=th, family=dict(n=len(fam), tracking_rms_m=stats("tracking_rms_m", fam),
+                                                       arrival_error_s=stats("arrival_error_s", fam),
+                                                       min_clearance_m=stats("min_clearance_m", fam),
+                                                       hit_obstacle=sum(r["min_clearance_m"] < 0 for r in fam)))
+    return dict(follower=follower, n_fly=n_fly, hover_s=FLY_HOVER_S, seed=FLY_SEED, rows=rows, summary=summary,
+                wall_s=time.perf_counter() - t0)
+
+
+def _fly_table(res: dict) -> str:
+    hdr = f"{'planner':<9} {'scenario':<14} {'rms cm':>7} {'rms max cm':>10} {'arr err s':>9} {'arr worst s':>11} " \
+          f"{'min clr m':>9} {'hits':>5}"
+    lines = [hdr, "-" * len(hdr)]
+    for planner, label in (("idvd", "IDVD"), ("minsnap", "min-snap")):
+        sm = res["summary"][planner]
+        th = sm["thesis"]
+        lines.append(f"{label:<9} {'thesis':<14} {100 * th['tracking_rms_m']:>7.2f} {'':>10} "
+                     f"{th['arrival_error_s']:>+9.2f} {'':>11} {th['min_clearance_m']:>9.4f} "
+                     f"{int(th['min_clearance_m'] < 0):>5}")
+        f = sm["family"]
+        if f["n"]:
+            lines.append(f"{label:<9} {'family (' + str(f['n']) + ')':<14} {100 * f['tracking_rms_m']['median']:>7.2f} "
+                         f"{100 * f['tracking_rms_m']['worst']:>10.2f} {f['arrival_error_s']['median']:>+9.2f} "
+                         f"{f['arrival_error_s']['worst']:>11.2f} {f['min_clearance_m']['worst']:>9.4f} "
+                         f"{f['hit_obstacle']:>5}")
+    lines.append("")
+    lines.append(f"flown with the {res['follower']} follower, nominal sensor noise, seed {res['seed']}, "
+                 f"{res['hover_s']:g} s hover first, no re-planning ({res['wall_s']:.0f} s wall); rms: 3D tracking "
+                 "RMS over the manoeuvre (family: median, worst); arr err: flown arrival - T_des (family: median, "
+                 "worst |.|); min clr: flown gap vehicle sphere - obstacle (family: worst); hits: flights with "
+                 "min clr < 0.")
+    return "\n".join(lines)
+
+
 def _percentile(xs, q):
     import numpy as np
 
@@ -269,13 +351,15 @@ def benchmark(n_variants: int, seed: int, repeats: int, with_minsnap: bool = Tru
     thesis, fam = _problems(n_variants, seed)
     plan(thesis)  # warm-up (numba cache load) outside the clock
     # --- IDVD: thesis scenario, repeated for timing
-    times, p = [], None
+    times, search, p = [], [], None
     for _ in range(repeats):
         t0 = time.perf_counter()
         p = plan(thesis)
         times.append(time.perf_counter() - t0)
+        search.append(p.report["search_time_s"])
     idvd_thesis = _metrics(thesis, p.reference, float(np.median(times)))
     idvd_thesis.update(time_median_ms=1e3 * float(np.median(times)), time_p95_ms=1e3 * _percentile(times, 95),
+                       search_median_ms=1e3 * float(np.median(search)), search_p95_ms=1e3 * _percentile(search, 95),
                        iterations=p.report["iterations"], evaluations=p.report["evaluations"],
                        arrival_time_s=p.report["arrival_time_s"], restarts=p.report["restarts"])
     # --- IDVD: family (wall time of the whole plan() call: search, 200 Hz sampling, final check)
@@ -308,6 +392,54 @@ def benchmark(n_variants: int, seed: int, repeats: int, with_minsnap: bool = Tru
     return result
 
 
+#: re-planning demo on the thesis scenario: at REPLAN_T_S, from the planned state and from disturbed ones
+REPLAN_T_S = 10.0
+REPLAN_DISTURBANCES = (  # (position offset m, velocity offset m/s), W frame
+    ("none", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+    ("5 cm out, 5 cm back", (-0.05, 0.05, 0.0), (0.0, 0.0, 0.0)),
+    ("10 cm up", (0.0, 0.0, 0.1), (0.01, -0.02, 0.0)),
+    ("8 cm towards the obstacle", (0.05, -0.08, 0.03), (0.02, 0.01, 0.0)),
+)
+
+
+def replan_demo(repeats: int) -> list[dict]:
+    """Re-plan the thesis mission at REPLAN_T_S from each disturbed state: time, feasibility, smoothness."""
+    import numpy as np
+
+    from sim.planning import plan, replan
+
+    thesis, _ = _problems(0, 0)
+    p0 = plan(thesis)
+    rows = []
+    for name, dp, dv in REPLAN_DISTURBANCES:
+        state = p0.state_at(REPLAN_T_S).copy()
+        state[0] += dp
+        state[1] += dv
+        times = []
+        for _ in range(max(1, repeats // 5)):
+            t0 = time.perf_counter()
+            new = replan(p0, REPLAN_T_S, state)
+            times.append(time.perf_counter() - t0)
+        r = new.report
+        rows.append(dict(disturbance=name, time_median_ms=1e3 * float(np.median(times)), feasible=r["feasible"],
+                         splice_error=float(np.abs(new.reference.state(0) - state).max()),
+                         arrival_s=REPLAN_T_S + r["arrival_time_s"], min_clearance_m=r["min_clearance_m"],
+                         max_tilt_deg=r["max_tilt_deg"], max_speed_m_s=r["max_speed_m_s"],
+                         effort_acc2=r["effort_acc2_m2_s3"], evaluations=r["evaluations"]))
+    return rows
+
+
+def _replan_table(rows: list[dict]) -> str:
+    hdr = f"{'disturbance at t=10 s':<27} {'t med ms':>8} {'feasible':>8} {'splice err':>10} {'arrival s':>9} " \
+          f"{'min clr m':>9} {'max tilt':>8} {'v max':>6} {'int|a|^2':>9}"
+    lines = [hdr, "-" * len(hdr)]
+    for r in rows:
+        lines.append(f"{r['disturbance']:<27} {r['time_median_ms']:>8.2f} {('yes' if r['feasible'] else 'no'):>8} "
+                     f"{r['splice_error']:>10.1e} {r['arrival_s']:>9.2f} {r['min_clearance_m']:>9.4f} "
+                     f"{r['max_tilt_deg']:>8.2f} {r['max_speed_m_s']:>6.3f} {r['effort_acc2']:>9.4f}")
+    return "\n".join(lines)
+
+
 def _table(res: dict) -> str:
     planners = [("IDVD", res["idvd"])] + ([("min-snap", res["minsnap"])] if "minsnap" in res else [])
     lines = []
@@ -338,6 +470,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=DEFAULT_SEED)
     ap.add_argument("--repeats", type=int, default=DEFAULT_REPEATS, help="timing runs on the thesis scenario")
     ap.add_argument("--no-minsnap", action="store_true", help="IDVD only (no separate environment)")
+    ap.add_argument("--fly", type=int, default=FLY_DEFAULT, metavar="N",
+                    help=f"fly the thesis scenario and the first N variants in the simulator, both planners (0: none; "
+                         f"default {FLY_DEFAULT}: all; about 0.5 s per variant; skipped with --no-minsnap)")
+    ap.add_argument("--follower", choices=["pid", "so3"], default="so3", help="trajectory follower for --fly")
     ap.add_argument("--json", metavar="OUT.json", help="write all numbers as JSON")
     ap.add_argument("--minsnap-worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -345,15 +481,31 @@ def main(argv: list[str] | None = None) -> int:
         return _worker_main()
     sys.path.insert(0, str(REPO))
     res = benchmark(args.variants, args.seed, args.repeats, with_minsnap=not args.no_minsnap)
+    res["replan"] = replan_demo(args.repeats)
     print(f"IDVD planner benchmark: thesis scenario x{args.repeats}, family of {args.variants} variants "
           f"(seed {args.seed})\n")
     print(_table(res))
     th = res["idvd"]["thesis"]
     fam = res["idvd"]["family"]
+    if "replan" in res:
+        print("\nre-planning the thesis mission in flight (start state imposed up to jerk):\n")
+        print(_replan_table(res["replan"]))
     print(f"\ntargets: IDVD median on the thesis scenario {th['time_median_ms']:.2f} ms "
-          f"(<= {1e3 * TARGET_MEDIAN_S:.0f} ms: {'met' if th['time_median_ms'] <= 1e3 * TARGET_MEDIAN_S else 'MISSED'}); "
+          f"(<= {1e3 * TARGET_MEDIAN_S:.0f} ms: "
+          f"{'met' if th['time_median_ms'] <= 1e3 * TARGET_MEDIAN_S else 'MISSED'}); "
+          f"of which the Nelder-Mead search {th['search_median_ms']:.2f} ms (p95 {th['search_p95_ms']:.2f}), "
+          f"{th['evaluations']} cost evaluations, {th['iterations']} iterations; "
           f"success thesis {'yes' if th['success'] else 'NO'}, family {100 * fam['success_rate']:.0f}% "
           f"(>= {100 * TARGET_SUCCESS:.0f}%: {'met' if fam['success_rate'] >= TARGET_SUCCESS else 'MISSED'})")
+    if args.fly > 0 and not args.no_minsnap:
+        res["flown"] = fly_benchmark(min(args.fly, args.variants), args.seed, args.follower)
+        print(f"\nflying the references in the simulator (thesis scenario + {res['flown']['n_fly']} variants):\n")
+        print(_fly_table(res["flown"]))
+        th = res["flown"]["summary"]["idvd"]["thesis"]
+        print(f"\ntarget: tracking RMS on the thesis scenario {100 * th['tracking_rms_m']:.2f} cm "
+              f"(<= {100 * TARGET_TRACKING_RMS_M:.0f} cm, the issue's target with so3; flown with "
+              f"{res['flown']['follower']}: "
+              f"{'met' if th['tracking_rms_m'] <= TARGET_TRACKING_RMS_M else 'MISSED'})")
     if args.json:
         from sim.planning.mission import jsonable
 

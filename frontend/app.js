@@ -228,13 +228,50 @@ async function refreshPresets() {
   for (const n of await api("GET", "/api/params/presets")) sel.add(new Option(n, n));
 }
 
+// ---------------------------------------------------------------- diagnosis
+async function followDiagnosis(job) {
+  for (;;) {
+    const s = await api("GET", `/api/diagnose/${job}`);
+    if (s.status === "failed") return say("diag-status", "diagnosis failed: " + s.error, false);
+    if (s.status === "done") {
+      say("diag-status", `diagnosis of ${s.recording}: done`);
+      const r = s.result;
+      const items = r.findings.length
+        ? r.findings.map((f) => `<li><b>${f.effect}</b> ${JSON.stringify(f.parameters)}: ${f.summary}</li>`).join("")
+        : "<li>no findings: the nominal model fits within the noise</li>";
+      $("diag-result").innerHTML = `<ul>${items}</ul><a href="${s.report}" target="_blank">full report</a>`;
+      return;
+    }
+    say("diag-status", `diagnosing ${s.recording}: ${(100 * s.progress).toFixed(0)} % ${s.message}`);
+    await new Promise((res) => setTimeout(res, 500));
+  }
+}
+async function diagnoseStored(name) {
+  try { followDiagnosis((await api("POST", "/api/diagnose?recording=" + encodeURIComponent(name))).job); }
+  catch (e) { say("diag-status", e.message, false); }
+}
+$("diag-upload").onclick = async () => {
+  const f = $("diag-file").files[0];
+  if (!f) return say("diag-status", "choose a recording file first", false);
+  try {
+    const r = await api("POST", "/api/diagnose", await f.arrayBuffer(), { raw: true, contentType: "text/csv" });
+    followDiagnosis(r.job);
+  } catch (e) { say("diag-status", e.message, false); }
+};
+
 // ---------------------------------------------------------------- recordings, status
 async function refreshRecordings() {
   const ul = $("recordings");
   ul.innerHTML = "";
   for (const r of await api("GET", "/api/recordings")) {
     const li = document.createElement("li");
-    li.innerHTML = `<a href="/api/recordings/${encodeURIComponent(r.name)}">${r.name}</a> ${(r.bytes / 1024).toFixed(0)} kB${r.recording_now ? " (recording)" : ""}`;
+    li.innerHTML = `<a href="/api/recordings/${encodeURIComponent(r.name)}">${r.name}</a> ${(r.bytes / 1024).toFixed(0)} kB${r.recording_now ? " (recording)" : ""} `;
+    if (!r.recording_now) {
+      const b = document.createElement("button");
+      b.textContent = "diagnose";
+      b.onclick = () => diagnoseStored(r.name);
+      li.appendChild(b);
+    }
     ul.appendChild(li);
   }
 }

@@ -5,6 +5,13 @@ at the current state, estimate, run the state machine and the controllers, mix
 to PWM, log the row, then advance the plant by one step with that PWM.  It is
 a pure function of its arrays, so the server, the emulator, the tests and the
 benchmarks all run exactly this code; `Flight` holds the arrays.
+
+With guidance source 1 in flight (a trajectory reference from `set_reference`,
+not while taking off or landing) the gains' `trajectory.follower` flies it:
+`pid` replaces the position loop by the Cichella follower and the sigmoid +
+altitude PID by `altitude_track` (reference height, climb-rate and thrust
+feed-forward), over the usual inner loops; `so3` replaces all the loops by the
+geometric controller (sim/control/so3.py) and its inverse rotor model.
 """
 from __future__ import annotations
 
@@ -19,13 +26,14 @@ from sim import sensors as S
 from sim.config import SimConfig, load_sim_config
 from sim.control import gains as G
 from sim.control import memory as M
-from sim.control.altitude import altitude_control, sigmoid_command
+from sim.control.altitude import altitude_control, altitude_track, hold_sigmoid_at, sigmoid_command
 from sim.control.attitude import lqr_axis, pid_axis
 from sim.control.estimator import update as estimator_update
 from sim.control.gains import GainsConfig, load_gains, pack_gains
 from sim.control.heading import heading_control
 from sim.control.mixer import mix
-from sim.control.position import position_control
+from sim.control.position import follower_control, position_control
+from sim.control.so3 import mocap_height_update, motor_lead, so3_control, wrench_to_channels
 from sim.dynamics import derivatives, rotation, step
 from sim.environment import external_force, wind_params
 from sim.guidance import waypoints as W
@@ -51,6 +59,56 @@ NLOG = len(LOG_COLUMNS)
 
 
 @njit(cache=True)
+def _thrust_ratio(fo, grav):
+    """|a_ref + g e_z| / g: the planned thrust over the hover thrust (flatness, idvd.md eq. 50)."""
+    ax, ay, az = fo[W.FO_AX_FF], fo[W.FO_AY_FF], fo[W.FO_AZ_FF] + grav
+    return math.sqrt(ax * ax + ay * ay + az * az) / grav
+
+
+@njit(cache=True)
+def _start_leads(g, m, grav):
+    """Lead filters in steady state with the hover command (thrust channel at m g / (4 K), moments zero)."""
+    wf = g[G.G_SO3_LEAD_W]
+    for k in range(4):
+        m[M.M_LEAD + k] = 0.0
+    if wf > 0.0:
+        m[M.M_LEAD] = g[G.G_VEH_MASS] * grav / (4.0 * g[G.G_VEH_K]) / wf
+
+
+@njit(cache=True)
+def _so3_tick(fo, inp, y, grav, g, m, dt):
+    """The so3 follower's period: (roll_d, pitch_d, u_th, u_phi, u_theta, u_psi, height ref) from the estimates."""
+    pos = np.empty(3)
+    vel = np.empty(3)
+    pos[0], pos[1] = m[M.M_POS_X], m[M.M_POS_Y]
+    vel[0], vel[1] = m[M.M_VX], m[M.M_VY]
+    if g[G.G_SO3_HEIGHT_SRC] == G.HEIGHT_OPTITRACK:
+        pos[2], vel[2] = m[M.M_POS_Z], m[M.M_VZ_MC]
+    else:
+        pos[2], vel[2] = m[M.M_HEIGHT], m[M.M_VZ]
+    pos_d = np.array([fo[W.FO_CMD_X], fo[W.FO_CMD_Y], fo[W.FO_CMD_H]])
+    vel_d = np.array([fo[W.FO_VX_FF], fo[W.FO_VY_FF], inp[W.IN_REF + 5]])
+    acc_d = np.array([fo[W.FO_AX_FF], fo[W.FO_AY_FF], fo[W.FO_AZ_FF]])
+    rates = np.array([y[S.GYRO_X], y[S.GYRO_Y], y[S.GYRO_Z]])
+    f, mx, my, mz, roll_d, pitch_d = so3_control(pos, vel, pos_d, vel_d, acc_d, fo[W.FO_CMD_YAW], m[M.M_PHI],
+                                                 m[M.M_THETA], m[M.M_YAW], rates, grav, g, m, dt)
+    u_th, u_phi, u_theta, u_psi = wrench_to_channels(f, mx, my, mz, g)
+    u_th = motor_lead(u_th, 0, g, m, dt)
+    u_phi = motor_lead(u_phi, 1, g, m, dt)
+    u_theta = motor_lead(u_theta, 2, g, m, dt)
+    u_psi = motor_lead(u_psi, 3, g, m, dt)
+    # keep the other loops ready for a hand-over: the LQR's actuator models track these channels,
+    # their integrals restart, and the sigmoid waits at the reference height
+    wm = g[G.G_MOTOR_W]
+    m[M.M_V_PHI] += dt * wm * (u_phi - m[M.M_V_PHI])
+    m[M.M_V_THETA] += dt * wm * (u_theta - m[M.M_V_THETA])
+    for k in (M.M_S_PHI, M.M_S_THETA, M.M_I_PHI, M.M_I_THETA):
+        m[k] = 0.0
+    hold_sigmoid_at(pos_d[2], g, m)
+    return roll_d, pitch_d, u_th, u_phi, u_theta, u_psi, pos_d[2]
+
+
+@njit(cache=True)
 def tick(x, p, method, dt, sp, hist, ss, noise, wp, gust, g, m, fp, fm, wps, inp, y, u, log):
     """One control period (see module doc).  Returns the number of log values written."""
     # --- sensors at the current state, with the PWM being applied (true acceleration for the IMU)
@@ -62,13 +120,29 @@ def tick(x, p, method, dt, sp, hist, ss, noise, wp, gust, g, m, fp, fm, wps, inp
 
     # --- onboard flight software
     estimator_update(y, g, m, dt)
+    mocap_height_update(y, g, m, dt)
     fo = np.empty(W.NFO)
     W.fsm_step(fm, fp, wps, inp, m[M.M_POS_X], m[M.M_POS_Y], m[M.M_HEIGHT], m[M.M_YAW], m[M.M_MOCAP_AGE], dt, fo)
     enabled = fo[W.FO_MOTORS] > 0.5
     phase = int(fo[W.FO_PHASE])
     psi = m[M.M_YAW]
-    if enabled:
-        if fo[W.FO_POS_CTRL] > 0.5:
+    # guidance source 1 in flight (not taking off or landing): a trajectory follower flies the reference
+    following = enabled and phase == 0 and inp[W.IN_GUIDANCE] > 0.5 and fo[W.FO_POS_CTRL] > 0.5
+    if following and m[M.M_FOLLOW] == 0.0:
+        # entering: the followers' integrators start empty (the reference starts at the hover point)
+        for k in (M.M_FI_X, M.M_FI_Y, M.M_SO3_IX, M.M_SO3_IY, M.M_SO3_IZ):
+            m[k] = 0.0
+        _start_leads(g, m, p[L.G])
+    m[M.M_FOLLOW] = 1.0 if following else 0.0
+    if following and g[G.G_FOLLOWER] == G.FOLLOWER_SO3:
+        roll_c, pitch_c, u_th, u_phi, u_theta, u_psi, h_cmd = _so3_tick(fo, inp, y, p[L.G], g, m, dt)
+    elif enabled:
+        if following:
+            roll_c, pitch_c = follower_control(
+                fo[W.FO_CMD_X] - m[M.M_POS_X], fo[W.FO_CMD_Y] - m[M.M_POS_Y],
+                fo[W.FO_VX_FF] - m[M.M_VX], fo[W.FO_VY_FF] - m[M.M_VY],
+                fo[W.FO_AX_FF], fo[W.FO_AY_FF], fo[W.FO_AZ_FF], psi, p[L.G], g, m, dt)
+        elif fo[W.FO_POS_CTRL] > 0.5:
             roll_c, pitch_c = position_control(
                 fo[W.FO_CMD_X] - m[M.M_POS_X], fo[W.FO_CMD_Y] - m[M.M_POS_Y], m[M.M_VX], m[M.M_VY],
                 fo[W.FO_VX_FF], fo[W.FO_VY_FF], fo[W.FO_AX_FF], fo[W.FO_AY_FF], psi, p[L.G], g, m, dt)
@@ -80,8 +154,15 @@ def tick(x, p, method, dt, sp, hist, ss, noise, wp, gust, g, m, fp, fm, wps, inp
         else:
             u_phi = pid_axis(m[M.M_PHI], roll_c, y[S.GYRO_X], g, m, M.M_I_PHI, dt)
             u_theta = pid_axis(m[M.M_THETA], pitch_c, y[S.GYRO_Y], g, m, M.M_I_THETA, dt)
-        h_cmd = sigmoid_command(fo[W.FO_CMD_H], g, m, dt)
-        u_th = altitude_control(h_cmd, m[M.M_HEIGHT], m[M.M_VZ], phase, g, m, dt, p[L.PWM_MAX] - p[L.PWM_MIN])
+        if following:
+            # the reference is smooth already: no sigmoid; thrust feed-forward from the reference acceleration
+            h_cmd = fo[W.FO_CMD_H]
+            hold_sigmoid_at(h_cmd, g, m)
+            u_th = altitude_track(h_cmd, inp[W.IN_REF + 5], _thrust_ratio(fo, p[L.G]), m[M.M_HEIGHT], m[M.M_VZ],
+                                  g, m, dt, p[L.PWM_MAX] - p[L.PWM_MIN])
+        else:
+            h_cmd = sigmoid_command(fo[W.FO_CMD_H], g, m, dt)
+            u_th = altitude_control(h_cmd, m[M.M_HEIGHT], m[M.M_VZ], phase, g, m, dt, p[L.PWM_MAX] - p[L.PWM_MIN])
         u_psi = heading_control(fo[W.FO_CMD_YAW], psi, y[S.GYRO_Z], g)
     else:
         # motors stopped: integrators and actuator models reset, the sigmoid restarts from the floor
@@ -158,6 +239,15 @@ def tick(x, p, method, dt, sp, hist, ss, noise, wp, gust, g, m, fp, fm, wps, inp
 def run_ticks(x, p, method, dt, sp, hist, ss, noise, wp, gust, g, m, fp, fm, wps, inp, y, u, log):
     """Run noise.shape[0] ticks with constant operator inputs, one log row per tick."""
     for k in range(noise.shape[0]):
+        tick(x, p, method, dt, sp, hist, ss, noise[k], wp, gust, g, m, fp, fm, wps, inp, y, u, log[k])
+
+
+@njit(cache=True)
+def run_reference_ticks(x, p, method, dt, sp, hist, ss, noise, wp, gust, g, m, fp, fm, wps, inp, y, u, log, refs):
+    """Like run_ticks, with a trajectory reference per tick: refs (n, 10) rows x, y, z, vx, vy, vz, ax, ay, az, yaw (W)."""
+    for k in range(noise.shape[0]):
+        for i in range(10):
+            inp[W.IN_REF + i] = refs[k, i]
         tick(x, p, method, dt, sp, hist, ss, noise[k], wp, gust, g, m, fp, fm, wps, inp, y, u, log[k])
 
 
@@ -248,4 +338,15 @@ class Flight:
         noise = self.noise.take(n)
         run_ticks(self.x, self.p, self.method, self.dt, self.sp, self.hist, self.ss, noise,
                   self.wind, self.gust, self.g, self.m, self.fp, self.fm, self.wps, self.inp, self.y, self.u, log)
+        return log
+
+    def run_reference(self, refs: np.ndarray) -> np.ndarray:
+        """One tick per row of refs (n, 10): the trajectory reference (W; m, m/s, m/s^2, rad) set before each
+        tick (x, y, z, vx, vy, vz, ax, ay, az, yaw), other inputs as they are; returns the log rows (n, NLOG)."""
+        refs = np.ascontiguousarray(refs, dtype=float).reshape(-1, 10)
+        n = refs.shape[0]
+        log = np.empty((n, NLOG))
+        noise = self.noise.take(n)
+        run_reference_ticks(self.x, self.p, self.method, self.dt, self.sp, self.hist, self.ss, noise, self.wind,
+                            self.gust, self.g, self.m, self.fp, self.fm, self.wps, self.inp, self.y, self.u, log, refs)
         return log

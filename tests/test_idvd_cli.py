@@ -87,3 +87,19 @@ def test_infeasible_mission_exits_1_with_reason(tmp_path, capsys):
     d = json.loads(out_json.read_text())
     assert d["feasible"] is False and d["violations"]
     assert "goal" in capsys.readouterr().out
+
+
+def test_plan_result_json_round_trip_with_reference():
+    """What the server sends: plan_mission() -> PlanResult -> JSON (report, optionally the 200 Hz arrays)."""
+    from sim.config import load_sim_config
+    from sim.planning import load_mission, plan_mission
+
+    res = plan_mission(load_mission("idvd_obstacle"), load_sim_config())
+    d = json.loads(res.to_json(include_reference=True))
+    ref = d["references"]["qball_a"]
+    n = len(ref["t_s"])
+    assert n == len(res.reference)
+    for key in ("position_m", "velocity_m_s", "acceleration_m_s2", "jerk_m_s3", "attitude_rad"):
+        assert len(ref[key]) == n and len(ref[key][0]) == 3
+    assert len(ref["thrust_n"]) == n
+    assert d["feasible"] is True and d["vehicles"]["qball_a"]["clearance_m"]

@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from sim.planning.polynomials import (eval_normalized, eval_thesis, path_coefficients, thesis_coefficients)
+from sim.planning.polynomials import (eval_normalized, eval_thesis, hermite_coefficients, path_coefficients,
+                                      thesis_coefficients)
 from sim.planning.speed import (chain_rule, eval_lambda, lambda_coefficients, node_times, thesis_node_times,
                                 time_scale)
 
@@ -105,7 +106,50 @@ def test_lambda_coefficients_kernel_matches_numpy():
     from sim.planning import kernel as K
 
     out = np.empty(6)
-    K.lambda_coefficients(2.5, -1.0, out)
+    K.lambda_coefficients(2.5, -1.0, 1.0, 0.0, out)
     assert np.allclose(out, lambda_coefficients(2.5, -1.0))
+    # re-planning: lambda(0) and its slope continue the old plan
+    K.lambda_coefficients(2.5, -1.0, 0.8, 0.3, out)
+    assert np.allclose(out, lambda_coefficients(2.5, -1.0, 0.8, 0.3))
+    lam, dlam, ddlam = eval_lambda(out, np.array([0.0, 1.0]), 2)
+    assert lam == pytest.approx([0.8, 1.0]) and dlam == pytest.approx([0.3, 0.0], abs=1e-12)
+    assert ddlam == pytest.approx([2.5, -1.0])
     assert K.time_scale(out) == pytest.approx(time_scale(out), rel=1e-12)
     assert math.isfinite(K.time_scale(out))
+
+
+@pytest.mark.parametrize("d0, df", [(3, 3), (4, 3), (3, 4), (4, 4)])
+def test_general_degree_polynomial_meets_boundary_conditions(d0, df):
+    """Eq. 60 with d = 4 at an end whose jerk is imposed and whose snap is varied (re-planning)."""
+    rng = np.random.default_rng(RNG_SEED + d0 * 10 + df)
+    start, end = rng.normal(size=d0 + 1), rng.normal(size=df + 1)
+    c = hermite_coefficients(start, end)
+    assert c.size == d0 + df + 2
+    d = eval_normalized(c, np.array([0.0, 1.0]), max(d0, df))
+    assert np.max(np.abs(d[: d0 + 1, 0] - start)) < 1e-9
+    assert np.max(np.abs(d[: df + 1, 1] - end)) < 1e-9
+
+
+def test_kernel_build_matches_the_general_solve():
+    """The compiled build (jerk imposed at the start, snap varied) equals hermite_coefficients."""
+    from sim.planning import kernel as K
+
+    bc = np.zeros((2, 4, 3))
+    bc[0] = [[-1.0, 0.2, 1.0], [0.1, 0.02, 0.0], [0.01, -0.01, 0.0], [0.001, 0.002, 0.0]]
+    bc[1, 0] = [1.5, 0.0, 1.0]
+    scal = np.zeros(K.N_SCAL)
+    scal[K.S_T_DES] = 20.0
+    scal[K.S_L_REF] = 2.5
+    scal[K.S_LAM0] = 1.0
+    z = np.array([1.0, -2.0, 30.0, 0.4, 50.0, -0.7, 1.0, 0.0])
+    coef = np.empty((3, K.MAX_COEF))
+    lc = np.empty(6)
+    tf = K.build(z, bc, np.array([False, True]), scal, coef, lc)
+    assert np.allclose(coef[:, 9], 0.0)  # degree 8 = 4 + 3 + 1
+    mu = 1.0 / tf  # ds/dt at the start (lambda = 1, lambda' = 0)
+    for ax in range(3):
+        v, a, j = bc[0, 1, ax], bc[0, 2, ax], bc[0, 3, ax]
+        start = [bc[0, 0, ax], v / mu, a / mu**2, (j - mu * (mu * z[0] / tf) * v / mu) / mu**3,
+                 [30.0 * 2.5 * np.cos(0.4), 30.0 * 2.5 * np.sin(0.4), 0.0][ax]]
+        end = [bc[1, 0, ax], 0.0, 0.0, [50.0 * 2.5 * np.cos(-0.7), 50.0 * 2.5 * np.sin(-0.7), 0.0][ax]]
+        assert np.allclose(coef[ax, :9], hermite_coefficients(np.array(start), np.array(end)), rtol=1e-10, atol=1e-9)

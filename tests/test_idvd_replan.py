@@ -4,7 +4,8 @@ import pytest
 
 from sim.config import load_sim_config
 from sim.planning import build_problem, load_mission, needs_replan, plan, plan_mission, replan, splice
-from sim.planning.replan import as_state
+from sim.planning.idvd import trajectory_of
+from sim.planning.replan import as_state, continuation
 
 T_NOW_S = 10.0
 
@@ -72,3 +73,16 @@ def test_as_state_rejects_bad_shapes():
     assert as_state([1.0, 2.0, 3.0]).shape == (4, 3)
     with pytest.raises(ValueError):
         as_state([1.0, 2.0])
+
+
+def test_the_first_guess_of_a_replan_is_the_old_plan_itself(original):
+    """Rewritten in the new plan's parameters (speed factor continued, snap and goal jerk copied), the
+    old plan's remainder is exactly representable: from the planned state re-planning starts on it."""
+    state = original.state_at(T_NOW_S)
+    remaining = original.problem.desired_time_s - T_NOW_S
+    lam0, dlam0, z = continuation(original, T_NOW_S, state[0], remaining)
+    pb = original.problem.with_start(state, remaining, lam0, dlam0)
+    seed = trajectory_of(pb, z)
+    t = np.linspace(0.0, seed.duration_s, 60)
+    assert np.max(np.abs(seed.sample_at(t).position - original.trajectory.sample_at(t + T_NOW_S).position)) < 1e-8
+    assert seed.duration_s == pytest.approx(original.reference.t[-1] - T_NOW_S, abs=1e-6)

@@ -69,7 +69,10 @@ def _link_session(args, settings, sim):
     from sim.control.gains import load_gains
 
     gains = load_gains()
-    vehicle = LinkVehicle.from_args(uri=args.link, role=args.link_role, layout=args.link_layout, sim=sim)
+    try:
+        vehicle = LinkVehicle(role=args.link_role, uri=args.link, link=args.link_layout, sim=sim, gains=gains)
+    except (ValueError, OSError) as e:
+        raise UserError(f"--link {args.link}: {e}") from None
     return VehicleSession(lambda wps, g: vehicle, gains, Path(settings.data_dir) / "recordings",
                           dt=sim.settings.dt_s, record_tail_s=settings.record_tail_s, kind="qball")
 

@@ -40,9 +40,39 @@ height:                      # Table 8 height channel: PID on the sonar
   sigmoid_time_s: 2.0        # sigmoid command modifier: duration of a height step
   hover_feedforward: true    # add m g / (4 K) = 0.0286 to u_th (gnc.md choice)
 inner_lqr:                   # LQR on the roll/pitch model of model.md, x = [angle error, rate, actuator, integral]
-  q: [400.0, 4.0, 0.0, 900.0]   # Bryson: 1/(0.05 rad)^2, 1/(0.5 rad/s)^2, -, 1/(0.033 rad s)^2
+  # Bryson: 1/(0.05 rad)^2, 1/(0.5 rad/s)^2, -, 1/(0.2 rad s)^2.  A stronger integral (900, pole at -1.5 rad/s)
+  # sits under the outer loop (2.8 rad/s) and, once a 1 m leg saturates the 5 deg tilt limit, locks into a
+  # +-5 deg, 0.8 Hz limit cycle that never decays (measured: pitch std 3.5 deg in hover after scenario 1).
+  q: [400.0, 4.0, 0.0, 25.0]
   r: 10000.0                 # 1/(0.01 duty)^2
 estimator:
   cf_time_constant_s: 2.0    # complementary filter: accelerometer weight 1/tau
   velocity_filter_rad_s: 20.0  # position derivative through 20 s/(s+20), as in the thesis' logs
   sonar_filter_rad_s: 10.0   # 1 cm sonar steps differentiated at 20 rad/s are 0.2 m/s spikes
+trajectory:                  # guidance source 1: following a planned trajectory (IDVD, gnc.md eq. 73-74)
+  follower: pid              # pid: Cichella-style follower over the inner loops above (`controller`) |
+                             # so3: Lee 2010 geometric controller, replaces position, attitude and height loops
+  # Tuned on the thesis' mission (idvd_obstacle) with nominal sensor noise, seeds 0 and 1 (docs/experiments_idvd.md);
+  # both followers stay stable at twice these position gains.
+  pid:                       # a_cmd = a_ref + kp (p_ref - p) + kd (v_ref - v) + ki int, tilt from flatness (eq. 50)
+    kp: 4.0                  # (m/s^2) per m: 2 rad/s, a third of the LQR inner loop's bandwidth
+    kd: 2.8                  # (m/s^2) per m/s: damping ratio 0.7 with kp
+    ki: 0.2                  # (m/s^2) per m s: removes a steady offset (e.g. an attitude-estimate bias)
+    integrator_limit_m_s2: 0.1   # about 0.6 deg of tilt
+  so3:                       # Lee, Leok, McClamroch 2010 on the onboard estimates; gains in SI units
+    kx: 5.6                  # N per m: m w^2 with w = 2 rad/s (1.4 kg)
+    kv: 4.0                  # N per m/s: 2 zeta w m, zeta 0.71 (5 N per m/s and more excites the attitude loop)
+    ki: 0.5                  # N per m s: integral of the position error (not in Lee 2010)
+    integrator_limit_n: 0.3  # N per axis (about 1.3 deg of tilt, 2 % of the hover thrust)
+    # attitude loop with the lead below: s^3 + w_f s^2 + w_f kW/J s + w_f kR/J, poles -6.6 +- 6.8j and -32 rad/s
+    # roll/pitch (J = 0.03 kg m^2); without the lead the same gains ring (zeta 0.3, the motor lag at 15 rad/s)
+    kr: [1.9, 1.9, 0.36]     # N m per rad: roll, pitch, yaw (Jzz 0.04 kg m^2: about 3 rad/s)
+    kw: [0.34, 0.34, 0.22]   # N m per rad/s
+    height_source: sonar     # sonar | optitrack: the thesis flies height on the sonar (Optitrack z is biased mid-air)
+    motor_lead_rad_s: 45.0   # lead (s/15 + 1)/(s/45 + 1) on each channel: the motor lag pole moves to 45 rad/s (0: off)
+  replan:                    # update switch (thesis Fig. 62): re-plan from the current state when off the reference
+    enabled: true
+    threshold_m: 0.15        # position discrepancy that triggers a re-plan, m
+    check_period_s: 0.1      # tested every 20 ticks
+    min_interval_s: 2.0      # at most one re-plan per 2 s (the follower needs time to act on the new plan)
+    max_replans: 5           # per manoeuvre

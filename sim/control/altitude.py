@@ -43,3 +43,29 @@ def altitude_control(h_cmd, height, climb_rate, phase, g, m, dt, u_max):
     m[M.M_IH] = min(max(m[M.M_IH] + ki * e * dt, -lim), lim)
     u = g[G.G_H_FF] + g[G.G_H_KP] * e + m[M.M_IH] - g[G.G_H_KD] * climb_rate
     return min(max(u, 0.0), u_max)
+
+
+@njit(cache=True)
+def altitude_track(h_ref, vz_ref, thrust_ratio, height, climb_rate, g, m, dt, u_max):
+    """Collective increment u_th (duty above idle, limited to [0, u_max]) following a trajectory's height.
+
+    No sigmoid: h_ref (m) and vz_ref (m/s) come from the reference itself, which is
+    already smooth.  thrust_ratio = |a_ref + g e_z| / g scales the hover
+    feed-forward to the planned thrust m |a_ref + g e_z| / (4 K) (the az
+    feed-forward, plus the tilt's share).  The in-flight PID gains, with the
+    damping on the climb-rate error instead of the climb rate.
+    """
+    e = h_ref - height
+    lim = g[G.G_H_ILIM]
+    m[M.M_IH] = min(max(m[M.M_IH] + g[G.G_H_KI] * e * dt, -lim), lim)
+    u = g[G.G_H_FF] * thrust_ratio + g[G.G_H_KP] * e + m[M.M_IH] + g[G.G_H_KD] * (vz_ref - climb_rate)
+    return min(max(u, 0.0), u_max)
+
+
+@njit(cache=True)
+def hold_sigmoid_at(h, g, m):
+    """Park the sigmoid modifier at height h (m): after a trajectory, a new height target starts from there."""
+    m[M.M_SIG_FROM] = h
+    m[M.M_SIG_TO] = h
+    m[M.M_H_CMD] = h
+    m[M.M_SIG_T] = g[G.G_H_SIG_T]

@@ -27,4 +27,11 @@ M_CMD_INIT = 29
 # outputs kept for the log
 M_CMD_ROLL, M_CMD_PITCH = 30, 31
 M_U_TH, M_U_PHI, M_U_THETA, M_U_PSI = 32, 33, 34, 35
-NM = 36
+# trajectory followers (guidance source 1)
+M_FOLLOW = 36                    # 1 while a follower flew the previous tick
+M_FI_X, M_FI_Y = 37, 38          # pid follower integrators (already times ki), m/s^2, W
+M_SO3_IX, M_SO3_IY, M_SO3_IZ = 39, 40, 41   # so3 follower integrators (already times ki), N, W
+M_POS_Z, M_ZF, M_VZ_MC = 42, 43, 44          # last valid Optitrack z (m), its derivative filter state (m), rate (m/s)
+M_ZMC_INIT = 45                  # 1 once the Optitrack-z filter has seen a valid sample
+M_LEAD = 46                      # so3 motor-lag lead filters, one per mixer channel (th, phi, theta, psi), duty
+NM = 50

@@ -13,6 +13,7 @@ Modules, one job each:
   replan       re-planning from the current state, discrepancy test
   mission      plan_mission(), PlanResult, JSON and CSV
   figures      PNG figures (matplotlib Agg)
+  variants     seeded family of variants of the thesis mission (benchmark, tests)
 
 World frame W: x North, y West, z Up; gravity along -z.
 """

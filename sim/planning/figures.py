@@ -39,11 +39,13 @@ def _draw_obstacles(ax, result: PlanResult) -> None:
         if kind == BOX:
             ax.add_patch(Polygon(_box_corners(row, 0.0), closed=True, color="0.4", alpha=0.8))
             # the safe zone of a box is a rounded box; its corners are drawn square (conservative outline)
-            ax.add_patch(Polygon(_box_corners(row, pb.radius_m + pb.clearance_margin_m), closed=True, fill=False, ls="--", color="tab:red"))
+            safe = _box_corners(row, pb.radius_m + pb.clearance_margin_m)
+            ax.add_patch(Polygon(safe, closed=True, fill=False, ls="--", color="tab:red"))
         else:
             r = row[4]
             ax.add_patch(Circle((row[1], row[2]), r, color="0.4", alpha=0.8))
-            ax.add_patch(Circle((row[1], row[2]), r + pb.radius_m + pb.clearance_margin_m, fill=False, ls="--", color="tab:red"))
+            safe = r + pb.radius_m + pb.clearance_margin_m
+            ax.add_patch(Circle((row[1], row[2]), safe, fill=False, ls="--", color="tab:red"))
     (x0, x1), (y0, y1) = pb.bounds[0], pb.bounds[1]
     ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, color="k", lw=1.0))
 

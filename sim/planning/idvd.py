@@ -30,7 +30,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from . import kernel as K
-from .polynomials import normalized_coefficients
+from .polynomials import MAX_COEF, normalized_coefficients
 from .problem import Problem
 from .report import check, reasons
 from .trajectory import Reference, Trajectory
@@ -44,8 +44,8 @@ _MID_OFFSET_PER_JERK = float(
 THESIS_GUESS = dict(lam0_2pr=0.015, lamf_2pr=0.015, jerk0=0.1, jerk0_angle_deg=135.0, jerkf=0.1,
                     jerkf_angle_deg=-135.0, tauf_over_1000_per_tdes=1.0 / 1000.0)
 
-PARAM_NAMES = ("lambda_d2_start", "lambda_d2_goal", "jerk_start", "jerk_start_angle", "jerk_goal", "jerk_goal_angle",
-               "tau_f")
+PARAM_NAMES = ("lambda_d2_start", "lambda_d2_goal", "jerk_or_snap_start", "jerk_or_snap_start_angle",
+               "jerk_or_snap_goal", "jerk_or_snap_goal_angle", "kappa", "log_start_lambda_scale")
 
 
 @dataclass
@@ -71,32 +71,41 @@ class Plan:
 
 # --------------------------------------------------------------------------- parameters
 def active_indices(problem: Problem) -> np.ndarray:
-    idx = [0, 1]
-    if problem.jerk_free[0]:
-        idx += [2, 3]
-    if problem.jerk_free[1]:
-        idx += [4, 5]
-    idx.append(6)
-    return np.array(idx)
+    """The seven parameters are always varied (an end's slots 2-5 hold its jerk, or its snap if the jerk is
+    given); a re-plan also varies the scale of the start speed factor (slot 7)."""
+    return np.arange(K.N_Z if problem.vary_start_lambda else 7)
+
+
+def simplex_steps(problem: Problem) -> np.ndarray:
+    """Initial simplex edge per internal parameter; snap slots use their own step."""
+    st = problem.settings
+    step = np.append(np.asarray(st.simplex_step, dtype=float), st.simplex_step_lambda0)
+    for e in range(2):
+        if not problem.jerk_free[e]:
+            step[2 + 2 * e: 4 + 2 * e] = st.simplex_step_snap
+    return step
 
 
 def thesis_parameters(problem: Problem, z: np.ndarray) -> dict:
     """The internal parameters in the thesis' units (appendix C): lambda'' per tau^2, x''' per tau^3, tau_f."""
     lc = np.empty(6)
-    K.lambda_coefficients(z[0], z[1], lc)
+    scale = math.exp(z[7])
+    K.lambda_coefficients(z[0], z[1], problem.start_lambda * scale, problem.start_dlambda_ds * scale, lc)
     tau_f = z[6] * problem.desired_time_s / K.time_scale(lc)
     out = dict(lambda_d2_start=z[0] / tau_f**2, lambda_d2_goal=z[1] / tau_f**2, tau_f=tau_f,
-               tau_f_over_1000=tau_f / 1000.0)
+               tau_f_over_1000=tau_f / 1000.0, lambda_start=problem.start_lambda * scale,
+               kappa_arrival_over_desired=float(z[6]))
     for e, name in ((0, "start"), (1, "goal")):
-        if problem.jerk_free[e]:
-            mag, ang = z[2 + 2 * e], math.degrees(z[3 + 2 * e])
-            if mag < 0:  # the search may pass through zero: report a positive magnitude
-                mag, ang = -mag, ang + 180.0
-            out[f"jerk_{name}_tau"] = mag * problem.length_scale_m / tau_f**3
-            out[f"jerk_{name}_angle_deg"] = (ang + 180.0) % 360.0 - 180.0
-        else:
-            out[f"jerk_{name}_tau"] = None
-            out[f"jerk_{name}_angle_deg"] = None
+        mag, ang = z[2 + 2 * e], math.degrees(z[3 + 2 * e])
+        if mag < 0:  # the search may pass through zero: report a positive magnitude
+            mag, ang = -mag, ang + 180.0
+        ang = (ang + 180.0) % 360.0 - 180.0
+        free = bool(problem.jerk_free[e])
+        # tau-derivatives: x''' = d3x/ds3 / tau_f^3 (jerk varied), x'''' = d4x/ds4 / tau_f^4 (snap varied)
+        out[f"jerk_{name}_tau"] = mag * problem.length_scale_m / tau_f**3 if free else None
+        out[f"jerk_{name}_angle_deg"] = ang if free else None
+        out[f"snap_{name}_tau"] = None if free else mag * problem.length_scale_m / tau_f**4
+        out[f"snap_{name}_angle_deg"] = None if free else ang
     return out
 
 
@@ -106,11 +115,11 @@ def _thesis_z(problem: Problem) -> np.ndarray:
     tau_f = problem.desired_time_s * 1000.0 * g["tauf_over_1000_per_tdes"]
     z0, z1 = g["lam0_2pr"] * tau_f**2, g["lamf_2pr"] * tau_f**2
     lc = np.empty(6)
-    K.lambda_coefficients(z0, z1, lc)
+    K.lambda_coefficients(z0, z1, 1.0, 0.0, lc)
     kappa = tau_f * K.time_scale(lc) / problem.desired_time_s
     L = problem.length_scale_m
     return np.array([z0, z1, g["jerk0"] * tau_f**3 / L, math.radians(g["jerk0_angle_deg"]),
-                     g["jerkf"] * tau_f**3 / L, math.radians(g["jerkf_angle_deg"]), kappa])
+                     g["jerkf"] * tau_f**3 / L, math.radians(g["jerkf_angle_deg"]), kappa, 0.0])
 
 
 def _track_axes(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
@@ -122,17 +131,24 @@ def _track_axes(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
 
 
 def initial_guesses(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
-    """Deterministic candidate z (B, 7) and their side (+1 left, -1 right, 0 straight).
+    """Deterministic candidate z (B, 8) and their side (+1 left, -1 right, 0 straight).
 
-    Start jerk = L (f u + a n) and goal jerk = L (f u - b n) in s units, where a, b
-    are chosen so that the middle of the path moves `offset` m sideways, with the
-    detour either symmetric or skewed towards the start or the goal.
+    Ends with a free jerk (the thesis' case): start jerk = L (f u + a n) and goal
+    jerk = L (f u - b n) in s units, where a, b are chosen so that the middle of the
+    path moves `offset` m sideways, the detour symmetric or skewed towards the start
+    or the goal.  An end whose jerk is given varies its snap instead: zero, or one of
+    `snap_per_m` (times L) to either side of the track.
     """
     ig = problem.settings.initial_guess
     u, n = _track_axes(problem)
     L = problem.length_scale_m
     rows, sides = [], []
-    skews = (1.0, 0.5, 2.0)  # ratio of the goal's lateral jerk to the start's
+
+    def polar(v: np.ndarray) -> tuple[float, float]:
+        return float(np.hypot(*v) / L), float(math.atan2(v[1], v[0]))
+
+    skews = (1.0, 0.5, 2.0) if all(problem.jerk_free) else (1.0,)  # ratio of the goal's lateral jerk to the start's
+    snaps = [(0.0, 0.0)] + [(side, m) for m in ig.snap_per_m if m > 0 for side in (1.0, -1.0)]
     for lam2 in ig.lambda_d2:
         for fwd in ig.forward_jerk:
             for off in ig.lateral_offset_m:
@@ -140,16 +156,25 @@ def initial_guesses(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
                     for skew in (skews if off > 0 else (1.0,)):
                         a_mid = side * off / _MID_OFFSET_PER_JERK  # total lateral jerk for that offset
                         a0 = 2.0 * a_mid / (1.0 + skew)
-                        af = skew * a0
-                        j0 = fwd * L * u + a0 * n
-                        jf = fwd * L * u - af * n
-                        rows.append([lam2, lam2, np.hypot(*j0) / L, math.atan2(j0[1], j0[0]),
-                                     np.hypot(*jf) / L, math.atan2(jf[1], jf[0]), 1.0])
-                        sides.append(side)
-    if ig.thesis_guess:
+                        jerks = (fwd * L * u + a0 * n, fwd * L * u - skew * a0 * n)
+                        for s0 in (snaps if not problem.jerk_free[0] else [None]):
+                            for s1 in (snaps if not problem.jerk_free[1] else [None]):
+                                row = [lam2, lam2]
+                                for e, sn in ((0, s0), (1, s1)):
+                                    if sn is None:
+                                        row += polar(jerks[e])
+                                    else:
+                                        row += polar(sn[0] * sn[1] * L * n) if sn[1] > 0 else (0.0, 0.0)
+                                row += [1.0, 0.0]  # kappa = 1: on time; lambda(0) as given
+                                rows.append(row)
+                                sides.append(side if any(problem.jerk_free) else (s0 or (0.0,))[0])
+    if ig.thesis_guess and all(problem.jerk_free):
         rows.append(_thesis_z(problem))
         sides.append(1.0)
-    return np.array(rows, dtype=float), np.array(sides)
+    # identical rows (e.g. offsets that only differ in an end that is not varied) are screened once
+    _, idx = np.unique(np.array(rows, dtype=float), axis=0, return_index=True)
+    keep = np.sort(idx)
+    return np.array(rows, dtype=float)[keep], np.array(sides)[keep]
 
 
 # --------------------------------------------------------------------------- search
@@ -204,17 +229,18 @@ def _grid_feasible(margins: dict, has_obstacles: bool, has_others: bool) -> bool
 
 def trajectory_of(problem: Problem, z: np.ndarray) -> Trajectory:
     inp = problem.kernel_inputs(False)
-    coef = np.empty((3, 8))
+    coef = np.empty((3, MAX_COEF))
     lc = np.empty(6)
     tau_f = K.build(np.asarray(z, dtype=float), inp["bc"], inp["jerk_free"], inp["scal"], coef, lc)
+    degree = 7 + int(not problem.jerk_free[0]) + int(not problem.jerk_free[1])  # eq. 60, d = 3 or 4 per end
+    coef = coef[:, : degree + 1].copy()
     return Trajectory(coef=coef, lam_coef=lc, tau_f=float(tau_f), heading_rad=problem.heading_rad,
                       gravity_m_s2=problem.gravity_m_s2, mass_kg=problem.mass_kg)
 
 
 def _nelder_mead(problem: Problem, z_start: np.ndarray) -> tuple[np.ndarray, float, int, int]:
     st = problem.settings
-    step = np.asarray(st.simplex_step, dtype=float)
-    obj = _Objective(problem, st.nodes_search, True, z_start, step)
+    obj = _Objective(problem, st.nodes_search, True, z_start, simplex_steps(problem))
     n = obj.active.size
     simplex = np.vstack([np.zeros(n), np.eye(n)])
     res = minimize(obj, np.zeros(n), method="Nelder-Mead",
@@ -223,21 +249,31 @@ def _nelder_mead(problem: Problem, z_start: np.ndarray) -> tuple[np.ndarray, flo
     return obj.z_of(res.x), float(res.fun), int(res.nit), int(obj.nfev)
 
 
-def solve(problem: Problem) -> tuple[np.ndarray, dict]:
-    """Best internal parameters z and the search statistics (no sampling)."""
+def solve(problem: Problem, seeds: list[np.ndarray] | None = None) -> tuple[np.ndarray, dict]:
+    """Best internal parameters z and the search statistics (no sampling).
+
+    seeds: extra initial guesses (internal z), e.g. the previous plan when re-planning;
+    the best-screened seed is run first, then the generic guesses as usual.
+    """
     st = problem.settings
     t0 = time.perf_counter()
     cands, sides = initial_guesses(problem)
+    seed_side = 2.0  # a group of its own
+    if seeds:
+        cands = np.vstack([cands, np.asarray(seeds, dtype=float).reshape(-1, K.N_Z)])
+        sides = np.concatenate([sides, np.full(len(seeds), seed_side)])
     inp = problem.kernel_inputs(True)
     costs = np.empty(cands.shape[0])
     K.evaluate_batch(cands, inp["bc"], inp["jerk_free"], inp["scal"], inp["obstacles"], inp["bounds"], inp["others"],
                      inp["others_meta"], np.linspace(0.0, 1.0, st.nodes_search), costs)
     order = np.argsort(costs, kind="stable")
     # alternate sides: best overall, best of the other side, next best of the first side, ...
-    starts: list[int] = []
-    by_side = {s: [i for i in order if sides[i] == s] for s in (1.0, -1.0, 0.0)}
-    first_side = sides[order[0]]
-    seq = [first_side, -first_side] if first_side != 0 else [0.0, 1.0, -1.0]
+    # (the straight guesses form a third group, the seeds a fourth that goes first)
+    by_side = {s: [int(i) for i in order if sides[i] == s] for s in (1.0, -1.0, 0.0)}
+    starts: list[int] = [int(i) for i in order if sides[i] == seed_side][:1]
+    generic = [i for i in order if sides[i] != seed_side]
+    first_side = sides[generic[0]]
+    seq = list(dict.fromkeys([first_side, -first_side, 0.0, 1.0, -1.0]))  # every group, best side first
     while len(starts) < min(st.max_starts, len(order)):
         progressed = False
         for s in seq:
@@ -269,11 +305,11 @@ def solve(problem: Problem) -> tuple[np.ndarray, dict]:
     return best[1], stats
 
 
-def plan(problem: Problem, t_offset_s: float = 0.0) -> Plan:
+def plan(problem: Problem, t_offset_s: float = 0.0, seeds: list[np.ndarray] | None = None) -> Plan:
     """Plan one vehicle: optimise, sample at the output rate, check on the samples, report."""
     jit_s = K.warm_up()
     t0 = time.perf_counter()
-    z, stats = solve(problem)
+    z, stats = solve(problem, seeds)
     traj = trajectory_of(problem, z)
     ref = traj.sample(problem.sample_rate_hz)
     checked = check(problem, ref)

@@ -7,16 +7,20 @@ returns the cost terms and constraint margins.  It runs in a few microseconds
 (no numpy temporaries), which is what makes a Nelder-Mead search with a few
 hundred evaluations fit in the 20 ms planning budget.
 
-Internal parameter vector z (7,), a rescaling of the thesis' seven varied numbers
+Internal parameter vector z (8,), a rescaling of the thesis' seven varied numbers
 (appendix C) in which the normalised arc s = tau / tau_f decouples them:
   z[0], z[1]  d2 lambda / ds2 at s = 0, 1   (= tau_f^2 * thesis' lambda''(0), lambda''(tau_f))
   z[2], z[3]  start third derivative: |d3 r/ds3| / L_ref and its direction angle (rad,
               0 = North (+x), positive towards West (+y)); horizontal (z''' = 0)
   z[4], z[5]  the same at the goal
   z[6]        kappa = arrival time / T_des; tau_f = kappa * T_des / int_0^1 ds / lambda(s)
+  z[7]        re-planning only: log of the scale of lambda(0) (and its slope) relative to the
+              old plan's value at the splice (0 and not varied in a fresh plan, where lambda(0) = 1)
 With rest at both ends the path shape depends on z[2..5] only, the speed profile
 on z[0..1] only, and the time scale on z[6] only.  An end whose jerk is given
-(e.g. the current state when re-planning) ignores its two jerk slots.
+(e.g. the current state when re-planning) uses its two slots for the fourth
+derivative (snap) instead, |d4 r/ds4| / L_ref and its angle, which raises the
+polynomial degree by one (eq. 60: n = d0 + df + 1 with d = 4 at that end).
 
 Frames and units: W (x North, y West, z Up), metres, seconds, radians, newtons.
 """
@@ -27,8 +31,11 @@ import math
 import numpy as np
 from numba import njit
 
-from .polynomials import END_MATRIX_INV
+from .polynomials import END_INVERSES, MAX_COEF
 from .speed import _LAMBDA_END_INV
+
+# error_model="numpy": a division by zero gives inf/nan (then a large cost) instead of raising,
+# and the compiled code skips the zero checks.
 
 # --- indices of the scalar settings array `scal` (built by problem.py) -----------
 S_T_DES = 0          # desired arrival time, s
@@ -64,7 +71,10 @@ S_SC_SPEED = 29      # -
 S_SC_SEP = 30        # m
 S_EFFORT_REF = 31    # int |a|^2 dt reference, m^2/s^3
 S_OBS_MARGIN = 32    # clearance required beyond the vehicle radius from obstacles, m
-N_SCAL = 33
+S_LAM0 = 33          # lambda(0): 1, or the old plan's value at the splice when re-planning
+S_DLAM0 = 34         # d lambda / ds (0): 0, or the old plan's (rescaled) value when re-planning
+N_SCAL = 35
+N_Z = 8              # length of the internal parameter vector
 
 # --- cost terms returned in `terms` ----------------------------------------------
 TERM_NAMES = ("time", "effort", "clearance", "attitude", "thrust", "bounds", "speed_factor", "separation")
@@ -83,11 +93,13 @@ INVALID_COST = 1.0e6
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(16)
 _GL_S = 0.5 * (_GL_X + 1.0)
 _GL_H = 0.5 * _GL_W
-_END_INV = np.ascontiguousarray(END_MATRIX_INV)
+_END_INVS = np.ascontiguousarray(END_INVERSES)  # (4, 5, 5): (d0, df) = (3,3), (3,4), (4,3), (4,4)
+_FACTORIAL = np.array([math.factorial(k) for k in range(MAX_COEF)], dtype=float)
+_PERM = np.array([[math.perm(k, m) if m <= k else 0 for m in range(5)] for k in range(MAX_COEF)], dtype=float)
 _LAM_INV = np.ascontiguousarray(_LAMBDA_END_INV)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _horner(c, s):
     """Value of sum c[k] s^k."""
     p = 0.0
@@ -96,20 +108,24 @@ def _horner(c, s):
     return p
 
 
-@njit(cache=True)
-def lambda_coefficients(z0, z1, out):
-    """Fill out (6,) with lambda(s) coefficients (see speed.lambda_coefficients)."""
-    out[0] = 1.0
-    out[1] = 0.0
+@njit(cache=True, error_model="numpy")
+def lambda_coefficients(z0, z1, lam0, dlam0, out):
+    """Fill out (6,) with lambda(s) coefficients (see speed.lambda_coefficients).
+
+    lambda(0) = lam0, dlambda/ds(0) = dlam0 (1 and 0 except when re-planning), lambda(1) = 1,
+    dlambda/ds(1) = 0, second derivatives z0, z1.
+    """
+    out[0] = lam0
+    out[1] = dlam0
     out[2] = 0.5 * z0
-    r0 = -0.5 * z0
-    r1 = -z0
+    r0 = 1.0 - (lam0 + dlam0 + 0.5 * z0)
+    r1 = -(dlam0 + z0)
     r2 = z1 - z0
     for i in range(3):
         out[3 + i] = _LAM_INV[i, 0] * r0 + _LAM_INV[i, 1] * r1 + _LAM_INV[i, 2] * r2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def time_scale(lc):
     """int_0^1 ds / lambda(s) by 16-point Gauss-Legendre (lambda > 0 assumed)."""
     acc = 0.0
@@ -118,50 +134,74 @@ def time_scale(lc):
     return acc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def build(z, bc, jerk_free, scal, coef, lc):
     """Polynomials from z.  bc (2, 4, 3): start/goal x [pos, vel, acc, jerk] in time (m, m/s, ...).
 
-    Fills coef (3, 8) (normalised path coefficients per axis) and lc (6,);
-    returns tau_f (tau units; the thesis' tau_f, not divided by 1000).
-    The time-domain end states become s-derivatives via eq. 72 at an end, where
-    lambda = 1 and lambda' = 0: r' = v, r'' = a, r''' = j - lambda'' v (tau), times tau_f^m.
+    Fills coef (3, MAX_COEF) (normalised path coefficients per axis, zero above the
+    degree) and lc (6,); returns tau_f (tau units; the thesis' tau_f, not / 1000).
+    The time-domain end states become s-derivatives by eq. 72 solved for them (with
+    mu = ds/dt = lambda / tau_f; at a goal, lambda = 1 and lambda' = 0, this is the
+    thesis' r' = v, r'' = a, r''' = j - lambda'' v in tau, times tau_f^m).
+    An end with a free jerk fixes derivatives 0..2 and varies the jerk (the thesis);
+    an end with a given jerk fixes 0..3 and varies the snap (d = 4 there, degree
+    d0 + df + 1 = 8 or 9): seven varied numbers in every case.
     """
-    lambda_coefficients(z[0], z[1], lc)
+    lam0_scale = math.exp(z[7])
+    lambda_coefficients(z[0], z[1], scal[S_LAM0] * lam0_scale, scal[S_DLAM0] * lam0_scale, lc)
     integral = time_scale(lc)
     tf = z[6] * scal[S_T_DES] / integral
     l_ref = scal[S_L_REF]
-    d3 = np.empty((2, 3))
+    # s-derivatives 0..4 at both ends, per axis
+    der = np.zeros((2, 5, 3))
+    order = np.empty(2, dtype=np.int64)
     for e in range(2):
-        lam2 = z[e]  # d2 lambda/ds2 at this end
+        # speed factor at this end; mu = ds/dt = lambda / tau_f and its s-derivatives
+        lam = scal[S_LAM0] * lam0_scale if e == 0 else 1.0
+        dlam = scal[S_DLAM0] * lam0_scale if e == 0 else 0.0
+        mu = lam / tf
+        mus = dlam / tf
+        muss = z[e] / tf
+        mag = z[2 + 2 * e] * l_ref
+        ang = z[3 + 2 * e]
+        for ax in range(3):  # eq. 72 solved for the s-derivatives
+            der[e, 0, ax] = bc[e, 0, ax]
+            der[e, 1, ax] = bc[e, 1, ax] / mu
+            der[e, 2, ax] = (bc[e, 2, ax] - mu * mus * der[e, 1, ax]) / (mu * mu)
         if jerk_free[e]:
-            mag = z[2 + 2 * e] * l_ref
-            ang = z[3 + 2 * e]
-            d3[e, 0] = mag * math.cos(ang)
-            d3[e, 1] = mag * math.sin(ang)
-            d3[e, 2] = 0.0
+            order[e] = 3
+            der[e, 3, 0] = mag * math.cos(ang)
+            der[e, 3, 1] = mag * math.sin(ang)
         else:
+            order[e] = 4
             for ax in range(3):
-                d3[e, ax] = bc[e, 3, ax] * tf**3 - lam2 * bc[e, 1, ax] * tf
+                der[e, 3, ax] = (bc[e, 3, ax] - 3.0 * mu * mu * mus * der[e, 2, ax]
+                                 - mu * (mus * mus + mu * muss) * der[e, 1, ax]) / mu**3
+            der[e, 4, 0] = mag * math.cos(ang)
+            der[e, 4, 1] = mag * math.sin(ang)
+    d0 = order[0]
+    df = order[1]
+    inv = _END_INVS[(d0 - 3) * 2 + (df - 3)]
+    res = np.empty(5)
     for ax in range(3):
-        c0 = bc[0, 0, ax]
-        c1 = bc[0, 1, ax] * tf
-        c2 = 0.5 * bc[0, 2, ax] * tf * tf
-        c3 = d3[0, ax] / 6.0
-        r0 = bc[1, 0, ax] - (c0 + c1 + c2 + c3)
-        r1 = bc[1, 1, ax] * tf - (c1 + 2.0 * c2 + 3.0 * c3)
-        r2 = bc[1, 2, ax] * tf * tf - (2.0 * c2 + 6.0 * c3)
-        r3 = d3[1, ax] - 6.0 * c3
-        coef[ax, 0] = c0
-        coef[ax, 1] = c1
-        coef[ax, 2] = c2
-        coef[ax, 3] = c3
-        for i in range(4):
-            coef[ax, 4 + i] = _END_INV[i, 0] * r0 + _END_INV[i, 1] * r1 + _END_INV[i, 2] * r2 + _END_INV[i, 3] * r3
+        for k in range(MAX_COEF):
+            coef[ax, k] = 0.0
+        for k in range(d0 + 1):
+            coef[ax, k] = der[0, k, ax] / _FACTORIAL[k]
+        for m in range(df + 1):
+            acc = der[1, m, ax]
+            for k in range(m, d0 + 1):
+                acc -= _PERM[k, m] * coef[ax, k]
+            res[m] = acc
+        for i in range(df + 1):
+            acc = 0.0
+            for m in range(df + 1):
+                acc += inv[i, m] * res[m]
+            coef[ax, d0 + 1 + i] = acc
     return tf
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _sdf(ob, x, y, z):
     """Signed distance from (x, y, z) to one packed obstacle row (obstacles.py layout)."""
     kind = int(ob[0])
@@ -189,28 +229,33 @@ def _sdf(ob, x, y, z):
     return math.sqrt(dx * dx + dy * dy + dz * dz) - ob[4]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def evaluate(z, bc, jerk_free, scal, obstacles, bounds, others, others_meta, s_nodes, terms, margins):
     """Cost terms (terms, N_TERMS) and margins (margins, N_MARGINS) of parameters z; returns the total cost.
 
-    obstacles (K, 9) packed rows (clearance = distance - radius - obstacle margin); bounds (3, 2) lab box (the vehicle's sphere must
-    stay inside); others (V, M, 3) positions of other vehicles sampled every
-    others_meta[v, 0] seconds from t = 0, others_meta[v, 1] the required
+    obstacles (K, 9) packed rows (clearance = distance - radius - obstacle margin);
+    bounds (3, 2) lab box (the vehicle's sphere must stay inside); others (V, M, 3)
+    positions of other vehicles sampled every others_meta[v, 0] seconds from t = 0, others_meta[v, 1] the required
     centre-to-centre separation (m), others_meta[v, 2] the number of valid samples;
     s_nodes increasing normalised arc nodes with s[0] = 0 and s[-1] = 1.
     Penalties are exact (L1) penalties on the worst violation of each constraint,
     so a feasible z has zero penalty: w * max(0, buffer - margin) / scale.
     """
-    coef = np.empty((3, 8))
+    coef = np.empty((3, MAX_COEF))
     lc = np.empty(6)
     for i in range(N_TERMS):
         terms[i] = 0.0
     n = s_nodes.shape[0]
     # speed factor first: lambda <= 0 makes time run backwards and the rest meaningless
-    lambda_coefficients(z[0], z[1], lc)
+    lam0_scale = math.exp(z[7])
+    lambda_coefficients(z[0], z[1], scal[S_LAM0] * lam0_scale, scal[S_DLAM0] * lam0_scale, lc)
     lam_min = 1e300
     for k in range(n):
         lam = _horner(lc, s_nodes[k])
+        if lam < lam_min:
+            lam_min = lam
+    for k in range(_GL_S.shape[0]):  # the time integral also samples lambda at these points
+        lam = _horner(lc, _GL_S[k])
         if lam < lam_min:
             lam_min = lam
     margins[M_SPEED] = lam_min - scal[S_LAM_MIN]
@@ -221,6 +266,9 @@ def evaluate(z, bc, jerk_free, scal, obstacles, bounds, others, others_meta, s_n
                 margins[i] = -1e300
         return terms[T_SPEED] + INVALID_COST * max(0.0, -z[6])
     tf = build(z, bc, jerk_free, scal, coef, lc)
+    top = MAX_COEF - 1  # highest non-zero coefficient (the degree)
+    while top > 0 and coef[0, top] == 0.0 and coef[1, top] == 0.0 and coef[2, top] == 0.0:
+        top -= 1
     g = scal[S_G]
     m = scal[S_MASS]
     rad = scal[S_RADIUS]
@@ -252,10 +300,10 @@ def evaluate(z, bc, jerk_free, scal, obstacles, bounds, others, others_meta, s_n
             dlam = dlam * s + lam
             lam = lam * s + lc[i]
         for ax in range(3):
-            p = coef[ax, 7]
+            p = coef[ax, top]
             dp = 0.0
             ddp = 0.0
-            for i in range(6, -1, -1):
+            for i in range(top - 1, -1, -1):
                 ddp = ddp * s + 2.0 * dp
                 dp = dp * s + p
                 p = p * s + coef[ax, i]
@@ -353,12 +401,14 @@ def evaluate(z, bc, jerk_free, scal, obstacles, bounds, others, others_meta, s_n
     total = 0.0
     for i in range(N_TERMS):
         total += terms[i]
+    if not math.isfinite(total):  # an overflow somewhere: never let a NaN reach the simplex
+        return 10.0 * INVALID_COST
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def evaluate_batch(zs, bc, jerk_free, scal, obstacles, bounds, others, others_meta, s_nodes, out_total):
-    """Total cost of each row of zs (B, 7) into out_total (B,): used to screen initial guesses."""
+    """Total cost of each row of zs (B, 8) into out_total (B,): used to screen initial guesses."""
     terms = np.empty(N_TERMS)
     margins = np.empty(N_MARGINS)
     for b in range(zs.shape[0]):
@@ -379,10 +429,11 @@ def warm_up() -> float:
     import time
 
     t0 = time.perf_counter()
-    z = np.array([0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0])
+    z = np.array([0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 1.0, 0.0])
     bc = np.zeros((2, 4, 3))
     bc[1, 0, 0] = 1.0
     scal = np.ones(N_SCAL)
+    scal[S_DLAM0] = 0.0
     obstacles = np.zeros((1, 9))
     obstacles[0, 4] = 0.1
     bounds = np.array([[-5.0, 5.0], [-5.0, 5.0], [-5.0, 5.0]])
@@ -392,6 +443,6 @@ def warm_up() -> float:
     jf = np.array([True, True])
     evaluate(z, bc, jf, scal, obstacles, bounds, others, meta, s, np.empty(N_TERMS), np.empty(N_MARGINS))
     evaluate_batch(z[None, :], bc, jf, scal, obstacles, bounds, np.zeros((0, 1, 3)), np.zeros((0, 3)), s, np.empty(1))
-    build(z, bc, jf, scal, np.empty((3, 8)), np.empty(6))
+    build(z, bc, jf, scal, np.empty((3, MAX_COEF)), np.empty(6))
     _WARM[0] = True
     return time.perf_counter() - t0

@@ -42,6 +42,43 @@ def _end_matrix() -> np.ndarray:
 
 #: Constant inverse of the normalised end-condition system (c_4..c_7 from residuals).
 END_MATRIX_INV = np.linalg.inv(_end_matrix())
+
+#: highest degree used (d0 = df = 4: both ends with an imposed jerk and a varied snap)
+MAX_DEGREE = 9
+MAX_COEF = MAX_DEGREE + 1
+
+
+def end_inverse(d0: int, df: int) -> np.ndarray:
+    """Inverse of the end-condition matrix for c_{d0+1}..c_{d0+df+1}: rows m = 0..df of d^m s^k / ds^m at s = 1."""
+    ks = range(d0 + 1, d0 + df + 2)
+    return np.linalg.inv(np.array([[math.perm(k, m) for k in ks] for m in range(df + 1)], dtype=float))
+
+
+def _end_inverses() -> np.ndarray:
+    out = np.zeros((4, 5, 5))
+    for d0 in (3, 4):
+        for df in (3, 4):
+            inv = end_inverse(d0, df)
+            out[(d0 - 3) * 2 + (df - 3), : inv.shape[0], : inv.shape[1]] = inv
+    return out
+
+
+#: the four inverses for (d0, df) in {3, 4}^2, padded to 5 x 5, at index (d0 - 3) * 2 + (df - 3)
+END_INVERSES = _end_inverses()
+
+
+def hermite_coefficients(start_s: np.ndarray, end_s: np.ndarray) -> np.ndarray:
+    """General form of `normalized_coefficients`: d0 + 1 start and df + 1 end s-derivatives.
+
+    start_s (d0+1,), end_s (df+1,) -> coefficients (d0+df+2,) of the degree-(d0+df+1) polynomial (eq. 60).
+    """
+    start_s = np.asarray(start_s, dtype=float)
+    end_s = np.asarray(end_s, dtype=float)
+    d0, df = start_s.size - 1, end_s.size - 1
+    low = start_s / np.array([math.factorial(k) for k in range(d0 + 1)])
+    resid = end_s - np.array([sum(math.perm(k, m) * low[k] for k in range(m, d0 + 1)) for m in range(df + 1)])
+    return np.concatenate([low, end_inverse(d0, df) @ resid])
+
 #: d^m/ds^m of s^k at s = 1 for all k (rows m = 0..3): used for residuals.
 _FULL_END = np.array([[math.perm(k, m) for k in range(N_COEF)] for m in range(N_BC)], dtype=float)
 _FACT = np.array([1.0, 1.0, 2.0, 6.0])

@@ -98,8 +98,10 @@ class Bounds(_Strict):
 
 class Limits(_Strict):
     max_tilt_deg: float | None = Field(None, gt=0, lt=90, description="roll and pitch limit; null: the vehicle's")
-    thrust_min_fraction: float = Field(ge=0, lt=1, description="lowest total thrust, fraction of the maximum (> 0 keeps away from free fall)")
-    thrust_max_fraction: float = Field(gt=0, le=1, description="highest total thrust, fraction of 4 K (pwm_max - pwm_min); < 1 leaves control authority")
+    thrust_min_fraction: float = Field(
+        ge=0, lt=1, description="lowest total thrust, fraction of the maximum (> 0 keeps away from free fall)")
+    thrust_max_fraction: float = Field(
+        gt=0, le=1, description="highest total thrust, fraction of 4 K (pwm_max - pwm_min); < 1 leaves authority")
 
     @model_validator(mode="after")
     def _order(self):
@@ -147,9 +149,14 @@ class InitialGuess(_Strict):
     """Seeded/deterministic starting points for Nelder-Mead (internal normalised parameters, kernel.py)."""
 
     lambda_d2: list[float] = Field(min_length=1, description="d2 lambda/ds2 at both ends")
-    lateral_offset_m: list[float] = Field(min_length=1, description="sideways offset of the middle of the path (m), each > 0 tried on both sides")
-    forward_jerk: list[float] = Field(min_length=1, description="along-track d3r/ds3 per metre of straight distance, at both ends")
-    thesis_guess: bool = Field(description="also try appendix C's guess (0.015, 0.015, 0.1 @ 135 deg, 0.1 @ -135 deg, T_des/1000)")
+    lateral_offset_m: list[float] = Field(
+        min_length=1, description="sideways offset of the middle of the path (m), each > 0 tried on both sides")
+    forward_jerk: list[float] = Field(
+        min_length=1, description="along-track d3r/ds3 per metre of straight distance, at both ends")
+    snap_per_m: list[float] = Field(
+        min_length=1, description="|d4r/ds4| per metre tried sideways at an end whose jerk is given (re-planning)")
+    thesis_guess: bool = Field(
+        description="also try appendix C's guess (0.015, 0.015, 0.1 @ 135 deg, 0.1 @ -135 deg, T_des/1000)")
 
 
 class PlannerSettings(_Strict):
@@ -160,7 +167,11 @@ class PlannerSettings(_Strict):
     max_evaluations: int = Field(ge=10, description="per Nelder-Mead run")
     xatol: float = Field(gt=0, description="Nelder-Mead tolerance on the normalised parameters")
     fatol: float = Field(gt=0, description="Nelder-Mead tolerance on the cost")
-    simplex_step: list[float] = Field(min_length=7, max_length=7, description="initial simplex edge per internal parameter")
+    simplex_step: list[float] = Field(min_length=7, max_length=7,
+                                      description="initial simplex edge per internal parameter")
+    simplex_step_snap: list[float] = Field(min_length=2, max_length=2,
+                                           description="simplex edge of the snap magnitude and angle (given jerk)")
+    simplex_step_lambda0: float = Field(gt=0, description="simplex edge of log lambda(0) scale (re-planning only)")
     min_speed_factor: float = Field(gt=0, description="smallest lambda allowed (time must advance)")
     weights: Weights
     scales: Scales
@@ -192,7 +203,8 @@ class IdvdMission(_Strict):
     limits: Limits
     obstacles: list[Obstacle] = []
     vehicles: list[VehicleMission] = Field(min_length=1)
-    min_separation_m: float | None = Field(None, gt=0, description="centre-to-centre distance between vehicles at every time")
+    min_separation_m: float | None = Field(None, gt=0,
+                                           description="centre-to-centre distance between vehicles at every time")
     planner: PlannerSettings
 
     @model_validator(mode="after")
@@ -281,6 +293,11 @@ class Problem:
     settings: PlannerSettings
     sample_rate_hz: float
     others: tuple[MovingObstacle, ...] = field(default=())
+    #: speed factor lambda and d lambda/ds at the start: 1 and 0, except when re-planning (replan.py),
+    #: where they continue the old plan and their common scale is varied too
+    start_lambda: float = 1.0
+    start_dlambda_ds: float = 0.0
+    vary_start_lambda: bool = False
 
     # ---- derived -------------------------------------------------------------
     @property
@@ -292,10 +309,12 @@ class Problem:
         """Scale of the normalised jerk parameters: the straight distance, at least 1 m (so a hover is well posed)."""
         return max(self.straight_distance_m, 1.0)
 
-    def with_start(self, state: np.ndarray, desired_time_s: float) -> "Problem":
+    def with_start(self, state: np.ndarray, desired_time_s: float, start_lambda: float = 1.0,
+                   start_dlambda_ds: float = 0.0) -> "Problem":
         """The same goal from a new start state (4, 3) with its jerk given: what re-planning solves."""
         return replace(self, start=np.array(state, dtype=float), jerk_free=np.array([False, bool(self.jerk_free[1])]),
-                       desired_time_s=float(desired_time_s))
+                       desired_time_s=float(desired_time_s), start_lambda=float(start_lambda),
+                       start_dlambda_ds=float(start_dlambda_ds), vary_start_lambda=True)
 
     def with_others(self, others: tuple[MovingObstacle, ...]) -> "Problem":
         return replace(self, others=tuple(others))
@@ -340,6 +359,8 @@ class Problem:
         # int |a|^2 dt of the order of a rest-to-rest move over L in T: (L/T^2)^2 T
         scal[K.S_EFFORT_REF] = self.length_scale_m**2 / self.desired_time_s**3
         scal[K.S_OBS_MARGIN] = self.clearance_margin_m
+        scal[K.S_LAM0] = self.start_lambda
+        scal[K.S_DLAM0] = self.start_dlambda_ds
         bc = np.stack([self.start, self.goal]).astype(float)
         if self.others:
             m = max(o.positions.shape[0] for o in self.others)

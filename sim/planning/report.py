@@ -68,9 +68,10 @@ def check(problem: Problem, ref: Reference) -> dict:
         lo = problem.bounds[:, 0] + rad
         hi = problem.bounds[:, 1] - rad
         if np.any(p < lo - NUMERIC_SLACK) or np.any(p > hi + NUMERIC_SLACK):
+            detail = (f"the {label} ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) is outside the lab box shrunk by the "
+                      f"vehicle radius: no trajectory can be feasible")
             viol.append(dict(constraint="bounds", item=label, margin=float(np.min(np.minimum(p - lo, hi - p))),
-                             endpoint=label, detail=f"the {label} ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) is outside the "
-                                                    f"lab box shrunk by the vehicle radius: no trajectory can be feasible"))
+                             endpoint=label, detail=detail))
 
     sep = {}
     for o, pos in zip(problem.others, other_positions(problem, ref.t)):
@@ -90,7 +91,8 @@ def check(problem: Problem, ref: Reference) -> dict:
     max_tilt = math.degrees(tilt[i])
     if max_tilt - lim > NUMERIC_SLACK:
         viol.append(dict(constraint="attitude", item="roll/pitch", margin=lim - max_tilt,
-                         detail=f"attitude: max |roll|/|pitch| {max_tilt:.2f} deg > limit {lim:.2f} deg at {_where(ref, i)}"))
+                         detail=f"attitude: max |roll|/|pitch| {max_tilt:.2f} deg > limit {lim:.2f} deg "
+                                f"at {_where(ref, i)}"))
 
     thr_hi, thr_lo = float(ref.thrust.max()), float(ref.thrust.min())
     if thr_hi - problem.thrust_max_n > NUMERIC_SLACK:

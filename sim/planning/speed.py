@@ -20,16 +20,18 @@ import numpy as np
 _LAMBDA_END_INV = np.linalg.inv(np.array([[1.0, 1.0, 1.0], [3.0, 4.0, 5.0], [6.0, 12.0, 20.0]]))
 
 
-def lambda_coefficients(d2_start_s: float, d2_end_s: float) -> np.ndarray:
+def lambda_coefficients(d2_start_s: float, d2_end_s: float, lam0: float = 1.0, dlam0_s: float = 0.0) -> np.ndarray:
     """Monomial coefficients l_0..l_5 of lambda(s) with lambda(0)=lambda(1)=1, lambda'(0)=lambda'(1)=0.
 
     d2_start_s, d2_end_s: d2 lambda / ds2 at s = 0 and s = 1 (dimensionless;
-    = tau_f^2 times the thesis' lambda''(0), lambda''(tau_f)).
+    = tau_f^2 times the thesis' lambda''(0), lambda''(tau_f)).  lam0, dlam0_s: lambda
+    and d lambda/ds at s = 0 when they are not 1 and 0 (re-planning continues the
+    old plan's speed factor, replan.py).
     """
     a = float(d2_start_s)
     b = float(d2_end_s)
-    high = _LAMBDA_END_INV @ np.array([-a / 2.0, -a, b - a])
-    return np.array([1.0, 0.0, a / 2.0, *high])
+    high = _LAMBDA_END_INV @ np.array([1.0 - (lam0 + dlam0_s + a / 2.0), -(dlam0_s + a), b - a])
+    return np.array([lam0, dlam0_s, a / 2.0, *high])
 
 
 def eval_lambda(l: np.ndarray, s: np.ndarray, max_order: int = 2) -> np.ndarray:

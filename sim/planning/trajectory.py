@@ -78,7 +78,7 @@ class Reference:
 
 @dataclass(frozen=True)
 class Trajectory:
-    """r(s) coefficients (3, 8), lambda(s) coefficients (6,), tau_f, and the constants of the flatness map."""
+    """r(s) coefficients (3, degree + 1), lambda(s) coefficients (6,), tau_f, and the constants of the flatness map."""
 
     coef: np.ndarray
     lam_coef: np.ndarray
