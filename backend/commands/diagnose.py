@@ -1,0 +1,146 @@
+"""`qball diagnose`: find the physics a recording has and the nominal model lacks (shared/spec/diagnosis.md).
+
+    qball diagnose RECORDING [--vehicle CONFIG] [--json OUT.json] [--report OUT.html]
+    qball diagnose generate --out DIR [--seed N] [--cases NAME,...]
+
+RECORDING is a flight recording (CSV, CSV.gz or a thesis .mat).  The recorded
+PWM is the input and the measured motion the output; the controller that flew
+is not needed.  Without --json the JSON goes to stdout.  Progress goes to
+stderr.  Exit 0 whether or not a mismatch is found; 2 with a one-line message
+on a file that cannot be used.
+
+`generate` writes the proof set: closed-loop flights in the simulator with a
+hidden effect the closed loop conceals (one CSV each, no `true_` columns) and
+manifest.json with the true effects.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "diagnose", help="locate and explain sim-vs-real mismatches in a recording",
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("recording", metavar="RECORDING", help="recording file, or 'generate' to write the proof set")
+    p.add_argument("--vehicle", default=None, metavar="CONFIG",
+                   help="nominal vehicle: a sim config or a vehicle YAML (default configs/sim/default.yaml)")
+    p.add_argument("--json", default=None, metavar="OUT.json", help="write the diagnosis JSON here")
+    p.add_argument("--report", default=None, metavar="OUT.html", help="write the HTML report here")
+    p.add_argument("--out", default=None, metavar="DIR", help="generate: folder for the proof set")
+    p.add_argument("--seed", default="0", metavar="N", help="generate: base seed (default 0)")
+    p.add_argument("--cases", default=None, metavar="LIST", help="generate: only these case names (comma separated)")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(func=run)
+
+
+class _Progress:
+    """One self-overwriting progress line on stderr; `close` ends it (also when the run fails)."""
+
+    def __init__(self, quiet: bool, label: str):
+        self.quiet, self.label, self.last, self.open = quiet, label, -1, False
+
+    def __call__(self, frac: float, msg: str) -> None:
+        if self.quiet or frac <= 0.0:
+            return      # nothing until the recording has been checked: a refused file gives just its error line
+        pct = int(round(100 * max(0.0, min(1.0, frac))))
+        if pct != self.last:
+            self.last = pct
+            print(f"\r[{self.label}] {pct:3d} %  {msg[:60]:<60}", end="", file=sys.stderr, flush=True)
+            self.open = True
+
+    def close(self) -> None:
+        if self.open:
+            print(file=sys.stderr, flush=True)
+            self.open = False
+
+
+def _generate(args) -> int:
+    from backend.cli import UserError
+    from sim.diagnosis.generate import write_proof_set
+
+    if args.out is None:
+        raise UserError("generate needs --out DIR")
+    try:
+        seed = int(args.seed)
+    except ValueError:
+        raise UserError(f"--seed must be an integer, got {args.seed!r}") from None
+    if seed < 0:
+        raise UserError(f"--seed must be >= 0, got {seed}")
+    for name in ("json", "report", "vehicle"):
+        if getattr(args, name):
+            raise UserError(f"--{name} belongs to 'qball diagnose RECORDING', not to generate")
+    names = None
+    if args.cases:
+        from sim.diagnosis.generate import case_names
+
+        names = [n.strip() for n in args.cases.split(",") if n.strip()]
+        unknown = [n for n in names if n not in case_names()]
+        if unknown:
+            raise UserError(f"unknown case(s) {', '.join(unknown)}; known: {', '.join(case_names())}")
+    show = _Progress(args.quiet, "generate")
+    try:
+        manifest = write_proof_set(args.out, seed, progress=show, names=names)
+    finally:
+        show.close()
+    print(f"wrote {len(manifest['cases'])} recordings and manifest.json to {args.out}")
+    return 0
+
+
+def run(args) -> int:
+    from backend.cli import UserError
+    from sim.config import ConfigError
+    from sim.recording import RecordingError, read_recording
+
+    if args.recording == "generate" and not Path("generate").exists():
+        return _generate(args)
+    if args.out is not None or args.seed != "0" or args.cases is not None:
+        raise UserError("--out, --seed and --cases belong to 'qball diagnose generate'")
+    path = Path(args.recording)
+    show = _Progress(args.quiet, "diagnose")
+    try:
+        from sim.diagnosis import DiagnosisError, diagnose, render_report
+        from sim.diagnosis.pipeline import load_vehicle_config
+
+        cfg = load_vehicle_config(args.vehicle)
+        rec = read_recording(path)
+        try:
+            result = diagnose(rec.without_truth(), cfg, progress=show, name=path.name)
+            html = render_report(result, rec.without_truth(), cfg) if args.report else None
+        finally:
+            show.close()
+    except ConfigError as e:      # names its own file
+        lines = str(e).splitlines() or [type(e).__name__]
+        raise UserError(lines[0] + (f" (and {len(lines) - 1} more)" if len(lines) > 1 else "")) from None
+    except (RecordingError, DiagnosisError) as e:
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise UserError(msg if str(path) in msg else f"{path}: {msg}") from None
+    except (OSError, MemoryError) as e:
+        raise UserError(f"{path}: {e}") from None
+    except Exception as e:  # noqa: BLE001 - a file must never end in a traceback (diagnosis.md)
+        raise UserError(f"{path}: cannot diagnose this recording ({type(e).__name__}: {e})".splitlines()[0]) from None
+    text = json.dumps(result, indent=2)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(text)
+    if html is not None:
+        Path(args.report).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.report).write_text(html)
+    if args.json or args.report:
+        _print_summary(result)
+    else:
+        print(text)
+    return 0
+
+
+def _print_summary(result: dict) -> None:
+    f = result["findings"]
+    if not f:
+        print(f"{result['recording']}: the nominal model fits within the noise; no findings.")
+        return
+    print(f"{result['recording']}: {len(f)} finding(s)")
+    for i, x in enumerate(f, 1):
+        print(f"  {i}. {x['effect']}: {x['summary']}")

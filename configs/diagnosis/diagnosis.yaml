@@ -1,0 +1,40 @@
+# Settings of `qball diagnose` (sim/diagnosis). Durations in s, heights in m.
+# The reasons for each value are in the comments; sim/diagnosis/settings.py validates the file.
+filters:
+  imu_window_s: 0.10          # Savitzky-Golay window for the gyro derivative and the matched smoothing of
+                              # accelerometer and model (0.1 s: noise 0.02 rad/s^2, passes the 2.4 Hz motor lag)
+  consistency_window_s: 0.30  # SG window of the motion-capture derivatives (0.5 mm, 1 mrad noise differentiated twice)
+  battery_window_s: 2.0       # the voltage moves over minutes; its 10 mV noise is averaged away
+  sonar_window_s: 0.30        # 1 cm sonar steps averaged to mm
+  physics_rate_hz: 40         # equation-error rows kept for fitting (the 0.1 s smoothing correlates closer rows)
+  consistency_rate_hz: 25     # sensor-consistency rows kept for fitting
+guards:
+  min_duration_s: 10.0        # shorter airborne data cannot separate the effects
+  min_airborne_s: 5.0
+  gap_factor: 1.5             # a time step this many times the median is a gap in the recording
+  settle_s: 0.4               # after a gap the motor-state reconstruction restarts: 6 lag time constants
+  floor_margin_m: 0.02        # motion-capture height above the resting level below which the vehicle is on the floor
+  floor_guard_s: 0.15         # rows this close to touching the floor are dropped (impact, smoothing across it)
+  max_mocap_gap_s: 0.30       # motion-capture interpolated across shorter losses only
+  sonar_margin_m: 0.03        # sonar within this of its minimum range is clamped, not a reading
+selection:
+  blocks: 10                  # contiguous time blocks of the blocked cross-validation ...
+  folds: 5                    # ... assigned to folds round-robin, so every fold spans the flight
+  guard_s: 0.5                # training rows this close to a held-out block are dropped (autocorrelation)
+  prescreen: 4                # candidates ranked by an in-sample fit; the best ones are cross-validated
+  max_findings: 4
+  min_relative_gain: 0.10     # held-out SSE of the effect's own signals must fall by at least 10 % ...
+  min_block_z: 3.0            # ... consistently over the held-out blocks (mean gain / its standard error) ...
+  min_parameter_z: 4.0        # ... and a parameter must differ from nominal by this many standard deviations
+  parameter_penalty: 10.0     # each parameter costs this much held-out gain (squared noise units, ~ BIC's log N)
+  tie_z: 2.5                  # two effects whose held-out gains differ by less than this many standard errors
+  tie_fraction: 0.02          # ... or by less than this fraction of the gain are reported as indistinguishable
+locate:
+  window_s: 1.0               # rolling RMS window of the residuals
+  threshold: 3.0              # a mismatch: rolling RMS above this many noise standard deviations ...
+  min_length_s: 1.0           # ... for at least this long
+  merge_s: 2.0                # windows closer than this are one mismatch
+  max_per_signal: 3
+replay:
+  horizon_s: 0.5              # short-horizon open-loop replays of the recorded PWM
+  every_s: 1.0

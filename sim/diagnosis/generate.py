@@ -1,0 +1,231 @@
+"""The proof set: closed-loop flights with a hidden effect the closed loop conceals (diagnosis.md "Proof").
+
+Every case flies the same routine mission (`configs/diagnosis/generator.yaml`)
+in the project's simulator, with one effect (or a pair) switched on at a
+realistic size through the canonical config (`canonical.apply_effects`), the
+sensors' default noise, and the same seed as its clean twin.  The twin shows the
+effect is concealed: the position tracking (true position against the command)
+is no worse than the clean flight's.  Clean flights with several seeds, and
+robustness variants (another controller, noisier sensors, motion-capture
+dropouts, rows missing from the log), complete the set.
+
+`generate_cases(seed)` returns them in memory (Recording objects, for tests);
+`write_proof_set(out, seed)` writes one CSV per case (without the `true_`
+columns) and `manifest.json` with the true effects and the tracking errors.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import Field
+
+from sim import layout as L
+from sim.config import SimConfig, _Strict, load, load_sim_config
+from sim.control.gains import GainsConfig, load_gains
+from sim.diagnosis.canonical import apply_effects
+from sim.diagnosis.settings import DIAGNOSIS_DIR
+from sim.flight import LOG_COLUMNS, Flight
+from sim.guidance.waypoints import LAND_MISSION_END
+from sim.mission import WaypointMission, apply_overrides, mission_configs
+from sim.recording import Recording, write_recording
+
+THROTTLE_UP = 0.6          # operator's stick after throttle-up (as sim.scenario.fly_mission)
+TRACKING_STATES = (2, 3, 4)  # go to waypoint, hover at waypoint, continuous hover
+RETRIES = 5                # a flight a failsafe cut short (e.g. a long tracker loss) is flown again ...
+RETRY_SEED_STEP = 100      # ... with the seed advanced by this
+
+
+class CaseSpec(_Strict):
+    name: str
+    effects: dict[str, dict[str, float]] = Field(default_factory=dict)
+    tolerance: dict[str, float] = Field(default_factory=dict)
+    battery_start_v: float | None = None
+
+
+class RobustnessSpec(_Strict):
+    name: str
+    case: str                                   # a case name, or "clean"
+    gains: dict[str, Any] = Field(default_factory=dict)
+    sensors: dict[str, Any] = Field(default_factory=dict)
+    gaps_s: list[list[float]] = Field(default_factory=list)
+
+
+class GeneratorConfig(_Strict):
+    mission: WaypointMission
+    clean_seeds: list[int]
+    concealment_factor: float = Field(ge=1)
+    concealment_margin_m: float = Field(ge=0)
+    cases: list[CaseSpec]
+    pairs: list[CaseSpec]
+    robustness: list[RobustnessSpec]
+
+
+@lru_cache(maxsize=2)
+def _load(path: str) -> GeneratorConfig:
+    return load(GeneratorConfig, path)
+
+
+def load_generator_config(path: str | Path | None = None) -> GeneratorConfig:
+    return _load(str(Path(path) if path else DIAGNOSIS_DIR / "generator.yaml"))
+
+
+@dataclass
+class GeneratedCase:
+    name: str
+    kind: str                          # single | pair | clean | robustness
+    effects: dict[str, dict[str, float]]
+    tolerance: dict[str, float]
+    seed: int
+    recording: Recording               # with true_ columns (tests of the simulator may read them)
+    tracking_error_m: float
+    clean_tracking_error_m: float | None = None
+    variant: dict = field(default_factory=dict)
+
+    def manifest_entry(self, file: str | None) -> dict:
+        return {"name": self.name, "kind": self.kind, "file": file, "seed": self.seed,
+                "effects": {e: {k: v for k, v in p.items() if k != "gust_std_n"} for e, p in self.effects.items()},
+                "extras": {e: {"gust_std_n": p["gust_std_n"]} for e, p in self.effects.items() if "gust_std_n" in p},
+                "tolerance": self.tolerance, "variant": self.variant,
+                "tracking_error_m": self.tracking_error_m, "clean_tracking_error_m": self.clean_tracking_error_m}
+
+
+# ------------------------------------------------------------------------------------------ flying
+def fly(mission: WaypointMission, sim: SimConfig, gains: GainsConfig, seed: int,
+        battery_start_v: float | None = None) -> Recording:
+    """Fly the mission closed loop (as sim.scenario.fly_mission), optionally on a part-used battery."""
+    sim, gains = mission_configs(mission, sim, gains)
+    flight = Flight(sim, gains, mission.waypoint_list(), seed=seed, land_at_end=mission.land_at_end,
+                    start_position=tuple(mission.start_position_m))
+    if battery_start_v is not None:
+        b = sim.battery
+        frac = (b.v_full_v - battery_start_v) / (b.v_full_v - b.v_empty_v)
+        flight.x[L.E] = float(np.clip(frac, 0.0, 1.0)) * b.energy_j
+    rows = []
+    t_up = min(mission.throttle_up_s, mission.duration_s)
+    for length, throttle in ((t_up, 0.0), (mission.duration_s - t_up, THROTTLE_UP)):
+        if length > 1e-9:
+            flight.set_input("throttle", throttle)
+            rows.append(flight.run(length))
+    meta = {"vehicle": sim.vehicle.name, "source": "sim", "rate_hz": f"{1.0 / sim.settings.dt_s:g}",
+            "mission": mission.name, "controller": gains.controller, "seed": seed,
+            "integrator": sim.settings.integrator, "kinematics": sim.settings.kinematics}
+    return Recording.from_array(LOG_COLUMNS, np.vstack(rows), meta)
+
+
+def completed(rec: Recording, mission: WaypointMission) -> bool:
+    """The flight flew the mission: it left the floor and no failsafe (tracker loss, link) landed it early."""
+    reasons = set(np.unique(rec["land_reason"]).astype(int)) - {0}
+    ok = {LAND_MISSION_END} if mission.land_at_end else set()
+    return bool(np.nanmax(rec["true_z"]) > 0.1) and reasons <= ok
+
+
+def tracking_error(rec: Recording) -> float:
+    """RMS distance of the true position from the (sigmoid-shaped) command while tracking waypoints, m."""
+    sel = np.isin(rec["fsm_state"], TRACKING_STATES)
+    d = np.sqrt((rec["true_x"] - rec["cmd_x"]) ** 2 + (rec["true_y"] - rec["cmd_y"]) ** 2
+                + (rec["true_z"] - rec["cmd_z_sigmoid"]) ** 2)[sel]
+    return float(np.sqrt(np.mean(d * d))) if len(d) else float("nan")
+
+
+def cut_gaps(rec: Recording, gaps_s: list[list[float]]) -> Recording:
+    """The recording with the rows inside each [t0, t1) removed (a log with holes)."""
+    keep = np.ones(len(rec), bool)
+    for t0, t1 in gaps_s:
+        keep &= ~((rec["t"] >= t0) & (rec["t"] < t1))
+    return rec.slice(keep)
+
+
+# ------------------------------------------------------------------------------------------ the set
+def _flight_cfgs(base: SimConfig, gains: GainsConfig, effects: dict, sensors: dict, gains_patch: dict, name: str):
+    sim = apply_effects(base, effects, f"case {name}") if effects else base
+    if sensors:
+        sim = apply_overrides(sim, {"sensors": sensors}, f"case {name} sensors")
+    g = apply_overrides(gains, gains_patch, f"case {name} gains") if gains_patch else gains
+    return sim, g
+
+
+def generate_cases(seed: int = 0, include=("single", "pair", "clean", "robustness"), names=None,
+                   config: GeneratorConfig | None = None) -> list[GeneratedCase]:
+    """Fly the proof set in memory; `names` restricts it to some case names."""
+    gc = config or load_generator_config()
+    base, gains = load_sim_config(), load_gains()
+    out: list[GeneratedCase] = []
+    specs = {c.name: c for c in gc.cases}
+
+    def want(n):
+        return names is None or n in names
+
+    def one(spec: CaseSpec, kind: str, s: int, sensors=None, gains_patch=None, gaps=None, variant=None):
+        sim, g = _flight_cfgs(base, gains, spec.effects, sensors or {}, gains_patch or {}, spec.name)
+        for _ in range(RETRIES):
+            rec = fly(gc.mission, sim, g, s, spec.battery_start_v)
+            if completed(rec, gc.mission):
+                break
+            s += RETRY_SEED_STEP
+        twin_sim, twin_g = _flight_cfgs(base, gains, {}, sensors or {}, gains_patch or {}, spec.name)
+        twin = fly(gc.mission, twin_sim, twin_g, s, spec.battery_start_v) if spec.effects else rec
+        te, tw = tracking_error(rec), tracking_error(twin)
+        if gaps:
+            rec = cut_gaps(rec, gaps)
+        return GeneratedCase(spec.name if kind != "robustness" else variant["name"], kind, spec.effects,
+                             spec.tolerance, s, rec, te, tw, variant or {})
+
+    k = 0
+    if "single" in include:
+        for spec in gc.cases:
+            k += 1
+            if want(spec.name):
+                out.append(one(spec, "single", seed * 1000 + k))
+    if "pair" in include:
+        for spec in gc.pairs:
+            k += 1
+            if want(spec.name):
+                out.append(one(spec, "pair", seed * 1000 + k))
+    if "clean" in include:
+        for s in gc.clean_seeds:
+            if want(f"clean_{s}"):
+                c = one(CaseSpec(name=f"clean_{s}"), "clean", seed * 1000 + s)
+                out.append(c)
+    if "robustness" in include:
+        for r in gc.robustness:
+            k += 1
+            if not want(r.name):
+                continue
+            spec = specs[r.case] if r.case != "clean" else CaseSpec(name="clean")
+            variant = {"name": r.name, "case": r.case, "gains": r.gains, "sensors": r.sensors, "gaps_s": r.gaps_s}
+            out.append(one(spec, "robustness", seed * 1000 + k, r.sensors, r.gains, r.gaps_s, variant))
+    return out
+
+
+def case_names(config: GeneratorConfig | None = None) -> list[str]:
+    gc = config or load_generator_config()
+    return ([c.name for c in gc.cases] + [c.name for c in gc.pairs] + [f"clean_{s}" for s in gc.clean_seeds]
+            + [r.name for r in gc.robustness])
+
+
+def write_proof_set(out: str | Path, seed: int = 0, progress=None, names=None) -> dict:
+    """Write one CSV per case (no `true_` columns) and manifest.json; return the manifest (`names`: a subset)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cases = generate_cases(seed, names=names)
+    entries = []
+    for i, c in enumerate(cases):
+        if progress:
+            progress(i / len(cases), f"writing {c.name}")
+        f = f"{c.name}.csv"
+        write_recording(out / f, c.recording.without_truth())
+        entries.append(c.manifest_entry(f))
+    gc = load_generator_config()
+    manifest = {"generator": "sim.diagnosis.generate", "seed": seed, "mission": gc.mission.name,
+                "concealment": {"factor": gc.concealment_factor, "margin_m": gc.concealment_margin_m,
+                                "metric": "RMS of true position minus command while tracking, m"},
+                "cases": entries}
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=2))
+    if progress:
+        progress(1.0, "done")
+    return manifest

@@ -1,0 +1,72 @@
+"""Savitzky-Golay kernels and their "matched" smoothing kernels.
+
+A derivative estimated by an SG filter from samples of a signal x (spacing
+`dt_coarse`) is a weighted average of the derivative x^(d) itself:
+    sum_i h_i x(i dt_coarse) = integral K_d(s) x^(d)(s) ds,
+    K_d(s) = sum_{i dt_coarse > s} h_i (i dt_coarse - s)^(d-1) / (d-1)!     (Peano kernel)
+`matched_kernel` samples K_d on a fine grid (spacing `dt_fine`, hat-function
+weights), so that a rate signal measured by another sensor (gyro for the
+attitude derivative, accelerometer for the position's second derivative, or
+the model's prediction for the gyro derivative) can be smoothed by exactly the
+filter the differentiated signal went through.  Both sides of every comparison
+then see the same frequency response, and the residual is model error, not
+filter error.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.ndimage import correlate1d
+from scipy.signal import savgol_coeffs
+
+SUBSAMPLES = 64   # integration points per fine step when sampling the Peano kernel
+
+
+def odd_window(duration_s: float, dt: float, minimum: int = 5) -> int:
+    """An odd number of samples spanning about duration_s."""
+    n = int(round(duration_s / dt))
+    n = max(n, minimum)
+    return n if n % 2 == 1 else n + 1
+
+
+def sg_kernel(window: int, deriv: int, dt: float, order: int | None = None) -> np.ndarray:
+    """SG weights in 'dot' orientation: y[c] = sum_j h[j] x[c - W + j] (W = window // 2)."""
+    order = order if order is not None else max(2, deriv)
+    return savgol_coeffs(window, order, deriv=deriv, delta=dt, use="dot")
+
+
+def matched_kernel(h: np.ndarray, deriv: int, dt_coarse: float, dt_fine: float) -> np.ndarray:
+    """Fine-grid weights w (dot orientation, centred) with sum_k w_k y(k dt_fine) = SG derivative of the integral of y."""
+    W = len(h) // 2
+    pos = (np.arange(len(h)) - W) * dt_coarse
+    half = int(math.ceil(W * dt_coarse / dt_fine)) + 1
+    k = np.arange(-half, half + 1)
+    # hat function of fine sample k spans [(k-1) dt, (k+1) dt]; integrate K_d times the hat numerically
+    u = (np.arange(2 * SUBSAMPLES) + 0.5) / SUBSAMPLES - 1.0          # in units of dt_fine, in (-1, 1)
+    hat = 1.0 - np.abs(u)
+    s = (k[:, None] + u[None, :]) * dt_fine                              # (nk, 2*SUB)
+    diff = pos[None, None, :] - s[:, :, None]                            # i dt_coarse - s
+    fac = math.factorial(deriv - 1)
+    Kd = np.where(diff > 0, h[None, None, :] * diff ** (deriv - 1) / fac, 0.0).sum(axis=2)
+    w = (Kd * hat[None, :]).sum(axis=1) * dt_fine / SUBSAMPLES
+    return w
+
+
+def apply_kernel(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """y[c] = sum_j w[j] x[c - W + j] along axis 0 (zero outside: callers drop the edges)."""
+    return correlate1d(np.asarray(x, float), w, axis=0, mode="constant", cval=0.0)
+
+
+def smooth_segments(x: np.ndarray, w: np.ndarray, segments: list[tuple[int, int]]) -> np.ndarray:
+    """apply_kernel within each [i0, i1) segment; NaN within half a kernel of a segment edge."""
+    out = np.full(np.shape(x), np.nan)
+    W = len(w) // 2
+    for i0, i1 in segments:
+        if i1 - i0 <= 2 * W:
+            continue
+        y = apply_kernel(x[i0:i1], w)
+        y[:W] = np.nan
+        y[len(y) - W:] = np.nan
+        out[i0:i1] = y
+    return out

@@ -1,0 +1,335 @@
+"""The nominal model plus the effect vocabulary, evaluated against the measured signals.
+
+Two groups of residual rows:
+
+* physics (equation error, rows on the log grid every 1/physics_rate_hz):
+  the accelerometer's specific force and the gyro's derivative against what
+  the model predicts from the recorded PWM through the motor lag.  The model
+  is model.md's with the canonical effects of diagnosis.md, identical to
+  `sim.dynamics.derivatives` (a test checks):
+      F_i = K_i (1 + d_i) v_i (V/V_ref)^n ge(h),  tau_i = K_yaw_i (1 + d_i) v_i (V/V_ref)^n
+      ge(h) = 1/(1 - (R/(4h))^2), h = max(z + rotor_h, R/2)
+      f_B = (0, 0, T/m) + R^T (f_wind - D v_W) / m            (accelerometer, m/s^2)
+      w_dot = J^-1 (M - w x J w), M = (l(F3-F4) - dy T, l(F1-F2) + dx T, tau3+tau4-tau1-tau2)
+  Both sides are smoothed by the same kernel: the gyro is differentiated by a
+  Savitzky-Golay filter and the model's angular acceleration smoothed by that
+  filter's matched kernel (`kernels.matched_kernel`), so no filter error is left.
+* consistency (rows at delivered motion-capture samples every 1/consistency_rate_hz):
+  gyro against the body rate of the motion-capture attitude, accelerometer
+  against the motion-capture acceleration rotated into B, motion-capture
+  height against the tilt-corrected sonar.  The IMU side is smoothed by the
+  kernels matched to the motion-capture derivative filters; the motion capture
+  is delayed by delay_s and reads mocap_z = scale z + offset.
+
+`Model.residuals(theta, channels)` returns each channel's residual (NaN-free on
+its valid rows), `theta` laid out by `effects.Vocabulary`.
+"""
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+from scipy.ndimage import maximum_filter1d
+
+from sim.config import SimConfig
+from sim.diagnosis.attitude import rotmat, world_to_body
+from sim.diagnosis.effects import CHANNELS, CONSISTENCY, PHYSICS, Vocabulary
+from sim.diagnosis.kernels import matched_kernel, odd_window, sg_kernel, smooth_segments
+from sim.diagnosis.motors import MotorBank
+from sim.diagnosis.settings import DiagnosisSettings
+from sim.diagnosis.signals import Signals
+
+DELAY_RANGE_S = (0.0, 0.12)   # masks are valid for any motion-capture delay in this range
+
+
+def rotor_loads(v: np.ndarray, K: np.ndarray, KY: np.ndarray, d: np.ndarray, bat: np.ndarray, ge: np.ndarray):
+    """Thrusts F (n, 4), N, and reaction torques tau (n, 4), N m, from motor states v (n, 4, duty above idle).
+
+    bat: (V/V_ref)^n per row (battery_sag); ge: ground-effect factor per row (thrust only, as sim.dynamics).
+    """
+    v = np.maximum(v, 0.0)
+    F = K * (1.0 + d) * v * (bat * ge)[:, None]
+    tau = KY * (1.0 + d) * v * bat[:, None]
+    return F, tau
+
+
+def ground_effect_factor(z: np.ndarray, radius_m: float, rotor_h: float) -> np.ndarray:
+    """1/(1 - (R/(4h))^2), h = z + rotor_h held >= R/2 (diagnosis.md); 1 when R = 0."""
+    if radius_m <= 0.0:
+        return np.ones(np.shape(z))
+    h = np.maximum(z + rotor_h, 0.5 * radius_m)
+    r = radius_m / (4.0 * h)
+    return 1.0 / (1.0 - r * r)
+
+
+def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w: np.ndarray, mass: float,
+               J, arm: float, cg, drag, wind, vz_scale: float = 1.0):
+    """Body specific force (n, 3), m/s^2, and angular acceleration (n, 3), rad/s^2 (model.md + diagnosis.md).
+
+    R: body-to-world (n, 3, 3); vel: velocity in W (n, 3), m/s (vz divided by vz_scale); w: body rates (n, 3).
+    """
+    T = F.sum(axis=1)
+    kxy, kz = drag
+    fx, fy = wind
+    if kxy != 0.0 or kz != 0.0 or fx != 0.0 or fy != 0.0:
+        FW = np.column_stack([fx - kxy * vel[:, 0], fy - kxy * vel[:, 1], -kz * vel[:, 2] / vz_scale])
+        f = world_to_body(R, FW) / mass
+    else:
+        f = np.zeros((len(T), 3))
+    f[:, 2] += T / mass
+    dx, dy = cg
+    jx, jy, jz = J
+    Mx = arm * (F[:, 2] - F[:, 3]) - dy * T
+    My = arm * (F[:, 0] - F[:, 1]) + dx * T
+    Mz = tau[:, 2] + tau[:, 3] - tau[:, 0] - tau[:, 1]
+    wd = np.column_stack([Mx / jx + w[:, 1] * w[:, 2] * (jy - jz) / jx,
+                          My / jy + w[:, 0] * w[:, 2] * (jz - jx) / jy,
+                          Mz / jz + w[:, 0] * w[:, 1] * (jx - jy) / jz])
+    return f, wd
+
+
+def _dilate(mask: np.ndarray, n: int) -> np.ndarray:
+    return maximum_filter1d(mask.astype(np.uint8), size=2 * n + 1) > 0 if n > 0 else mask.copy()
+
+
+class Model:
+    """Residuals of the nominal-plus-effects model on one recording's signals (see module doc)."""
+
+    def __init__(self, sig: Signals, cfg: SimConfig, st: DiagnosisSettings, vocab: Vocabulary, euler_lag: bool = False):
+        self.sig, self.cfg, self.st, self.vocab = sig, cfg, st, vocab
+        v = cfg.vehicle
+        self.K = np.array([m.thrust_gain_n for m in v.motors])
+        self.KY = np.array([m.torque_gain_nm for m in v.motors])
+        self.arm, self.g, self.rotor_h = v.arm_length_m, v.gravity_m_s2, v.rotor_plane_height_m
+        self.v_ref = cfg.battery.v_reference_v
+        self.sonar_mount = cfg.sensors.sonar.mount_offset_m
+        self.nominal_delay = cfg.sensors.mocap.latency_s
+        dt, segs = sig.dt, sig.grid.segments
+        n = len(sig.t)
+
+        # ------------------------------------------------------------ physics rows
+        Wr = odd_window(st.filters.imu_window_s, dt)
+        self.h_rot = sg_kernel(Wr, 1, dt)
+        self.k_rot = matched_kernel(self.h_rot, 1, dt, dt)
+        half = len(self.k_rot) // 2
+        acc_s = smooth_segments(sig.acc, self.k_rot, segs)
+        gyro_s = smooth_segments(sig.gyro, self.k_rot, segs)
+        wdot = smooth_segments(sig.gyro, self.h_rot, segs)
+        stride = max(1, int(round(1.0 / (st.filters.physics_rate_hz * dt))))
+        settle = int(round(st.guards.settle_s / dt))
+        rows = np.concatenate([np.arange(a + settle + half, b - half, stride) for a, b in segs]
+                              or [np.zeros(0, int)]).astype(int)
+        guard = int(round(st.guards.floor_guard_s / dt)) + half
+        airborne = ~_dilate(sig.on_floor, guard)
+        ok = airborne[rows] & np.all(np.isfinite(acc_s[rows]), axis=1) & np.all(np.isfinite(wdot[rows]), axis=1)
+        if sig.mocap is not None:
+            for d in DELAY_RANGE_S + (self.nominal_delay,):
+                ok &= sig.mocap.at(sig.t[rows], d, [sig.mocap.pos[:, 2]])[1]
+        self.p_rows = rows[ok]
+        self.p_t = sig.t[self.p_rows]
+        self.p_acc = acc_s[self.p_rows]
+        self.p_gyro = gyro_s[self.p_rows]
+        self.p_wdot = wdot[self.p_rows]
+        self.p_V = sig.battery[self.p_rows] if sig.battery is not None else np.full(len(self.p_rows), self.v_ref)
+        self.p_V = np.where(np.isfinite(self.p_V), self.p_V, self.v_ref)
+        self.bank = MotorBank(sig.pwm, segs, self.p_rows, self.k_rot, v.pwm_min, v.pwm_max, dt, euler_lag)
+        self.bank_rot = self.bank
+        if sig.pseudo_imu and sig.mocap is not None:
+            # without an IMU the "measured" specific force and rates went through the motion-capture
+            # derivative filters too: the model is smoothed by those filters' matched kernels as well
+            dtm = sig.mocap.dt
+            Wc = 2 * int(round(sig.mocap.half_window_s / dtm)) + 1
+            w1 = matched_kernel(sg_kernel(Wc, 1, dtm, order=2), 1, dtm, dt)
+            w2 = matched_kernel(sg_kernel(Wc, 2, dtm, order=2), 2, dtm, dt)
+            self.bank = MotorBank(sig.pwm, segs, self.p_rows, np.convolve(self.k_rot, w2), v.pwm_min, v.pwm_max,
+                                  dt, euler_lag)
+            self.bank_rot = MotorBank(sig.pwm, segs, self.p_rows, np.convolve(self.k_rot, w1), v.pwm_min,
+                                      v.pwm_max, dt, euler_lag)
+        self._pose_cache: OrderedDict = OrderedDict()
+        # the fallback attitude without motion capture: level, heading from the magnetometer if any
+        self.floor = sig.floor_level
+
+        # ------------------------------------------------------------ consistency rows
+        self.c_t = np.zeros(0)
+        self.c_ok = np.zeros(0, bool)
+        self.c_height_ok = np.zeros(0, bool)
+        m = sig.mocap
+        if m is not None and not sig.pseudo_imu:
+            dtm = m.dt
+            Wc = 2 * int(round(m.half_window_s / dtm)) + 1
+            w1 = matched_kernel(sg_kernel(Wc, 1, dtm, order=2), 1, dtm, dt)
+            w2 = matched_kernel(sg_kernel(Wc, 2, dtm, order=2), 2, dtm, dt)
+            self.gyro_eq = smooth_segments(sig.gyro, w1, segs)
+            self.acc_eq = smooth_segments(sig.acc, w2, segs)
+            cstride = max(1, int(round(1.0 / (st.filters.consistency_rate_hz * dtm))))
+            idx = np.flatnonzero(m.ok)
+            idx = idx[::cstride] if len(idx) else idx
+            # no comparison across a touch-down or lift-off (impacts; the floor stops the vehicle)
+            trans = np.zeros(n, bool)
+            trans[1:] = sig.on_floor[1:] != sig.on_floor[:-1]
+            near = _dilate(trans, int(round((st.guards.floor_guard_s + m.half_window_s + 0.1) / dt)))
+            ct = m.t[idx]
+            okc = np.ones(len(idx), bool)
+            for d in DELAY_RANGE_S + (self.nominal_delay,):
+                tq = ct - d
+                k = np.clip(np.searchsorted(sig.t, tq), 0, n - 1)
+                okc &= ~near[k] & (tq >= sig.t[0]) & (tq <= sig.t[-1])
+                g = self._grid_interp(self.gyro_eq, tq)
+                a = self._grid_interp(self.acc_eq, tq)
+                okc &= np.all(np.isfinite(g), axis=1) & np.all(np.isfinite(a), axis=1)
+            idx, ct = idx[okc], ct[okc]
+            self.c_idx, self.c_t = idx, ct
+            self.c_rates = m.rates[idx]
+            self.c_accW = m.acc[idx]
+            self.c_ang = m.ang[idx]
+            self.c_R = rotmat(m.ang[idx, 0], m.ang[idx, 1], m.ang[idx, 2])
+            self.c_z = m.pos[idx, 2]
+            self.c_tilt = np.cos(m.ang[idx, 0]) * np.cos(m.ang[idx, 1])
+            self.c_ok = np.ones(len(idx), bool)
+            if sig.sonar is not None:
+                hk = np.ones(len(idx), bool)
+                for d in DELAY_RANGE_S + (self.nominal_delay,):
+                    hk &= np.isfinite(self._grid_interp(sig.sonar, ct - d))
+                self.c_height_ok = hk
+            else:
+                self.c_height_ok = np.zeros(len(idx), bool)
+            self._cons_cache: OrderedDict = OrderedDict()
+
+        self.has = {"mocap": m is not None, "consistency": m is not None and len(self.c_t) > 0,
+                    "battery": sig.battery is not None, "sonar": bool(self.c_height_ok.any()), "imu": not sig.pseudo_imu}
+        # channel -> (group, valid mask)
+        self.valid = {}
+        for c in PHYSICS:
+            self.valid[c] = np.ones(len(self.p_rows), bool)
+        for c in CONSISTENCY:
+            self.valid[c] = self.c_height_ok.copy() if c == "mocap_z_vs_sonar" else self.c_ok.copy()
+        self.times = {c: (self.p_t if c in PHYSICS else self.c_t) for c in CHANNELS}
+        # relative noise weights: the sonar's noise grows with height (model.md), the other sensors' does not
+        self.weight = {c: np.ones(len(self.times[c])) for c in CHANNELS}
+        if self.has["sonar"]:
+            so = cfg.sensors.sonar
+            h = np.nan_to_num(self._grid_interp(sig.sonar, self.c_t - self.nominal_delay), nan=0.0)
+            s = so.noise_std_m + so.noise_growth_per_m * np.maximum(h, 0.0) + 0.3 * so.resolution_m
+            w = 1.0 / s
+            self.weight["mocap_z_vs_sonar"] = w / np.mean(w[self.c_height_ok])
+
+    # ------------------------------------------------------------------------------------ helpers
+    def _grid_interp(self, arr: np.ndarray, tq: np.ndarray) -> np.ndarray:
+        """Linear interpolation of a grid signal (n,) or (n, k) at times tq; NaN where a neighbour is NaN."""
+        t = self.sig.t
+        j = np.clip(np.searchsorted(t, tq), 1, len(t) - 1)
+        w = (tq - t[j - 1]) / (t[j] - t[j - 1])
+        if arr.ndim == 2:
+            w = w[:, None]
+        out = (1 - w) * arr[j - 1] + w * arr[j]
+        # across a time gap in the log, do not interpolate
+        gap = (t[j] - t[j - 1]) > 1.5 * self.sig.dt
+        out[gap] = np.nan
+        return out
+
+    def pose(self, delay_s: float):
+        """Attitude R (n_p, 3, 3), velocity (n_p, 3) and mocap height (n_p,) at the physics rows."""
+        key = float(delay_s)
+        if key in self._pose_cache:
+            return self._pose_cache[key]
+        m = self.sig.mocap
+        if m is None:
+            n = len(self.p_rows)
+            R = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
+            out = (R, np.zeros((n, 3)), np.full(n, np.nan))
+        else:
+            (ang, vel, pos), _ = m.at(self.p_t, key, [m.ang, m.vel, m.pos])
+            out = (rotmat(ang[:, 0], ang[:, 1], ang[:, 2]), vel, pos[:, 2])
+        self._pose_cache[key] = out
+        if len(self._pose_cache) > 16:
+            self._pose_cache.popitem(last=False)
+        return out
+
+    def _imu_at_mocap(self, delay_s: float):
+        key = float(delay_s)
+        if key in self._cons_cache:
+            return self._cons_cache[key]
+        tq = self.c_t - key
+        g = self._grid_interp(self.gyro_eq, tq)
+        a = self._grid_interp(self.acc_eq, tq)
+        s = self._grid_interp(self.sig.sonar, tq) if self.sig.sonar is not None else np.full(len(tq), np.nan)
+        out = (np.nan_to_num(g), np.nan_to_num(a), np.nan_to_num(s))
+        self._cons_cache[key] = out
+        if len(self._cons_cache) > 16:
+            self._cons_cache.popitem(last=False)
+        return out
+
+    def unpack(self, theta: np.ndarray) -> dict:
+        vb = self.vocab
+        return {name: theta[vb.slices[name]] for name in vb.effects}
+
+    # ------------------------------------------------------------------------------------ model
+    def thrusts(self, theta: np.ndarray, bank: MotorBank | None = None):
+        """Rotor thrusts F (n_p, 4), N, torques (n_p, 4), N m, and total T (n_p,) at the physics rows."""
+        P = self.unpack(theta)
+        n_exp = float(P["battery_sag"][0])
+        sv = (bank or self.bank).all(P["motor_lag_mismatch"], float(P["idle_offset"][0]))
+        bat = (self.p_V / self.v_ref) ** n_exp if n_exp != 0.0 else np.ones(len(self.p_rows))
+        F, tau = rotor_loads(sv, self.K, self.KY, P["motor_gain_mismatch"], bat, self.ground_factor(theta))
+        return F, tau, F.sum(axis=1)
+
+    def height(self, theta: np.ndarray) -> np.ndarray:
+        """Height above the floor at the physics rows, m, from the motion capture corrected by scale/offset."""
+        P = self.unpack(theta)
+        scale, offset = P["mocap_height_scale"]
+        _, _, zm = self.pose(float(P["mocap_latency"][0]))
+        floor = self.floor if self.floor is not None else offset
+        z = (zm - floor) / scale
+        return np.where(np.isfinite(z), z, 1.0)
+
+    def ground_factor(self, theta: np.ndarray) -> np.ndarray:
+        R_ge = float(theta[self.vocab.slices["ground_effect"]][0])
+        if R_ge <= 0.0:
+            return np.ones(len(self.p_rows))
+        return ground_effect_factor(self.height(theta), R_ge, self.rotor_h)
+
+    def physics(self, theta: np.ndarray) -> dict[str, np.ndarray]:
+        P = self.unpack(theta)
+        F, tau, _ = self.thrusts(theta)
+        R, vel, _ = self.pose(float(P["mocap_latency"][0]))
+        f, wd = rigid_body(F, tau, R, vel, self.p_gyro - P["gyro_bias"], float(P["mass_error"][0]),
+                           P["inertia_error"], self.arm, P["cg_offset"], P["body_drag"], P["wind"],
+                           float(P["mocap_height_scale"][0]))
+        if self.bank_rot is not self.bank:
+            F, tau, _ = self.thrusts(theta, self.bank_rot)
+            _, wd = rigid_body(F, tau, R, vel, self.p_gyro - P["gyro_bias"], float(P["mass_error"][0]),
+                               P["inertia_error"], self.arm, P["cg_offset"], P["body_drag"], P["wind"],
+                               float(P["mocap_height_scale"][0]))
+        r = self.p_acc - P["accel_bias"] - f
+        q = self.p_wdot - wd
+        return {"acc_x": r[:, 0], "acc_y": r[:, 1], "acc_z": r[:, 2],
+                "ang_acc_x": q[:, 0], "ang_acc_y": q[:, 1], "ang_acc_z": q[:, 2]}
+
+    def consistency(self, theta: np.ndarray) -> dict[str, np.ndarray]:
+        P = self.unpack(theta)
+        g, a, son = self._imu_at_mocap(float(P["mocap_latency"][0]))
+        out = {}
+        rg = g - P["gyro_bias"] - self.c_rates
+        scale, offset = P["mocap_height_scale"]
+        aw = self.c_accW / np.array([1.0, 1.0, scale])
+        aw[:, 2] += self.g
+        ra = a - P["accel_bias"] - world_to_body(self.c_R, aw)
+        for i, ax in enumerate("xyz"):
+            out[f"gyro_vs_mocap_{ax}"] = rg[:, i]
+            out[f"acc_vs_mocap_{ax}"] = ra[:, i]
+        h_son = son * self.c_tilt - self.sonar_mount
+        out["mocap_z_vs_sonar"] = self.c_z - (scale * h_son + offset)
+        return out
+
+    def weighted(self, res: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Residuals times their relative noise weight (what fits and noise scales use)."""
+        return {c: r * self.weight[c] for c, r in res.items()}
+
+    def residuals(self, theta: np.ndarray, channels=CHANNELS) -> dict[str, np.ndarray]:
+        """Residual (measured minus model) of each requested channel on all its rows (use self.valid)."""
+        out = {}
+        if any(c in PHYSICS for c in channels) and len(self.p_rows):
+            out.update(self.physics(theta))
+        if any(c in CONSISTENCY for c in channels) and len(self.c_t):
+            out.update(self.consistency(theta))
+        return {c: out[c] for c in channels if c in out}

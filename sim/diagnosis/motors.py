@@ -1,0 +1,66 @@
+"""Motor states reconstructed from the recorded PWM: v_i, the first-order lag of the duty above idle.
+
+model.md eq. 20-21: v_dot = omega (c - v), c = clip(u, pwm_min, pwm_max) - idle,
+c >= 0.  The PWM u_k logged at row k is held over [t_k, t_k+1], so the state at
+row k+1 is exactly v_k+1 = a v_k + (1 - a) c_k with a = exp(-omega dt) (the
+simulator's RK4 agrees to 1e-8; a recording flown with the Euler integrator
+uses a = 1 - omega dt).  Each segment starts from v = c (the lag settled), and
+the rows within `settle_s` of a segment start are not compared.
+
+`MotorBank` caches the smoothed states at the comparison rows per (rotor,
+omega, idle), because a fit perturbs one rotor's bandwidth at a time.
+"""
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+from scipy.signal import lfilter
+
+from sim.diagnosis.kernels import apply_kernel
+
+CACHE_PER_MOTOR = 48
+
+
+def motor_states(u: np.ndarray, segments, omega: float, idle: float, pwm_min: float, pwm_max: float,
+                 dt: float, euler: bool = False) -> np.ndarray:
+    """v (n,) for one rotor's PWM u (n,) on a uniform grid (spacing dt, s) split into segments."""
+    c = np.clip(u, pwm_min, pwm_max) - idle
+    c = np.maximum(c, 0.0)
+    a = 1.0 - omega * dt if euler else float(np.exp(-omega * dt))
+    v = np.empty_like(c)
+    for i0, i1 in segments:
+        seg = c[i0:i1]
+        # y[k] = a y[k-1] + (1 - a) x[k-1], y[0] = x[0]
+        y, _ = lfilter([0.0, 1.0 - a], [1.0, -a], seg, zi=[seg[0]])
+        y[0] = seg[0]
+        v[i0:i1] = y
+    return v
+
+
+class MotorBank:
+    """Smoothed motor states S[v_i] at the comparison rows, cached per (rotor, omega, idle)."""
+
+    def __init__(self, pwm: np.ndarray, segments, rows: np.ndarray, kernel: np.ndarray, pwm_min: float,
+                 pwm_max: float, dt: float, euler: bool = False):
+        self.pwm, self.segments, self.rows, self.kernel = pwm, segments, rows, kernel
+        self.pwm_min, self.pwm_max, self.dt, self.euler = pwm_min, pwm_max, dt, euler
+        self._cache: list[OrderedDict] = [OrderedDict() for _ in range(4)]
+
+    def raw(self, i: int, omega: float, idle: float) -> np.ndarray:
+        return motor_states(self.pwm[:, i], self.segments, omega, idle, self.pwm_min, self.pwm_max, self.dt, self.euler)
+
+    def smoothed(self, i: int, omega: float, idle: float) -> np.ndarray:
+        key = (float(omega), float(idle))
+        c = self._cache[i]
+        if key in c:
+            c.move_to_end(key)
+            return c[key]
+        v = apply_kernel(self.raw(i, omega, idle), self.kernel)[self.rows]
+        c[key] = v
+        if len(c) > CACHE_PER_MOTOR:
+            c.popitem(last=False)
+        return v
+
+    def all(self, omegas, idle: float) -> np.ndarray:
+        return np.column_stack([self.smoothed(i, omegas[i], idle) for i in range(4)])

@@ -1,0 +1,302 @@
+"""`diagnose(recording, vehicle_cfg)`: locate, explain and show a sim-vs-real mismatch (diagnosis.md).
+
+Pipeline: signals (signals.py) -> nominal-plus-effects model on the recorded
+PWM (model.py) -> noise scale of every residual channel -> blocked
+cross-validation and forward selection over the 14 effects (selection.py) ->
+findings with parameters, one-std uncertainties, held-out RMSE before/after
+and a sentence (summary.py) -> where the nominal model is wrong (locate.py) ->
+the thesis' height mapping factors (heightmap.py) -> short-horizon replays of
+the recorded PWM through the simulator, nominal and fitted (replay.py).
+
+The result is the JSON of diagnosis.md (keys `recording`, `nominal`,
+`mismatches`, `findings`, `unexplained_rmse`) plus more keys: `unexplained`,
+`height_mapping`, `replay`, `selection`, `data`, `cross_validation`.
+"""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sim.config import SimConfig, VehicleConfig, load_sim_config, read_yaml, validate
+from sim.diagnosis.effects import CHANNEL_INFO, CHANNELS, PHYSICS, Vocabulary
+from sim.diagnosis.fitting import Fitter, noise_scales
+from sim.diagnosis.heightmap import height_mapping
+from sim.diagnosis.locate import find_mismatches
+from sim.diagnosis.model import Model
+from sim.diagnosis.regimes import regime_variables
+from sim.diagnosis.replay import run_replays
+from sim.diagnosis.selection import CrossValidation, CVResult, ForwardSelection
+from sim.diagnosis.settings import DiagnosisSettings, load_settings
+from sim.diagnosis.signals import DiagnosisError, Signals, prepare
+from sim.diagnosis.summary import sentence
+from sim.recording import Recording
+
+MIN_CHANNEL_ROWS = 30
+HEADLINE_SHARE = 0.2   # a finding's headline signal carries at least this share of its held-out gain
+GROUPS = {   # the nominal/unexplained summary metrics: name -> channels
+    "acc_rmse": ("acc_x", "acc_y", "acc_z"),
+    "ang_acc_rmse": ("ang_acc_x", "ang_acc_y", "ang_acc_z"),
+    "gyro_vs_mocap_rmse": ("gyro_vs_mocap_x", "gyro_vs_mocap_y", "gyro_vs_mocap_z"),
+    "acc_vs_mocap_rmse": ("acc_vs_mocap_x", "acc_vs_mocap_y", "acc_vs_mocap_z"),
+    "height_rmse": ("mocap_z_vs_sonar",),
+}
+NEEDS_TEXT = {"mocap": "motion capture", "consistency": "both the IMU and the motion capture", "battery": "battery_v",
+              "sonar": "sonar readings above its minimum range"}
+
+
+# ------------------------------------------------------------------------------------------ config
+def load_vehicle_config(cfg=None) -> SimConfig:
+    """The nominal configuration: a SimConfig, a VehicleConfig, a path to either kind of YAML, or None (default)."""
+    if cfg is None:
+        return load_sim_config()
+    if isinstance(cfg, SimConfig):
+        return cfg
+    base = load_sim_config()
+    if isinstance(cfg, VehicleConfig):
+        return validate(SimConfig, {**base.model_dump(), "vehicle": cfg.model_dump()}, "vehicle")
+    path = Path(cfg)
+    data = read_yaml(path)
+    if "vehicle" in data:
+        return load_sim_config(path)
+    return validate(SimConfig, {**base.model_dump(), "vehicle": data}, path)
+
+
+# ------------------------------------------------------------------------------------------ pieces
+class Context:
+    """What one diagnosis run builds, kept for the report."""
+
+    def __init__(self, rec: Recording, cfg: SimConfig, st: DiagnosisSettings):
+        self.rec, self.cfg, self.st = rec, cfg, st
+        self.sig: Signals = prepare(rec, cfg, st)
+        self.vocab = Vocabulary(cfg)
+        self.model = Model(self.sig, cfg, st, self.vocab, euler_lag=rec.meta.get("integrator") == "euler")
+        res = self.model.residuals(self.vocab.nominal)
+        res = {c: r for c, r in res.items() if self.model.valid[c].sum() >= MIN_CHANNEL_ROWS}
+        if not res:
+            raise DiagnosisError("no airborne data with motion measurements to compare with the model")
+        f = st.filters
+        lag = {c: (f.imu_window_s + 1.0 / f.physics_rate_hz) if c in PHYSICS
+               else (f.consistency_window_s + 1.0 / f.consistency_rate_hz) for c in res}
+        self.sigma = noise_scales(self.model.weighted(res), self.model.valid, self.model.times, lag)
+        self.fitter = Fitter(self.model, self.vocab, self.sigma)
+        self.cv = CrossValidation(self.model, self.fitter, st.selection)
+        self.available, self.untestable = [], {}
+        for name, e in self.vocab.effects.items():
+            missing = [n for n in e.needs if not self.model.has[n]]
+            chans = [c for c in e.channels if c in self.sigma]
+            if missing:
+                self.untestable[name] = "needs " + ", ".join(NEEDS_TEXT.get(n, n) for n in missing)
+            elif not chans:
+                self.untestable[name] = "none of its signals has data"
+            else:
+                self.available.append(name)
+
+    def theta_from(self, effects: dict[str, dict[str, float]]) -> np.ndarray:
+        th = self.vocab.nominal.copy()
+        for name, p in effects.items():
+            e = self.vocab[name]
+            th[self.vocab.slices[name]] = [p[q.name] for q in e.params]
+        return th
+
+    def effects_of(self, theta: np.ndarray, names) -> dict:
+        return {n: self.vocab.get(theta, n) for n in names}
+
+    def heldout(self, fold_thetas: list[np.ndarray]) -> dict[str, np.ndarray]:
+        """Cross-validated residuals from per-fold parameters (what CrossValidation.run computes)."""
+        held = {c: np.zeros(len(self.model.times[c])) for c in self.sigma}
+        for f, th in enumerate(fold_thetas):
+            res = self.model.residuals(th, list(self.sigma))
+            for c in self.sigma:
+                m = self.cv.test[f][c]
+                held[c][m] = res[c][m]
+        return held
+
+    def rms(self, res: dict[str, np.ndarray], channels) -> float | None:
+        xs = [res[c][self.model.valid[c]] for c in channels if c in res]
+        xs = [x for x in xs if len(x)]
+        if not xs:
+            return None
+        x = np.concatenate(xs)
+        return float(np.sqrt(np.mean(x * x)))
+
+    def group_rms(self, res) -> dict:
+        out = {}
+        for g, ch in GROUPS.items():
+            v = self.rms(res, ch)
+            if v is not None:
+                out[g] = v
+        out["by_signal"] = {c: self.rms(res, [c]) for c in CHANNELS if c in res}
+        return out
+
+    def fold_of_time(self, t: float) -> int:
+        b = int(np.clip(np.searchsorted(self.cv.edges, t, side="right") - 1, 0, self.st.selection.blocks - 1))
+        return b % self.st.selection.folds
+
+
+def _std(ctx: Context, cvr: CVResult, effect: str) -> np.ndarray:
+    vb = ctx.vocab
+    sl = vb.slices[effect]
+    free = list(cvr.fit.free)
+    pos = [free.index(i) for i in range(sl.start, sl.stop)]
+    sw = cvr.fit.std[pos]
+    ft = np.array([th[sl] for th in cvr.fold_thetas])
+    k = len(ft)
+    jk = np.sqrt((k - 1) / k * ((ft - ft.mean(axis=0)) ** 2).sum(axis=0))
+    return np.maximum(sw, jk)
+
+
+def _headline(own, gains, before, after, ch_index) -> str:
+    """The finding's signal: of the channels carrying at least HEADLINE_SHARE of its gain, the best relative fit."""
+    top = max(gains.values())
+    cands = [c for c in own if gains[c] >= HEADLINE_SHARE * top] or own
+
+    def rel(c):
+        b = before.block_sse[:, ch_index[c]].sum()
+        return gains[c] / b if b > 0 else 0.0
+    return max(cands, key=rel)
+
+
+def _summary_context(ctx: Context, mapping: dict) -> dict:
+    cfg = ctx.cfg
+    v = cfg.vehicle
+    sig = ctx.sig
+    air = ~sig.on_floor
+    speed = 0.3
+    if sig.mocap is not None:
+        (vel,), ok = sig.mocap.at(sig.t, cfg.sensors.mocap.latency_s, [sig.mocap.vel])
+        sp = np.hypot(vel[:, 0], vel[:, 1])[ok & air]
+        if len(sp):
+            speed = float(np.percentile(sp, 90))
+    out = {"mass_kg": v.mass_kg, "g": v.gravity_m_s2, "K": float(np.mean([m.thrust_gain_n for m in v.motors])),
+           "idle": v.pwm_min, "omega": float(np.mean([m.bandwidth_rad_s for m in v.motors])),
+           "J": (v.jxx_kgm2, v.jyy_kgm2, v.jzz_kgm2), "v_ref": cfg.battery.v_reference_v,
+           "latency": cfg.sensors.mocap.latency_s, "rotor_h": v.rotor_plane_height_m,
+           "weight_n": v.mass_kg * v.gravity_m_s2, "speed_m_s": speed,
+           "k_map": mapping.get("by_height_command") or mapping.get("bands")}
+    if sig.battery is not None and np.isfinite(sig.battery[air]).any():
+        out["battery_v"] = float(np.nanmean(sig.battery[air]))
+    return out
+
+
+def _clean(x):
+    """JSON-safe: floats rounded sensibly, NaN/inf as None, numpy types unwrapped."""
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items() if not str(k).startswith("_")}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        x = float(x)
+        return round(x, 6 - int(math.floor(math.log10(abs(x)))) if x != 0 else 0) if math.isfinite(x) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, np.bool_):
+        return bool(x)
+    if isinstance(x, np.ndarray):
+        return _clean(x.tolist())
+    return x
+
+
+# ------------------------------------------------------------------------------------------ entry
+def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: DiagnosisSettings | None = None,
+             name: str | None = None) -> dict:
+    """Diagnose one recording against the nominal model; the JSON of diagnosis.md as a dict.
+
+    recording: a Recording (its `true_` columns are dropped here); vehicle_cfg: SimConfig, VehicleConfig, a YAML
+    path or None for the default Qball-X4; progress(fraction, message) is called as the work proceeds.
+    Raises DiagnosisError (a ValueError) with a one-line reason when the recording cannot be used.
+    """
+    t_start = time.perf_counter()
+    say = progress or (lambda frac, msg: None)
+    cfg = load_vehicle_config(vehicle_cfg)
+    st = settings or load_settings()
+    rec = recording.without_truth()
+    say(0.0, "preparing signals")
+    ctx = Context(rec, cfg, st)
+    vb, model = ctx.vocab, ctx.model
+
+    fs = ForwardSelection(model, vb, ctx.fitter, ctx.cv, st.selection, ctx.available,
+                          progress=lambda f, m: say(0.05 + 0.8 * f, m))
+    chosen, nominal_cv, final_cv = fs.run()
+    say(0.86, "locating mismatches")
+
+    # ---------------------------------------------------------------- findings
+    names = [c.effect for c in chosen]
+    fitted_hs = vb.get(final_cv.theta, "mocap_height_scale") if "mocap_height_scale" in names else None
+    mapping = height_mapping(rec, ctx.sig, float(final_cv.theta[vb.slices["mocap_latency"]][0]), fitted_hs)
+    sctx = _summary_context(ctx, mapping)
+    findings = []
+    ch_index = {c: j for j, c in enumerate(ctx.cv.channels)}
+    for k, cand in enumerate(chosen):
+        before = chosen[k - 1].cv if k else nominal_cv
+        after = cand.cv
+        e = cand.effect
+        own = [c for c in vb[e].channels if c in ch_index]
+        gains = {c: before.block_sse[:, ch_index[c]].sum() - after.block_sse[:, ch_index[c]].sum() for c in own}
+        head = _headline(own, gains, before, after, ch_index)
+        params = vb.get(final_cv.theta, e)
+        std = dict(zip(params, _std(ctx, final_cv, e)))
+        by_signal = {c: {"rmse_before": ctx.rms(before.heldout, [c]), "rmse_after": ctx.rms(after.heldout, [c])}
+                     for c in own}
+        findings.append({
+            "effect": e,
+            "parameters": params,
+            "uncertainty": std,
+            "rmse_before": ctx.rms(before.heldout, [head]),
+            "rmse_after": ctx.rms(after.heldout, [head]),
+            "signal": head,
+            "unit": CHANNEL_INFO[head][1],
+            "summary": sentence(e, params, std, sctx, cand.ties, cand.tie_details, st.selection.tie_z),
+            "nominal_parameters": vb.get(vb.nominal, e),
+            "indistinguishable_from": cand.ties,
+            "alternatives": cand.tie_details,
+            "held_out_gain": cand.relative_gain,
+            "held_out_z": cand.z,
+            "parameter_z": cand.parameter_z,
+            "rmse_by_signal": by_signal,
+            "cv_fold_parameters": [ctx.effects_of(th, names[:k + 1]) for th in after.fold_thetas],
+        })
+
+    # ---------------------------------------------------------------- locate, replay
+    delay = float(final_cv.theta[vb.slices["mocap_latency"]][0])
+    sc, off = final_cv.theta[vb.slices["mocap_height_scale"]]
+    regimes = regime_variables(ctx.sig, delay, float(sc), float(off))
+    air_t = ctx.sig.t[~ctx.sig.on_floor]
+    nom_res = {c: nominal_cv.heldout[c] for c in ctx.sigma}
+    mismatches = find_mismatches(model.times, model.valid, nom_res, model.weight, ctx.sigma, regimes, ctx.sig.t,
+                                 air_t, st.locate)
+    say(0.92, "replaying the recorded PWM")
+    rep_nom = run_replays(model, vb, lambda t: vb.nominal, [], st.replay)
+    rep_fit = run_replays(model, vb, lambda t: final_cv.fold_thetas[ctx.fold_of_time(t)], names, st.replay) \
+        if names else rep_nom
+
+    nominal = ctx.group_rms(nominal_cv.heldout)
+    nominal["noise"] = ctx.sigma
+    nominal["replay"] = rep_nom
+    unexplained = ctx.group_rms(final_cv.heldout)
+    unexplained["replay"] = rep_fit
+    sig = ctx.sig
+    result = {
+        "recording": name or rec.meta.get("file") or rec.meta.get("mission") or "recording",
+        "nominal": nominal,
+        "mismatches": mismatches,
+        "findings": findings,
+        "unexplained_rmse": unexplained.get("acc_rmse", unexplained.get("ang_acc_rmse")),
+        "unexplained": unexplained,
+        "height_mapping": mapping,
+        "selection": {"steps": fs.steps, "available": ctx.available, "untestable": ctx.untestable},
+        "data": {"duration_s": float(sum(sig.t[b - 1] - sig.t[a] for a, b in sig.grid.segments)),
+                 "segments": len(sig.grid.segments), "rate_hz": 1.0 / sig.dt,
+                 "airborne_s": float((~sig.on_floor).sum() * sig.dt),
+                 "physics_rows": int(len(model.p_rows)), "consistency_rows": int(len(model.c_t)),
+                 "mocap_samples": int(len(sig.mocap)) if sig.mocap is not None else 0,
+                 "floor_level_m": sig.floor_level, "notes": sig.notes, "vehicle": cfg.vehicle.name},
+        "cross_validation": {"blocks": st.selection.blocks, "folds": st.selection.folds,
+                             "fold_parameters": [ctx.effects_of(th, names) for th in final_cv.fold_thetas]},
+    }
+    result["wall_time_s"] = time.perf_counter() - t_start
+    say(1.0, "done")
+    return _clean(result)
+

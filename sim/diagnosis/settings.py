@@ -1,0 +1,79 @@
+"""Typed settings of the diagnosis (`configs/diagnosis/diagnosis.yaml`): filters, guards, selection rules.
+
+Every threshold the diagnosis uses is a named field here, validated at load time.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field
+
+from sim.config import CONFIG_DIR, _Strict, load
+
+DIAGNOSIS_DIR = CONFIG_DIR / "diagnosis"
+
+
+class Filters(_Strict):
+    imu_window_s: float = Field(gt=0)
+    consistency_window_s: float = Field(gt=0)
+    battery_window_s: float = Field(gt=0)
+    sonar_window_s: float = Field(gt=0)
+    physics_rate_hz: float = Field(gt=0)
+    consistency_rate_hz: float = Field(gt=0)
+
+
+class Guards(_Strict):
+    min_duration_s: float = Field(gt=0)
+    min_airborne_s: float = Field(gt=0)
+    gap_factor: float = Field(gt=1)
+    settle_s: float = Field(ge=0)
+    floor_margin_m: float = Field(ge=0)
+    floor_guard_s: float = Field(ge=0)
+    max_mocap_gap_s: float = Field(ge=0)
+    sonar_margin_m: float = Field(ge=0)
+
+
+class Selection(_Strict):
+    blocks: int = Field(ge=4)
+    folds: int = Field(ge=2)
+    guard_s: float = Field(ge=0)
+    prescreen: int = Field(ge=1)
+    max_findings: int = Field(ge=1)
+    min_relative_gain: float = Field(gt=0, lt=1)
+    min_block_z: float = Field(gt=0)
+    min_parameter_z: float = Field(gt=0)
+    parameter_penalty: float = Field(ge=0)
+    tie_z: float = Field(ge=0)
+    tie_fraction: float = Field(ge=0, lt=1)
+
+
+class Locate(_Strict):
+    window_s: float = Field(gt=0)
+    threshold: float = Field(gt=0)
+    min_length_s: float = Field(ge=0)
+    merge_s: float = Field(ge=0)
+    max_per_signal: int = Field(ge=1)
+
+
+class Replay(_Strict):
+    horizon_s: float = Field(gt=0)
+    every_s: float = Field(gt=0)
+
+
+class DiagnosisSettings(_Strict):
+    filters: Filters
+    guards: Guards
+    selection: Selection
+    locate: Locate
+    replay: Replay
+
+
+@lru_cache(maxsize=4)
+def _load(path: str) -> DiagnosisSettings:
+    return load(DiagnosisSettings, path)
+
+
+def load_settings(path: str | Path | None = None) -> DiagnosisSettings:
+    """The diagnosis settings (default `configs/diagnosis/diagnosis.yaml`)."""
+    return _load(str(Path(path) if path else DIAGNOSIS_DIR / "diagnosis.yaml"))
