@@ -111,6 +111,7 @@ def test_optimize_writes_a_loadable_camera_file_and_before_after(tmp_path, analy
     (["dop", "--cameras-budget", "5"], "optimize"),
     (["dop", "trajectory", "/nonexistent/path.csv"], "no such file"),
     (["dop", "map", "extra"], "unexpected"),
+    (["dop", "bogus"], "unknown action"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, needle, capsys, analysis):
     rc = main(argv + ["--analysis", analysis, "--no-figures"])

@@ -49,6 +49,17 @@ def test_what_if_files_double_the_cameras():
     np.testing.assert_allclose(fov.rotations[0::2, :, 1], base.rotations[:, :, 1], atol=1e-12)
 
 
+def test_vertical_split_what_if_tilts_pairs_about_the_image_horizontal_axis():
+    base = CameraArray.from_config(load_camera_file(CAMERA_DIR / "aseil.yaml"))
+    v = CameraArray.from_config(load_camera_file(CAMERA_DIR / "aseil_double_vfov.yaml"))
+    up, down = v.forward[0::2], v.forward[1::2]
+    np.testing.assert_allclose(np.degrees(np.arccos(np.sum(up * down, axis=1))), 30.0, atol=1e-9)
+    assert (up[:, 2] > base.forward[:, 2]).all() and (down[:, 2] < base.forward[:, 2]).all()
+    mid = (up + down) / np.linalg.norm(up + down, axis=1, keepdims=True)
+    np.testing.assert_allclose(mid, base.forward, atol=1e-12)
+    np.testing.assert_allclose(v.rotations[0::2, :, 0], base.rotations[:, :, 0], atol=1e-12)
+
+
 def test_orientation_forms_round_trip(tmp_path):
     """camera_entries() writes yaw/pitch/roll; reading them back gives the same rotations,
     also for an explicit rotation matrix and a camera looking straight down."""
@@ -118,7 +129,8 @@ def test_analysis_file_loads_and_validates(tmp_path):
 
 def test_every_camera_file_in_the_config_dir_loads():
     files = sorted(p for p in CAMERA_DIR.glob("*.yaml") if p.name != "dop_analysis.yaml")
-    assert {p.name for p in files} >= {"aseil.yaml", "aseil_double_same_aim.yaml", "aseil_double_fov.yaml"}
+    assert {p.name for p in files} >= {"aseil.yaml", "aseil_double_same_aim.yaml", "aseil_double_fov.yaml",
+                                       "aseil_double_vfov.yaml"}
     for p in files:
         assert len(CameraArray.from_config(load_camera_file(p))) >= 1
         assert math.isfinite(load_camera_file(p).sensor.sigma_rad)

@@ -50,6 +50,7 @@ def test_optimizer_beats_the_aseil_set_with_the_same_budget_and_is_deterministic
     assert r1.after.tracked_fraction >= r1.before.tracked_fraction
     assert r1.after.key() >= r1.after_greedy.key()  # refinement never makes it worse
     assert len(r1.cameras) == 10
+    assert len({tuple(p) for p in r1.cameras.positions}) == 10  # one camera per mount
     # the returned set re-evaluates to the reported objective
     again = evaluate_set(r1.cameras, sample_points(cfg, s), s)
     assert again.tracked == r1.after.tracked and again.pdop_pct == pytest.approx(r1.after.pdop_pct)

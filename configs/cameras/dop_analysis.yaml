@@ -41,6 +41,7 @@ placement:
     grid: [3, 3]            # aim points at the centres of a 3 x 3 split of the zone
     heights_m: [1.0]
   refine:
+    exchange_sweeps: 3      # then the pattern search below
     yaw_step_deg: 8.0
     pitch_step_deg: 6.0
     min_step_deg: 1.0

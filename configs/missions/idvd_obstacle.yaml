@@ -40,6 +40,8 @@ planner: &planner
   # initial simplex edges of the internal parameters: lambda''(0), lambda''(1) (per s^2),
   # start jerk (per m, s units), its angle (rad), goal jerk, its angle, arrival/T_des
   simplex_step: [2.0, 2.0, 10.0, 0.1, 10.0, 0.1, 0.01]
+  simplex_step_snap: [200.0, 0.2]   # snap magnitude (per m, s units) and angle, ends with a given jerk (re-planning)
+  simplex_step_lambda0: 0.3         # log of the start speed-factor scale (re-planning)
   min_speed_factor: 0.05
   weights: {time: 10.0, effort: 0.01, clearance: 10.0, attitude: 1.0, thrust: 1.0, bounds: 1.0, speed_factor: 10.0, separation: 10.0}
   scales: {time_s: 1.0, clearance_m: 0.01, attitude_deg: 0.1, thrust_n: 0.1, bounds_m: 0.01, speed_factor: 0.01, separation_m: 0.01}
@@ -48,4 +50,5 @@ planner: &planner
     lambda_d2: [0.0, 6.0]
     lateral_offset_m: [0.0, 0.6, 1.0, 1.4]
     forward_jerk: [0.0, 60.0]
+    snap_per_m: [500.0, 2000.0]       # tried sideways when an end's jerk is given
     thesis_guess: true

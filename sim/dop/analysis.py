@@ -209,7 +209,7 @@ def run_optimize(cfg: CameraFileConfig, cfg_path, reference: CameraArray, an: Do
         header = ("# Written by `qball dop optimize`; loadable with `qball dop --cameras THIS_FILE`.\n"
                   "# Frame W: x North, y West, z Up, metres; orientation_deg: yaw from +x toward +y,\n"
                   "# pitch = elevation of the optical axis (negative looks down), roll about it.\n")
-        yml.write_text(header + yaml.safe_dump(cam_file, sort_keys=False))
+        yml.write_text(header + yaml.safe_dump(cam_file, sort_keys=False, default_flow_style=None, width=120))
         summary["files"]["cameras"] = str(yml)
         if make_figures:
             heights = s.sample_heights_m

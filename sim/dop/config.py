@@ -258,6 +258,7 @@ class AimSettings(_Strict):
 
 
 class RefineSettings(_Strict):
+    exchange_sweeps: int = Field(ge=0, description="sweeps of 'take a camera out, put back the best free candidate'")
     yaw_step_deg: float = Field(gt=0)
     pitch_step_deg: float = Field(gt=0)
     min_step_deg: float = Field(gt=0, description="stop halving the steps below this, deg")

@@ -13,6 +13,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib import patheffects  # noqa: E402
 from matplotlib.colors import BoundaryNorm  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
@@ -51,7 +52,8 @@ def _decorate(ax, cfg: CameraFileConfig, cams: CameraArray):
         spots.setdefault((round(p[0], 2), round(p[1], 2)), str(name))  # doubled cameras share a spot: label once
     if len(spots) <= _MAX_LABELS:
         for (x, y), name in spots.items():
-            ax.annotate(name, (x, y), textcoords="offset points", xytext=(3, 3), fontsize=7)
+            ax.annotate(name, (x, y), textcoords="offset points", xytext=(3, 3), fontsize=7, zorder=6,
+                        path_effects=[patheffects.withStroke(linewidth=2, foreground="white")])
     if cfg.default_aim_point_m is not None:
         a = cfg.default_aim_point_m
         ax.plot(a[0], a[1], "x", color="k", ms=7)

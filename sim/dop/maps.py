@@ -10,7 +10,7 @@ import numpy as np
 
 from sim.dop.cameras import CameraArray
 from sim.dop.config import RoomConfig, ZoneConfig
-from sim.dop.dop import DopResult, evaluate
+from sim.dop.dop import DEFAULT_RCOND, DopResult, evaluate
 
 
 @dataclass(frozen=True)
@@ -36,7 +36,7 @@ def axis(lo: float, hi: float, spacing: float) -> np.ndarray:
 
 
 def dop_map(cams: CameraArray, x: np.ndarray, y: np.ndarray, z: float, model: str = "pseudorange",
-            ideal: bool = False, min_cameras: int | None = None, rcond: float = 1e-9) -> DopMap:
+            ideal: bool = False, min_cameras: int | None = None, rcond: float = DEFAULT_RCOND) -> DopMap:
     res = evaluate(grid_points(x, y, z), cams, model, ideal, min_cameras, rcond)
     return DopMap(float(z), x, y, res.reshape((len(y), len(x))))
 
@@ -95,7 +95,7 @@ class TrajectoryDop:
 
 
 def trajectory_dop(points, cams: CameraArray, t=None, model: str = "pseudorange", ideal: bool = False,
-                   min_cameras: int | None = None, rcond: float = 1e-9) -> TrajectoryDop:
+                   min_cameras: int | None = None, rcond: float = DEFAULT_RCOND) -> TrajectoryDop:
     """DOP at each sample of a path (points (M,3) in W, m); VDOP/HDOP is ``result.ratio``."""
     pts = np.asarray(points, dtype=float).reshape(-1, 3)
     t = np.arange(len(pts), dtype=float) if t is None else np.asarray(t, dtype=float)

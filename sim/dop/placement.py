@@ -17,10 +17,14 @@ Search, deterministic for a given config and seed:
   ``wall_spacing_m`` and ``wall_heights_m`` (``wall_inset_m`` off the wall), and
   a ceiling grid at ``ceiling_spacing_m``; aims: the centres of a ``grid``
   split of the zone at ``aims.heights_m``, giving yaw/pitch (image rows level).
-* **greedy**: add the candidate with the largest truncated-coverage gain
+* **greedy**: add the candidate (on a free mount: one camera per mount) with
+  the largest truncated-coverage gain
   sum_p [min(n_p + v_p, k) - min(n_p, k)] (views added where fewer than k
   cameras see the sample; this is what makes the first cameras, which cannot
   yet track anything, comparable), ties broken by the objective itself.
+* **exchange** (``exchange_sweeps`` sweeps): visit the cameras in a seeded
+  random order; take each out and put back the best free candidate if that
+  beats the current objective.
 * **refinement** (coordinate descent / pattern search): visit the cameras in a
   seeded random order; for each try yaw +-step, pitch +-step and moving to a
   neighbouring mount on the same surface (within ``neighbour_radius_m``),
@@ -43,7 +47,7 @@ import numpy as np
 
 from sim.dop.cameras import CameraArray, rotation_from_yaw_pitch_roll, yaw_pitch_towards
 from sim.dop.config import CameraFileConfig, PlacementSettings
-from sim.dop.dop import DEFAULT_RCOND, in_fov, sym3_inverse_diag
+from sim.dop.dop import DEFAULT_RCOND, in_fov, pseudorange_dop, sym3_inverse_diag
 from sim.dop.maps import axis
 
 SURFACES = ("wall_x_min", "wall_x_max", "wall_y_min", "wall_y_max", "ceiling")
@@ -217,7 +221,7 @@ class PlacementResult:
     before: Objective | None              # the reference set (e.g. ASEIL), if given
     after_greedy: Objective
     after: Objective
-    greedy_evaluations: int               # candidate sets scored by the greedy tie-break
+    greedy_evaluations: int               # candidate sets scored by the greedy and the exchange phase
     evaluations: int                      # candidate moves scored by the refinement
     sweeps: int
     seconds: float
@@ -229,8 +233,6 @@ class PlacementResult:
 
 def evaluate_set(cams: CameraArray, points: np.ndarray, s: PlacementSettings, rcond: float = DEFAULT_RCOND) -> Objective:
     """The objective for an arbitrary camera set (FOV-limited, pseudorange PDOP)."""
-    from sim.dop.dop import pseudorange_dop
-
     res = pseudorange_dop(points, cams, ideal=False, min_cameras=s.min_cameras, rcond=rcond)
     pdop = np.where(res.tracked, res.pdop, np.inf)
     n = int(res.tracked.sum())
@@ -239,6 +241,159 @@ def evaluate_set(cams: CameraArray, points: np.ndarray, s: PlacementSettings, rc
     srt = np.sort(pdop)
     rank = max(1, math.ceil(s.pdop_percentile / 100.0 * n))
     return Objective(n, len(points), float(srt[rank - 1]), float(srt[n - 1]), float(srt[(n - 1) // 2]))
+
+
+class _Search:
+    """Mutable search state: candidate table, the normal-matrix sums and counts of the current set."""
+
+    def __init__(self, cfg: CameraFileConfig, s: PlacementSettings, rcond: float, t0: float):
+        self.s, self.rcond, self.t0 = s, rcond, t0
+        self.points = sample_points(cfg, s)
+        self.mounts = candidate_mounts(cfg, s)
+        aims = aim_points(cfg, s)
+        tan_h = math.tan(math.radians(cfg.sensor.hfov_deg) / 2)
+        tan_v = math.tan(math.radians(cfg.sensor.vfov_deg) / 2)
+        self.scene = _Scene(self.points, self.mounts, tan_h, tan_v, s.min_cameras, s.pdop_percentile, rcond)
+        # candidate poses: every mount aimed at every aim point
+        yaw, pitch = yaw_pitch_towards(self.mounts.positions[:, None, :], aims[None, :, :])  # (M,A)
+        self.cand_mount = np.repeat(np.arange(len(self.mounts.positions)), len(aims))
+        self.cand_yaw, self.cand_pitch = yaw.ravel(), pitch.ravel()
+        rots = rotation_from_yaw_pitch_roll(self.cand_yaw, self.cand_pitch)
+        self.cand_vis = np.stack([self.scene.visible(mi, r) for mi, r in zip(self.cand_mount, rots)])  # (C,P)
+        self.n_aims = len(aims)
+        self.m = np.zeros((6, len(self.points)))
+        self.count = np.zeros(len(self.points), dtype=np.int64)
+        self.chosen: list[_Cam] = []
+        self.batch_evals = 0
+        self.move_evals = 0
+
+    def out_of_time(self) -> bool:
+        return time.perf_counter() - self.t0 > self.s.max_seconds
+
+    def add_fixed(self, cams: CameraArray) -> None:
+        """Fold cameras that never move (e.g. the existing rig) into the sums."""
+        for p, r, th, tv in zip(cams.positions, cams.rotations, cams.tan_half_h, cams.tan_half_v):
+            d = self.points - p
+            vis = in_fov(d[None, :, 0], d[None, :, 1], d[None, :, 2], r[None], th[None], tv[None])[0]
+            u = d / np.linalg.norm(d, axis=1, keepdims=True)
+            for j, (a, b) in enumerate(_PAIRS):
+                self.m[j] += vis * u[:, a] * u[:, b]
+            self.count += vis
+
+    def objective(self) -> Objective:
+        return self.scene.objective(self.m, self.count)
+
+    def candidate(self, i: int) -> _Cam:
+        return _Cam(int(self.cand_mount[i]), float(self.cand_yaw[i]), float(self.cand_pitch[i]), self.cand_vis[i].copy())
+
+    def without(self, cam: _Cam):
+        return self.m - cam.vis * self.scene.uu[cam.mount], self.count - cam.vis
+
+    def set_camera(self, j: int | None, cam: _Cam, m_base, c_base) -> None:
+        """Put `cam` at slot j (None: append) on top of sums m_base/c_base that exclude slot j."""
+        self.m = m_base + cam.vis * self.scene.uu[cam.mount]
+        self.count = c_base + cam.vis
+        if j is None:
+            self.chosen.append(cam)
+        else:
+            self.chosen[j] = cam
+
+    def best_candidate(self, idx: np.ndarray, m_base, c_base):
+        """Best (index, key) among candidates idx added to the sums m_base/c_base, in chunks."""
+        best_i, best_key = None, None
+        for c0 in range(0, len(idx), _CHUNK):
+            sub = idx[c0:c0 + _CHUNK]
+            mb = m_base[:, None, :] + self.cand_vis[sub][None, :, :] * self.scene.uu[self.cand_mount[sub]].transpose(1, 0, 2)
+            i, key = _best_of_batch(mb, c_base[None, :] + self.cand_vis[sub], self.s.min_cameras, self.s.pdop_percentile, self.rcond)
+            self.batch_evals += len(sub)
+            if best_key is None or key > best_key:
+                best_i, best_key = int(sub[i]), key
+        return best_i, best_key
+
+    def free(self, except_slot: int | None = None) -> np.ndarray:
+        """Candidate indices on mounts not used by the chosen cameras (one camera per mount)."""
+        taken = [c.mount for i, c in enumerate(self.chosen) if i != except_slot]
+        return np.flatnonzero(~np.isin(self.cand_mount, taken))
+
+
+def _greedy(st: _Search, n_add: int, say) -> None:
+    """Add n_add cameras, each maximising the truncated-coverage gain, ties broken by the objective."""
+    k, pct = st.s.min_cameras, st.s.pdop_percentile
+    for _ in range(n_add):
+        free = st.free()
+        if len(free) == 0:
+            raise ValueError(f"only {len(st.chosen)} free mounts; refine the mount grid")
+        gain = st.cand_vis[free] @ (st.count < k).astype(np.int64)
+        i, _ = st.best_candidate(free[gain == gain.max()], st.m, st.count)
+        st.set_camera(None, st.candidate(i), st.m, st.count)
+        ob, mi = st.objective(), st.chosen[-1].mount
+        say(f"greedy {len(st.chosen)}: {SURFACES[st.mounts.surface[mi]]} at {np.round(st.mounts.positions[mi], 2).tolist()}, "
+            f"tracked {ob.tracked_fraction:.3f}, PDOP p{pct:g} {ob.pdop_pct:.3g}")
+
+
+def _exchange(st: _Search, rng, say) -> bool:
+    """Exchange sweeps; returns False if the time limit cut them short."""
+    current, n_swaps, pct = st.objective(), 0, st.s.pdop_percentile
+    for sweep in range(st.s.refine.exchange_sweeps):
+        swapped = False
+        for j in rng.permutation(len(st.chosen)):
+            if st.out_of_time():
+                return False
+            m_wo, c_wo = st.without(st.chosen[j])
+            i, key = st.best_candidate(st.free(except_slot=j), m_wo, c_wo)
+            if i is not None and key > current.key():
+                st.set_camera(j, st.candidate(i), m_wo, c_wo)
+                current = st.objective()
+                n_swaps += 1
+                swapped = True
+        say(f"exchange sweep {sweep + 1}: tracked {current.tracked_fraction:.3f}, PDOP p{pct:g} {current.pdop_pct:.3g}, {n_swaps} exchanges")
+        if not swapped:
+            break
+    return True
+
+
+def _pattern_search(st: _Search, mounts: Mounts, rng, say) -> tuple[int, str]:
+    """Coordinate descent on yaw, pitch and neighbouring mounts with halving steps; returns (sweeps, stop reason)."""
+    r = st.s.refine
+    neighbours = _neighbours(mounts, r.neighbour_radius_m)
+    ystep, pstep, min_step = math.radians(r.yaw_step_deg), math.radians(r.pitch_step_deg), math.radians(r.min_step_deg)
+    current, sweeps = st.objective(), 0
+    while st.chosen:
+        if ystep < min_step and pstep < min_step:
+            return sweeps, "converged"
+        if sweeps >= r.max_sweeps:
+            return sweeps, "max_sweeps"
+        sweeps += 1
+        improved = False
+        for j in rng.permutation(len(st.chosen)):
+            cam = st.chosen[j]
+            m_wo, c_wo = st.without(cam)
+            taken = {c.mount for c in st.chosen}
+            moves = [(cam.mount, cam.yaw + dy, cam.pitch) for dy in (-ystep, ystep)]
+            moves += [(cam.mount, cam.yaw, float(np.clip(cam.pitch + dp, -math.pi / 2, 0.0))) for dp in (-pstep, pstep)]
+            moves += [(int(nb), cam.yaw, cam.pitch) for nb in neighbours[cam.mount] if int(nb) not in taken]
+            best = None
+            for mount, yw, pt in moves:
+                if st.move_evals >= r.max_evaluations or st.out_of_time():
+                    break
+                vis = st.scene.visible(mount, rotation_from_yaw_pitch_roll(yw, pt))
+                ob = st.scene.objective(m_wo + vis * st.scene.uu[mount], c_wo + vis)
+                st.move_evals += 1
+                if ob.key() > (best[0].key() if best else current.key()):
+                    best = (ob, _Cam(mount, yw, pt, vis))
+            if best is not None:
+                current = best[0]
+                st.set_camera(j, best[1], m_wo, c_wo)
+                improved = True
+        if st.move_evals >= r.max_evaluations:
+            return sweeps, "max_evaluations"
+        if st.out_of_time():
+            return sweeps, "max_seconds"
+        say(f"refine sweep {sweeps}: tracked {current.tracked_fraction:.3f}, PDOP p{st.s.pdop_percentile:g} "
+            f"{current.pdop_pct:.3g}, steps {math.degrees(ystep):.2g}/{math.degrees(pstep):.2g} deg, {st.move_evals} evaluations")
+        if not improved:
+            ystep, pstep = ystep / 2, pstep / 2
+    return sweeps, "converged"
 
 
 def optimize(cfg: CameraFileConfig, s: PlacementSettings, budget: int, keep: CameraArray | None = None,
@@ -252,126 +407,36 @@ def optimize(cfg: CameraFileConfig, s: PlacementSettings, budget: int, keep: Cam
         raise ValueError("camera budget must be >= 1")
     if budget < n_keep:
         raise ValueError(f"budget {budget} is smaller than the {n_keep} cameras to keep")
-    points = sample_points(cfg, s)
-    mounts = candidate_mounts(cfg, s)
-    aims = aim_points(cfg, s)
-    tan_h = math.tan(math.radians(cfg.sensor.hfov_deg) / 2)
-    tan_v = math.tan(math.radians(cfg.sensor.vfov_deg) / 2)
-    scene = _Scene(points, mounts, tan_h, tan_v, s.min_cameras, s.pdop_percentile, rcond)
-    k, P = s.min_cameras, len(points)
-    before = evaluate_set(reference, points, s, rcond) if reference is not None else None
+    st = _Search(cfg, s, rcond, t0)
+    before = evaluate_set(reference, st.points, s, rcond) if reference is not None else None
     if before is not None:
-        say(f"reference set: {len(reference)} cameras, tracked {before.tracked_fraction:.3f}, PDOP p{s.pdop_percentile:g} {before.pdop_pct:.3g}")
-
-    # candidate poses: every mount aimed at every aim point
-    yaw, pitch = yaw_pitch_towards(mounts.positions[:, None, :], aims[None, :, :])  # (M,A)
-    cand_mount = np.repeat(np.arange(len(mounts.positions)), len(aims))
-    cand_yaw, cand_pitch = yaw.ravel(), pitch.ravel()
-    rots = rotation_from_yaw_pitch_roll(cand_yaw, cand_pitch)
-    cand_vis = np.stack([scene.visible(mi, r) for mi, r in zip(cand_mount, rots)])  # (C,P)
-    say(f"{len(mounts.positions)} mounts x {len(aims)} aims = {len(cand_mount)} candidates, {P} samples")
-
-    # state: sums of the kept cameras
-    m = np.zeros((6, P))
-    count = np.zeros(P, dtype=np.int64)
+        say(f"reference set: {len(reference)} cameras, tracked {before.tracked_fraction:.3f}, "
+            f"PDOP p{s.pdop_percentile:g} {before.pdop_pct:.3g}")
+    say(f"{len(st.mounts.positions)} mounts x {st.n_aims} aims = {len(st.cand_mount)} candidates, {len(st.points)} samples")
     if keep is not None:
-        vis_keep = np.stack([
-            in_fov(*(points - p).T[:, None, :], r[None], keep.tan_half_h[i:i + 1], keep.tan_half_v[i:i + 1])[0]
-            for i, (p, r) in enumerate(zip(keep.positions, keep.rotations))
-        ])
-        d = points[None] - keep.positions[:, None]
-        u = d / np.linalg.norm(d, axis=-1, keepdims=True)
-        for j, (a, b) in enumerate(_PAIRS):
-            m[j] = np.einsum("np,np->p", vis_keep * u[..., a], u[..., b])
-        count += vis_keep.sum(axis=0)
+        st.add_fixed(keep)
 
-    chosen: list[_Cam] = []
-    greedy_evals = evals = 0
-    for step in range(budget - n_keep):
-        need = (count < k).astype(np.int64)
-        gain = cand_vis @ need
-        tied = np.flatnonzero(gain == gain.max())
-        best_i, best_key = None, None
-        for c0 in range(0, len(tied), _CHUNK):
-            idx = tied[c0:c0 + _CHUNK]
-            mb = m[:, None, :] + cand_vis[idx][None, :, :] * scene.uu[cand_mount[idx]].transpose(1, 0, 2)
-            cb = count[None, :] + cand_vis[idx]
-            i, key = _best_of_batch(mb, cb, k, s.pdop_percentile, rcond)
-            greedy_evals += len(idx)
-            if best_key is None or key > best_key:
-                best_i, best_key = int(idx[i]), key
-        mi = int(cand_mount[best_i])
-        cam = _Cam(mi, float(cand_yaw[best_i]), float(cand_pitch[best_i]), cand_vis[best_i].copy())
-        m += cam.vis * scene.uu[mi]
-        count += cam.vis
-        chosen.append(cam)
-        ob = scene.objective(m, count)
-        say(f"greedy {n_keep + step + 1}/{budget}: {SURFACES[mounts.surface[mi]]} at {np.round(mounts.positions[mi], 2).tolist()}, "
-            f"tracked {ob.tracked_fraction:.3f}, PDOP p{s.pdop_percentile:g} {ob.pdop_pct:.3g}")
-    after_greedy = scene.objective(m, count)
+    _greedy(st, budget - n_keep, say)
+    after_greedy = st.objective()
+    rng = np.random.default_rng(s.seed)  # the only randomness: the order cameras are visited in
+    if _exchange(st, rng, say):
+        sweeps, stopped_by = _pattern_search(st, st.mounts, rng, say)
+    else:
+        sweeps, stopped_by = 0, "max_seconds"
 
-    # refinement
-    neighbours = _neighbours(mounts, s.refine.neighbour_radius_m)
-    rng = np.random.default_rng(s.seed)
-    ystep, pstep = math.radians(s.refine.yaw_step_deg), math.radians(s.refine.pitch_step_deg)
-    min_step = math.radians(s.refine.min_step_deg)
-    current = after_greedy
-    sweeps, stopped_by = 0, "converged"
-    while chosen:
-        if ystep < min_step and pstep < min_step:
-            stopped_by = "converged"
-            break
-        if sweeps >= s.refine.max_sweeps:
-            stopped_by = "max_sweeps"
-            break
-        sweeps += 1
-        improved = False
-        for j in rng.permutation(len(chosen)):
-            cam = chosen[j]
-            m_wo = m - cam.vis * scene.uu[cam.mount]
-            c_wo = count - cam.vis
-            moves = [(cam.mount, cam.yaw + dy, cam.pitch) for dy in (-ystep, ystep)]
-            moves += [(cam.mount, cam.yaw, float(np.clip(cam.pitch + dp, -math.pi / 2, 0.0))) for dp in (-pstep, pstep)]
-            moves += [(int(nb), cam.yaw, cam.pitch) for nb in neighbours[cam.mount]]
-            best = None
-            for mount, yw, pt in moves:
-                if evals >= s.refine.max_evaluations or time.perf_counter() - t0 > s.max_seconds:
-                    break
-                vis = scene.visible(mount, rotation_from_yaw_pitch_roll(yw, pt))
-                ob = scene.objective(m_wo + vis * scene.uu[mount], c_wo + vis)
-                evals += 1
-                if ob.key() > (best[0].key() if best else current.key()):
-                    best = (ob, _Cam(mount, yw, pt, vis))
-            if best is not None:
-                current, chosen[j] = best
-                m = m_wo + best[1].vis * scene.uu[best[1].mount]
-                count = c_wo + best[1].vis
-                improved = True
-        if evals >= s.refine.max_evaluations:
-            stopped_by = "max_evaluations"
-            break
-        if time.perf_counter() - t0 > s.max_seconds:
-            stopped_by = "max_seconds"
-            break
-        say(f"refine sweep {sweeps}: tracked {current.tracked_fraction:.3f}, PDOP p{s.pdop_percentile:g} {current.pdop_pct:.3g}, "
-            f"steps {math.degrees(ystep):.2g}/{math.degrees(pstep):.2g} deg, {evals} evaluations")
-        if not improved:
-            ystep, pstep = ystep / 2, pstep / 2
-
-    sensor = cfg.sensor
     new = CameraArray.from_poses(
-        mounts.positions[[c.mount for c in chosen]].reshape(-1, 3),
-        np.array([c.rotation() for c in chosen]).reshape(-1, 3, 3),
-        sensor,
-        [f"opt{i + 1}" for i in range(len(chosen))],
+        st.mounts.positions[[c.mount for c in st.chosen]].reshape(-1, 3),
+        np.array([c.rotation() for c in st.chosen]).reshape(-1, 3, 3),
+        cfg.sensor,
+        [f"opt{i + 1}" for i in range(len(st.chosen))],
     )
     cams = keep.concat(new) if keep is not None else new
-    surfaces = ("kept",) * n_keep + tuple(SURFACES[mounts.surface[c.mount]] for c in chosen)
-    final = evaluate_set(cams, points, s, rcond)  # independent re-evaluation through the public DOP code
+    surfaces = ("kept",) * n_keep + tuple(SURFACES[st.mounts.surface[c.mount]] for c in st.chosen)
+    final = evaluate_set(cams, st.points, s, rcond)  # independent re-evaluation through the public DOP code
     seconds = time.perf_counter() - t0
     say(f"done in {seconds:.1f} s ({stopped_by}): tracked {final.tracked_fraction:.3f}, PDOP p{s.pdop_percentile:g} {final.pdop_pct:.3g}")
-    return PlacementResult(cams, surfaces, before, after_greedy, final, greedy_evals, evals, sweeps, seconds, stopped_by,
-                           len(cand_mount), P)
+    return PlacementResult(cams, surfaces, before, after_greedy, final, st.batch_evals, st.move_evals, sweeps, seconds,
+                           stopped_by, len(st.cand_mount), len(st.points))
 
 
 def _neighbours(mounts: Mounts, radius: float) -> list[np.ndarray]:
