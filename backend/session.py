@@ -133,7 +133,7 @@ class VehicleSession:
                     close()
                 self.vehicle = self._make(waypoints, self.gains)
             else:
-                self.vehicle.set_waypoints(waypoints)
+                self.vehicle.new_flight(waypoints)
             self.mission_name = mission_name
             self.waypoints = list(waypoints)
             self._history.clear()

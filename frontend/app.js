@@ -65,7 +65,9 @@ function showState(s) {
   $("wp").dataset.wp = s.wp_index;
   $("battery").textContent = "battery: " + (s.battery_v != null ? s.battery_v.toFixed(2) + " V" : "?");
   const link = s.link || {};
-  $("link").textContent = "link: " + (link.connected ? "ok" : "LOST") + (link.kind ? ` (${link.kind})` : "");
+  const what = link.kind || (link.emulated ? "emulator" : link.emulated === false ? "Qball" : "");
+  $("link").textContent = "link: " + (link.connected ? "ok" : "LOST") + (what ? ` (${what})` : "") +
+    (link.rx_rejected ? `, ${link.rx_rejected} rejected` : "");
   $("link").className = "pill " + (link.connected ? "ok" : "bad");
 }
 

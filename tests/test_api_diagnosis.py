@@ -3,8 +3,6 @@ import pytest
 
 from server_fixtures import client_for, make_state, wait_for
 
-pytest.importorskip("sim.diagnosis.diagnose")
-
 
 @pytest.fixture(scope="module")
 def flight_csv(tmp_path_factory):

@@ -68,12 +68,20 @@ def _link_session(args, settings, sim):
     from backend.session import VehicleSession
     from sim.control.gains import load_gains
 
+    import datetime as _dt
+
     gains = load_gains()
+    rec_dir = Path(settings.data_dir) / "recordings"
+    rec_dir.mkdir(parents=True, exist_ok=True)
+    # the session records each flight as the station sees it; the link's own recording keeps both
+    # directions (every telemetry and command field, link state) for the whole connection
+    link_rec = rec_dir / f"{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}_link.csv"
     try:
-        vehicle = LinkVehicle(role=args.link_role, uri=args.link, link=args.link_layout, sim=sim, gains=gains)
+        vehicle = LinkVehicle(role=args.link_role, uri=args.link, link=args.link_layout, sim=sim, gains=gains,
+                              record_path=link_rec)
     except (ValueError, OSError) as e:
         raise UserError(f"--link {args.link}: {e}") from None
-    return VehicleSession(lambda wps, g: vehicle, gains, Path(settings.data_dir) / "recordings",
+    return VehicleSession(lambda wps, g: vehicle, gains, rec_dir,
                           dt=sim.settings.dt_s, record_tail_s=settings.record_tail_s, kind="qball")
 
 

@@ -52,8 +52,8 @@ class EmulatedQball:
         if missing:
             raise ConfigError(f"link config '{link.name}': host_to_qball lacks {', '.join(missing)}, "
                               f"which the emulated vehicle needs")
-        self.flight = Flight(self.sim, gains, [Waypoint(*start_position[:2], 0.0)], seed=seed,
-                             land_at_end=False, fsm=fsm, start_position=tuple(start_position))
+        self._gains, self._seed, self._fsm, self.flights = gains, seed, fsm, 0
+        self.flight = self._new_flight(tuple(start_position))
         ci = self.commands.index
         self._c = {n: ci.get(n) for n in ("throttle_stick", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "mode",
                                           "land", "abort", "fsm_state") + _FF}
@@ -79,11 +79,25 @@ class EmulatedQball:
         self.last_command: np.ndarray | None = None
         self.commands_applied = 0
 
+    def _new_flight(self, start_position) -> Flight:
+        """The onboard model started afresh, on the floor where the vehicle is (a new seed per flight)."""
+        f = Flight(self.sim, self._gains, [Waypoint(start_position[0], start_position[1], 0.0)],
+                   seed=self._seed + self.flights, land_at_end=False, fsm=self._fsm,
+                   start_position=(start_position[0], start_position[1], 0.0))
+        self.flights += 1
+        return f
+
     def apply(self, values: np.ndarray) -> None:
         """Take one (accepted) command message into the onboard inputs."""
-        c, f = self._c, self.flight
+        c = self._c
         g = lambda name, default=0.0: values[c[name]] if c[name] is not None else default  # noqa: E731
         station_state = int(round(g("fsm_state")))
+        if self.flight.state in (W.ST_LANDED, W.ST_ABORTED) and station_state == W.ST_INIT:
+            # the station armed a new flight after this one ended: restart the onboard model, as an
+            # operator re-runs the Qball's QuaRC model between flights
+            x = self.flight.x
+            self.flight = self._new_flight((float(x[0]), float(x[1])))
+        f = self.flight
         f.set_input("throttle", g("throttle_stick") if station_state in _AIRBORNE else 0.0)
         f.set_input("guidance", g("mode"))
         f.set_input("land", g("land"))

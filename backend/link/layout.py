@@ -188,8 +188,10 @@ class Codec:
         return int(idx[0]) if idx.size else -1
 
     def describe_bad(self, values: np.ndarray, i: int) -> str:
-        f = self.layout.fields[i]
-        return f"{f.name} = {float(values[i])!r} outside [{f.min}, {f.max}]" + ("" if f.nan_ok else " (NaN not allowed)")
+        f, x = self.layout.fields[i], float(values[i])
+        if math.isnan(x):
+            return f"{f.name} = NaN, not allowed in this field"
+        return f"{f.name} = {x!r} outside [{f.min}, {f.max}]"
 
 
 # --------------------------------------------------------------------------- vehicle agreement

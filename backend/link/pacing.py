@@ -12,6 +12,9 @@ import time
 import numpy as np
 
 
+REPORT_OVER_S = (0.02, 0.05, 0.2)   # reported: how many samples exceeded these (0.2 s: the default watchdog)
+
+
 class TimingStats:
     """Durations (s) summarised as mean, p99 and worst (reported in ms), in constant memory.
 
@@ -46,11 +49,18 @@ class TimingStats:
         k = int(np.searchsorted(np.cumsum(self._hist), q / 100.0 * self.n))
         return float(self._EDGES[min(k, self._EDGES.size - 1)])
 
+    def count_over(self, seconds: float) -> int:
+        """Samples longer than `seconds` (to the bin: 2.3 %)."""
+        return int(self._hist[int(np.searchsorted(self._EDGES, seconds)) + 1:].sum())
+
     def summary(self) -> dict:
         if self.n == 0:
             return {"n": 0}
-        return {"n": self.n, "mean_ms": self._sum / self.n * 1e3, "p99_ms": min(self.percentile(99), self._max) * 1e3,
-                "max_ms": self._max * 1e3}
+        out = {"n": self.n, "mean_ms": self._sum / self.n * 1e3,
+               "p99_ms": min(self.percentile(99), self._max) * 1e3, "max_ms": self._max * 1e3}
+        for s in REPORT_OVER_S:
+            out[f"over_{s * 1e3:g}ms"] = self.count_over(s)
+        return out
 
 
 class PacedLoop:

@@ -15,7 +15,9 @@ ever calls non-blocking methods:
 
 Roles: the server listens and accepts **one client at a time**; a second
 client is refused (accepted and closed at once with a TCP reset, counted and
-logged).  As in QuaRC, a server URI whose host is `localhost` listens on all
+logged); a vehicle that reconnects while its old connection is still open
+(power-cycled without a FIN) gets in once the silent old one is dropped after
+`peer_idle_timeout_s`.  As in QuaRC, a server URI whose host is `localhost` listens on all
 interfaces (the Qball connects over Wi-Fi to the host's address); any other
 host binds that address only.  The client connects, and after any failure or
 loss reconnects with exponential backoff (reset once a connection has
@@ -59,6 +61,7 @@ ROLES = ("server", "client")
 LISTEN_BACKLOG = 2          # one client plus one to refuse; more wait in the kernel's queue
 RECV_BYTES = 65536          # one recv() reads at most this much (hundreds of messages)
 EVENT_LOG_LENGTH = 200      # the last events kept for the operator
+ALL_INTERFACES = "0.0.0.0"  # a server URI on "localhost" listens here (QuaRC's meaning; IPv4 like QuaRC)
 _WAKE = b"w"
 
 
@@ -125,9 +128,9 @@ class StreamEndpoint:
     def start(self) -> "StreamEndpoint":
         """Listen (server: now, so a taken port fails here) and start the I/O thread."""
         if self.role == "server":
-            host = "" if self.uri.host == "localhost" else self.uri.host
+            host = ALL_INTERFACES if self.uri.host == "localhost" else self.uri.host
             try:
-                infos = socket.getaddrinfo(host or None, self.uri.port, socket.AF_UNSPEC, socket.SOCK_STREAM,
+                infos = socket.getaddrinfo(host, self.uri.port, socket.AF_UNSPEC, socket.SOCK_STREAM,
                                            0, socket.AI_PASSIVE)
                 fam, typ, proto, _, addr = infos[0]
                 s = socket.socket(fam, typ, proto)
@@ -148,8 +151,12 @@ class StreamEndpoint:
     def close(self, timeout_s: float = 5.0) -> None:
         """Stop the I/O thread and close every socket (idempotent)."""
         self._stop.set()
+        if self._thread is None:             # never started (e.g. the listen failed): nothing runs
+            if self._sel.get_map() is not None:
+                self._shutdown()
+            return
         self._wake()
-        if self._thread is not None and self._thread is not threading.current_thread():
+        if self._thread is not threading.current_thread():
             self._thread.join(timeout_s)
 
     @property

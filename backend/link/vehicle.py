@@ -70,7 +70,6 @@ STATION_COLUMNS = ("t", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "throttle_stick", 
 LINK_COLUMNS = ("link_connected", "link_ok", "link_rx_age_s", "link_rx_new")
 INPUTS = {"throttle": W.IN_THROTTLE, "land": W.IN_LAND, "abort": W.IN_ABORT,
           "link_timeout": W.IN_LINK_TIMEOUT, "guidance": W.IN_GUIDANCE}
-AIRBORNE = (W.ST_TAKEOFF, W.ST_GOTO, W.ST_HOVER, W.ST_CONT_HOVER)
 _COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
 # command fields filled from the state machine's outputs (W frame, m, rad, m/s, m/s^2)
 _FO_FIELDS = {"cmd_x": W.FO_CMD_X, "cmd_y": W.FO_CMD_Y, "cmd_z": W.FO_CMD_H, "cmd_yaw": W.FO_CMD_YAW,
@@ -140,6 +139,16 @@ class LinkVehicle:
         self._recorder = None
         self._record_extra = [(i, n if n not in _COL else f"rx_{n}") for i, n in enumerate(self.rx.names)
                               if n not in _COL or n in STATION_COLUMNS]
+        try:
+            self._open(role, record_path, meta)
+        except BaseException:
+            self._endpoint.close()
+            if self._recorder:
+                self._recorder.close()
+            raise
+
+    def _open(self, role: str, record_path, meta: dict | None) -> None:
+        cfg = self.link
         if record_path is not None:
             names = list(LOG_COLUMNS) + [n for _, n in self._record_extra] + [f"tx_{n}" for n in self.tx.names] \
                 + list(LINK_COLUMNS)
@@ -151,14 +160,21 @@ class LinkVehicle:
                  "byte_order": cfg.byte_order, "rate_factor": f"{self.rate_factor:g}"}
             m.update(meta or {})
             self._recorder = BackgroundRecorder(record_path, names, m)
-        try:
-            self._endpoint.start()
-        except Exception:
-            if self._recorder:
-                self._recorder.close()
-            raise
+        self._endpoint.start()
 
     # ------------------------------------------------------------------ operator side
+    def new_flight(self, waypoints: list[Waypoint]) -> None:
+        """Arm a new flight: the station's state machine back to Initialize with these waypoints, inputs cleared.
+
+        The vehicle (or `qball emulate`) restarts its onboard side when it sees Initialize after a landing.
+        """
+        t = self.fm[W.FM_T]
+        self.fm[:] = 0.0
+        self.fm[W.FM_T] = t          # station time runs on: the link's recording stays one increasing clock
+        for k in (W.IN_THROTTLE, W.IN_LAND, W.IN_ABORT, W.IN_GUIDANCE):
+            self.inp[k] = 0.0
+        self.set_waypoints(waypoints)
+
     def set_waypoints(self, waypoints: list[Waypoint]) -> None:
         self.wps = np.array([[w.x_m, w.y_m, w.height_m, w.heading_rad, w.wait_s] for w in waypoints],
                             dtype=float).reshape(-1, 5)

@@ -1,0 +1,129 @@
+"""LinkVehicle's Flight-like surface: telemetry mapped to recording columns, station-owned columns, inputs."""
+import math
+import time
+
+import numpy as np
+import pytest
+
+from backend.link.faultpeer import RawPeer, telemetry
+from backend.link.layout import LinkConfig, load_link_config
+from backend.link.stream import LinkError
+from backend.link.vehicle import LinkVehicle
+from sim.config import ConfigError
+from sim.flight import LOG_COLUMNS
+from sim.guidance import waypoints as W
+from sim.recording import read_recording
+
+WAIT_S = 10.0
+COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
+
+
+@pytest.fixture
+def vehicle(tmp_path):
+    v = LinkVehicle("server", "tcpip://127.0.0.1:0", record_path=tmp_path / "station.csv")
+    yield v
+    v.close()
+
+
+def command_until(peer, v, name, value):
+    """Read commands until field `name` equals value (the station sends at 200 Hz)."""
+    i = v.tx.index[name]
+    deadline = time.monotonic() + WAIT_S
+    while True:
+        cmd = peer.recv_message(v.tx)
+        if cmd[i] == value:
+            return cmd
+        assert time.monotonic() < deadline, f"{name} never became {value}"
+
+
+def test_telemetry_maps_to_recording_columns(vehicle):
+    v = vehicle
+    peer = RawPeer.connect(v.port)
+    tm = telemetry(v.rx, t=12.5, gyro_x=0.11, acc_z=9.7, mocap_x=0.3, mocap_y=-0.2, mocap_yaw=0.1, sonar=0.16,
+                   pwm3=0.06, fsm_state=2.0, cmd_x=0.7, emulated=0.0)
+    peer.send(v.rx, tm)
+    assert v.wait_for(lambda: v.health()["rx_accepted"] == 1, WAIT_S)
+    row = v.tick()
+    assert row.shape == (len(LOG_COLUMNS),)
+    for name, value in (("gyro_x", 0.11), ("acc_z", 9.7), ("mocap_x", 0.3), ("sonar", 0.16), ("pwm3", 0.06)):
+        assert row[COL[name]] == value
+    # the station owns time, commands and the state machine: its own, not the vehicle's
+    assert row[COL["t"]] == 0.0 and row[COL["fsm_state"]] == W.ST_INIT
+    assert row[COL["cmd_x"]] == 0.3 and row[COL["cmd_y"]] == -0.2       # init holds the reported position
+    # columns the vehicle does not send are NaN
+    for name in ("true_x", "true_p", "est_vx", "est_vz", "true_battery_v"):
+        assert name not in v.rx.index and math.isnan(row[COL[name]])
+    assert v.tick()[COL["t"]] == pytest.approx(v.dt) and v.t == pytest.approx(2 * v.dt)
+    assert v.health()["emulated"] is False
+    peer.close()
+    v.close()
+    rec = read_recording(v.health()["recording"])
+    assert rec.meta["source"] == "link" and rec.meta["link_layout"] == "thesis"
+    assert rec["rx_t"][0] == 12.5 and rec["rx_fsm_state"][0] == 2.0 and rec["rx_cmd_x"][0] == 0.7
+    assert rec["emulated"][0] == 0.0 and rec["tx_cmd_x"][0] == 0.3 and rec["link_connected"][0] == 1.0
+    assert {f"tx_{n}" for n in v.tx.names} <= set(rec.names)
+
+
+def test_inputs_reach_the_command_message(vehicle):
+    v = vehicle
+    peer = RawPeer.connect(v.port)
+    peer.send(v.rx, telemetry(v.rx))
+    assert v.wait_for(lambda: v.health()["rx_accepted"] == 1, WAIT_S)
+    v.set_input("roll_stick", 0.25)          # any command field of the layout
+    v.set_input("guidance", 1.0)
+    v.set_input("throttle", 0.6)
+    v.tick()
+    cmd = command_until(peer, v, "roll_stick", 0.25)
+    assert cmd[v.tx.index["mode"]] == 1.0 and cmd[v.tx.index["throttle_stick"]] == 0.6
+    assert cmd[v.tx.index["land"]] == 0.0 and cmd[v.tx.index["mocap_valid"]] == 1.0
+    with pytest.raises(KeyError, match="unknown input 'warp'.*throttle"):
+        v.set_input("warp", 1.0)
+    v.set_input("abort", 1.0)
+    v.tick()
+    assert v.state == W.ST_ABORTED
+    command_until(peer, v, "abort", 1.0)
+    peer.close()
+
+
+def test_set_gains_is_a_flagged_no_op_and_waypoints_are_the_stations(vehicle):
+    v = vehicle
+    assert v.health()["warnings"] == []
+    v.set_gains(object())
+    assert v.health()["gains_ignored"] == 1 and "no gains" in v.health()["warnings"][0]
+    from sim.flight import Waypoint
+    v.set_waypoints([Waypoint(0.5, 0.0, 1.0)])
+    assert v.wps.shape == (1, 5)
+
+
+def test_config_mismatch_and_taken_port_fail_clearly(tmp_path, cfg):
+    d = load_link_config().model_dump()
+    d["qball_to_host"]["message_bytes"] = None
+    d["qball_to_host"]["fields"].append({"name": "pwm7", "min": 0.0, "max": 1.0})
+    with pytest.raises(ConfigError, match="no rotor 7"):
+        LinkVehicle("server", "tcpip://127.0.0.1:0", link=LinkConfig.model_validate(d))
+    with LinkVehicle("server", "tcpip://127.0.0.1:0") as a:
+        with pytest.raises(LinkError, match=f"cannot listen on tcpip://127.0.0.1:{a.port}"):
+            LinkVehicle("server", f"tcpip://127.0.0.1:{a.port}")
+
+
+def test_a_server_on_localhost_listens_on_every_interface():
+    """QuaRC's host URI tcpip://localhost:18005 must accept the Qball connecting to the PC's address."""
+    with LinkVehicle("server", "tcpip://localhost:0") as v:
+        assert v._endpoint.bound[0] == "0.0.0.0"
+        RawPeer.connect(v.port, "127.0.0.1").close()
+        assert v.wait_for(lambda: v.health()["connects"] == 1, WAIT_S)
+
+
+def test_tick_never_waits_for_the_network(tmp_path):
+    """No peer at all (the station as client of a black-hole address would block a naive connect)."""
+    with LinkVehicle("client", "tcpip://10.255.255.1:18005") as v:   # unroutable: connect hangs until timeout
+        durations = []
+        for _ in range(500):
+            t0 = time.perf_counter()
+            v.tick()
+            durations.append(time.perf_counter() - t0)
+            time.sleep(0.0005)
+        # typically 20-50 us; half a second would mean the tick waited on the connect (timeout 1 s);
+        # the median bound keeps the typical tick far below the 5 ms period
+        assert max(durations) < 0.5 and np.median(durations) < 0.002
+        assert not v.health()["connected"]
