@@ -79,8 +79,9 @@ class VehicleSession:
         self.realtime = realtime
         self.period = dt / speed      # wall seconds per tick: speed > 1 flies the simulator faster than real time
         self.record_tail_s = record_tail_s
-        self.vehicle = make_vehicle([], gains)
+        self.vehicle = make_vehicle([], gains, (0.0, 0.0, 0.0), 0.0)
         self.mission_name: str | None = None
+        self.feeder = None      # sim.planning.feed.ReferenceFeeder while an IDVD mission is armed
         self.waypoints: list[Waypoint] = []
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._snapshot: dict | None = None
@@ -123,19 +124,24 @@ class VehicleSession:
     def call(self, fn: Callable[[], Any], timeout: float = 2.0):
         return self.submit(fn).result(timeout=timeout)
 
-    def arm(self, mission_name: str, waypoints: list[Waypoint]) -> str:
-        """A fresh vehicle on the floor with this mission; a new recording starts. Returns its file name."""
+    def arm(self, mission_name: str, waypoints: list[Waypoint], feeder=None,
+            start_position=(0.0, 0.0, 0.0), start_yaw_rad: float = 0.0) -> str:
+        """A fresh vehicle on the floor with this mission; a new recording starts. Returns its file name.
+
+        feeder: a ReferenceFeeder for an IDVD mission (take off and hover at the start, then follow).
+        """
         def do():
             self._close_recording()
             close = getattr(self.vehicle, "close", None)
             if self.kind == "sim":
                 if close:
                     close()
-                self.vehicle = self._make(waypoints, self.gains)
+                self.vehicle = self._make(waypoints, self.gains, start_position, start_yaw_rad)
             else:
                 self.vehicle.new_flight(waypoints)
             self.mission_name = mission_name
             self.waypoints = list(waypoints)
+            self.feeder = feeder
             self._history.clear()
             return self._open_recording(mission_name)
         return self.call(do)
@@ -216,6 +222,8 @@ class VehicleSession:
     def tick_once(self) -> np.ndarray:
         """One loop iteration without the clock (the thread calls this; tests may too)."""
         self._drain()
+        if self.feeder is not None:
+            self.feeder.step(self.vehicle, _measured(self.vehicle))
         row = self.vehicle.tick()
         self._record(row)
         if self.timing.ticks % HISTORY_DECIMATION == 0:
@@ -261,8 +269,19 @@ class VehicleSession:
             self._close_recording()
 
 
+def _measured(vehicle):
+    """(2, 3) onboard position and velocity estimates in W for the update switch, or None (not a simulator)."""
+    m = getattr(vehicle, "m", None)
+    if m is None:
+        return None
+    from sim.control import memory as M
+    return np.array([[m[M.M_POS_X], m[M.M_POS_Y], m[M.M_POS_Z]], [m[M.M_VX], m[M.M_VY], m[M.M_VZ_MC]]])
+
+
 def sim_vehicle_factory(sim_cfg, fsm_cfg=None, seed: int = 0):
     """make_vehicle for the embedded simulator: a fresh Flight with these waypoints and gains."""
-    def make(waypoints: list[Waypoint], gains: GainsConfig) -> Flight:
-        return Flight(sim_cfg, gains, waypoints, seed=seed, fsm=fsm_cfg)
+    def make(waypoints: list[Waypoint], gains: GainsConfig, start_position=(0.0, 0.0, 0.0),
+             start_yaw_rad: float = 0.0) -> Flight:
+        return Flight(sim_cfg, gains, waypoints, seed=seed, fsm=fsm_cfg,
+                      start_position=tuple(start_position), start_yaw_rad=start_yaw_rad)
     return make

@@ -190,3 +190,31 @@ def test_planner_preview_and_dop_map(client):
     r = client.get("/api/dop/map", params={"height_m": 1.2, "n": 11})
     assert r.status_code == 200 and 0 < r.json()["stats"]["tracked_fraction"] <= 1
     assert client.get("/api/dop/map", params={"height_m": 9}).status_code == 422
+
+
+def test_fly_the_idvd_mission_over_the_api(tmp_path):
+    """Arm the thesis' IDVD mission: planned at arm time, take-off and hover at the start, then the
+    reference is fed every tick; the vehicle goes around the obstacle (safe radius 0.8 m) to the goal."""
+    import numpy as np
+    s = make_state(tmp_path, realtime=False)
+    try:
+        with client_for(s) as c:
+            h = control(c)
+            r = c.post("/api/vehicle/arm", json={"mission": "idvd_obstacle"}, headers=h)
+            assert r.status_code == 200, r.text
+            assert r.json()["plan"]["feasible"] is True
+            name = r.json()["recording"]
+            c.post("/api/vehicle/takeoff", headers=h)
+            wait_for(lambda: s.session.feeder.t_start is not None, timeout=120)
+            wait_for(lambda: s.session.feeder.tau > 36.0, timeout=120)
+            c.post("/api/vehicle/land", headers=h)
+            wait_for(lambda: c.get("/api/status").json()["telemetry"]["fsm_state"] == 6, timeout=120)
+        rec = read_recording(tmp_path / "recordings" / name)
+        follow = rec["guidance"] == 1
+        assert follow.sum() > 30 / 0.005
+        r_xy = np.hypot(rec["true_x"][follow], rec["true_y"][follow])
+        assert r_xy.min() > 0.7                     # 0.4 m obstacle + 0.3 m vehicle radius: never touched
+        end = follow & (rec["fsm_state"] <= 4)
+        assert abs(rec["true_x"][end][-1] - 1.5) < 0.1 and abs(rec["true_z"][end][-1] - 1.0) < 0.1
+    finally:
+        s.session.stop()

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from typing import Literal
 
+import numpy as np
+
 from fastapi import APIRouter, Depends, HTTPException
 from pydantic import BaseModel, Field
 
@@ -41,15 +43,39 @@ def arm(req: ArmRequest, state: ServerState = Depends(get_state)):
         m = validate_mission(data, state.settings.flyable_zone, state.fsm)
     except MissionRejected as e:
         raise HTTPException(422, e.errors) from None
-    if m.kind != "waypoints":
-        raise HTTPException(422, [{"loc": ["mission"], "msg": "arm takes a waypoint mission; "
-                                   "IDVD missions are flown with POST /api/plan/fly", "type": "value_error"}])
     if _state_of(state) not in (ST_INIT, ST_LANDED, ST_ABORTED):
         raise HTTPException(409, "the vehicle is flying: land or abort first")
+    if m.kind == "idvd":
+        return _arm_idvd(m, state)
     name = state.session.arm(m.name, m.waypoint_list())
     if state.view:
         state.view.show_mission(m.waypoint_list())
     return {"armed": m.name, "recording": name}
+
+
+def _arm_idvd(m, state: ServerState) -> dict:
+    """Plan the IDVD mission; the vehicle takes off to its start, hovers, then follows the plan."""
+    from sim.flight import Waypoint
+    from sim.planning import plan_mission
+    from sim.planning.feed import ReferenceFeeder
+
+    result = plan_mission(m, state.sim.vehicle)
+    report = result.to_dict()
+    if not result.feasible:
+        raise HTTPException(422, [{"loc": ["mission"], "msg": f"the plan is infeasible: {report.get('infeasible_reason')}",
+                                   "type": "value_error"}])
+    plan = result.plans[0]        # the console flies one vehicle: the mission's first
+    start = plan.problem.start[0]
+    yaw = float(plan.problem.heading_rad)
+    wp = [Waypoint(float(start[0]), float(start[1]), float(start[2]), yaw, float(m.hover_before_s))]
+    feeder = ReferenceFeeder(plan, state.session.gains.trajectory.replan)
+    name = state.session.arm(m.name, wp, feeder=feeder, start_position=(float(start[0]), float(start[1]), 0.0),
+                             start_yaw_rad=yaw)
+    if state.view:
+        state.view.show_mission(wp)
+        state.view.show_plan(np.asarray(plan.reference.position), [o.model_dump() for o in m.obstacles])
+    return {"armed": m.name, "recording": name, "plan": {k: report.get(k) for k in (
+        "feasible", "solve_time_s", "min_clearance_m", "max_tilt_deg", "arrival_time_s", "desired_time_s")}}
 
 
 @router.post("/takeoff")

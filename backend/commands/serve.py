@@ -81,7 +81,7 @@ def _link_session(args, settings, sim):
                               record_path=link_rec)
     except (ValueError, OSError) as e:
         raise UserError(f"--link {args.link}: {e}") from None
-    return VehicleSession(lambda wps, g: vehicle, gains, rec_dir,
+    return VehicleSession(lambda *_: vehicle, gains, rec_dir,
                           dt=sim.settings.dt_s, record_tail_s=settings.record_tail_s, kind="qball")
 
 
