@@ -61,10 +61,11 @@ class WaypointMission(_Strict):
         return [w.to_waypoint() for w in self.waypoints]
 
 
-def _merge(base: dict, patch: dict) -> dict:
+def merge_patch(base: dict, patch: dict) -> dict:
+    """base with patch merged in, nested mappings key by key (neither is modified)."""
     out = dict(base)
     for k, v in patch.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+        out[k] = merge_patch(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
     return out
 
 
@@ -72,7 +73,7 @@ def apply_overrides(model, patch: dict, source: str):
     """A copy of a config model with a nested patch applied, validated again."""
     if not patch:
         return model
-    return validate(type(model), _merge(model.model_dump(), patch), source)
+    return validate(type(model), merge_patch(model.model_dump(), patch), source)
 
 
 def resolve_mission_path(name_or_path: str) -> Path:

@@ -11,7 +11,7 @@ from backend.security import require_control
 from backend.state import ServerState
 from backend.store import check_name
 from sim.control.gains import GainsConfig
-from sim.mission import _merge
+from sim.mission import merge_patch
 
 router = APIRouter(prefix="/api/params", tags=["parameters"])
 
@@ -21,7 +21,7 @@ def apply_gains_patch(state: ServerState, patch: dict) -> GainsConfig:
     if not isinstance(patch, dict):
         raise HTTPException(422, [{"loc": ["body"], "msg": "expected an object of gain fields", "type": "type_error"}])
     try:
-        new = GainsConfig.model_validate(_merge(state.session.gains.model_dump(), patch))
+        new = GainsConfig.model_validate(merge_patch(state.session.gains.model_dump(), patch))
     except ValidationError as e:
         raise HTTPException(422, [{"loc": list(x["loc"]), "msg": x["msg"].removeprefix("Value error, "),
                                    "type": x["type"]} for x in e.errors()]) from None

@@ -27,8 +27,6 @@ async def telemetry(ws: WebSocket):
     await ws.accept()
     state = ws.app.state.qball
     period = 1.0 / state.settings.telemetry_rate_hz
-    clients = state.extras.setdefault("ws_clients", set())
-    clients.add(id(ws))
     loop = asyncio.get_running_loop()
     next_t = loop.time()
     try:
@@ -43,8 +41,6 @@ async def telemetry(ws: WebSocket):
             await asyncio.sleep(max(0.0, delay))
     except (WebSocketDisconnect, asyncio.TimeoutError, RuntimeError):
         pass
-    finally:
-        clients.discard(id(ws))
 
 
 def history_json(session, seconds: float) -> dict:
