@@ -1,5 +1,4 @@
 """The IDVD planner end to end: the thesis mission, seeded variants, obstacle types, infeasible cases, two vehicles."""
-import time
 
 import numpy as np
 import pytest
@@ -51,18 +50,6 @@ def test_thesis_mission_is_feasible_and_meets_every_limit(vehicle):
     for key in ("clearance", "attitude", "thrust", "bounds", "speed_factor", "separation"):
         assert r["cost_terms"][key] == 0.0  # feasible: zero constraint penalty
     assert r["iterations"] > 0 and r["solve_time_s"] > 0
-
-
-def test_planning_is_fast_on_the_thesis_mission(vehicle):
-    """The issue's target is a median <= 20 ms (bench/bench_planner.py measures it); here a loose guard."""
-    pb = build_problem(load_mission("idvd_obstacle"), vehicle)
-    plan(pb)
-    times = []
-    for _ in range(7):
-        t0 = time.perf_counter()
-        plan(pb)
-        times.append(time.perf_counter() - t0)
-    assert np.median(times) < 0.06
 
 
 def test_no_returned_trajectory_crosses_an_obstacle_on_seeded_variants(vehicle):

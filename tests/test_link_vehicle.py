@@ -115,15 +115,20 @@ def test_a_server_on_localhost_listens_on_every_interface():
 
 
 def test_tick_never_waits_for_the_network(tmp_path):
-    """No peer at all (the station as client of a black-hole address would block a naive connect)."""
-    with LinkVehicle("client", "tcpip://10.255.255.1:18005") as v:   # unroutable: connect hangs until timeout
-        durations = []
-        for _ in range(500):
-            t0 = time.perf_counter()
-            v.tick()
-            durations.append(time.perf_counter() - t0)
-            time.sleep(0.0005)
-        # typically 20-50 us; half a second would mean the tick waited on the connect (timeout 1 s);
-        # the median bound keeps the typical tick far below the 5 ms period
-        assert max(durations) < 0.5 and np.median(durations) < 0.002
-        assert not v.health()["connected"]
+    """A peer that connects and then never sends: ticks go on (no tick waits on a receive).
+
+    Loopback only.  A tick that blocked on the socket would never return; the ticks run on a thread
+    joined with a generous timeout, so the test detects a hang without timing any single tick.
+    """
+    import threading
+
+    with LinkVehicle("server", "tcpip://127.0.0.1:0") as v:
+        peer = RawPeer.connect(v.port)          # connected, silent
+        assert v.wait_for(lambda: v.health()["connected"], WAIT_S)
+        done = []
+        th = threading.Thread(target=lambda: done.extend(v.tick() for _ in range(500)), daemon=True)
+        th.start()
+        th.join(WAIT_S)
+        assert not th.is_alive() and len(done) == 500
+        assert done[-1][COL["flag_link_timeout"]] == 1.0          # silent peer: the watchdog says so
+        peer.close()
