@@ -51,16 +51,31 @@ def thrust_scale(x, p):
 
 
 @njit(cache=True)
-def rotor_forces(x, p, F, tau):
-    """Fill F (thrust, N, along body +z) and tau (reaction torque magnitude, N m) per rotor."""
+def rotor_forces(x, p):
+    """Thrusts F1..F4 (N, along body +z) and reaction-torque magnitudes tau1..tau4 (N m), as an 8-tuple.
+
+    Scalars, not arrays: this runs four times per RK4 step and must not allocate.
+    """
     s = thrust_scale(x, p)
     ge = ground_effect_factor(x[L.Z], p)
-    for i in range(4):
-        v = x[L.V1 + i]
-        if v < 0.0:
-            v = 0.0
-        F[i] = p[L.K1 + i] * v * s * ge
-        tau[i] = p[L.KY1 + i] * v * s
+    v0 = max(x[L.V1], 0.0)
+    v1 = max(x[L.V1 + 1], 0.0)
+    v2 = max(x[L.V1 + 2], 0.0)
+    v3 = max(x[L.V1 + 3], 0.0)
+    return (p[L.K1] * v0 * s * ge, p[L.K1 + 1] * v1 * s * ge, p[L.K1 + 2] * v2 * s * ge, p[L.K1 + 3] * v3 * s * ge,
+            p[L.KY1] * v0 * s, p[L.KY1 + 1] * v1 * s, p[L.KY1 + 2] * v2 * s, p[L.KY1 + 3] * v3 * s)
+
+
+@njit(cache=True)
+def thrust_axis(x, p):
+    """The body z axis in W (the third column of the body-to-world rotation), without building the matrix."""
+    if p[L.KINEMATICS] == L.KIN_THESIS:
+        cph, sph = math.cos(x[L.Q0]), math.sin(x[L.Q0])
+        cth, sth = math.cos(x[L.Q1]), math.sin(x[L.Q1])
+        cps, sps = math.cos(x[L.Q2]), math.sin(x[L.Q2])
+        return cph * sth * cps + sph * sps, cph * sth * sps - sph * cps, cph * cth
+    w, qx, qy, qz = x[L.Q0], x[L.Q1], x[L.Q2], x[L.Q3]
+    return 2.0 * (qx * qz + w * qy), 2.0 * (qy * qz - w * qx), 1.0 - 2.0 * (qx * qx + qy * qy)
 
 
 @njit(cache=True)
@@ -74,8 +89,6 @@ def rotation(x, p):
 @njit(cache=True)
 def derivatives(x, u, f_ext, p, xd):
     """Write dx/dt into xd for state x, PWM duties u (4) and external force f_ext (3, N, in W)."""
-    F = np.empty(4)
-    tau = np.empty(4)
     # motors: first-order lag on the saturated duty above the idle duty (eq. 20-21)
     for i in range(4):
         ui = u[i]
@@ -87,28 +100,25 @@ def derivatives(x, u, f_ext, p, xd):
         if c < 0.0:
             c = 0.0
         xd[L.V1 + i] = p[L.W1 + i] * (c - x[L.V1 + i])
-    rotor_forces(x, p, F, tau)
-    T = F[0] + F[1] + F[2] + F[3]
+    F1, F2, F3, F4, tau1, tau2, tau3, tau4 = rotor_forces(x, p)
+    T = F1 + F2 + F3 + F4
 
     # battery: electrical power from momentum theory, P = c * F^1.5 per rotor
-    power = p[L.P_IDLE]
-    for i in range(4):
-        power += p[L.P_COEFF] * F[i] ** 1.5
-    xd[L.E] = power
+    xd[L.E] = p[L.P_IDLE] + p[L.P_COEFF] * (F1 ** 1.5 + F2 ** 1.5 + F3 ** 1.5 + F4 ** 1.5)
 
     # translation (eq. 3-7): thrust along body z, gravity, drag and external force in W
-    R = rotation(x, p)
+    bx, by, bz = thrust_axis(x, p)
     m = p[L.MASS]
     vx, vy, vz = x[L.VX], x[L.VY], x[L.VZ]
-    ax = (R[0, 2] * T + f_ext[0] - p[L.DRAG_XY] * vx) / m
-    ay = (R[1, 2] * T + f_ext[1] - p[L.DRAG_XY] * vy) / m
-    az = (R[2, 2] * T + f_ext[2] - p[L.DRAG_Z] * vz) / m - p[L.G]
+    ax = (bx * T + f_ext[0] - p[L.DRAG_XY] * vx) / m
+    ay = (by * T + f_ext[1] - p[L.DRAG_XY] * vy) / m
+    az = (bz * T + f_ext[2] - p[L.DRAG_Z] * vz) / m - p[L.G]
 
     # rotation (eq. 11, with gyroscopic terms); thrust moments about the CG at (dx, dy, 0)
     l = p[L.ARM]
-    Lm = l * (F[2] - F[3]) - p[L.CG_DY] * T
-    Mm = l * (F[0] - F[1]) + p[L.CG_DX] * T
-    Nm = tau[2] + tau[3] - tau[0] - tau[1]
+    Lm = l * (F3 - F4) - p[L.CG_DY] * T
+    Mm = l * (F1 - F2) + p[L.CG_DX] * T
+    Nm = tau3 + tau4 - tau1 - tau2
     jx, jy, jz = p[L.JXX], p[L.JYY], p[L.JZZ]
     wp, wq, wr = x[L.P], x[L.Q], x[L.R]
     pd = Lm / jx + wq * wr * (jy - jz) / jx
@@ -184,19 +194,15 @@ def _level(x, p):
 
 
 @njit(cache=True)
-def step(x, u, f_ext, p, dt, method):
-    """Advance x in place by dt (s) with method EULER (0) or RK4 (1); return dx/dt at the start."""
+def step_ws(x, u, f_ext, p, dt, method, ws):
+    """step() with a caller-owned workspace ws (5, NX): no allocation, for batches."""
     n = x.shape[0]
-    k1 = np.empty(n)
+    k1, k2, k3, k4, xt = ws[0], ws[1], ws[2], ws[3], ws[4]
     derivatives(x, u, f_ext, p, k1)
     if method == L.EULER:
         for i in range(n):
             x[i] += dt * k1[i]
     else:
-        k2 = np.empty(n)
-        k3 = np.empty(n)
-        k4 = np.empty(n)
-        xt = np.empty(n)
         for i in range(n):
             xt[i] = x[i] + 0.5 * dt * k1[i]
         derivatives(xt, u, f_ext, p, k2)
@@ -209,23 +215,32 @@ def step(x, u, f_ext, p, dt, method):
         for i in range(n):
             x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     _constrain(x, p)
-    return k1
+
+
+@njit(cache=True)
+def step(x, u, f_ext, p, dt, method):
+    """Advance x in place by dt (s) with method EULER (0) or RK4 (1); return dx/dt at the start."""
+    ws = np.empty((5, x.shape[0]))
+    step_ws(x, u, f_ext, p, dt, method, ws)
+    return ws[0].copy()
 
 
 @njit(cache=True)
 def step_batch(X, U, F_ext, Pm, dt, method, n_steps):
     """Step N vehicles n_steps times: X (N, NX) in place, U (N, 4), F_ext (N, 3), Pm (N, NP)."""
+    ws = np.empty((5, X.shape[1]))
     for _ in range(n_steps):
         for j in range(X.shape[0]):
-            step(X[j], U[j], F_ext[j], Pm[j], dt, method)
+            step_ws(X[j], U[j], F_ext[j], Pm[j], dt, method, ws)
 
 
 @njit(cache=True)
 def simulate(x, U, f_ext, p, dt, method):
     """Open-loop run: apply U[k] (n_steps, 4) in turn; return the states (n_steps + 1, NX)."""
     out = np.empty((U.shape[0] + 1, x.shape[0]))
+    ws = np.empty((5, x.shape[0]))
     out[0] = x
     for k in range(U.shape[0]):
-        step(x, U[k], f_ext, p, dt, method)
+        step_ws(x, U[k], f_ext, p, dt, method, ws)
         out[k + 1] = x
     return out
