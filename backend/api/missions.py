@@ -43,17 +43,21 @@ async def parse_document(request: Request):
                                    "type": "value_error"}]) from None
 
 
-@router.post("", dependencies=[Depends(require_token)], openapi_extra=UPLOAD_DOC, status_code=201,
-             responses={422: {"description": "the mission breaks a rule: each error names its field"}})
-async def upload(request: Request, state: ServerState = Depends(get_state)):
-    """Store a mission (waypoints with height, heading, wait time; or an IDVD goal with obstacles)."""
-    data = await parse_document(request)
+def mission_or_422(data, state: ServerState):
+    """The validated mission (lab rules applied), or an HTTP 422 whose entries name field and rule."""
     try:
-        m = validate_mission(data, state.settings.flyable_zone, state.fsm)
+        return validate_mission(data, state.settings.flyable_zone, state.fsm)
     except MissionRejected as e:
         raise HTTPException(422, e.errors) from None
     except ValueError as e:
         raise HTTPException(422, [{"loc": ["name"], "msg": str(e), "type": "value_error"}]) from None
+
+
+@router.post("", dependencies=[Depends(require_token)], openapi_extra=UPLOAD_DOC, status_code=201,
+             responses={422: {"description": "the mission breaks a rule: each error names its field"}})
+async def upload(request: Request, state: ServerState = Depends(get_state)):
+    """Store a mission (waypoints with height, heading, wait time; or an IDVD goal with obstacles)."""
+    m = mission_or_422(await parse_document(request), state)
     state.missions.save(m.name, m.model_dump(mode="json"))
     return {"stored": m.name, "kind": m.kind}
 

@@ -5,9 +5,8 @@ import numpy as np
 from fastapi import APIRouter, Depends, HTTPException, Request
 
 from backend.api.deps import get_state
-from backend.api.missions import UPLOAD_DOC, parse_document
+from backend.api.missions import UPLOAD_DOC, mission_or_422, parse_document
 from backend.state import ServerState
-from backend.store import MissionRejected, validate_mission
 from sim.planning import plan_mission
 
 router = APIRouter(prefix="/api/plan", tags=["planner"])
@@ -18,13 +17,7 @@ PREVIEW_POINTS = 300
              responses={422: {"description": "not a valid IDVD mission; each error names its field"}})
 async def preview(request: Request, state: ServerState = Depends(get_state)):
     """Plan an IDVD mission (JSON or YAML body): the report (cost terms, margins, feasible, why not) and the path."""
-    data = await parse_document(request)
-    try:
-        m = validate_mission(data, state.settings.flyable_zone, state.fsm)
-    except MissionRejected as e:
-        raise HTTPException(422, e.errors) from None
-    except ValueError as e:
-        raise HTTPException(422, [{"loc": ["name"], "msg": str(e), "type": "value_error"}]) from None
+    m = mission_or_422(await parse_document(request), state)
     if m.kind != "idvd":
         raise HTTPException(422, [{"loc": ["kind"], "msg": "the planner takes kind: idvd", "type": "value_error"}])
     result = plan_mission(m, state.sim.vehicle)

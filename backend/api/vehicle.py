@@ -11,7 +11,7 @@ from pydantic import BaseModel, Field
 from backend.api.deps import get_state
 from backend.security import require_control
 from backend.state import ServerState
-from backend.store import MissionRejected, validate_mission
+from backend.api.missions import mission_or_422
 from sim.guidance.waypoints import ST_INIT, ST_LANDED, ST_ABORTED
 
 router = APIRouter(prefix="/api/vehicle", tags=["vehicle"], dependencies=[Depends(require_control)])
@@ -39,10 +39,7 @@ def arm(req: ArmRequest, state: ServerState = Depends(get_state)):
         data = state.missions.load(req.mission)
     except (FileNotFoundError, ValueError):
         raise HTTPException(404, f"mission '{req.mission}' is not stored") from None
-    try:
-        m = validate_mission(data, state.settings.flyable_zone, state.fsm)
-    except MissionRejected as e:
-        raise HTTPException(422, e.errors) from None
+    m = mission_or_422(data, state)
     if _state_of(state) not in (ST_INIT, ST_LANDED, ST_ABORTED):
         raise HTTPException(409, "the vehicle is flying: land or abort first")
     if m.kind == "idvd":

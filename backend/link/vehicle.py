@@ -198,10 +198,7 @@ class LinkVehicle:
 
     def set_reference(self, pos, vel, acc, yaw: float) -> None:
         """Trajectory reference for guidance source 1 (W frame, m, m/s, m/s^2, rad)."""
-        self.inp[W.IN_REF:W.IN_REF + 3] = pos
-        self.inp[W.IN_REF + 3:W.IN_REF + 6] = vel
-        self.inp[W.IN_REF + 6:W.IN_REF + 9] = acc
-        self.inp[W.IN_REF + 9] = yaw
+        W.write_reference(self.inp, pos, vel, acc, yaw)
 
     # ------------------------------------------------------------------ stepping
     @property

@@ -82,6 +82,14 @@ NIN = 15
 NFO = 12
 
 
+def write_reference(inp: np.ndarray, pos, vel, acc, yaw: float) -> None:
+    """Put a trajectory reference (W frame; m, m/s, m/s^2, rad) into the input slots IN_REF..IN_REF+9."""
+    inp[IN_REF:IN_REF + 3] = pos
+    inp[IN_REF + 3:IN_REF + 6] = vel
+    inp[IN_REF + 6:IN_REF + 9] = acc
+    inp[IN_REF + 9] = yaw
+
+
 def fsm_params(cfg: FsmConfig, land_at_end: bool = False) -> np.ndarray:
     fp = np.zeros(NFP)
     fp[FP_INIT_T], fp[FP_THR] = cfg.init_time_s, cfg.throttle_threshold
