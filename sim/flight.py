@@ -304,9 +304,7 @@ class Flight:
         self.g = new
 
     def set_input(self, name: str, value: float) -> None:
-        idx = {"throttle": W.IN_THROTTLE, "land": W.IN_LAND, "abort": W.IN_ABORT,
-               "link_timeout": W.IN_LINK_TIMEOUT, "guidance": W.IN_GUIDANCE}[name]
-        self.inp[idx] = float(value)
+        self.inp[W.INPUT_SLOTS[name]] = float(value)
 
     def set_reference(self, pos, vel, acc, yaw: float) -> None:
         """Trajectory reference for guidance source 1 (W frame, m, m/s, m/s^2, rad)."""

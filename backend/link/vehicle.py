@@ -68,8 +68,7 @@ from sim.guidance import waypoints as W
 STATION_COLUMNS = ("t", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "throttle_stick", "fsm_state", "wp_index",
                    "guidance", "flag_link_timeout", "flag_land", "land_reason")
 LINK_COLUMNS = ("link_connected", "link_ok", "link_rx_age_s", "link_rx_new")
-INPUTS = {"throttle": W.IN_THROTTLE, "land": W.IN_LAND, "abort": W.IN_ABORT,
-          "link_timeout": W.IN_LINK_TIMEOUT, "guidance": W.IN_GUIDANCE}
+INPUTS = W.INPUT_SLOTS
 _COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
 # command fields filled from the state machine's outputs (W frame, m, rad, m/s, m/s^2)
 _FO_FIELDS = {"cmd_x": W.FO_CMD_X, "cmd_y": W.FO_CMD_Y, "cmd_z": W.FO_CMD_H, "cmd_yaw": W.FO_CMD_YAW,

@@ -75,6 +75,8 @@ NFM = 14
 IN_THROTTLE, IN_LAND, IN_ABORT, IN_LINK_TIMEOUT, IN_GUIDANCE = 0, 1, 2, 3, 4
 IN_REF = 5   # trajectory reference: x, y, z, vx, vy, vz, ax, ay, az, yaw (slots 5-14)
 NIN = 15
+INPUT_SLOTS = {"throttle": IN_THROTTLE, "land": IN_LAND, "abort": IN_ABORT,
+               "link_timeout": IN_LINK_TIMEOUT, "guidance": IN_GUIDANCE}   # operator inputs by name
 
 # outputs
 (FO_CMD_X, FO_CMD_Y, FO_CMD_H, FO_CMD_YAW, FO_MOTORS, FO_PHASE, FO_POS_CTRL,
@@ -113,6 +115,16 @@ def _enter(fm, state):
 
 
 @njit(cache=True)
+def _start_landing(fm, reason, pos_x, pos_y, yaw):
+    """Land where the vehicle is, keeping its heading, and remember why."""
+    fm[FM_LAND_REASON] = reason
+    fm[FM_HOLD_X] = pos_x
+    fm[FM_HOLD_Y] = pos_y
+    fm[FM_HOLD_YAW] = yaw
+    _enter(fm, ST_LANDING)
+
+
+@njit(cache=True)
 def _clip(v, lo, hi):
     return min(max(v, lo), hi)
 
@@ -145,11 +157,7 @@ def fsm_step(fm, fp, wps, inp, pos_x, pos_y, height, yaw, mocap_age, dt, out):
         elif fm[FM_THR_UP] > 0.5 and inp[IN_THROTTLE] < fp[FP_THR]:
             reason = LAND_THROTTLE
         if reason != LAND_NONE:
-            fm[FM_LAND_REASON] = reason
-            fm[FM_HOLD_X] = pos_x
-            fm[FM_HOLD_Y] = pos_y
-            fm[FM_HOLD_YAW] = yaw
-            _enter(fm, ST_LANDING)
+            _start_landing(fm, reason, pos_x, pos_y, yaw)
             st = ST_LANDING
             airborne = False
 
@@ -189,11 +197,7 @@ def fsm_step(fm, fp, wps, inp, pos_x, pos_y, height, yaw, mocap_age, dt, out):
                 st = ST_CONT_HOVER
     elif st == ST_CONT_HOVER:
         if fp[FP_LAND_AT_END] > 0.5 and inp[IN_GUIDANCE] < 0.5:
-            fm[FM_LAND_REASON] = LAND_MISSION_END
-            fm[FM_HOLD_X] = pos_x
-            fm[FM_HOLD_Y] = pos_y
-            fm[FM_HOLD_YAW] = yaw
-            _enter(fm, ST_LANDING)
+            _start_landing(fm, LAND_MISSION_END, pos_x, pos_y, yaw)
             st = ST_LANDING
     elif st == ST_LANDING:
         if height <= fp[FP_LANDED_H]:
