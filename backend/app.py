@@ -10,8 +10,8 @@ from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
-from backend.api import console, docs, missions, params, recordings, system, telemetry, vehicle
-from backend.api.deps import get_state
+from backend.api import console, docs, fleet, missions, params, recordings, system, telemetry, vehicle
+from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
 from backend.guard import Guard
 from backend.state import ServerState
 from sim.config import ConfigError
@@ -30,7 +30,7 @@ def create_app(state: ServerState) -> FastAPI:
     app.add_middleware(Guard, settings=state.settings)
     # the console's routes first: /api/missions/{name}/plan must not be taken by /api/missions/{name:path}
     for r in (console.router, system.router, vehicle.router, missions.router, params.router, recordings.router,
-              telemetry.router):
+              telemetry.router, fleet.router):
         app.include_router(r)
     for name in ("planning", "dop", "diagnosis"):
         try:
@@ -39,7 +39,7 @@ def create_app(state: ServerState) -> FastAPI:
             continue   # that analysis is not installed in this build
         app.include_router(mod.router)
 
-    @app.get("/api/history", tags=["telemetry"])
+    @app.get("/api/history", tags=["telemetry"], dependencies=[VEHICLE], responses=VEHICLE_RESPONSES)
     def history(seconds: float = Query(20.0, gt=0, le=30), st: ServerState = Depends(get_state)):
         """Recent telemetry (50 Hz) for charts."""
         return telemetry.history_json(st.session, seconds)
@@ -48,7 +48,8 @@ def create_app(state: ServerState) -> FastAPI:
     def client_config(request: Request, st: ServerState = Depends(get_state)):
         """What the console needs to know: the 3D view's port (the one it really runs on), the flyable zone, ..."""
         return {"viser_port": st.view.port if st.view else None, "flyable_zone": st.settings.flyable_zone.model_dump(),
-                "telemetry_rate_hz": st.settings.telemetry_rate_hz, "vehicle": st.session.kind}
+                "telemetry_rate_hz": st.settings.telemetry_rate_hz, "vehicle": st.session.kind,
+                "vehicles": list(st.sessions)}
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException):

@@ -88,8 +88,11 @@ class VehicleSession:
 
     def __init__(self, make_vehicle: Callable[[list[Waypoint], GainsConfig], Any], gains: GainsConfig,
                  recordings_dir: Path, dt: float = 0.005, record_tail_s: float = 2.0, kind: str = "sim",
-                 realtime: bool = True, speed: float = 1.0):
+                 realtime: bool = True, speed: float = 1.0, name: str | None = None,
+                 home_position=(0.0, 0.0, 0.0)):
         self._make = make_vehicle
+        self.name = name              # the station's name for it (?vehicle=NAME)
+        self.tag_recordings = False   # a station of several vehicles puts the name in each recording's name
         self.gains = gains
         # one lock around read-merge-validate-apply of the gains, so two patches never lose each other
         self.gains_lock = threading.Lock()
@@ -104,7 +107,7 @@ class VehicleSession:
         self.realtime = realtime
         self.period = dt / speed      # wall seconds per tick: speed > 1 flies the simulator faster than real time
         self.record_tail_s = record_tail_s
-        self.vehicle = make_vehicle([], gains, (0.0, 0.0, 0.0), 0.0)
+        self.vehicle = make_vehicle([], gains, tuple(home_position), 0.0)
         # the log row of this vehicle (one pwm and true_v per rotor: sim.flight.log_columns); the link's is the Qball's
         self.columns = list(getattr(self.vehicle, "columns", LOG_COLUMNS))
         self.col = {n: i for i, n in enumerate(self.columns)}
@@ -264,15 +267,18 @@ class VehicleSession:
 
     def _new_writer(self, mission_name: str, gains: GainsConfig) -> RecordingWriter:
         self.check_storage()
-        stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-        name = f"{stamp}_{mission_name}.csv"
+        stem = _dt.datetime.now().strftime("%Y%m%d-%H%M%S") + f"_{mission_name}"
+        if self.tag_recordings and self.name:
+            stem += f"_{self.name}"
+        name = f"{stem}.csv"
         k = 1
         while (self.recordings_dir / name).exists():
-            name = f"{stamp}_{mission_name}_{k}.csv"
+            name = f"{stem}_{k}.csv"
             k += 1
         sim = getattr(self.vehicle, "sim", None)
         meta = {"vehicle": sim.vehicle.name if sim is not None else "qball_x4", "source": self.kind, "rate_hz": f"{1 / self.dt:g}",
                 "mission": mission_name, "controller": gains.controller,
+                **({"vehicle_name": self.name} if self.name else {}),
                 "started": _dt.datetime.now().isoformat(timespec="seconds")}
         try:
             return RecordingWriter(self.recordings_dir / name, self.columns, meta, flush_every=int(1 / self.dt))
@@ -344,6 +350,7 @@ class VehicleSession:
         snap["mission"] = self.mission_name
         snap["recording"] = self.recording_name
         snap["vehicle_kind"] = self.kind
+        snap["vehicle"] = self.name
         health = getattr(self.vehicle, "health", None)
         snap["link"] = health() if health else {"connected": True, "kind": "embedded simulator"}
         return snap

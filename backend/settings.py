@@ -34,6 +34,15 @@ class ViewSettings(_Strict):
     lab_bounds_m: LabBounds
 
 
+class VehicleSlot(_Strict):
+    """One simulated vehicle of the station (`qball serve --vehicles N` starts the first N)."""
+    name: str = Field(pattern=r"^[A-Za-z][A-Za-z0-9_-]{0,31}$",
+                      description="the name the routes take (?vehicle=NAME) and its recordings carry")
+    start_position_m: tuple[float, float, float] = Field((0.0, 0.0, 0.0),
+                                                         description="where it stands before its first flight, W")
+    vehicle_file: Path | None = Field(None, description="its vehicle file (default: the station's, --vehicle-file)")
+
+
 class ServerSettings(_Strict):
     host: str
     port: int = Field(ge=0, le=65535)
@@ -51,8 +60,19 @@ class ServerSettings(_Strict):
     allowed_origins: list[str] = Field(default_factory=list, max_length=32,
                                        description="extra page origins that may send commands, "
                                                    "e.g. https://console.lab.example")
+    vehicles: list[VehicleSlot] = Field(default_factory=lambda: [VehicleSlot(name="qb1")], min_length=1,
+                                        max_length=8, description="the simulated vehicles, in order")
     min_free_bytes: int = Field(50_000_000, ge=0, description="arm refuses when the recordings folder has "
                                                               "less free space than this")
+
+
+    @model_validator(mode="after")
+    def _distinct_vehicles(self):
+        names = [v.name for v in self.vehicles]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"vehicles: the name {dup[0]} is used twice")
+        return self
 
 
 def load_settings(path: str | Path | None = None) -> ServerSettings:

@@ -15,3 +15,6 @@ view:
   trail_s: 20.0             # trail length in the 3D view
   update_hz: 30
   lab_bounds_m: {x: [-3.0, 3.0], y: [-2.0, 2.0], z: [0.0, 2.0]}
+vehicles:                   # the simulated vehicles; `qball serve --vehicles N` starts the first N (default 1)
+  - {name: qb1, start_position_m: [0.0, 0.0, 0.0]}
+  - {name: qb2, start_position_m: [0.0, -1.0, 0.0]}     # 1 m East of qb1 (y is West)

@@ -13,7 +13,7 @@ import yaml
 from fastapi import APIRouter, BackgroundTasks, Depends, HTTPException, Query, Request
 from fastapi.responses import FileResponse, JSONResponse
 
-from backend.api.deps import get_state
+from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
 from backend.api.missions import mission_or_422
 from backend.api.recordings import recording_path
 from backend.security import AUTH_RESPONSES, require_token
@@ -23,7 +23,7 @@ from sim.config import CONFIG_DIR
 from sim.control.gains import GainsConfig
 from sim.recording import RecordingError, read_recording
 
-router = APIRouter(tags=["console"])
+router = APIRouter(tags=["console"], dependencies=[VEHICLE], responses=VEHICLE_RESPONSES)
 PLOT_FIELDS = ["t", "mocap_x", "mocap_y", "mocap_z", "true_x", "true_y", "true_z", "cmd_x", "cmd_y", "cmd_z", "sonar",
                "mocap_roll", "mocap_pitch", "mocap_yaw", "true_roll", "true_pitch", "true_yaw", "est_roll", "est_pitch",
                "pwm1", "pwm2", "pwm3", "pwm4", "battery_v", "fsm_state", "wp_index"]
@@ -127,7 +127,7 @@ def recording_plot(name: str, points: int = Query(1500, ge=50, le=MAX_PLOT_POINT
                    state: ServerState = Depends(get_state)):
     """A recording decimated for plotting: the signals of the console's charts, metadata and a summary."""
     f = recording_path(state, name)
-    if name == state.session.recording_name:
+    if name in state.active_recordings():
         raise HTTPException(409, f"recording '{name}' is still being written: plot it once the flight has ended")
     st = f.stat()
     key = (str(f), st.st_mtime, st.st_size, points)

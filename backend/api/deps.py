@@ -1,8 +1,33 @@
-"""Shared FastAPI dependencies."""
-from fastapi import Request
+"""Shared FastAPI dependencies.
+
+`get_state` is the one place a route's vehicle is chosen: `?vehicle=NAME` (GET /api/fleet lists them) makes
+`state.session` and `state.sim` that vehicle's, the first when absent.  A router whose routes act on a
+vehicle adds `VEHICLE` to its dependencies, which documents the parameter and its 404.
+"""
+from fastapi import Depends, HTTPException, Query, WebSocket, WebSocketException, status
+from starlette.requests import HTTPConnection
 
 from backend.state import ServerState
 
+VEHICLE_NAME_MAX = 32
+VEHICLE_RESPONSES = {404: {"description": "no such vehicle (GET /api/fleet lists them)"}}
 
-def get_state(request: Request) -> ServerState:
-    return request.app.state.qball
+
+def get_state(conn: HTTPConnection) -> ServerState:
+    state: ServerState = conn.app.state.qball
+    name = conn.query_params.get("vehicle")
+    try:
+        return state.scoped(name)
+    except KeyError:
+        why = f"no vehicle '{name[:VEHICLE_NAME_MAX]}': this station flies {', '.join(state.sessions)}"
+        if isinstance(conn, WebSocket):
+            raise WebSocketException(status.WS_1008_POLICY_VIOLATION, why) from None
+        raise HTTPException(404, why) from None
+
+
+def vehicle_query(vehicle: str | None = Query(None, min_length=1, max_length=VEHICLE_NAME_MAX,
+                                              description="the vehicle (GET /api/fleet); default the first")) -> None:
+    """Documents `?vehicle=`; get_state reads it."""
+
+
+VEHICLE = Depends(vehicle_query)

@@ -12,7 +12,7 @@ from typing import Any
 from fastapi import APIRouter, Body, Depends, HTTPException, Path as PathParam
 from pydantic import ValidationError
 
-from backend.api.deps import get_state
+from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
 from backend.gainrules import command_unit_errors
 from backend.security import CONTROL_RESPONSES, require_control
 from backend.state import ServerState
@@ -20,7 +20,7 @@ from backend.store import NAME_RE, StoreFull, check_name
 from sim.control.gains import GainsConfig
 from sim.config import merge_patch
 
-router = APIRouter(prefix="/api/params", tags=["parameters"])
+router = APIRouter(prefix="/api/params", tags=["parameters"], dependencies=[VEHICLE], responses=VEHICLE_RESPONSES)
 REFUSED = {422: {"description": "a value breaks its rule; the old gains stay in force"}}
 STORAGE = {503: {"description": "the presets folder cannot be written"}, 507: {"description": "it is full"}}
 

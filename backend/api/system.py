@@ -5,7 +5,7 @@ from fastapi import APIRouter, Depends, Header
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 
-from backend.api.deps import get_state
+from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
 from backend.security import AUTH_RESPONSES, require_token
 from backend.state import ServerState
 
@@ -21,8 +21,8 @@ class Health(BaseModel):
     storage_error: str | None = None
 
 
-@router.get("/health", response_model=Health,
-            responses={503: {"model": Health, "description": "the vehicle loop is not running, or flights "
+@router.get("/health", response_model=Health, dependencies=[VEHICLE],
+            responses={**VEHICLE_RESPONSES, 503: {"model": Health, "description": "the vehicle loop is not running, or flights "
                                                              "cannot be recorded (the error says why)"}})
 def health(state: ServerState = Depends(get_state)):
     s = state.session
@@ -34,7 +34,7 @@ def health(state: ServerState = Depends(get_state)):
     return JSONResponse(body, status_code=200 if s.running.is_set() and not s.error and not storage else 503)
 
 
-@router.get("/api/status")
+@router.get("/api/status", dependencies=[VEHICLE], responses=VEHICLE_RESPONSES)
 def status(state: ServerState = Depends(get_state)):
     """Latest telemetry, loop timing, mission, recording and who holds control."""
     s = state.session

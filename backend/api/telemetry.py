@@ -12,7 +12,9 @@ import json
 import math
 
 import numpy as np
-from fastapi import APIRouter, WebSocket, WebSocketDisconnect
+from fastapi import APIRouter, Depends, WebSocket, WebSocketDisconnect
+
+from backend.api.deps import get_state
 
 from backend.session import TELEMETRY_FIELDS
 
@@ -23,9 +25,9 @@ HISTORY_FIELDS = ["t", "true_x", "true_y", "true_z", "cmd_x", "cmd_y", "cmd_z", 
 
 
 @router.websocket("/ws/telemetry")
-async def telemetry(ws: WebSocket):
+async def telemetry(ws: WebSocket, state=Depends(get_state)):
+    """`?vehicle=NAME` streams that vehicle's telemetry (default the first)."""
     await ws.accept()
-    state = ws.app.state.qball
     period = 1.0 / state.settings.telemetry_rate_hz
     loop = asyncio.get_running_loop()
     next_t = loop.time()

@@ -3,12 +3,10 @@ from __future__ import annotations
 
 from typing import Literal
 
-import numpy as np
-
 from fastapi import APIRouter, Depends, HTTPException
 from pydantic import BaseModel, Field
 
-from backend.api.deps import get_state
+from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
 from backend.security import CONTROL_RESPONSES, require_control
 from backend.session import StorageError
 from backend.state import ServerState
@@ -16,8 +14,8 @@ from backend.api.missions import mission_or_422
 from sim.config import merge_patch
 from sim.guidance.waypoints import ST_INIT, ST_LANDED, ST_ABORTED
 
-router = APIRouter(prefix="/api/vehicle", tags=["vehicle"], dependencies=[Depends(require_control)],
-                   responses=CONTROL_RESPONSES)
+router = APIRouter(prefix="/api/vehicle", tags=["vehicle"], dependencies=[Depends(require_control), VEHICLE],
+                   responses={**CONTROL_RESPONSES, **VEHICLE_RESPONSES})
 STORAGE = {503: {"description": "the recordings folder cannot be written"},
            507: {"description": "the recordings folder is full"}}
 
@@ -59,10 +57,8 @@ def arm(req: ArmRequest, state: ServerState = Depends(get_state)):
         name = state.session.arm(m.name, m.waypoint_list(), start_position=(sx, sy, sz), gains=gains, sim=sim)
     except StorageError as e:
         raise HTTPException(e.status, str(e)) from None
-    if state.view:
-        state.view.show_mission(m.waypoint_list())
-        if gains is not None:
-            state.view.refresh_gains(gains)
+    if state.view and gains is not None:
+        state.view.refresh_gains(gains)
     return {"armed": m.name, "recording": name}
 
 
@@ -83,28 +79,9 @@ def _flight_configs(m, state: ServerState):
 
 
 def _arm_idvd(m, state: ServerState) -> dict:
-    """Plan the IDVD mission; the vehicle takes off to its start, hovers, then follows the plan."""
-    from sim.guidance.waypoints import Waypoint
-    from sim.planning import plan_mission
-    from sim.planning.feed import ReferenceFeeder
-
-    result = plan_mission(m, state.sim.vehicle)
-    report = result.to_dict()
-    if not result.feasible:
-        raise HTTPException(422, [{"loc": ["mission"], "msg": f"the plan is infeasible: {report.get('infeasible_reason')}",
-                                   "type": "value_error"}])
-    plan = result.plans[0]        # the console flies one vehicle: the mission's first
-    start = plan.problem.start[0]
-    yaw = float(plan.problem.heading_rad)
-    wp = [Waypoint(float(start[0]), float(start[1]), float(start[2]), yaw, float(m.hover_before_s))]
-    feeder = ReferenceFeeder(plan, state.session.gains.trajectory.replan)
-    name = state.session.arm(m.name, wp, feeder=feeder, start_position=(float(start[0]), float(start[1]), 0.0),
-                             start_yaw_rad=yaw)
-    if state.view:
-        state.view.show_mission(wp)
-        state.view.show_plan(np.asarray(plan.reference.position), [o.model_dump() for o in m.obstacles])
-    return {"armed": m.name, "recording": name, "plan": {k: report.get(k) for k in (
-        "feasible", "solve_time_s", "min_clearance_m", "max_tilt_deg", "arrival_time_s", "desired_time_s")}}
+    """Plan the IDVD mission; each vehicle it names takes off to its start, hovers, then follows its plan."""
+    from backend.fleet import arm_idvd
+    return arm_idvd(m, state)
 
 
 @router.post("/takeoff", responses=STORAGE)

@@ -26,6 +26,9 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the simulator's noise")
     p.add_argument("--speed", type=float, default=1.0,
                    help="simulated seconds per wall second (training and tests; the real Qball is always 1)")
+    p.add_argument("--vehicles", type=int, default=1, metavar="N",
+                   help="fly N simulated vehicles (the first N of `vehicles:` in the server settings: names, "
+                        "start positions, vehicle files); the console chooses among them and shows their separation")
     p.add_argument("--vehicle", choices=["sim", "qball"], default="sim",
                    help="sim: the embedded simulator; qball: the real vehicle (or `qball emulate`) over --link")
     p.add_argument("--link", default=None,
@@ -61,7 +64,14 @@ def build(args):
         session = _link_session(args, settings, sim, gains)
     if not 0 < args.speed <= 100:
         raise UserError(f"--speed must be in (0, 100] (got {args.speed})")
-    state = build_state(settings, sim=sim, gains=gains, session=session, seed=args.seed, speed=args.speed)
+    n = getattr(args, "vehicles", 1)
+    if not 1 <= n <= len(settings.vehicles):
+        raise UserError(f"--vehicles {n}: the server settings name {len(settings.vehicles)} vehicles "
+                        f"({', '.join(v.name for v in settings.vehicles)}); list more under `vehicles:` (--settings)")
+    if session is not None and n > 1:
+        raise UserError("--vehicles N flies simulated vehicles; with --vehicle qball the station flies one link")
+    state = build_state(settings, sim=sim, gains=gains, session=session, seed=args.seed, speed=args.speed,
+                        vehicles=n)
     seed_missions(state)
     return state, create_app(state)
 
@@ -141,21 +151,22 @@ def run(args) -> int:
         _check_port_free(s.host, s.viser_port, "3D view")
     from backend.api.diagnosis import clear_uploads
     clear_uploads(state)
-    state.session.start()
+    state.start()
     from backend.archive import Archiver
-    archiver = Archiver(state.recordings_dir, lambda: {state.session.recording_name} - {None}).start()
+    archiver = Archiver(state.recordings_dir, state.active_recordings).start()
     if not args.no_view:
         from backend.view3d import View3D, ViewPortTaken
         try:
             state.view = View3D(state, host=s.host, port=s.viser_port)
         except ViewPortTaken as e:
-            state.session.stop()
+            state.stop()
             raise UserError(str(e)) from None
         state.view.start()
     if state.token_generated:
         print(f"operator token (shown once): {state.authority.token}", file=sys.stderr, flush=True)
     print(f"console: http://{s.host}:{s.port}/   3D view: "
-          f"{'off' if args.no_view else f'http://{s.host}:{state.view.port}/'}   vehicle: {state.session.kind}",
+          f"{'off' if args.no_view else f'http://{s.host}:{state.view.port}/'}   vehicle: {state.session.kind}"
+          + (f" x {len(state.sessions)} ({', '.join(state.sessions)})" if len(state.sessions) > 1 else ""),
           file=sys.stderr, flush=True)
     try:
         uvicorn.run(app, host=s.host, port=s.port, log_level="warning")
@@ -163,5 +174,5 @@ def run(args) -> int:
         archiver.stop()
         if state.view:
             state.view.stop()
-        state.session.stop()
+        state.stop()
     return 0

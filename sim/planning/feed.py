@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import math
+import threading
 
 import numpy as np
 
@@ -26,10 +27,27 @@ from .replan import needs_replan, replan
 _POOL = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix="replan")
 
 
+class StartTogether:
+    """The vehicles of one coordinated mission begin their plans at once: each feeder reports when its
+    vehicle hovers at its start and waits there until all of them do (the plans share one time axis)."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self._arrived: set[int] = set()
+        self._lock = threading.Lock()
+
+    def arrive(self, key: int) -> bool:
+        """Record that vehicle `key` is at its start; True once all n are."""
+        with self._lock:
+            self._arrived.add(key)
+            return len(self._arrived) >= self.n
+
+
 class ReferenceFeeder:
-    def __init__(self, plan: Plan, settings: ReplanSettings):
+    def __init__(self, plan: Plan, settings: ReplanSettings, together: StartTogether | None = None):
         self.plan = plan
         self.settings = settings
+        self.together = together
         self.t_start: float | None = None      # vehicle time when the manoeuvre began, s
         self.replans: list[dict] = []
         self._pending: cf.Future | None = None
@@ -46,7 +64,7 @@ class ReferenceFeeder:
         measured: (2, 3) measured position and velocity in W, or None (no re-planning).
         """
         if self.t_start is None:
-            if vehicle.state == W.ST_CONT_HOVER:
+            if vehicle.state == W.ST_CONT_HOVER and (self.together is None or self.together.arrive(id(self))):
                 self.t_start = vehicle.t
                 vehicle.set_input("guidance", 1)
             else:
