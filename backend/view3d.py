@@ -1,13 +1,17 @@
-"""The live 3D view (viser, its own port): vehicle, trail, waypoints, plan, obstacles, lab, cameras, DOP isolines.
+"""The live 3D view (viser, its own port): every vehicle with its trail, waypoints and plan, obstacles, the
+lab, the cameras, and a DOP layer (PDOP/HDOP/VDOP bands and isolines, or the visible-camera count, at a
+chosen height, with its legend; backend/dop_layer.py computes it in a worker process).
 
-It reads the session's snapshot and history on its own thread at `view.update_hz`
-and never touches the control loop.  Its panel shows the gains and guidance
+It reads the sessions' snapshots and history on its own thread at `view.update_hz`
+and never touches the control loops; a vehicle's waypoints and plan are redrawn when
+its session arms another mission or takes a re-plan.  Its panel shows the gains and guidance
 source in force but offers no control: viser's port has no token, no lease and
 no origin check (any client, any web page in the operator's browser, can send
 GUI updates), so a change arriving from a client is undone and the operator is
 pointed to the console, where the token and lease are checked.  The DOP
-isoline slider only changes the picture; its recomputation runs on the view's
-thread at most every ISO_MIN_PERIOD_S, however fast a client sends.
+layer's controls only change the picture; a height from a client is snapped to the
+slider's steps, so at most a few dozen layers are ever computed (and cached).
+viser's own panel starts minimised so it does not cover the view.
 World frame W (x North, y West, z Up) is viser's frame as it is.
 """
 from __future__ import annotations
@@ -23,10 +27,10 @@ from sim.guidance.waypoints import Waypoint
 CAGE_RADIUS_M = 0.3
 ROTOR_RADIUS_M = 0.1
 ARM_M = 0.2
-ISO_LEVELS = (1.5, 2.0, 3.0, 5.0, 8.0)
 PLOT_EVERY = 6          # live plots refresh every 6th view update (5 Hz at 30 Hz)
 PLOT_POINTS = 500       # the last 10 s of the 50 Hz history
-ISO_MIN_PERIOD_S = 1.0
+VEHICLE_COLORS = ((90, 90, 200), (200, 90, 160), (60, 160, 90), (200, 140, 40))   # cage colours, in vehicle order
+TRAIL_COLORS = ((20, 160, 160), (200, 60, 200), (40, 140, 40), (200, 120, 0))
 READ_ONLY = "read-only here: change gains and guidance in the console (token and control lease)"
 
 
@@ -42,27 +46,11 @@ def _quat_wxyz(roll, pitch, yaw):
             sy * cp * cr - cy * sp * sr)
 
 
-def contour_segments(xs, ys, values, level) -> np.ndarray:
-    """Isoline segments (n, 2, 2) of a gridded field by marching squares (values NaN where untracked)."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure()
-    try:
-        cs = plt.contour(xs, ys, values, levels=[level])
-        segs = []
-        for path in cs.allsegs[0]:
-            if len(path) >= 2:
-                segs.extend(zip(path[:-1], path[1:]))
-        return np.array(segs, float).reshape(-1, 2, 2)
-    finally:
-        plt.close(fig)
-
-
 class View3D:
     def __init__(self, state, host: str = "127.0.0.1", port: int = 8080):
         import viser
+
+        from backend.dop_layer import DopLayers
 
         self.state = state
         self.server = viser.ViserServer(host=host, port=port, label="Qball-X4", verbose=False)
@@ -72,11 +60,19 @@ class View3D:
             self.server.stop()
             raise ViewPortTaken(f"3D view port {port} is taken (by another program); free it, pass "
                                 f"--viser-port, or --no-view")
-        self._iso_request: tuple[float, bool] | None = None
+        v = state.settings.view.lab_bounds_m
+        self.layers = DopLayers((v.x, v.y))
+        self._layer_request: tuple[str, float, bool] | None = None
+        self._layer_pending = None            # (layer, future) being computed in the worker
+        self._layer_handles: list = []
+        self.layer_shown: dict | None = None  # what the DOP layer draws now (layer, height, grids, colours)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="view3d", daemon=True)
         self._gain_sliders: dict = {}
         self._suppress = False
+        self._drawn: dict[str, tuple] = {}    # per vehicle: the (mission, recording, plan) drawn
+        self._marks: dict[str, dict] = {}     # per vehicle: waypoint handles and the active one
+        self._plan_handles: dict[str, list] = {}
         # looking at the flyable zone from the South-East corner, above head height
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
         self.server.initial_camera.position = (-4.5, -4.0, 3.5)
@@ -97,12 +93,18 @@ class View3D:
         sc.add_box("/lab/flyable_zone", color=(40, 170, 80), wireframe=True,
                    dimensions=(z.x_m[1] - z.x_m[0], z.y_m[1] - z.y_m[0], z.height_m[1] - z.height_m[0]),
                    position=((z.x_m[0] + z.x_m[1]) / 2, (z.y_m[0] + z.y_m[1]) / 2, (z.height_m[0] + z.height_m[1]) / 2))
-        # the vehicle: a frame carrying the cage and four rotors (1 rear, 2 front, 3 left, 4 right)
-        self.vehicle = sc.add_frame("/vehicle", axes_length=0.25, axes_radius=0.01)
-        sc.add_icosphere("/vehicle/cage", radius=CAGE_RADIUS_M, color=(90, 90, 200), wireframe=True, subdivisions=2)
-        for i, (x, y) in enumerate(((-ARM_M, 0), (ARM_M, 0), (0, ARM_M), (0, -ARM_M)), start=1):
-            sc.add_cylinder(f"/vehicle/rotor{i}", radius=ROTOR_RADIUS_M, height=0.01,
-                            color=(220, 60, 60) if i == 2 else (60, 60, 60), position=(x, y, 0.02))
+        # each vehicle: a frame carrying the cage and four rotors (1 rear, 2 front, 3 left, 4 right), named
+        self.vehicles = {}
+        for k, name in enumerate(self.state.sessions):
+            node = f"/vehicles/{name}"
+            self.vehicles[name] = sc.add_frame(node, axes_length=0.25, axes_radius=0.01)
+            sc.add_icosphere(f"{node}/cage", radius=CAGE_RADIUS_M, color=VEHICLE_COLORS[k % len(VEHICLE_COLORS)],
+                             wireframe=True, subdivisions=2)
+            for i, (x, y) in enumerate(((-ARM_M, 0), (ARM_M, 0), (0, ARM_M), (0, -ARM_M)), start=1):
+                sc.add_cylinder(f"{node}/rotor{i}", radius=ROTOR_RADIUS_M, height=0.01,
+                                color=(220, 60, 60) if i == 2 else (60, 60, 60), position=(x, y, 0.02))
+            if len(self.state.sessions) > 1:
+                sc.add_label(f"{node}/label", name, position=(0.0, 0.0, CAGE_RADIUS_M + 0.1))
         self._cameras()
 
     def _cameras(self):
@@ -120,75 +122,172 @@ class View3D:
                 wxyz=_rotmat_to_wxyz(cams.rotations[i]), position=tuple(cams.positions[i]))
             self.server.scene.add_label(f"/cameras/{cams.names[i]}/label", f"cam {cams.names[i]}")
 
-    def show_mission(self, waypoints: list[Waypoint]):
+    def _vehicle(self, vehicle: str | None) -> str:
+        return vehicle or self.state.session.name
+
+    def show_mission(self, waypoints: list[Waypoint], vehicle: str | None = None):
+        """A vehicle's waypoints (default the first vehicle's) and the path between them."""
+        name = self._vehicle(vehicle)
         sc = self.server.scene
-        for h in getattr(self, "_wp_handles", []):
+        old = self._marks.pop(name, {})
+        for h in old.get("handles", []) + old.get("path", []):
             h.remove()
-        self._waypoints = list(waypoints)
-        self._wp_handles = [self._waypoint(i, w, active=False) for i, w in enumerate(waypoints)]
-        self._active_wp = -1
+        marks = {"waypoints": list(waypoints), "active": -1, "path": []}
+        marks["handles"] = [self._waypoint(name, i, w, active=False) for i, w in enumerate(waypoints)]
         if len(waypoints) >= 2:
             pts = np.array([[w.x_m, w.y_m, w.height_m] for w in waypoints])
-            sc.add_line_segments("/mission/path", points=np.stack([pts[:-1], pts[1:]], axis=1),
-                                 colors=(30, 120, 220), thickness=0.01)
+            marks["path"] = [sc.add_line_segments(f"/missions/{name}/path", points=np.stack([pts[:-1], pts[1:]], axis=1),
+                                                  colors=(30, 120, 220), thickness=0.01)]
+        self._marks[name] = marks
 
-    def _waypoint(self, i: int, w: Waypoint, active: bool):
+    def _waypoint(self, vehicle: str, i: int, w: Waypoint, active: bool):
         return self.server.scene.add_icosphere(
-            f"/mission/wp{i}", radius=0.07 if active else 0.05, color=(250, 170, 0) if active else (30, 120, 220),
-            position=(w.x_m, w.y_m, w.height_m))
+            f"/missions/{vehicle}/wp{i}", radius=0.07 if active else 0.05,
+            color=(250, 170, 0) if active else (30, 120, 220), position=(w.x_m, w.y_m, w.height_m))
 
-    def _highlight(self, wp: int):
-        """The active waypoint in amber, the others in blue."""
-        if wp == getattr(self, "_active_wp", -1) or not getattr(self, "_waypoints", None):
+    def _highlight(self, vehicle: str, wp: int):
+        """The vehicle's active waypoint in amber, the others in blue."""
+        m = self._marks.get(vehicle)
+        if not m or wp == m["active"]:
             return
-        for i in (self._active_wp, wp):
-            if 0 <= i < len(self._waypoints):
-                self._wp_handles[i].remove()
-                self._wp_handles[i] = self._waypoint(i, self._waypoints[i], active=(i == wp))
-        self._active_wp = wp
+        for i in (m["active"], wp):
+            if 0 <= i < len(m["waypoints"]):
+                m["handles"][i].remove()
+                m["handles"][i] = self._waypoint(vehicle, i, m["waypoints"][i], active=(i == wp))
+        m["active"] = wp
 
-    def show_plan(self, positions: np.ndarray, obstacles: list[dict]):
+    def show_plan(self, positions: np.ndarray | None, obstacles: list[dict], vehicle: str | None = None):
+        """A vehicle's planned path (None: no plan) and its mission's obstacles, in place of the previous ones."""
+        name = self._vehicle(vehicle)
         sc = self.server.scene
-        pts = np.asarray(positions)[:: max(1, len(positions) // 400)]
-        if len(pts) >= 2:
-            sc.add_line_segments("/plan/path", points=np.stack([pts[:-1], pts[1:]], axis=1),
-                                 colors=(230, 120, 20), thickness=0.015)
+        for h in self._plan_handles.pop(name, []):
+            h.remove()
+        handles = []
+        if positions is not None:
+            pts = np.asarray(positions)[:: max(1, len(positions) // 400)]
+            if len(pts) >= 2:
+                handles.append(sc.add_line_segments(f"/plans/{name}/path", points=np.stack([pts[:-1], pts[1:]], axis=1),
+                                                    colors=(230, 120, 20), thickness=0.015))
         for i, ob in enumerate(obstacles):
             kind, c = ob.get("type"), ob.get("center_m")
+            node = f"/obstacles/{name}/obstacle{i}"
             if kind == "cylinder":
                 lo, hi = ob.get("z_range_m") or (0.0, self.state.settings.view.lab_bounds_m.z[1])
-                sc.add_cylinder(f"/plan/obstacle{i}", radius=float(ob["radius_m"]), height=hi - lo,
-                                color=(200, 50, 50), opacity=0.5, position=(c[0], c[1], (lo + hi) / 2))
+                handles.append(sc.add_cylinder(node, radius=float(ob["radius_m"]), height=hi - lo, color=(200, 50, 50),
+                                               opacity=0.5, position=(c[0], c[1], (lo + hi) / 2)))
             elif kind == "sphere":
-                sc.add_icosphere(f"/plan/obstacle{i}", radius=float(ob["radius_m"]), color=(200, 50, 50),
-                                 opacity=0.5, position=tuple(c))
+                handles.append(sc.add_icosphere(node, radius=float(ob["radius_m"]), color=(200, 50, 50),
+                                                opacity=0.5, position=tuple(c)))
             elif kind == "box":
-                sc.add_box(f"/plan/obstacle{i}", dimensions=tuple(ob["size_m"]), color=(200, 50, 50), opacity=0.5,
-                           wxyz=_quat_wxyz(0.0, 0.0, math.radians(ob.get("yaw_deg", 0.0))), position=tuple(c))
+                handles.append(sc.add_box(node, dimensions=tuple(ob["size_m"]), color=(200, 50, 50), opacity=0.5,
+                                          wxyz=_quat_wxyz(0.0, 0.0, math.radians(ob.get("yaw_deg", 0.0))),
+                                          position=tuple(c)))
+        self._plan_handles[name] = handles
 
-    def show_isolines(self, height: float, ideal: bool = False):
-        """PDOP isolines (levels ISO_LEVELS) at this height over the lab, drawn in the plane z = height."""
-        from sim.dop.maps import dop_map
+    def _follow_missions(self):
+        """Redraw a vehicle's waypoints and plan when its session armed another mission or took a re-plan."""
+        for name, s in self.state.sessions.items():
+            feeder = s.feeder
+            plan = feeder.plan if feeder is not None else None
+            key = (s.mission_name, id(s.waypoints), id(plan))
+            if self._drawn.get(name) == key:
+                continue
+            self._drawn[name] = key
+            self.show_mission(s.waypoints, name)
+            obstacles = []
+            if s.mission_name:
+                try:
+                    obstacles = self.state.missions.load(s.mission_name).get("obstacles") or []
+                except (OSError, ValueError):
+                    obstacles = []
+            self.show_plan(None if plan is None else np.asarray(plan.reference.position), obstacles, name)
 
-        v = self.state.settings.view.lab_bounds_m
-        xs = np.linspace(v.x[0], v.x[1], 61)
-        ys = np.linspace(v.y[0], v.y[1], 41)
-        pdop = dop_map(self._cams, xs, ys, height, ideal=ideal).result.pdop
-        for h in getattr(self, "_iso", []):
+    # ------------------------------------------------------------ DOP layer
+    def request_layer(self, layer: str, height_m: float, ideal: bool = False) -> None:
+        """Show `layer` (backend.dop_layer.LAYERS, or "off") at this height: computed in the worker if new."""
+        c = self.layers.cfg
+        lo, hi = c.height_range_m
+        if not math.isfinite(height_m):
+            return
+        h = round(min(hi, max(lo, height_m)) / c.height_step_m) * c.height_step_m
+        self._layer_request = (layer, round(h, 6), bool(ideal))
+
+    def _layer_step(self) -> None:
+        """On the view's thread: start the requested layer's computation, draw it once it is ready."""
+        if self._layer_request is not None:
+            layer, h, ideal = self._layer_request
+            self._layer_request = None
+            if layer == "off":
+                self._layer_pending = None
+                self._clear_layer()
+                self.layer_shown = None
+                self.layer_note.content = "DOP layer off"
+            else:
+                self._layer_pending = (layer, self.layers.get(h, ideal))
+                if not self._layer_pending[1].done():
+                    self.layer_note.content = f"computing {layer} at {h:.2f} m ..."
+        if self._layer_pending is not None and self._layer_pending[1].done():
+            layer, fut = self._layer_pending
+            self._layer_pending = None
+            try:
+                self._draw_layer(layer, fut.result())
+            except Exception as e:  # noqa: BLE001 - the view stays up; the panel says why
+                self.layer_note.content = f"DOP layer failed: {e}"
+
+    def _clear_layer(self):
+        for h in self._layer_handles:
             h.remove()
-        self._iso = []
-        for k, level in enumerate(ISO_LEVELS):
-            segs = contour_segments(xs, ys, np.where(np.isfinite(pdop), pdop, 99.0), level)
-            if len(segs):
-                pts = np.concatenate([segs, np.full((len(segs), 2, 1), height)], axis=2)
-                shade = int(255 * k / len(ISO_LEVELS))
-                self._iso.append(self.server.scene.add_line_segments(
-                    f"/dop/iso{k}", points=pts, colors=(shade, 40, 255 - shade), thickness=0.01))
+        self._layer_handles = []
+
+    def _draw_layer(self, layer: str, g) -> None:
+        from backend.dop_layer import DOP_FIELDS, colors_for, legend_image, rgb
+        from sim.dop.maps import grid_points
+
+        c = self.layers.cfg
+        sc = self.server.scene
+        self._clear_layer()
+        pts = grid_points(g.x, g.y, g.height_m)
+        values = g.values(layer)
+        colors = colors_for(layer, values, c)
+        self._layer_handles.append(sc.add_point_cloud("/dop/points", points=pts.astype(np.float32), colors=colors,
+                                                      point_size=c.point_size_m, point_shape="circle"))
+        if layer in DOP_FIELDS:
+            for k, segs in enumerate(g.isolines[DOP_FIELDS[layer]]):
+                if len(segs):
+                    p3 = np.concatenate([segs, np.full((len(segs), 2, 1), g.height_m)], axis=2)
+                    self._layer_handles.append(sc.add_line_segments(
+                        f"/dop/iso{k}", points=p3, colors=rgb(c.dop_colors[k + 1]), thickness=c.isoline_thickness))
+        if self.layer_shown is None or self.layer_shown["layer"] != layer:
+            self.layer_legend.image = legend_image(layer, c)
+        tracked = np.isfinite(g.pdop)
+        v = values[tracked] if layer in DOP_FIELDS else values
+        what = (f"median {np.median(v):.2f}, max {np.max(v):.2f} over the tracked {100 * tracked.mean():.0f} %"
+                if layer in DOP_FIELDS and v.size else
+                f"{int(values.min())} to {int(values.max())} cameras; 3 or more over {100 * (values >= 3).mean():.0f} %")
+        self.layer_note.content = (f"**{layer}** at {g.height_m:.2f} m{' (FOV ignored)' if g.ideal else ''}: {what}  \n"
+                                   f"grid {len(g.x)} x {len(g.y)} over the lab")
+        self.layer_shown = {"layer": layer, "height_m": g.height_m, "ideal": g.ideal, "grids": g,
+                            "points": pts, "colors": colors}
 
     # ------------------------------------------------------------ GUI
     def _build_gui(self):
+        from backend.dop_layer import LAYERS, legend_image
+
         gui = self.server.gui
-        with gui.add_folder("Gains (in force)"):
+        gui.main_panel.minimize()          # the view first: the operator opens the panel when wanted
+        c = self.layers.cfg
+        with gui.add_folder("Status"):
+            self.status = gui.add_markdown("")
+        with gui.add_folder("DOP layer"):
+            self.layer_choice = gui.add_dropdown("layer", ("off",) + LAYERS, initial_value=c.default_layer)
+            self.layer_height = gui.add_slider("height (m)", min=c.height_range_m[0], max=c.height_range_m[1],
+                                               step=c.height_step_m, initial_value=c.default_height_m)
+            self.layer_ideal = gui.add_checkbox("ignore FOV (ideal)", False)
+            self.layer_note = gui.add_markdown("")
+            self.layer_legend = gui.add_image(legend_image(c.default_layer, c), label="legend", format="png")
+            for h in (self.layer_choice, self.layer_height, self.layer_ideal):
+                h.on_update(self._on_layer)
+        with gui.add_folder("Gains (in force)", expand_by_default=False):
             specs = [("position.kp", 0.0, 10.0, 0.01), ("position.kd", 0.0, 10.0, 0.01),
                      ("position.ki", 0.0, 10.0, 0.01), ("limits.vlimit", 0.0, 5.0, 0.05),
                      ("limits.tlimit", 0.0, 0.8, 0.005), ("height.kp", 0.0, 1.0, 0.0005),
@@ -201,20 +300,15 @@ class View3D:
                 s.on_update(self._on_gain(sec, key, s))
                 self._gain_sliders[path] = s
             self.gain_status = gui.add_markdown(READ_ONLY)
-        with gui.add_folder("Guidance"):
+        with gui.add_folder("Guidance", expand_by_default=False):
             dd = gui.add_dropdown("source", ["state machine", "trajectory"], initial_value="state machine",
                                   disabled=True)
             self._guidance = dd
             dd.on_update(self._on_guidance)
-        with gui.add_folder("DOP isolines"):
-            self.iso_height = gui.add_slider("height (m)", min=0.2, max=2.5, step=0.1, initial_value=1.2)
-            self.iso_ideal = gui.add_checkbox("ignore FOV (ideal)", False)
-            self.iso_height.on_update(self._on_iso)
-            self.iso_ideal.on_update(self._on_iso)
-        with gui.add_folder("Status"):
-            self.status = gui.add_markdown("")
         from viser import uplot
-        with gui.add_folder("Live plots"):
+        with gui.add_folder("Live plots", expand_by_default=False):
+            names = list(self.state.sessions)
+            self.plot_vehicle = gui.add_dropdown("vehicle", names, initial_value=names[0], visible=len(names) > 1)
             empty = (np.zeros(2), np.zeros(2), np.zeros(2))
             self.plot_h = gui.add_uplot(empty, (uplot.Series(label="t (s)"), uplot.Series(label="height", stroke="green"),
                                                 uplot.Series(label="command", stroke="black", dash=(4, 3))),
@@ -246,11 +340,12 @@ class View3D:
             self._suppress = False
         self.gain_status.content = READ_ONLY
 
-    def _on_iso(self, _event):
-        h = float(self.iso_height.value)
-        if not (math.isfinite(h) and 0.2 <= h <= 2.5):
+    def _on_layer(self, _event):
+        try:
+            h = float(self.layer_height.value)
+        except (TypeError, ValueError):
             return
-        self._iso_request = (h, bool(self.iso_ideal.value))
+        self.request_layer(str(self.layer_choice.value), h, bool(self.layer_ideal.value))
 
     def refresh_gains(self, gains):
         g = gains.model_dump()
@@ -267,43 +362,52 @@ class View3D:
 
     # ------------------------------------------------------------ live update
     def start(self):
+        c = self.layers.cfg
+        self.request_layer(c.default_layer, c.default_height_m)
         self._thread.start()
-        self.show_isolines(1.2)
 
     def stop(self):
         self._stop.set()
         self._thread.join(timeout=2)
+        self.layers.close()
         self.server.stop()
 
     def _run(self):
         period = 1.0 / self.state.settings.view.update_hz
         trail_n = int(self.state.settings.view.trail_s * 50)
         k = 0
-        iso_at = 0.0
         while not self._stop.is_set():
-            if self._iso_request is not None and time.monotonic() - iso_at >= ISO_MIN_PERIOD_S:
-                (h, ideal), self._iso_request = self._iso_request, None
-                iso_at = time.monotonic()
-                self.show_isolines(h, ideal)
-            snap = self.state.session.snapshot()
-            if snap and snap.get("true_x") is not None:
-                self.vehicle.position = (snap["true_x"], snap["true_y"], snap["true_z"])
-                self.vehicle.wxyz = _quat_wxyz(snap["true_roll"], snap["true_pitch"], snap["true_yaw"])
-                COL = self.state.session.col      # the flying vehicle's log row
-                h = self.state.session.history()[-trail_n:]
+            self._layer_step()
+            self._follow_missions()
+            lines = []
+            for n, (name, session) in enumerate(self.state.sessions.items()):
+                snap = session.snapshot()
+                if not snap or snap.get("true_x") is None:
+                    continue
+                self.vehicles[name].position = (snap["true_x"], snap["true_y"], snap["true_z"])
+                self.vehicles[name].wxyz = _quat_wxyz(snap["true_roll"], snap["true_pitch"], snap["true_yaw"])
+                COL = session.col      # the flying vehicle's log row
+                h = session.history()[-trail_n:]
                 if len(h) >= 2:
                     pts = h[:, [COL["true_x"], COL["true_y"], COL["true_z"]]]
-                    self.server.scene.add_line_segments("/trail", points=np.stack([pts[:-1], pts[1:]], axis=1),
-                                                        colors=(20, 160, 160), thickness=0.006)
-                self.status.content = (f"**{snap['fsm_state_name']}**, waypoint {int(snap['wp_index'] or 0)}  \n"
-                                       f"battery {snap['battery_v'] or 0:.2f} V, t = {snap['t']:.1f} s")
-                self._highlight(int(snap["wp_index"] or 0) if snap["fsm_state"] in (2, 3, 4) else -1)
-                k += 1
-                if k % PLOT_EVERY == 0 and len(h) >= 2:
+                    self.server.scene.add_line_segments(f"/trails/{name}", points=np.stack([pts[:-1], pts[1:]], axis=1),
+                                                        colors=TRAIL_COLORS[n % len(TRAIL_COLORS)], thickness=0.006)
+                who = f"{name}: " if len(self.state.sessions) > 1 else ""
+                lines.append(f"{who}**{snap['fsm_state_name']}**, waypoint {int(snap['wp_index'] or 0)}, "
+                             f"battery {snap['battery_v'] or 0:.2f} V, t = {snap['t']:.1f} s")
+                self._highlight(name, int(snap["wp_index"] or 0) if snap["fsm_state"] in (2, 3, 4) else -1)
+                if name == self.plot_vehicle.value and k % PLOT_EVERY == 0 and len(h) >= 2:
                     tail = h[-PLOT_POINTS:]
                     t = tail[:, COL["t"]]
                     self.plot_h.data = (t, tail[:, COL["true_z"]], tail[:, COL["cmd_z"]])
                     self.plot_att.data = (t, np.degrees(tail[:, COL["true_roll"]]), np.degrees(tail[:, COL["true_pitch"]]))
+            if self.state.separation is not None:
+                for p in self.state.separation.report():
+                    if p["now_m"] is not None:
+                        lines.append(f"separation {p['a']}-{p['b']}: {p['now_m']:.2f} m (least {p['min_m']:.2f} m)")
+            if lines:
+                self.status.content = "  \n".join(lines)
+            k += 1
             time.sleep(period)
 
 
