@@ -1,4 +1,5 @@
-"""`qball sim SCENARIO`: fly a mission in the simulator; write recording.csv, metrics.json and figures."""
+"""`qball sim SCENARIO`: fly a mission in the simulator; write recording.csv, metrics.json and figures
+(`--out DIR`), or just the recording as the file named (`--out NAME.csv`: plain CSV; `NAME.csv.gz`)."""
 from __future__ import annotations
 
 import json
@@ -14,7 +15,9 @@ def register(sub) -> None:
                                    "(recording.md format, with true_ columns), DIR/metrics.json and figures.")
     p.add_argument("scenario", help="hover, scenario1, scenario2, scenario3, scenario4, idvd_obstacle, "
                                     "or a mission YAML file")
-    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.add_argument("--out", required=True, type=Path,
+                   help="output folder (recording.csv, metrics.json, figures); or a recording file: NAME.csv "
+                        "(plain CSV, recording.md) or NAME.csv.gz, with NAME.metrics.json beside it and no figures")
     p.add_argument("--seed", type=int, default=0, help="seed of every random generator (default 0)")
     p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the mission's)")
     add_vehicle_options(p)
@@ -24,7 +27,65 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+RECORDING_SUFFIXES = (".csv.gz", ".csv")
+
+
+def _file_target(out: Path) -> str | None:
+    """The recording suffix `out` asks for (a file, not a folder), or None."""
+    return next((suf for suf in RECORDING_SUFFIXES if out.name.lower().endswith(suf)), None)
+
+
 def run(args) -> int:
+    suffix = _file_target(args.out)
+    if suffix is None:
+        return _fly(args, args.out, figures=not args.no_figures)
+    if args.out.is_dir():
+        raise UserError(f"--out {args.out} is a folder; name a new recording file or the folder without {suffix}")
+    import shutil
+    import tempfile
+
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    stem = args.out.name[: -len(suffix)]
+    work = Path(tempfile.mkdtemp(prefix=f".{stem}-", dir=args.out.parent))
+    try:
+        rc = _fly(args, work, figures=False, quiet=True)
+        # recording.csv is the (first) vehicle's; recording_NAME.csv another vehicle's (an IDVD mission)
+        written = {}
+        for rec in sorted(work.glob("recording*.csv")):
+            extra = rec.stem[len("recording"):]
+            target = args.out if not extra else args.out.with_name(f"{stem}{extra}{suffix}")
+            _place(rec, target, gz=suffix == ".csv.gz")
+            written[rec.name] = str(target)
+        metrics = args.out.with_name(f"{stem}.metrics.json")
+        shutil.move(str(work / "metrics.json"), metrics)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    print(json.dumps({"recording": str(args.out), **({"recordings": list(written.values())} if len(written) > 1 else {}),
+                      "metrics": str(metrics), **_summary(json.loads(metrics.read_text()))}))
+    return rc
+
+
+def _place(src: Path, target: Path, gz: bool) -> None:
+    """Move the plain CSV the flight wrote to `target`, gzip-compressed when the name asks for .csv.gz."""
+    import gzip
+    import os
+    import shutil
+
+    if not gz:
+        os.replace(src, target)
+        return
+    tmp = target.with_name(target.name + ".part")
+    with open(src, "rb") as f, open(tmp, "wb") as raw, gzip.GzipFile(target.name[:-3], "wb", fileobj=raw) as g:
+        shutil.copyfileobj(f, g)
+    os.replace(tmp, target)
+
+
+def _summary(metrics: dict) -> dict:
+    return {k: metrics[k] for k in ("max_cross_track_error_m", "all_steps_settled", "realtime_factor",
+                                    "tracking_rms_m") if k in metrics}
+
+
+def _fly(args, out: Path, figures: bool, quiet: bool = False) -> int:
     from sim.config import apply_overrides, read_yaml
     from sim.mission import load_waypoint_mission, resolve_mission_path
 
@@ -43,14 +104,13 @@ def run(args) -> int:
             from sim.planning.fly import run_idvd_scenario
         except ImportError:
             raise UserError("IDVD missions need the planner (sim/planning), not installed in this build") from None
-        metrics = run_idvd_scenario(path, args.out, seed=args.seed, sim=sim, gains=gains,
-                                    follower=args.follower, figures=not args.no_figures)
+        metrics = run_idvd_scenario(path, out, seed=args.seed, sim=sim, gains=gains,
+                                    follower=args.follower, figures=figures)
     else:
         from sim.scenario import run_scenario
         mission = load_waypoint_mission(str(path))
-        metrics = run_scenario(mission, args.out, seed=args.seed, sim=sim, gains=gains,
-                               duration_s=args.duration, figures=not args.no_figures)
-    summary = {k: metrics[k] for k in ("max_cross_track_error_m", "all_steps_settled", "realtime_factor",
-                                       "tracking_rms_m") if k in metrics}
-    print(json.dumps({"out": str(args.out), **summary}))
+        metrics = run_scenario(mission, out, seed=args.seed, sim=sim, gains=gains,
+                               duration_s=args.duration, figures=figures)
+    if not quiet:
+        print(json.dumps({"out": str(out), **_summary(metrics)}))
     return 0
