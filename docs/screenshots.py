@@ -32,8 +32,8 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_server(data_dir: Path, speed: float = SPEED, view: bool = True):
-    """The console on the embedded simulator in this process: (state, url, stop())."""
+def start_server(data_dir: Path, speed: float = SPEED, view: bool = True, vehicles: int = 1):
+    """The console on the embedded simulator in this process (`vehicles` of configs/server.yaml's): (state, url, stop())."""
     import uvicorn
 
     from backend.app import create_app
@@ -49,11 +49,12 @@ def start_server(data_dir: Path, speed: float = SPEED, view: bool = True):
     sim = load_sim_config()
     session = VehicleSession(sim_vehicle_factory(sim, load_fsm_config(), seed=1), load_gains(), data_dir / "recordings",
                              dt=sim.settings.dt_s, record_tail_s=settings.record_tail_s, speed=speed)
-    state = build_state(settings, sim=sim, session=session)
+    state = build_state(settings, sim=sim, session=session, speed=speed, vehicles=vehicles, seed=1)
     seed_missions(state)
-    session.start()
-    if not session.running.wait(120):
-        raise RuntimeError(session.error or "the vehicle loop did not start")
+    state.start()
+    for s in state.sessions.values():
+        if not s.running.wait(120):
+            raise RuntimeError(s.error or "the vehicle loop did not start")
     if view:
         from backend.view3d import View3D
         state.view = View3D(state, port=free_port())
@@ -71,7 +72,7 @@ def start_server(data_dir: Path, speed: float = SPEED, view: bool = True):
         th.join(10)
         if state.view:
             state.view.stop()
-        session.stop()
+        state.stop()
     return state, f"http://127.0.0.1:{port}", stop
 
 

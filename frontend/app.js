@@ -14,6 +14,9 @@ const store = {                        // the console's choices survive a reload
 let lease = sessionStorage.getItem("qball.lease") || "";
 let cfg = {}, health = {}, overview = null, gainsInForce = null, gainsMeta = null;
 let lastFrame = null, lastFrameAt = 0, currentRecording = null, lowBatteryTold = 0;
+// a station of two or more vehicles: the one shown and commanded ("" with one), the others from /api/fleet
+let vehicle = "", fleet = null, ws = null, closerTold = false;
+const otherPlans = {};                 // vehicle -> [recording, plan path] for the map
 const appliedAt = [];                  // vehicle times at which gains were applied (marked on the response chart)
 
 // ---------------------------------------------------------------- REST helpers, plain-word messages
@@ -40,7 +43,16 @@ function describeError(body, status) {
   return d ? JSON.stringify(d) : `the server answered HTTP ${status}`;
 }
 
+// every REST call names the chosen vehicle (the server's get_state reads ?vehicle=; other routes ignore it)
+function withVehicle(path, name = vehicle) {
+  if (!name || !path.startsWith("/api/")) return path;
+  const u = new URL(path, location.origin);
+  u.searchParams.set("vehicle", name);
+  return u.pathname + u.search;
+}
+
 async function api(method, path, body, opts = {}) {
+  path = withVehicle(path, opts.vehicle ?? vehicle);
   const init = { method, headers: headers(!opts.raw) };
   if (body !== undefined) init.body = opts.raw ? body : JSON.stringify(body);
   if (opts.contentType) init.headers["Content-Type"] = opts.contentType;
@@ -77,7 +89,8 @@ function pill(id, text, level) {
 
 // ---------------------------------------------------------------- telemetry
 function connect() {
-  const ws = new WebSocket(`${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws/telemetry`);
+  const q = vehicle ? `?vehicle=${encodeURIComponent(vehicle)}` : "";
+  ws = new WebSocket(`${location.protocol === "https:" ? "wss" : "ws"}://${location.host}/ws/telemetry${q}`);
   ws.onopen = () => pill("conn", "telemetry: live", "ok");
   ws.onclose = () => { pill("conn", "telemetry: lost, reconnecting", "bad"); setTimeout(connect, 1000); };
   ws.onmessage = (ev) => {
@@ -105,7 +118,7 @@ const LAND_WORDS = { throttle_down: "throttle down", land_command: "land command
   mocap_lost: "motion capture lost", link_timeout: "link timed out" };
 
 function showState(s) {
-  $("vehicle-kind").textContent = "vehicle: " + (s.vehicle_kind === "sim" ? "simulator" : s.vehicle_kind) + (s.mission ? ` / ${s.mission}` : "");
+  $("vehicle-kind").textContent = (vehicle ? `${vehicle}: ` : "vehicle: ") + (s.vehicle_kind === "sim" ? "simulator" : s.vehicle_kind) + (s.mission ? ` / ${s.mission}` : "");
   let words = STATE_WORDS[s.fsm_state_name] || s.fsm_state_name;
   const plan = overview && overview.plan;
   if (s.fsm_state_name === "continuous_hover" && plan && s.guidance === 1) words = "following the plan";
@@ -243,21 +256,33 @@ function mapBounds() {
 function mapScene(s) {
   const ov = overview && s.mission && overview.mission === s.mission ? overview : null;
   return { bounds: mapBounds(), zone: cfg.zone, obstacles: ov ? ov.obstacles : [], waypoints: ov ? ov.waypoints : [],
-    plan: ov && ov.plan ? ov.plan.path : null, track, activeWp: s.wp_index,
-    vehicle: { x: s.mocap_x ?? s.true_x, y: s.mocap_y ?? s.true_y, yaw: s.mocap_yaw ?? s.true_yaw },
+    plan: ov && ov.plan ? ov.plan.path : null, track, activeWp: s.wp_index, others: otherVehicles(),
+    vehicle: { x: s.mocap_x ?? s.true_x, y: s.mocap_y ?? s.true_y, yaw: s.mocap_yaw ?? s.true_yaw, name: vehicle },
     cmd: { x: s.cmd_x, y: s.cmd_y } };
 }
 
 function mapLegend() {
   $("map-legend").innerHTML = [["#111", "solid", "ground track"], ["#1565c0", "solid", "waypoints"], ["#6a1b9a", "dashed", "plan"],
-    ["#2e7d32", "dashed", "flyable zone"], ["#b71c1c", "solid", "obstacle"], ["#d50000", "solid", "vehicle"], ["#ef6c00", "solid", "command"]]
+    ["#2e7d32", "dashed", "flyable zone"], ["#b71c1c", "solid", "obstacle"], ["#d50000", "solid", "vehicle"], ["#ef6c00", "solid", "command"],
+    ...(document.body.classList.contains("fleet") ? [["#455a64", "solid", "other vehicles"], ["#90a4ae", "dashed", "their plans"]] : [])]
     .map(([c, st, l]) => `<span class="key"><i style="border-color:${c};border-style:${st}"></i>${l}</span>`).join("");
 }
 
 // ---------------------------------------------------------------- operator, missions, commands
+function armWords(r) {
+  const several = r.vehicles && Object.keys(r.vehicles).length > 1;
+  const arrival = r.plan ? `${r.plan.arrival_time_s?.toFixed?.(1) ?? "?"} s to arrival` : "";
+  if (several) {
+    const who = Object.entries(r.vehicles).map(([n, v]) => `${n} (${v.plan})`).join(" and ");
+    return `Armed ${r.armed} on ${who}: plans ready, ${arrival}. Recording to ${Object.values(r.vehicles).map((v) => v.recording).join(", ")}. ` +
+      "Next: Take off each vehicle; their plans start together once all of them hover at their starts.";
+  }
+  return `Armed ${r.armed}` + (r.plan ? `: plan ready, ${arrival}, clearance ${r.plan.min_clearance_m?.toFixed?.(2) ?? "?"} m` : "") +
+    `. Recording to ${r.recording}. Next: Take off.`;
+}
+
 const COMMAND_WORDS = {
-  arm: (r) => `Armed ${r.armed}` + (r.plan ? `: plan ready, ${r.plan.arrival_time_s?.toFixed?.(1) ?? "?"} s to arrival, clearance ${r.plan.min_clearance_m?.toFixed?.(2) ?? "?"} m` : "") +
-    `. Recording to ${r.recording}. Next: Take off.`,
+  arm: armWords,
   takeoff: (r) => `Taking off: throttle stick at ${Math.round(100 * r.throttle)} %; the state machine initialises for 3 s, then climbs.`,
   land: () => "Landing at the current position.",
   abort: () => "Abort: motors stopped.",
@@ -267,12 +292,12 @@ const COMMAND_WORDS = {
 async function command(name, body) {
   try {
     const r = await api("POST", "/api/vehicle/" + name, body);
-    const text = (COMMAND_WORDS[name] || ((x) => `${name}: done`))(r || {});
+    const text = (vehicle ? `${vehicle}: ` : "") + (COMMAND_WORDS[name] || ((x) => `${name}: done`))(r || {});
     say("command-status", text);
     log(text);
     return r;
   } catch (e) {
-    const text = `${name} refused: ${e.message}`;
+    const text = `${vehicle ? vehicle + ": " : ""}${name} refused: ${e.message}`;
     say("command-status", text, false);
     log(text, "error");
   }
@@ -662,6 +687,85 @@ async function restoreJobs() {
   } catch (e) { /* diagnosis not installed */ }
 }
 
+// ---------------------------------------------------------------- two or more vehicles
+function otherVehicles() {
+  if (!fleet) return [];
+  return fleet.vehicles.filter((v) => v.name !== vehicle && v.position_m)
+    .map((v) => ({ name: v.name, x: v.position_m[0], y: v.position_m[1], yaw: v.yaw_rad, plan: (otherPlans[v.name] || [])[1] || null }));
+}
+
+function fleetWords(v) {
+  let w = STATE_WORDS[v.state] || v.state || "?";
+  if (v.plan_time_s != null && v.state === "continuous_hover") w = `following the plan (${v.plan_time_s.toFixed(1)} s)`;
+  return w;
+}
+
+async function refreshFleet() {
+  try { fleet = await api("GET", "/api/fleet"); } catch (e) { return; }
+  const rows = $("fleet-rows");
+  rows.innerHTML = "";
+  for (const v of fleet.vehicles) {
+    const tr = document.createElement("tr");
+    tr.dataset.vehicle = v.name;
+    tr.className = v.name === vehicle ? "selected" : "";
+    tr.innerHTML = `<td><button type="button">${v.name}</button></td><td class="state"></td><td></td>`;
+    tr.children[1].textContent = fleetWords(v);
+    tr.children[2].textContent = v.mission || "none";
+    tr.querySelector("button").onclick = () => selectVehicle(v.name);
+    rows.appendChild(tr);
+    // another vehicle's plan for the map, fetched again when it starts another flight
+    if (v.name !== vehicle && (otherPlans[v.name] || [])[0] !== v.recording) {
+      otherPlans[v.name] = [v.recording, null];
+      api("GET", "/api/mission/overview", undefined, { vehicle: v.name })
+        .then((ov) => { if (otherPlans[v.name][0] === v.recording) otherPlans[v.name][1] = ov.plan ? ov.plan.path : null; })
+        .catch(() => {});
+    }
+  }
+  showSeparation();
+}
+
+function showSeparation() {
+  const pairs = (fleet.separation || []).filter((p) => p.now_m != null);
+  if (!pairs.length) return pill("separation", "separation: ?", "fleet-only");
+  const p = pairs.reduce((a, b) => (b.now_m < a.now_m ? b : a));
+  const planned = fleet.mission && fleet.mission.min_separation_m;
+  const level = p.now_m < p.contact_m ? "bad blink" : planned && p.now_m < planned ? "warn" : "ok";
+  pill("separation", `separation ${p.a}-${p.b}: ${p.now_m.toFixed(2)} m, least ${p.min_m.toFixed(2)} m`, level + " fleet-only");
+  $("separation").dataset.nowM = p.now_m;
+  $("separation").dataset.minM = p.min_m;
+  const closer = planned && p.now_m < planned;
+  if (closer && !closerTold) log(`${p.a} and ${p.b} are ${p.now_m.toFixed(2)} m apart, closer than the plan's ${planned} m` +
+    (p.now_m < p.contact_m ? `: their cages (${p.contact_m.toFixed(2)} m) touch` : ""), p.now_m < p.contact_m ? "error" : "warn");
+  closerTold = closer;
+}
+
+async function selectVehicle(name) {
+  if (name === vehicle) return;
+  vehicle = name;
+  store.set("vehicle", name);
+  $("vehicle-select").value = name;
+  buf.length = 0; track.length = 0; missWindow.length = 0;
+  currentRecording = null; overview = null; lowBatteryTold = 0; lastFrame = null;
+  if (ws) { ws.onclose = null; ws.close(); }
+  connect();
+  log(`The console shows and commands ${name}.`);
+  await Promise.all([refreshOverview(), refreshFleet(), api("GET", "/api/params").then(renderGains).catch(() => {}),
+    api("GET", "/api/console/config").then((c) => Object.assign(cfg, c)).catch(() => {})]);
+}
+$("vehicle-select").onchange = () => selectVehicle($("vehicle-select").value);
+
+async function everyVehicle(name) {
+  const done = [], refused = [];
+  await Promise.all(fleet.vehicles.map((v) => api("POST", "/api/vehicle/" + name, undefined, { vehicle: v.name })
+    .then(() => done.push(v.name)).catch((e) => refused.push(`${v.name}: ${e.message}`))));
+  const text = `${name === "land" ? "Landing" : "Abort, motors stopped on"} ${done.sort().join(" and ") || "no vehicle"}` +
+    (refused.length ? `; refused: ${refused.join("; ")}` : ".");
+  say("fleet-status", text, !refused.length);
+  log(text, refused.length ? "error" : "info");
+}
+$("land-all").onclick = () => everyVehicle("land");
+$("abort-all").onclick = () => everyVehicle("abort");
+
 // ---------------------------------------------------------------- status, layout, tabs
 const missWindow = [];
 async function refreshStatus() {
@@ -735,6 +839,14 @@ async function init() {
   buildLiveCharts();
   const [base, extra] = await Promise.all([api("GET", "/api/config"), api("GET", "/api/console/config")]);
   cfg = { ...base, ...extra };
+  const names = cfg.vehicles || [];
+  if (names.length > 1) {
+    document.body.classList.add("fleet");
+    for (const n of names) $("vehicle-select").add(new Option(n, n));
+    const keep = store.get("vehicle", names[0]);
+    vehicle = names.includes(keep) ? keep : names[0];
+    $("vehicle-select").value = vehicle;
+  }
   if (cfg.viser_port) $("viser").src = `${location.protocol}//${location.hostname}:${cfg.viser_port}/`;
   else $("view").querySelector("h2").textContent = "3D view (not started)";
   gainsMeta = await api("GET", "/api/gains/meta");
@@ -749,5 +861,6 @@ async function init() {
   refreshStatus();
   setInterval(refreshStatus, 1000);
   setInterval(refreshRecordings, 5000);
+  if (vehicle) { refreshFleet(); setInterval(refreshFleet, 300); }
 }
 init().catch((e) => log("The console could not start: " + e.message, "error"));

@@ -183,6 +183,14 @@ function drawMap(canvas, scene) {
     scene.plan.forEach((p, i) => { const [x, y] = P(p[0], p[1]); i ? ctx.lineTo(x, y) : ctx.moveTo(x, y); });
     ctx.stroke(); ctx.setLineDash([]); ctx.lineWidth = 1;
   }
+  // the other vehicles: their plans, their positions and names, the line to the one shown (separation)
+  for (const o of scene.others || []) {
+    if (o.plan && o.plan.length > 1) {
+      ctx.strokeStyle = "#90a4ae"; ctx.lineWidth = 2; ctx.setLineDash([6, 4]); ctx.beginPath();
+      o.plan.forEach((p, i) => { const [x, y] = P(p[0], p[1]); i ? ctx.lineTo(x, y) : ctx.moveTo(x, y); });
+      ctx.stroke(); ctx.setLineDash([]); ctx.lineWidth = 1;
+    }
+  }
   const wps = scene.waypoints || [];
   if (wps.length) {
     ctx.strokeStyle = "#1565c0"; ctx.beginPath();
@@ -205,6 +213,15 @@ function drawMap(canvas, scene) {
     ctx.strokeStyle = "#ef6c00"; ctx.beginPath(); ctx.moveTo(x - 6, y); ctx.lineTo(x + 6, y); ctx.moveTo(x, y - 6); ctx.lineTo(x, y + 6); ctx.stroke();
   }
   const v = scene.vehicle;
+  for (const o of scene.others || []) {
+    const [x, y] = P(o.x, o.y);
+    if (v && v.x != null && v.y != null) {
+      const [vx, vy] = P(v.x, v.y);
+      ctx.strokeStyle = "#b0bec5"; ctx.setLineDash([2, 3]); ctx.beginPath(); ctx.moveTo(vx, vy); ctx.lineTo(x, y); ctx.stroke(); ctx.setLineDash([]);
+    }
+    ctx.fillStyle = "#455a64"; ctx.beginPath(); ctx.arc(x, y, 7, 0, 2 * Math.PI); ctx.fill();
+    ctx.textAlign = "left"; ctx.textBaseline = "middle"; ctx.font = "bold 10px system-ui, sans-serif"; ctx.fillText(o.name, x + 9, y);
+  }
   if (v && v.x != null && v.y != null) {
     const [x, y] = P(v.x, v.y);
     const yaw = v.yaw || 0;     // nose direction in W: (cos yaw, sin yaw); on screen: up is +x, left is +y
@@ -212,6 +229,7 @@ function drawMap(canvas, scene) {
     ctx.fillStyle = "#d50000"; ctx.beginPath();
     ctx.moveTo(x + dx * 11, y + dy * 11); ctx.lineTo(x - dy * 6 - dx * 5, y + dx * 6 - dy * 5); ctx.lineTo(x + dy * 6 - dx * 5, y - dx * 6 - dy * 5);
     ctx.closePath(); ctx.fill();
+    if (v.name) { ctx.textAlign = "left"; ctx.textBaseline = "middle"; ctx.font = "bold 10px system-ui, sans-serif"; ctx.fillText(v.name, x + 12, y); }
   }
 }
 
