@@ -92,10 +92,14 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "img")
     ap.add_argument("--chromium", default="/usr/bin/chromium")
     ap.add_argument("--skip-diagnosis", action="store_true", help="skip the diagnosis screenshot (about a minute)")
+    ap.add_argument("--only-fleet", action="store_true", help="only the two-vehicle and 3D view screenshots")
     args = ap.parse_args(argv)
     from playwright.sync_api import expect, sync_playwright
 
     args.out.mkdir(parents=True, exist_ok=True)
+    fleet_shots(args)
+    if args.only_fleet:
+        return _listed(args.out)
     with tempfile.TemporaryDirectory(prefix="qball-shots-") as tmp:
         state, url, stop = start_server(Path(tmp))
         try:
@@ -157,10 +161,46 @@ def main(argv=None) -> int:
                 browser.close()
         finally:
             stop()
-    for f in sorted(args.out.glob("console*.png")) + [args.out / "docs_offline.png"]:
+    return _listed(args.out)
+
+
+def _listed(out: Path) -> int:
+    for f in sorted(out.glob("console*.png")) + [out / "docs_offline.png", out / "view_dop.png"]:
         if f.exists():
             print(f"{f.relative_to(ROOT) if f.is_relative_to(ROOT) else f}: {f.stat().st_size // 1024} kB")
     return 0
+
+
+def fleet_shots(args) -> None:
+    """Two vehicles flying the exchange (console_fleet.png) and the 3D view with its DOP layer (view_dop.png)."""
+    from playwright.sync_api import expect, sync_playwright
+
+    with tempfile.TemporaryDirectory(prefix="qball-shots-fleet-") as tmp:
+        state, url, stop = start_server(Path(tmp), vehicles=2)
+        try:
+            with sync_playwright() as p:
+                browser = p.chromium.launch(executable_path=args.chromium, args=ARGS)
+                page = browser.new_page(viewport={"width": 1280, "height": 800})
+                operator_login(page, url)
+                page.select_option("#mission-list", "idvd_exchange")
+                page.click("#arm")
+                expect(page.locator("#command-status")).to_contain_text("Armed idvd_exchange on", timeout=180000)
+                page.click("#takeoff")
+                page.select_option("#vehicle-select", "qb2")
+                expect(page.locator("#vehicle-kind")).to_contain_text("qb2:")
+                page.click("#takeoff")
+                expect(page.locator("#progress-text")).to_contain_text("plan time", timeout=180000)
+                page.wait_for_function("Number(document.querySelector('#separation').dataset.nowM) < 1.6", timeout=120000)
+                page.screenshot(path=str(args.out / "console_fleet.png"))
+                view = browser.new_page(viewport={"width": 1280, "height": 800})
+                view.goto(f"http://127.0.0.1:{state.view.port}/")
+                view.wait_for_timeout(8000)          # the scene streams in and fades up; the DOP layer is drawn at start
+                view.get_by_text("Qball-X4").first.click()     # open the panel (minimised at start): the legend
+                view.wait_for_timeout(4000)
+                view.screenshot(path=str(args.out / "view_dop.png"))
+                browser.close()
+        finally:
+            stop()
 
 
 if __name__ == "__main__":
