@@ -261,8 +261,7 @@ class View3D:
             self.layer_legend.image = legend_image(layer, c)
         tracked = np.isfinite(g.pdop)
         v = values[tracked] if layer in DOP_FIELDS else values
-        what = (f"median {np.median(v):.2f}, 90 % below {np.percentile(v, 90):.2f}, over the tracked "
-                f"{100 * tracked.mean():.0f} %"
+        what = (f"median {np.median(v):.2f} over the {100 * tracked.mean():.0f} % of the lab tracked"
                 if layer in DOP_FIELDS and v.size else
                 f"{int(values.min())} to {int(values.max())} cameras; 3 or more over {100 * (values >= 3).mean():.0f} %")
         self.layer_note.content = (f"**{layer}** at {g.height_m:.2f} m{' (FOV ignored)' if g.ideal else ''}: {what}  \n"

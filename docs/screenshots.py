@@ -192,11 +192,10 @@ def fleet_shots(args) -> None:
                 expect(page.locator("#progress-text")).to_contain_text("plan time", timeout=180000)
                 page.wait_for_function("Number(document.querySelector('#separation').dataset.nowM) < 1.6", timeout=120000)
                 page.screenshot(path=str(args.out / "console_fleet.png"))
+                state.view.server.gui.main_panel.expand()     # minimised at start; open here to show the legend
                 view = browser.new_page(viewport={"width": 1280, "height": 800})
                 view.goto(f"http://127.0.0.1:{state.view.port}/")
-                view.wait_for_timeout(8000)          # the scene streams in and fades up; the DOP layer is drawn at start
-                view.get_by_text("Qball-X4").first.click()     # open the panel (minimised at start): the legend
-                view.wait_for_timeout(4000)
+                view.wait_for_timeout(25000)         # the scene streams in and fades up (slowly in software WebGL)
                 view.screenshot(path=str(args.out / "view_dop.png"))
                 browser.close()
         finally:
