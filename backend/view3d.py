@@ -113,7 +113,6 @@ class View3D:
         from sim.dop.config import load_camera_file
 
         cams = CameraArray.from_config(load_camera_file())
-        self._cams = cams
         for i in range(len(cams)):
             # R_world_from_camera with the optical axis along the camera's +z, as viser's frustum expects
             self.server.scene.add_camera_frustum(
@@ -205,10 +204,12 @@ class View3D:
     # ------------------------------------------------------------ DOP layer
     def request_layer(self, layer: str, height_m: float, ideal: bool = False) -> None:
         """Show `layer` (backend.dop_layer.LAYERS, or "off") at this height: computed in the worker if new."""
+        from backend.dop_layer import LAYERS
+
         c = self.layers.cfg
         lo, hi = c.height_range_m
-        if not math.isfinite(height_m):
-            return
+        if layer not in ("off",) + LAYERS or not math.isfinite(height_m):
+            return          # not one of the dropdown's (a client can send anything)
         h = round(min(hi, max(lo, height_m)) / c.height_step_m) * c.height_step_m
         self._layer_request = (layer, round(h, 6), bool(ideal))
 

@@ -43,6 +43,7 @@ def test_each_vehicle_its_own_session_telemetry_and_recording(fleet2, tmp_path):
         assert (sep["a"], sep["b"]) == ("qb1", "qb2") and sep["now_m"] == pytest.approx(1.0, abs=0.05)
         assert sep["contact_m"] == pytest.approx(0.6)          # two 0.3 m cages
 
+        assert c.get("/health").json()["vehicles"] == {"qb1": "running", "qb2": "running"}
         r = c.get("/api/status", params={"vehicle": "qb9"})
         assert r.status_code == 404 and "qb1, qb2" in r.json()["detail"]
         h = control(c)

@@ -19,6 +19,8 @@ class Health(BaseModel):
     loop: dict
     error: str | None = None
     storage_error: str | None = None
+    vehicles: dict[str, str] = Field(default_factory=dict, description="each vehicle's loop: running, starting, "
+                                                                          "or why it stopped")
 
 
 @router.get("/health", response_model=Health, dependencies=[VEHICLE],
@@ -27,11 +29,14 @@ class Health(BaseModel):
 def health(state: ServerState = Depends(get_state)):
     s = state.session
     storage = s.probe_storage()
-    body = {"status": "ok" if s.running.is_set() else "starting", "loop_running": s.running.is_set(),
-            "vehicle": s.kind, "loop": s.timing.stats(), "error": s.error, "storage_error": storage}
-    if s.error or storage:
-        body["status"] = "error"
-    return JSONResponse(body, status_code=200 if s.running.is_set() and not s.error and not storage else 503)
+    # every vehicle's loop counts, so a stopped second vehicle is not hidden behind the first's "ok"
+    loops = state.sessions.values()
+    running, failed = all(v.running.is_set() for v in loops), any(v.error for v in loops)
+    body = {"status": "error" if failed or storage else "ok" if running else "starting",
+            "loop_running": s.running.is_set(), "vehicle": s.kind, "loop": s.timing.stats(), "error": s.error,
+            "storage_error": storage,
+            "vehicles": {n: v.error or ("running" if v.running.is_set() else "starting") for n, v in state.sessions.items()}}
+    return JSONResponse(body, status_code=200 if running and not failed and not storage else 503)
 
 
 @router.get("/api/status", dependencies=[VEHICLE], responses=VEHICLE_RESPONSES)
