@@ -10,7 +10,9 @@ from __future__ import annotations
 import collections
 import concurrent.futures as cf
 import multiprocessing
+import os
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,7 +23,7 @@ from sim.config import CONFIG_DIR, _Strict, load
 
 LAYERS = ("PDOP", "HDOP", "VDOP", "visible cameras")
 DOP_FIELDS = {"PDOP": "pdop", "HDOP": "hdop", "VDOP": "vdop"}
-LEGEND_HEIGHT_PX = 56
+PARENT_CHECK_S = 1.0     # the worker notices its server has gone within this long
 
 
 class DopLayerConfig(_Strict):
@@ -154,6 +156,18 @@ def legend_image(layer: str, cfg: DopLayerConfig) -> np.ndarray:
         plt.close(fig)
 
 
+def _exit_with_parent(parent_pid: int) -> None:
+    """Worker initializer: end when the server does.  A server stopped by a signal never shuts its pool
+    down (uvicorn re-raises SIGTERM after its own shutdown), and an orphaned worker would stay."""
+    import os
+
+    def watch():
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_CHECK_S)
+        os._exit(0)
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
 class DopLayers:
     """Layers computed in a worker process and cached per (height, ideal): `get` never blocks."""
 
@@ -178,7 +192,8 @@ class DopLayers:
                 return fut
             if self._pool is None:
                 # spawn: a fork would copy the server's threads' locks mid-use
-                self._pool = cf.ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+                self._pool = cf.ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                                                    initializer=_exit_with_parent, initargs=(os.getpid(),))
             fut = self._pool.submit(compute, self.camera_file, self.bounds, k[0], k[1], self.cfg)
             self._cache[k] = fut
             while len(self._cache) > self.cfg.cache_heights:
