@@ -151,3 +151,42 @@ def test_separation_now_minimum_and_reset_on_a_new_flight():
     mon.sample()
     assert mon.report()[0]["min_m"] == 6.0
     assert math.isclose(mon.report()[0]["contact_m"], 0.6)
+
+
+def test_serve_vehicles_from_the_settings_each_with_its_vehicle_file(tmp_path):
+    """`qball serve --vehicles 2 --settings FILE`: the second vehicle is a Crazyflie (its vehicle file), so its
+    routes see its own airframe and gains; asking for more vehicles than the settings name is one clear line."""
+    import argparse
+
+    import yaml
+    from fastapi.testclient import TestClient
+
+    from backend.cli import UserError
+    from backend.commands.serve import build
+    from sim.config import CONFIG_DIR, ConfigError
+
+    doc = yaml.safe_load((CONFIG_DIR / "server.yaml").read_text())
+    doc["vehicles"] = [{"name": "qb", "start_position_m": [0.0, 0.0, 0.0]},
+                       {"name": "cf", "start_position_m": [0.5, 0.5, 0.0],
+                        "vehicle_file": str(CONFIG_DIR / "vehicle" / "crazyflie21.yaml")}]
+    settings = tmp_path / "server.yaml"
+    settings.write_text(yaml.safe_dump(doc))
+    args = argparse.Namespace(settings=settings, host=None, port=None, viser_port=None, data_dir=tmp_path / "data",
+                              token=TOKEN, config=None, gains=None, seed=0, speed=1.0, vehicle="sim", link=None,
+                              link_role="server", link_layout=None, vehicle_file=None, vehicles=2)
+    state, app = build(args)
+    assert list(state.sessions) == ["qb", "cf"]
+    with TestClient(app) as c:
+        fleet = {v["name"]: v for v in c.get("/api/fleet").json()["vehicles"]}
+        assert fleet["qb"]["airframe"] == "qball_x4" and fleet["cf"]["airframe"] == "crazyflie21"
+        qb, cf = (c.get("/api/params", params={"vehicle": n}).json() for n in ("qb", "cf"))
+        assert qb != cf and cf == state.sessions["cf"].gains.model_dump()
+    assert state.sessions["cf"].snapshot() is None          # not started: build() starts no thread
+    args.vehicles = 3
+    with pytest.raises(UserError, match="--vehicles 3: the server settings name 2 vehicles"):
+        build(args)
+    doc["vehicles"][1]["name"] = "qb"
+    settings.write_text(yaml.safe_dump(doc))
+    args.vehicles = 2
+    with pytest.raises(ConfigError, match="the name qb is used twice"):
+        build(args)
