@@ -12,5 +12,5 @@ dop_colors: ["#1a9850", "#91cf60", "#d9ef8b", "#fee08b", "#fc8d59", "#d73027"]
 untracked_color: "#9e9e9e"
 # visible cameras: 0, 1, 2 (not trackable), 3 (least for a position fix), 4, 5, 6 and more
 count_colors: ["#000000", "#7f0000", "#d73027", "#fc8d59", "#fee08b", "#91cf60", "#1a9850"]
-point_size_m: 0.04
+point_size_m: 0.02         # dots, not a sheet: the vehicles and plans below the layer stay in sight
 isoline_thickness: 0.012
