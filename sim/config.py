@@ -52,6 +52,19 @@ class RotorConfig(_Strict):
                                  "e.g. 'm1' for Crazyflie motor.m1 / pwm.m1_pwm, 'motor1' or 'output1' for PX4")
 
 
+class LogMixer(_Strict):
+    """How the vehicle's firmware turns its controller outputs into motor commands (its mixer, as written).
+
+    For logs that carry the controller's outputs but not the motor commands (CrazyPAD's controller
+    logs): rotor i's command is sum_k rotors[i][k] * inputs[k], limited to [0, pwm_max] as the firmware
+    limits it.  This is the firmware's own mixer, not the one sim/airframe.py derives.
+    """
+
+    inputs: list[str] = Field(min_length=1, description="log variables, e.g. controller.cmd_thrust")
+    rotors: list[list[float]] = Field(min_length=1, description="per rotor, one coefficient per input")
+    source: str = Field("", description="where the mixer is written down")
+
+
 class VehicleConfig(_Strict):
     """Rigid body, rotors and command range of one airframe (Qball-X4: Table 4 of the thesis)."""
 
@@ -76,6 +89,7 @@ class VehicleConfig(_Strict):
     battery_file: str | None = Field(None, description="its battery config, relative to the vehicle file")
     sensors_file: str | None = Field(None, description="its sensor models, relative to the vehicle file")
     gains_file: str | None = Field(None, description="gains that fly it, relative to the vehicle file")
+    log_mixer: LogMixer | None = Field(None, description="the firmware's mixer, to read logs without motor commands")
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -94,6 +108,13 @@ class VehicleConfig(_Strict):
             af.mixer
         except ValueError as e:
             raise ValueError(f"rotors: {e}") from None
+        if self.log_mixer is not None:
+            lm = self.log_mixer
+            if len(lm.rotors) != self.n_rotors:
+                raise ValueError(f"log_mixer.rotors: {len(lm.rotors)} rows for {self.n_rotors} rotors")
+            for i, row in enumerate(lm.rotors):
+                if len(row) != len(lm.inputs):
+                    raise ValueError(f"log_mixer.rotors.{i}: {len(row)} coefficients for {len(lm.inputs)} inputs")
         for i, r in enumerate(self.rotors):
             v = np.linspace(0.0, af.command_span, 65)
             for what, c in (("thrust_n", r.thrust_n), ("torque_nm", r.torque_nm)):

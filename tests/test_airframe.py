@@ -168,3 +168,17 @@ def test_a_vehicle_too_weak_to_hover_is_refused(tmp_path):
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(ConfigError, match=r"heavy.yaml: field 'rotors': at full command they give 24 N"):
         load_vehicle(path)
+
+
+def test_a_firmware_mixer_must_have_a_row_per_rotor(tmp_path):
+    data = yaml.safe_load((CONFIG_DIR / "vehicle" / "crazyflie21.yaml").read_text())
+    data["log_mixer"]["rotors"] = data["log_mixer"]["rotors"][:3]
+    path = tmp_path / "three.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=r"three.yaml: field 'log_mixer.rotors': 3 rows for 4 rotors"):
+        load_vehicle(path)
+    data["log_mixer"]["rotors"] = [row[:3] for row in yaml.safe_load(
+        (CONFIG_DIR / "vehicle" / "crazyflie21.yaml").read_text())["log_mixer"]["rotors"]]
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match=r"field 'log_mixer.rotors.0': 3 coefficients for 4 inputs"):
+        load_vehicle(path)

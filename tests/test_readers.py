@@ -64,13 +64,18 @@ def test_usdlog_motor_layout_first_record_and_counts():
 def test_usdlog_controller_layout_has_gyro_no_motors():
     rec = read_any(CTRL, vehicle=CF)
     assert len(rec) == 2606
-    assert np.all(np.isnan(rec["pwm1"]))                   # blank, so the file still reads as a recording
+    # no motor.mK: rebuilt with the firmware's mixer, m1 = thrust - roll/2 + pitch/2 + yaw (0..65535)
+    c = {k: rec[f"log_controller_cmd_{k}"] for k in ("thrust", "roll", "pitch", "yaw")}
+    m1 = np.clip(c["thrust"] - c["roll"] / 2 + c["pitch"] / 2 + c["yaw"], 0, 65535)
+    m4 = np.clip(c["thrust"] + c["roll"] / 2 + c["pitch"] / 2 - c["yaw"], 0, 65535)
+    assert np.allclose(rec["pwm1"], m1) and np.allclose(rec["pwm4"], m4) and np.nanmax(rec["pwm1"]) > 30000
+    assert rec.meta["pwm_source"] == "mixer request (motor.mK)"
     # first record at rest: controller.accelz = 0.998647 g (decoded by hand: the float after the 13th
     # variable), so acc_z is the specific force, +9.79 m/s^2
     assert rec["acc_z"][0] == pytest.approx(0.998647 * 9.80665, rel=1e-5)
     assert abs(rec["gyro_x"][0]) < 0.01
     notes = rec.meta["notes"]
-    assert "no motor commands in this log: pwm columns are blank" in notes
+    assert any(n.startswith("no motor commands in this log: pwm columns rebuilt from controller.cmd_thrust") for n in notes)
     assert "no attitude in this log: mocap_roll/pitch/yaw are absent" in notes
     assert "log_controller_cmd_thrust" in rec
 
@@ -79,7 +84,11 @@ def test_usdlog_controller_layout_has_gyro_no_motors():
 def test_misfiled_controller_log_is_read_by_its_content():
     # the dataset's motor_data/cut_propeller_M3_2mm/E9_log00 holds the controller layout
     rec = read_any(MISFILED, vehicle=CF)
-    assert "no motor commands in this log: pwm columns are blank" in rec.meta["notes"]
+    assert rec.meta["pwm_source"] == "mixer request (motor.mK)"
+    # and without a vehicle file that declares the firmware's mixer, the pwm columns stay blank, and say so
+    bare = read_any(MISFILED)
+    assert "no motor commands in this log: pwm columns are blank" in bare.meta["notes"]
+    assert np.all(np.isnan(bare["pwm1"]))
 
 
 @real

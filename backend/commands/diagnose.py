@@ -160,9 +160,9 @@ def _trim(rec, path: Path, cfg, baseline: list[str]) -> dict:
     try:
         good = [hover_trim(read_for_diagnosis(Path(b), cfg.vehicle, b)[0], cfg.vehicle, Path(b).name) for b in baseline]
         flight = hover_trim(rec, cfg.vehicle, path.name)
-    except ValueError as e:       # RecordingError is one: both say which file and why
+        out = compare(flight, good, cfg.vehicle)
+    except ValueError as e:       # RecordingError is one: each says which file and why
         raise RecordingError(str(e)) from None
-    out = compare(flight, good, cfg.vehicle)
     return {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in out.items()}
 
 
@@ -170,7 +170,7 @@ def _print_summary(result: dict) -> None:
     trim = result.get("hover_trim")
     if trim:
         print(f"{result['recording']}: hover trim against {len(trim['baseline'])} good flight(s): {trim['summary']} "
-              f"(moment shift z = {', '.join(f'{z:+.1f}' for z in trim['z'])} roll, pitch, yaw)")
+              f"(shift z: {', '.join(f'{c} {z:+.1f}' for c, z in zip(trim['channels'], trim['z']) if z is not None)})")
     f = result["findings"]
     untestable = result.get("selection", {}).get("untestable") or {}
     # what could not be checked is said on the summary line itself: "no findings" is only about the rest

@@ -61,3 +61,16 @@ rotors:               # Bitcraze numbering M1..M4, in that order
   - {name: M2 back-right,  position_m: [-0.0325, -0.0325, 0.0], spin: cw,  thrust_n: [0.0, 1.032633e-6, 2.130295e-11], torque_nm: [0.0, 6.159193e-9, 1.270626e-13], bandwidth_rad_s: 15.47, log_name: m2}
   - {name: M3 back-left,   position_m: [-0.0325, 0.0325, 0.0],  spin: ccw, thrust_n: [0.0, 1.032633e-6, 2.130295e-11], torque_nm: [0.0, 6.159193e-9, 1.270626e-13], bandwidth_rad_s: 15.47, log_name: m3}
   - {name: M4 front-left,  position_m: [0.0325, 0.0325, 0.0],   spin: cw,  thrust_n: [0.0, 1.032633e-6, 2.130295e-11], torque_nm: [0.0, 6.159193e-9, 1.270626e-13], bandwidth_rad_s: 15.47, log_name: m4}
+# The firmware's mixer (crazyflie-firmware src/modules/src/power_distribution_quadrotor.c, legacy
+# powerDistribution: r = roll / 2, p = pitch / 2; m1 = T - r + p + yaw, m2 = T - r - p - yaw,
+# m3 = T + r - p + yaw, m4 = T + r + p - yaw, each limited to 0..65535). CrazyPAD's controller logs carry
+# controller.cmd_thrust/roll/pitch/yaw (controller_pid.c: the values handed to it) but no motor.mK: the
+# readers rebuild motor.mK with it (before battery compensation) and say so.
+log_mixer:
+  inputs: [controller.cmd_thrust, controller.cmd_roll, controller.cmd_pitch, controller.cmd_yaw]
+  rotors:
+    - [1.0, -0.5,  0.5,  1.0]
+    - [1.0, -0.5, -0.5, -1.0]
+    - [1.0,  0.5, -0.5,  1.0]
+    - [1.0,  0.5,  0.5, -1.0]
+  source: crazyflie-firmware power_distribution_quadrotor.c (legacy)

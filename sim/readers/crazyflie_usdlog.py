@@ -63,6 +63,7 @@ def read(path: Path, vehicle: Vehicle | None = None):
         raise ReaderError(f"{path}: only {len(ts)} record(s) in event '{ev.name}'")
     cols: dict[str, np.ndarray] = {"t": ts - ts[0]}
     used_vars: set[str] = set()
+    pwm_source = None     # which command the pwm columns hold: only like may be compared with like
 
     def take(name):
         used_vars.add(name)
@@ -87,11 +88,22 @@ def read(path: Path, vehicle: Vehicle | None = None):
                     cols[f"pwm_req{i}"] = take(f"motor.{n}")
             else:
                 cols[f"pwm{i}"] = take(f"motor.{n}")
+        pwm_source = "duty at the motor (pwm.mK_pwm)" if at_motor else "mixer request (motor.mK)"
         if at_motor:
             notes.add("pwm columns are pwm.mK_pwm, the duty at the motor after battery compensation"
                       + ("; motor.mK (the mixer's request, before it) in pwm_req columns" if requested else ""))
         else:
             notes.add("motor commands before battery compensation (motor.mK; no pwm.mK_pwm in this log)")
+    elif vehicle is not None and vehicle.config.log_mixer is not None and all(
+            k in v for k in vehicle.config.log_mixer.inputs):
+        lm = vehicle.config.log_mixer
+        c = np.column_stack([v[k] for k in lm.inputs]).astype(float)   # kept as log_ columns too
+        u = np.clip(c @ np.asarray(lm.rotors, float).T, 0.0, vehicle.config.pwm_max)
+        for i in range(u.shape[1]):
+            cols[f"pwm{i + 1}"] = u[:, i]
+        pwm_source = "mixer request (motor.mK)"
+        notes.add(f"no motor commands in this log: pwm columns rebuilt from {', '.join(lm.inputs)} with the "
+                  f"firmware's mixer in the vehicle file ({lm.source or 'log_mixer'}), before battery compensation")
     else:
         notes.add("no motor commands in this log: pwm columns are blank")
 
@@ -164,6 +176,7 @@ def read(path: Path, vehicle: Vehicle | None = None):
     rate = (len(ts) - 1) / (ts[-1] - ts[0])
     notes.add(f"one stream ('{ev.name}' event): {len(ts)} records at {rate:.1f} Hz on the Crazyflie clock")
     meta = {"clock": "Crazyflie boot clock (the file holds no absolute time)",
+            **({"pwm_source": pwm_source} if pwm_source else {}),
             "start_time_s": f"{ts[0]:.6f}", "rate_hz": f"{rate:.2f}", "usdlog_version": log.version,
             "crc_ok": log.crc_ok}
     return build(path, FORMAT, cols, n_rotors(vehicle), notes, meta, vehicle)
