@@ -25,6 +25,9 @@ def register(subparsers) -> None:
     p.add_argument("--validate", nargs="+", type=Path, default=[], metavar="REC",
                    help="other flights of the vehicle, not fitted: each is evaluated with the calibration")
     p.add_argument("--json", type=Path, default=None, metavar="OUT.json", help="the fit and its validation as JSON")
+    p.add_argument("--mass-kg", type=float, default=None, metavar="KG",
+                   help="the vehicle's weighed mass, held in the fit (default the vehicle file's): flights measure "
+                        "thrust / mass, not each alone")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=run)
 
@@ -54,7 +57,7 @@ def run(args) -> int:
         recs = [_read(p, args.vehicle) for p in paths]
         held = [_read(p, args.vehicle) for p in args.validate]
         cal = calibrate(recs, args.vehicle, names=[p.name for p in paths], progress=show, validate=held,
-                        validate_names=[p.name for p in args.validate])
+                        validate_names=[p.name for p in args.validate], mass_kg=args.mass_kg)
     except (RecordingError, DiagnosisError, ConfigError) as e:
         raise UserError(str(e).splitlines()[0]) from None
     finally:
@@ -64,7 +67,9 @@ def run(args) -> int:
     _print_table(cal)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"fitted": cal.values, "effects": cal.effects, "skipped": cal.skipped,
+        args.json.write_text(json.dumps({"fitted": cal.values, "held": cal.held, "at_bound": cal.at_bound,
+                                         "effects": cal.effects,
+                                         "skipped": cal.skipped,
                                          "flights": cal.flights, "validation": cal.validation,
                                          "written": [str(p) for p in written]}, indent=2))
     print(f"wrote {', '.join(str(p) for p in written)}")
@@ -76,6 +81,11 @@ def _print_table(cal) -> None:
         f"{e} " + ", ".join(f"{k} = {v:.4g}" for k, v in vals.items()) for e, vals in cal.values.items()))
     for e, why in cal.skipped.items():
         print(f"not fitted: {e} ({why})")
+    if cal.at_bound:
+        print(f"on a search bound: {', '.join(cal.at_bound)} (the flights push them past the effect's "
+              f"range: the model lacks something these flights show; read those values as limits, not estimates)")
+    if "mass_kg" in cal.held:
+        print(f"held: mass {cal.held['mass_kg']:.4g} kg ({cal.held['why']})")
     print("held-out validation (each flight with the vehicle fitted on the others):")
     print(f"  {'flight':28s} {'signal group':14s} {'nominal':>10s} {'calibrated':>11s}")
     for v in cal.validation:

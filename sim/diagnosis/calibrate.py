@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from sim.config import CONFIG_DIR, SimConfig, read_vehicle_yaml
+from sim.config import CONFIG_DIR, SimConfig, apply_overrides, read_vehicle_yaml
 from sim.diagnosis.fitting import levenberg_marquardt
 from sim.diagnosis.pipeline import GROUPS, Context, load_vehicle_config
 from sim.diagnosis.settings import DiagnosisSettings, load_settings
@@ -32,9 +32,15 @@ from sim.effects.base import per_rotor
 from sim.recording import Recording
 
 # what a vehicle's own calibration fits: its body and actuators, and constant sensor properties; not the
-# flight's circumstances (wind, battery state, ground effect near the floor)
-CALIBRATED = ("mass_error", "motor_gain_mismatch", "motor_lag_mismatch", "body_drag", "idle_offset",
+# flight's circumstances (wind, battery state, ground effect near the floor).  Not the mass: flights measure
+# thrust / mass and moment / inertia, so a common thrust scale and the mass are one parameter (the gauge).
+# The mass is held (the file's, or a weighed one) and the rotors' thrust gains and the inertia carry the rest.
+# Nor the thrust onset (idle_offset): over the narrow band of commands a flight uses, onset and thrust scale
+# are one parameter too.
+CALIBRATED = ("motor_gain_mismatch", "inertia_error", "motor_lag_mismatch", "body_drag",
               "mocap_latency", "gyro_bias", "accel_bias")
+GAUGE = ("flights measure thrust / mass and moment / inertia, not each alone: the mass is held and the thrust "
+         "gains scale with it (weigh the vehicle and pass its mass)")
 
 
 @dataclass
@@ -45,6 +51,8 @@ class Calibration:
     flights: list[str]
     validation: list[dict] = field(default_factory=list)   # leave-one-flight-out, per flight
     cost: float = 0.0
+    held: dict = field(default_factory=dict)                 # held, not fitted: {"mass_kg": .., "why": ..}
+    at_bound: list[str] = field(default_factory=list)        # "effect.param" the fit left on a search bound
 
 
 def _contexts(recs: list[Recording], names: list[str], cfg: SimConfig, st: DiagnosisSettings, say) -> list[Context]:
@@ -56,6 +64,30 @@ def _contexts(recs: list[Recording], names: list[str], cfg: SimConfig, st: Diagn
         except DiagnosisError as e:
             raise DiagnosisError(f"{name}: {e}") from None
     return out
+
+
+def thrust_scale_start(recs: list[Recording], vehicle) -> float | None:
+    """Common rotor thrust factor (1 + d) that makes the nominal curves carry the measured specific force.
+
+    Over airborne rows, m * mean(acc_z) / mean(sum F_i(u_i)) (acc_z the body-z specific force, m/s^2).
+    A start for the fit: from the file's curves a thrust off by a factor two makes the moments twice too
+    large, and the fit would otherwise take the inertia to its bound before it corrects the thrust.
+    """
+    from sim.diagnosis.trim import rotor_thrusts
+    num = den = 0.0
+    for rec in recs:
+        if "acc_z" not in rec:
+            continue
+        U = np.column_stack([rec[f"pwm{i}"] for i in range(1, vehicle.n_rotors + 1)])
+        acc = np.asarray(rec["acc_z"], float)
+        ok = np.isfinite(U).all(axis=1) & np.isfinite(acc) & (U.min(axis=1) > vehicle.idle_command)
+        if "mocap_z" in rec:
+            ok &= np.asarray(rec["mocap_z"], float) > vehicle.rotor_plane_height_m + vehicle.radius_m
+        if ok.sum() < 100:
+            continue
+        num += vehicle.mass_kg * acc[ok].sum()
+        den += rotor_thrusts(U[ok], vehicle).sum()
+    return num / den if den > 0 else None
 
 
 def _joint_fit(ctxs: list[Context], effects: list[str], theta0: np.ndarray) -> tuple[np.ndarray, float]:
@@ -84,6 +116,17 @@ def _joint_fit(ctxs: list[Context], effects: list[str], theta0: np.ndarray) -> t
     return theta_of(z), 0.5 * float(r @ r)
 
 
+def _at_bound(vb, theta: np.ndarray, effects: list[str]) -> list[str]:
+    """Parameters the fit pushed onto a search bound: the data want more than the effect's range allows."""
+    out = []
+    for e in effects:
+        sl = vb.slices[e]
+        lo, hi, x = vb.lo[sl], vb.hi[sl], theta[sl]
+        tol = 1e-3 * (hi - lo)
+        out += [f"{e}.{n}" for n, xi, a, b, t in zip(vb.get(theta, e), x, lo, hi, tol) if xi <= a + t or xi >= b - t]
+    return out
+
+
 def _group_rms(ctx: Context, theta: np.ndarray) -> dict:
     res = ctx.model.residuals(theta, list(ctx.sigma))
     return {g: v for g, v in ctx.group_rms(res).items() if g in GROUPS}
@@ -91,11 +134,12 @@ def _group_rms(ctx: Context, theta: np.ndarray) -> dict:
 
 def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None = None, effects=CALIBRATED,
               settings: DiagnosisSettings | None = None, progress=None, validate: list[Recording] | None = None,
-              validate_names: list[str] | None = None) -> Calibration:
+              validate_names: list[str] | None = None, mass_kg: float | None = None) -> Calibration:
     """Fit the vehicle's own parameters on all flights together, then validate held out.
 
     With several flights, each is left out once (fitted on the others, evaluated on it).  `validate`: other
     flights of the same vehicle, never fitted, evaluated against the calibration on all of `recs`.
+    mass_kg: the weighed mass (kg), held; default the vehicle file's (see GAUGE).
     """
     say = progress or (lambda frac, msg: None)
     validate = validate or []
@@ -103,6 +147,8 @@ def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None =
         raise DiagnosisError("calibration needs at least two known-good flights (one is held out to validate), "
                              "or flights to validate on")
     cfg = load_vehicle_config(vehicle_cfg)
+    if mass_kg is not None:
+        cfg = apply_overrides(cfg, {"vehicle": {"mass_kg": float(mass_kg)}}, "mass_kg")
     st = settings or load_settings()
     names = names or [r.meta.get("file", f"flight {i + 1}") for i, r in enumerate(recs)]
     vnames = validate_names or [r.meta.get("file", f"validation flight {i + 1}") for i, r in enumerate(validate)]
@@ -123,9 +169,15 @@ def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None =
     th0 = vb.nominal.copy()
     for e in chosen:
         th0[vb.slices[e]] = vb.start[vb.slices[e]]
+    k = thrust_scale_start(recs, cfg.vehicle) if "motor_gain_mismatch" in chosen else None
+    if k is not None:
+        sl = vb.slices["motor_gain_mismatch"]
+        th0[sl] = np.clip(k - 1.0, vb.lo[sl], vb.hi[sl])
     say(0.35, f"fitting {len(chosen)} effects on {len(ctxs)} flights")
     theta, cost = _joint_fit(ctxs, chosen, th0)
-    out = Calibration(chosen, skipped, {e: vb.get(theta, e) for e in chosen}, names, cost=cost)
+    out = Calibration(chosen, skipped, {e: vb.get(theta, e) for e in chosen}, names, cost=cost,
+                      held={} if "mass_error" in chosen else {"mass_kg": cfg.vehicle.mass_kg, "why": GAUGE},
+                      at_bound=_at_bound(vb, theta, chosen))
     if len(ctxs) > 1:
         for k, (name, ctx) in enumerate(zip(names, ctxs)):
             say(0.5 + 0.5 * k / len(ctxs), f"validating on {name} (fitted on the others)")
@@ -152,14 +204,19 @@ def _portable(path: Path) -> str:
 def calibrated_vehicle(cal: Calibration, base_vehicle_file: str | Path, out: str | Path) -> list[Path]:
     """Write the calibrated vehicle file at `out` (and its sensors file beside it); return the paths written.
 
-    Rotor thrust and torque curves are the base ones times (1 + d_i); bandwidths, idle, mass and drag are the
-    fitted values; the motion-capture latency and the IMU offsets go to `<out stem>_sensors.yaml`.
+    Rotor thrust and torque curves are the base ones times (1 + d_i); bandwidths, idle, inertia and drag are the
+    fitted values, the mass the held one; the motion-capture latency and the IMU offsets go to `<out stem>_sensors.yaml`.
     """
     out = Path(out)
     data = read_vehicle_yaml(base_vehicle_file)
     v = cal.values
     if "mass_error" in v:
         data["mass_kg"] = float(v["mass_error"]["mass_kg"])
+    elif "mass_kg" in cal.held:
+        data["mass_kg"] = float(cal.held["mass_kg"])
+    if "inertia_error" in v:
+        for a in ("jxx", "jyy", "jzz"):
+            data[f"{a}_kgm2"] = float(v["inertia_error"][a])
     if "motor_gain_mismatch" in v:
         d = per_rotor("d", v["motor_gain_mismatch"])
         for r, di in zip(data["rotors"], d):

@@ -16,7 +16,7 @@ class Config(Strict):
 
 
 def params(cfg):
-    return tuple(Param(f"d{i + 1}", 0.0, -0.6, 0.6, 0.03, plausible=(-0.5, 0.3)) for i in range(cfg.vehicle.n_rotors))
+    return tuple(Param(f"d{i + 1}", 0.0, -0.8, 0.6, 0.03, plausible=(-0.5, 0.3)) for i in range(cfg.vehicle.n_rotors))
 
 
 def apply(v, q):
