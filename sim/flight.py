@@ -151,6 +151,12 @@ def tick(plant, sensor, world, fsw, noise, log, dt, method):
     rotation_into(x, p, R)
     phi, theta, psi_true = euler_from_rotmat(R)
     measure(x, xd, R, phi, theta, psi_true, p, sp, hist, ss, noise, y)
+    if inp[W.IN_MOCAP_EXT] > 0.5:
+        # a vehicle without its own tracker (the real Qball): the pose the ground station sends up the link
+        valid = inp[W.IN_MOCAP + 6] > 0.5
+        for j in range(6):
+            y[S.MOCAP_X + j] = inp[W.IN_MOCAP + j] if valid else math.nan
+        y[S.MOCAP_VALID] = 1.0 if valid else 0.0
 
     # --- onboard flight software
     estimator_update(y, g, m, dt)
@@ -340,6 +346,13 @@ class Flight:
     def set_reference(self, pos, vel, acc, yaw: float) -> None:
         """Trajectory reference for guidance source 1 (W frame, m, m/s, m/s^2, rad)."""
         W.write_reference(self.inp, pos, vel, acc, yaw)
+
+    def set_mocap(self, pose, valid: bool) -> None:
+        """Fly on this motion-capture sample from now on, not the simulated tracker's: pose x, y, z, roll, pitch,
+        yaw (W; m, rad).  A vehicle whose ground station reads the Optitrack and sends the pose up its link."""
+        self.inp[W.IN_MOCAP_EXT] = 1.0
+        self.inp[W.IN_MOCAP:W.IN_MOCAP + 6] = pose
+        self.inp[W.IN_MOCAP + 6] = 1.0 if valid else 0.0
 
     # ------------------------------------------------------------ stepping
     @property

@@ -38,6 +38,13 @@ def register(sub) -> None:
     p.add_argument("--start", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("X", "Y", "Z"),
                    help="start position in W, m")
     p.add_argument("--status-every", type=float, default=5.0, help="seconds between status lines on stderr (0: none)")
+    p.add_argument("--natnet-out", metavar="HOST:PORT", default=None,
+                   help="play the lab's Optitrack: serve the vehicle's pose as NatNet frames (Motive's command port "
+                        "on HOST:PORT, 0: any free port); the vehicle then flies on the pose the station sends back")
+    p.add_argument("--natnet-config", type=Path, default=None,
+                   help="the lab's NatNet/frame config (default configs/natnet/default.yaml)")
+    p.add_argument("--natnet-multicast", action="store_true", default=None,
+                   help="also send frames to the config's multicast group (default: the config's stream.multicast)")
     p.set_defaults(func=run)
 
 
@@ -60,8 +67,23 @@ def run(args) -> int:
     if args.byte_order:
         link = link.with_byte_order(args.byte_order)
     sim, gains = load_sim(args)
-    emu = Emulator(role, uri, link, sim, gains, seed=args.seed,
-                   rate_factor=args.rate_factor, record_path=args.record, start_position=tuple(args.start))
+    mocap_out = None
+    if args.natnet_out is not None:
+        from backend.emulator.natnet_out import natnet_out
+        from backend.natnet.config import load_natnet_config
+        from sim.flight import LOG_COLUMNS
+        try:
+            mocap_out = natnet_out(args.natnet_out, load_natnet_config(args.natnet_config), sim, LOG_COLUMNS,
+                                   args.seed, args.rate_factor, args.natnet_multicast)
+        except (ValueError, OSError) as e:
+            raise UserError(str(e)) from None
+    try:
+        emu = Emulator(role, uri, link, sim, gains, seed=args.seed, rate_factor=args.rate_factor,
+                       record_path=args.record, start_position=tuple(args.start), mocap_out=mocap_out)
+    except BaseException:
+        if mocap_out:
+            mocap_out.close()
+        raise
     try:
         emu.start()
     except LinkError as e:
@@ -72,7 +94,8 @@ def run(args) -> int:
     try:
         print(json.dumps({"event": "started", "emulated": True, "role": role, "uri": uri, "port": emu.port,
                           "layout": link.name, "byte_order": link.byte_order, "seed": args.seed,
-                          "rate_factor": args.rate_factor}), flush=True)
+                          "rate_factor": args.rate_factor,
+                          "natnet_port": mocap_out.server.port if mocap_out else None}), flush=True)
         summary = emu.run(args.duration, stop, status=lambda s: print(s, file=sys.stderr, flush=True),
                           status_every_s=args.status_every)
     finally:

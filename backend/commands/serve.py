@@ -37,6 +37,15 @@ def register(sub) -> None:
     p.add_argument("--link-peer", default=None, metavar="ADDRESS",
                    help="the vehicle's address: the only client the link server accepts (needed when the link "
                         "listens beyond loopback, e.g. tcpip://0.0.0.0:18005)")
+    p.add_argument("--natnet", metavar="HOST[:PORT]", default=None,
+                   help="the lab's Optitrack: Motive's NatNet command port (default port 1510); the station sends "
+                        "its pose up the link (with --vehicle qball)")
+    p.add_argument("--natnet-config", type=Path, default=None,
+                   help="the lab's NatNet/frame config (default configs/natnet/default.yaml)")
+    p.add_argument("--natnet-body", default=None, metavar="NAME|ID",
+                   help="the vehicle's rigid body in Motive, by streaming id or name (default: the config's)")
+    p.add_argument("--natnet-multicast", action="store_true", default=None,
+                   help="receive frames on the multicast group (default: the config's stream.multicast)")
     p.set_defaults(func=run)
 
 
@@ -55,6 +64,8 @@ def build(args):
         settings = validate(ServerSettings, {**settings.model_dump(), **over}, "command line")
     sim, gains = load_sim(args)
     session = None
+    if getattr(args, "natnet", None) and args.vehicle != "qball":
+        raise UserError("--natnet is the lab's Optitrack for a real vehicle: use it with --vehicle qball --link ...")
     if args.vehicle == "qball":
         if not args.link:
             raise UserError("--vehicle qball needs --link tcpip://HOST:PORT")
@@ -89,13 +100,38 @@ def _link_session(args, settings, sim, gains):
     if args.link_role == "server" and not loopback and not getattr(args, "link_peer", None):
         raise UserError(f"--link {args.link} listens beyond loopback: name the vehicle with --link-peer ADDRESS, "
                         "or the first machine to connect would be flown as the vehicle")
+    mocap = _natnet_client(args)
     try:
         vehicle = LinkVehicle(role=args.link_role, uri=args.link, link=args.link_layout, sim=sim, gains=gains,
-                              record_path=link_rec, peer=getattr(args, "link_peer", None))
+                              record_path=link_rec, peer=getattr(args, "link_peer", None), mocap=mocap)
     except (ValueError, OSError) as e:
+        if mocap is not None:
+            mocap.close()
         raise UserError(f"--link {args.link}: {e}") from None
+    if mocap is not None:
+        mocap.start()
     return VehicleSession(lambda *_: vehicle, gains, rec_dir,
                           dt=sim.settings.dt_s, record_tail_s=settings.record_tail_s, kind="qball")
+
+
+def _natnet_client(args):
+    """The station's Optitrack for --natnet HOST[:PORT] (not started), or None."""
+    if not getattr(args, "natnet", None):
+        return None
+    from backend.natnet.client import NatNetClient
+    from backend.natnet.config import load_natnet_config, parse_address
+    cfg = load_natnet_config(args.natnet_config)
+    try:
+        host, port = parse_address(args.natnet, cfg.stream.command_port, "--natnet")
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    body = args.natnet_body
+    if body is not None and body.isdigit():
+        body = int(body)
+    try:
+        return NatNetClient(host, cfg, port, body, args.natnet_multicast)
+    except OSError as e:
+        raise UserError(str(e)) from None
 
 
 def seed_missions(state) -> None:

@@ -18,10 +18,15 @@ contract of backend/link/vehicle.py):
 - `land`, `abort` as the onboard inputs; the onboard link watchdog feeds
   `link_timeout` (the vehicle lands on its own when the station goes silent).
 
-It also plays the Optitrack (there are no cameras): the pose its simulated
-tracker measures is used onboard and sent in the telemetry; the pose the
-station forwards back in its commands is recorded, not flown on (the round
-trip would only add latency).  Telemetry says `emulated = 1`.
+Motion capture, two ways.  With `external_mocap` (`qball emulate
+--natnet-out`: the emulator's Optitrack streams NatNet to the station, as
+Motive does in the lab) the vehicle has no tracker of its own, like the real
+Qball: it flies on the pose the station sends up in `mocap_*` /
+`mocap_valid`, and a lost link is a lost pose too.  Without it the emulator
+plays the Optitrack onboard: the pose its simulated tracker measures is used
+and sent in the telemetry, and the pose the station forwards back is recorded,
+not flown on (the round trip would only add latency).  Telemetry says
+`emulated = 1`.
 """
 from __future__ import annotations
 
@@ -39,11 +44,13 @@ EMULATOR_NEEDS = ("throttle_stick", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "fsm_s
 _COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
 _AIRBORNE = (W.ST_TAKEOFF, W.ST_GOTO, W.ST_HOVER, W.ST_CONT_HOVER)
 _FF = ("cmd_vx", "cmd_vy", "cmd_vz", "cmd_ax", "cmd_ay", "cmd_az")
+MOCAP_FIELDS = ("mocap_x", "mocap_y", "mocap_z", "mocap_roll", "mocap_pitch", "mocap_yaw")
+NO_POSE = (math.nan,) * 6
 
 
 class EmulatedQball:
     def __init__(self, link: LinkConfig, sim: SimConfig | None = None, gains=None, seed: int = 0,
-                 start_position=(0.0, 0.0, 0.0), fsm=None):
+                 start_position=(0.0, 0.0, 0.0), fsm=None, external_mocap: bool = False):
         self.sim = sim or load_sim_config()
         check_vehicle(link, self.sim)
         self.link = link
@@ -53,11 +60,17 @@ class EmulatedQball:
         if missing:
             raise ConfigError(f"link config '{link.name}': host_to_qball lacks {', '.join(missing)}, "
                               f"which the emulated vehicle needs")
+        self.external_mocap = external_mocap
+        if external_mocap:
+            missing = [n for n in MOCAP_FIELDS + ("mocap_valid",) if n not in self.commands.index]
+            if missing:
+                raise ConfigError(f"link config '{link.name}': host_to_qball lacks {', '.join(missing)}: a vehicle "
+                                  f"without its own tracker needs the pose sent up the link")
         self._gains, self._seed, self._fsm, self.flights = gains, seed, fsm, 0
         self.flight = self._new_flight(tuple(start_position))
         ci = self.commands.index
         self._c = {n: ci.get(n) for n in ("throttle_stick", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "mode",
-                                          "land", "abort", "fsm_state") + _FF}
+                                          "land", "abort", "fsm_state", "mocap_valid") + _FF + MOCAP_FIELDS}
         # telemetry: each field from the log row, or a value only the emulator knows
         src, nan_fill, unknown = [], [], []
         for f in link.qball_to_host.fields:
@@ -85,6 +98,8 @@ class EmulatedQball:
         f = Flight(self.sim, self._gains, [Waypoint(start_position[0], start_position[1], 0.0)],
                    seed=self._seed + self.flights, land_at_end=False, fsm=self._fsm,
                    start_position=(start_position[0], start_position[1], 0.0))
+        if self.external_mocap:
+            f.set_mocap(NO_POSE, False)      # no pose until the station sends one
         self.flights += 1
         return f
 
@@ -107,11 +122,16 @@ class EmulatedQball:
         yaw = g("cmd_yaw")
         f.set_reference(pos, (g("cmd_vx"), g("cmd_vy"), g("cmd_vz")), (g("cmd_ax"), g("cmd_ay"), g("cmd_az")), yaw)
         f.wps[0, :4] = (pos[0], pos[1], pos[2], yaw)     # take-off climbs to the commanded height
+        if self.external_mocap:
+            pose = [g(n, math.nan) for n in MOCAP_FIELDS]
+            f.set_mocap(pose, g("mocap_valid") > 0.5 and all(math.isfinite(v) for v in pose))
         self.last_command = values
         self.commands_applied += 1
 
     def set_link_ok(self, ok: bool) -> None:
         self.flight.set_input("link_timeout", 0.0 if ok else 1.0)
+        if not ok and self.external_mocap:
+            self.flight.set_mocap(NO_POSE, False)        # the pose came over the link: it is gone with it
 
     def step(self) -> np.ndarray:
         """One control period of the vehicle; its log row (LOG_COLUMNS)."""

@@ -33,12 +33,15 @@ from sim.flight import LOG_COLUMNS
 class Emulator:
     def __init__(self, role: str, uri: str, link: LinkConfig, sim: SimConfig | None = None, gains=None,
                  seed: int = 0, rate_factor: float = 1.0, record_path: str | Path | None = None,
-                 start_position=(0.0, 0.0, 0.0)):
+                 start_position=(0.0, 0.0, 0.0), mocap_out=None):
         if not rate_factor > 0:
             raise ValueError(f"rate_factor must be > 0 (got {rate_factor})")
         self.sim = sim or load_sim_config()
         self.link, self.seed, self.rate_factor = link, seed, float(rate_factor)
-        self.onboard = EmulatedQball(link, self.sim, gains, seed, start_position)
+        # with an Optitrack of its own (mocap_out, a backend.emulator.natnet_out.MocapOut) streaming to the
+        # station, the vehicle flies on the pose the station sends back up, as the real Qball does
+        self.mocap_out = mocap_out
+        self.onboard = EmulatedQball(link, self.sim, gains, seed, start_position, external_mocap=mocap_out is not None)
         # load the compiled tick before the clock starts (the first call of a numba function costs ~0.1 s)
         EmulatedQball(link, self.sim, gains, seed, start_position).step()
         self.dt = self.sim.settings.dt_s
@@ -81,6 +84,8 @@ class Emulator:
             self._cmd = values
         self.onboard.set_link_ok(self._link_ok)
         row = self.onboard.step()
+        if self.mocap_out is not None:
+            self.mocap_out.step(row)
         connected = self.endpoint.connected
         if connected:
             self.endpoint.send(self.onboard.telemetry(row))
@@ -115,9 +120,11 @@ class Emulator:
         return {"t_s": self.t, "ticks": self.ticks, "state": self.onboard.flight.state,
                 "link_lost_events": self.watchdog.lost_events, "skipped_periods": self.loop.skipped_periods,
                 "tick_work": self.loop.work.summary(), "tick_interval": self.loop.interval.summary(),
-                "link": h}
+                "link": h, "natnet": self.mocap_out.server.health() if self.mocap_out else None}
 
     def close(self) -> None:
         self.endpoint.close()
+        if self.mocap_out is not None:
+            self.mocap_out.close()
         if self.recorder is not None:
             self.recorder.close()

@@ -9,9 +9,16 @@ Design: where the waypoint state machine runs
 ---------------------------------------------
 The ground station runs it.  Every `tick()` it steps `sim.guidance.waypoints.
 fsm_step` (the same compiled machine as onboard the simulator) on the latest
-telemetry: position and heading from the Optitrack pose the vehicle reports
-(held at the last valid sample), height from its sonar, the Optitrack age from
-its tracking flag.  It sends the result as position/height/heading commands
+measurements: position and heading from the Optitrack (held at the last valid
+sample), height from the vehicle's sonar, the Optitrack age.  The Optitrack is
+the station's own NatNet client (`mocap`, backend/natnet/client.py: the lab's
+Motive, or `qball emulate --natnet-out`), whose pose is also sent up the
+stream (`mocap_*`, `mocap_valid`) for the vehicle's estimator; without one
+(an emulator that plays the Optitrack onboard) the pose the vehicle reports is
+used and echoed back.  Motion-capture loss (no valid pose for the machine's
+`mocap_timeout_s`) lands the vehicle: the machine goes to Landing (land
+reason `mocap_lost`), the command says `land`, and the vehicle, sent
+`mocap_valid = 0`, counts its own Optitrack timeout too.  It sends the result as position/height/heading commands
 `cmd_x, cmd_y, cmd_z, cmd_yaw` (W frame, m, rad) plus `throttle_stick`,
 `mode` (the guidance source: 0 set-points for the vehicle's waypoint
 controllers, 1 a trajectory reference for its follower, with feed-forward
@@ -84,7 +91,8 @@ class LinkVehicle:
     def __init__(self, role: str = "server", uri: str | None = None, link: LinkConfig | str | Path | None = None,
                  sim: SimConfig | None = None, waypoints: list[Waypoint] | None = None, fsm=None,
                  land_at_end: bool = False, record_path: str | Path | None = None, rate_factor: float = 1.0,
-                 byte_order: str | None = None, gains=None, meta: dict | None = None, peer: str | None = None):
+                 byte_order: str | None = None, gains=None, meta: dict | None = None, peer: str | None = None,
+                 mocap=None):
         if not rate_factor > 0:
             raise ValueError(f"rate_factor must be > 0 (got {rate_factor})")
         cfg = link if isinstance(link, LinkConfig) else load_link_config(link)
@@ -131,6 +139,15 @@ class LinkVehicle:
         self._i_sonar = self.rx.index["sonar"]
         self._i_t = self.rx.index.get("t")
         self._i_emulated = self.rx.index.get("emulated")
+        # the station's Optitrack (a NatNetClient: latest(), health(), cfg), owned and closed by this vehicle
+        self.mocap = mocap
+        self._mocap_stale_s = mocap.cfg.stale_s if mocap is not None else math.inf
+        self._mocap_pose = np.full(6, math.nan)     # what the station measured (NaN: none fresh)
+        if mocap is not None:
+            missing = [n for n in _MOCAP + ("mocap_valid",) if n not in self.tx.index]
+            if missing:
+                raise ConfigError(f"link config '{cfg.name}': host_to_qball lacks {', '.join(missing)}, needed "
+                                  f"to send the Optitrack pose to the vehicle")
 
         self._endpoint = StreamEndpoint(role, uri or cfg.host_uri, self.rx, self.tx, cfg.timing,
                                         tx_rate_hz=cfg.host_to_qball.rate_hz * self.rate_factor,
@@ -234,17 +251,36 @@ class LinkVehicle:
             # Optitrack age on the vehicle's clock: a late message is the link watchdog's business, not
             # a tracking loss (a stalled link must not read as "Optitrack lost")
             vt = tm[self._i_t] if self._i_t is not None else self._vt_last + new * self.dt
-            if valid:
-                self._pos[0] = x
-                self._pos[1] = tm[self._i_mocap[1]]
-                self._pos[3] = tm[self._i_mocap[5]]
-                self._mocap_age = 0.0
-                self._vt_valid = vt
-            elif self._vt_valid is not None:
-                self._mocap_age = max(vt - self._vt_valid, 0.0)
+            if self.mocap is None:
+                if valid:
+                    self._pos[0] = x
+                    self._pos[1] = tm[self._i_mocap[1]]
+                    self._pos[3] = tm[self._i_mocap[5]]
+                    self._mocap_age = 0.0
+                    self._vt_valid = vt
+                elif self._vt_valid is not None:
+                    self._mocap_age = max(vt - self._vt_valid, 0.0)
             self._vt_last = vt
             self._pos[2] = tm[self._i_sonar]
+        if self.mocap is not None:
+            self._take_mocap()
         return new, ok
+
+    def _take_mocap(self) -> None:
+        """The station's Optitrack: the newest valid pose, its age (vehicle seconds: wall age x rate factor)."""
+        sample = self.mocap.latest()
+        if sample is None:
+            self._mocap_valid = False
+            return
+        age = (time.monotonic() - sample.arrived_s) * self.rate_factor
+        self._mocap_age = age
+        self._pos[0], self._pos[1] = sample.position_w[0], sample.position_w[1]
+        self._pos[3] = sample.euler[2]
+        # a pose a few frames old is still the best there is (the vehicle holds it, as between two samples);
+        # older, it goes up as 'not tracked' so the vehicle's own Optitrack timeout counts as well
+        self._mocap_valid = age <= self._mocap_stale_s
+        self._mocap_pose[:3] = sample.position_w
+        self._mocap_pose[3:] = sample.euler
 
     def tick(self) -> np.ndarray:
         """One station period: read the latest telemetry, step the state machine, queue the commands.
@@ -270,6 +306,11 @@ class LinkVehicle:
         tm = self._telemetry
         for i, j in self._row_map:
             row[j] = tm[i]
+        if self.mocap is not None:
+            # the station's own measurement, not the vehicle's echo of it (NaN while not tracked)
+            for k, name in enumerate(_MOCAP):
+                row[_COL[name]] = self._mocap_pose[k] if self._mocap_valid else math.nan
+            row[_COL["flag_mocap_lost"]] = 0.0 if self._mocap_valid else 1.0
         fo = self.fo
         row[_COL["t"]] = self.fm[W.FM_T] - self.dt
         row[_COL["cmd_x"]], row[_COL["cmd_y"]] = fo[W.FO_CMD_X], fo[W.FO_CMD_Y]
@@ -298,9 +339,12 @@ class LinkVehicle:
             elif name == "throttle_stick":
                 v[i] = throttle
             elif name in _MOCAP:
-                # the station forwards the Optitrack pose; here the vehicle's own report of it
-                k = self._i_mocap[_MOCAP.index(name)]
-                v[i] = tm[k] if k is not None else math.nan
+                if self.mocap is not None:
+                    v[i] = self._mocap_pose[_MOCAP.index(name)] if self._mocap_valid else math.nan
+                else:
+                    # no Optitrack at the station: the vehicle's own report of its pose, echoed
+                    k = self._i_mocap[_MOCAP.index(name)]
+                    v[i] = tm[k] if k is not None else math.nan
             elif name == "mocap_valid":
                 v[i] = 1.0 if self._mocap_valid else 0.0
             elif name == "land":
@@ -334,6 +378,8 @@ class LinkVehicle:
                  recording_error=self._recorder.error if self._recorder else "",
                  warnings=(["set_gains: the link layout carries no gains; the vehicle keeps its own"]
                            if self._gains_ignored else []), gains_ignored=self._gains_ignored)
+        h["mocap"] = ({"source": "natnet", "valid": self._mocap_valid, **self.mocap.health()} if self.mocap is not None
+                      else {"source": "vehicle", "valid": self._mocap_valid})
         return h
 
     def wait_for(self, predicate, timeout_s: float) -> bool:
@@ -345,6 +391,8 @@ class LinkVehicle:
             return
         self._closed = True
         self._endpoint.close()
+        if self.mocap is not None:
+            self.mocap.close()
         if self._recorder is not None:
             self._recorder.close()
 

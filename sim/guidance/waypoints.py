@@ -100,6 +100,8 @@ INPUTS = Layout("inputs", [
     ("in_throttle", "stick, 0..1"), ("in_land", "0/1"), ("in_abort", "0/1"), ("in_link_timeout", "0/1"),
     ("in_guidance", "0 waypoints, 1 trajectory reference"),
     ("in_ref", 10, "trajectory reference: x, y, z, vx, vy, vz, ax, ay, az, yaw (W; m, m/s, m/s^2, rad)"),
+    ("in_mocap_ext", "1: the motion-capture sample is in_mocap (sent up the link), not the vehicle's own tracker"),
+    ("in_mocap", 7, "that sample: x, y, z, roll, pitch, yaw (W; m, rad), valid 0/1"),
 ])
 INPUTS.export(globals(), size_name="NIN")
 INPUT_SLOTS = {"throttle": IN_THROTTLE, "land": IN_LAND, "abort": IN_ABORT,           # noqa: F821 (generated)

@@ -1,0 +1,225 @@
+"""The ground station's Optitrack input: a NatNet client on its own thread, the newest pose of one rigid body in W.
+
+It connects to Motive's command port (NAT_CONNECT, then the model definitions
+to resolve a rigid body named in the config), and receives frames either
+unicast on that same socket (kept alive every `keepalive_s`) or on the
+multicast group's data port.  Each frame's chosen rigid body is converted to W
+(backend/natnet/config.py) and kept as the latest sample with its arrival
+time; the control loop only ever reads that (`latest()`), never a socket.
+
+Loss is judged by the reader from `age_s` (time since the last *valid* frame
+arrived): the ground station's state machine lands when it exceeds its
+motion-capture timeout (configs/guidance/waypoint_fsm.yaml).  Latency is
+Motive's own, exposure to transmit, from the frame's clock stamps (NatNet 3.0
+and later); the network's share is in the age.
+"""
+from __future__ import annotations
+
+import collections
+import math
+import select
+import socket
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from backend.natnet import protocol as P
+from backend.natnet.config import FrameConversion, NatNetConfig
+
+RECV_BYTES = 65536
+SELECT_S = 0.05
+RATE_WINDOW = 50          # frames over which the arrival rate is measured
+
+
+@dataclass(frozen=True)
+class MocapSample:
+    """The chosen rigid body in one frame: W position (m), Euler angles (rad), tracked or not, when it arrived."""
+
+    position_w: np.ndarray
+    euler: tuple[float, float, float]
+    valid: bool
+    arrived_s: float          # time.monotonic() at arrival
+    frame: int
+    latency_s: float | None   # Motive's exposure-to-transmit latency, None before NatNet 3.0
+    mean_error_m: float
+
+
+class NatNetError(OSError):
+    """The NatNet client cannot open its sockets (the message names the address and the reason)."""
+
+
+class NatNetClient:
+    def __init__(self, server_host: str, cfg: NatNetConfig, command_port: int | None = None,
+                 rigid_body: int | str | None = None, multicast: bool | None = None):
+        self.cfg = cfg
+        self.server = (server_host, cfg.stream.command_port if command_port is None else int(command_port))
+        self.body = cfg.rigid_body if rigid_body is None else rigid_body
+        self.multicast = cfg.stream.multicast if multicast is None else bool(multicast)
+        self.conversion = FrameConversion(cfg.frame)
+        self.version: tuple[int, int] = tuple(cfg.stream.natnet_version[:2])
+        self.server_info: P.ServerInfo | None = None
+        self.body_id: int | None = self.body if isinstance(self.body, int) else None
+        self.bodies_seen: dict[int, str] = {}
+        self._latest: MocapSample | None = None
+        self._last_valid: MocapSample | None = None
+        self._arrivals: collections.deque = collections.deque(maxlen=RATE_WINDOW)
+        self.frames = 0
+        self.frames_without_body = 0
+        self.decode_errors = 0
+        self.last_error = ""
+        self._stop = threading.Event()
+        try:
+            self._cmd = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self._cmd.bind(("", 0))
+            self._cmd.setblocking(False)
+            self._data = self._multicast_socket() if self.multicast else None
+        except OSError as e:
+            raise NatNetError(f"NatNet client for {server_host}:{self.server[1]}: {e.strerror or e}") from None
+        self._thread = threading.Thread(target=self._run, name="natnet-client", daemon=True)
+
+    def _multicast_socket(self) -> socket.socket:
+        st = self.cfg.stream
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM, socket.IPPROTO_UDP)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind(("", st.data_port))
+        s.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP,
+                     socket.inet_aton(st.multicast_group) + socket.inet_aton(st.interface))
+        s.setblocking(False)
+        return s
+
+    # ------------------------------------------------------------ lifecycle
+    def start(self) -> "NatNetClient":
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2)
+        for s in (self._cmd, self._data):
+            if s is not None:
+                s.close()
+
+    # ------------------------------------------------------------ readers (any thread)
+    def latest(self) -> MocapSample | None:
+        """The newest valid sample of the rigid body, or None before the first."""
+        return self._last_valid
+
+    def age_s(self, now: float | None = None) -> float:
+        """Wall seconds since the last valid sample arrived (inf before the first)."""
+        s = self._last_valid
+        return math.inf if s is None else (time.monotonic() if now is None else now) - s.arrived_s
+
+    def health(self) -> dict:
+        info = self.server_info
+        a = list(self._arrivals)
+        rate = (len(a) - 1) / (a[-1] - a[0]) if len(a) >= 2 and a[-1] > a[0] else None
+        latest, valid = self._latest, self._last_valid
+        age = self.age_s()
+        problem = ""
+        if info is None:
+            problem = f"no answer from Motive at {self.server[0]}:{self.server[1]}"
+        elif self.body_id is None:
+            have = ", ".join(f"{n or '?'} ({i})" for i, n in sorted(self.bodies_seen.items())) or "none"
+            problem = f"rigid body '{self.body}' is not in Motive's model list (have: {have})"
+        elif latest is None:
+            problem = f"no frame with rigid body {self.body_id}"
+        elif not latest.valid:
+            problem = f"rigid body {self.body_id} not tracked"
+        return {"server": f"{self.server[0]}:{self.server[1]}", "multicast": self.multicast,
+                "server_name": info.name if info else None,
+                "natnet_version": ".".join(str(v) for v in info.natnet_version) if info else None,
+                "rigid_body": self.body, "rigid_body_id": self.body_id,
+                "frames": self.frames, "decode_errors": self.decode_errors, "last_error": self.last_error,
+                "tracked": bool(latest is not None and latest.valid),
+                "age_s": None if math.isinf(age) else age, "rate_hz": rate,
+                "latency_s": valid.latency_s if valid else None,
+                "mean_error_m": valid.mean_error_m if valid else None, "problem": problem}
+
+    # ------------------------------------------------------------ the thread
+    def _send(self, message_id: int, payload: bytes = b"") -> None:
+        try:
+            self._cmd.sendto(P.packet(message_id, payload) if message_id != P.NAT_CONNECT
+                             else P.encode_connect(tuple(self.cfg.stream.natnet_version)), self.server)
+        except OSError as e:       # no route yet (network down): retried at the next keep-alive
+            self.last_error = f"send to {self.server[0]}:{self.server[1]}: {e.strerror or e}"
+
+    def _run(self) -> None:
+        next_ping = 0.0
+        socks = [s for s in (self._cmd, self._data) if s is not None]
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if now >= next_ping:
+                # until Motive answers: connect; then keep the unicast stream alive, and ask for the
+                # model list while the body's name is unresolved (a body added in Motive later is found)
+                if self.server_info is None:
+                    self._send(P.NAT_CONNECT)
+                elif not self.multicast:
+                    self._send(P.NAT_KEEPALIVE)
+                if self.body_id is None or self.server_info is None:
+                    self._send(P.NAT_REQUEST_MODELDEF)
+                next_ping = now + self.cfg.stream.keepalive_s
+            try:
+                ready, _, _ = select.select(socks, [], [], SELECT_S)
+            except (OSError, ValueError):
+                return                  # closed
+            for s in ready:
+                while True:
+                    try:
+                        data = s.recv(RECV_BYTES)
+                    except (BlockingIOError, InterruptedError):
+                        break
+                    except OSError as e:
+                        # e.g. ICMP port unreachable on loopback while nothing listens: keep trying
+                        self.last_error = f"receive: {e.strerror or e}"
+                        break
+                    self.handle(data, time.monotonic())
+
+    def handle(self, packet: bytes, arrived_s: float) -> None:
+        """One datagram from Motive (the thread calls this; tests may feed packets directly)."""
+        try:
+            msg, payload = P.split_header(packet)
+            if msg == P.NAT_FRAMEOFDATA:
+                self._frame(P.decode_frame(payload, self.version), arrived_s)
+            elif msg == P.NAT_SERVERINFO:
+                info = P.decode_server_info(payload)
+                self.server_info = info
+                self.version = tuple(info.natnet_version[:2])
+            elif msg == P.NAT_MODELDEF:
+                self._models(P.decode_model_definitions(payload, self.version))
+        except P.NatNetDecodeError as e:
+            self.decode_errors += 1
+            self.last_error = str(e)
+
+    def _models(self, defs: P.ModelDefinitions) -> None:
+        self.bodies_seen = {b.id: b.name for b in defs.rigid_bodies}
+        if isinstance(self.body, str):
+            match = [b.id for b in defs.rigid_bodies if b.name == self.body]
+            self.body_id = match[0] if match else None
+
+    def _frame(self, frame: P.FrameOfData, arrived_s: float) -> None:
+        self.frames += 1
+        self._arrivals.append(arrived_s)
+        for b in frame.rigid_bodies:
+            self.bodies_seen.setdefault(b.id, "")
+        rb = next((b for b in frame.rigid_bodies if b.id == self.body_id), None)
+        if rb is None:
+            self.frames_without_body += 1
+            return
+        valid = rb.tracking_valid and all(math.isfinite(v) for v in (*rb.position, *rb.quaternion))
+        latency = None
+        clock = self.server_info.clock_hz if self.server_info else 0
+        if clock and frame.stamp_transmit >= frame.stamp_mid_exposure > 0:
+            latency = (frame.stamp_transmit - frame.stamp_mid_exposure) / clock
+        try:
+            pos, euler = self.conversion.to_w(rb.position, rb.quaternion) if valid else (np.full(3, math.nan),
+                                                                                        (math.nan,) * 3)
+        except ValueError:               # a zero quaternion: not a pose
+            valid, pos, euler = False, np.full(3, math.nan), (math.nan,) * 3
+        sample = MocapSample(pos, tuple(float(e) for e in euler), valid, arrived_s, frame.frame, latency,
+                             float(rb.mean_error_m))
+        self._latest = sample
+        if valid:
+            self._last_valid = sample
