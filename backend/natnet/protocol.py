@@ -52,7 +52,6 @@ _I32, _U32, _U64, _I16, _U16 = struct.Struct("<i"), struct.Struct("<I"), struct.
     struct.Struct("<H")
 _F32, _F64, _V3, _Q4 = struct.Struct("<f"), struct.Struct("<d"), struct.Struct("<3f"), struct.Struct("<4f")
 _RB_CORE = struct.Struct("<i3f4f")          # id, position, quaternion
-_LABELED_MARKER_BYTES = 4 + 12 + 4 + 2 + 4  # id, position, size, flags, residual (3.0 and later)
 
 
 class NatNetDecodeError(ValueError):
@@ -230,8 +229,9 @@ def decode_frame(payload, version: Version = (4, 1)) -> FrameOfData:
         _, size = _section(r, version, "asset", 8)
         r.skip(size, "assets")
     if _at_least(version, 2, 3):
-        n, size = _section(r, version, "labeled marker", 16)
-        per = 16 + (2 if _at_least(version, 2, 6) else 0) + (4 if version[0] >= 3 else 0)
+        # id, position, size (20 bytes), from 2.6 int16 flags, from 3.0 float32 residual
+        n, size = _section(r, version, "labeled marker", 20)
+        per = 20 + (2 if _at_least(version, 2, 6) else 0) + (4 if version[0] >= 3 else 0)
         r.skip(size if size is not None else n * per, "labeled markers")
     for item, since in (("force plate", (2, 9)), ("device", (2, 11))):
         if _at_least(version, *since):
