@@ -33,11 +33,14 @@ from sim.guidance.waypoints import ST_ABORTED, ST_LANDED, STATE_NAMES, LAND_REAS
 from sim.recording import RecordingWriter
 
 HISTORY_DECIMATION = 4          # one history row every 4 ticks: 50 Hz at a 200 Hz loop
-TELEMETRY_FIELDS = ["t", "true_x", "true_y", "true_z", "mocap_x", "mocap_y", "mocap_z", "sonar",
-                    "true_roll", "true_pitch", "true_yaw", "est_roll", "est_pitch", "mocap_yaw",
+# What a real vehicle has (motion capture, onboard estimates, sensors, commands, state): every view reads these.
+TELEMETRY_FIELDS = ["t", "mocap_x", "mocap_y", "mocap_z", "mocap_roll", "mocap_pitch", "mocap_yaw", "sonar",
+                    "est_roll", "est_pitch",
                     "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "cmd_roll", "cmd_pitch", "cmd_z_sigmoid",
                     "pwm1", "pwm2", "pwm3", "pwm4", "battery_v", "fsm_state", "wp_index", "guidance",
                     "flag_mocap_lost", "flag_link_timeout", "flag_land", "land_reason", "throttle_stick"]
+# The simulator's truth: an overlay, in the telemetry only when the vehicle is simulated (source "sim").
+TRUTH_FIELDS = ["true_x", "true_y", "true_z", "true_roll", "true_pitch", "true_yaw"]
 
 
 class StorageError(OSError):
@@ -101,6 +104,9 @@ class VehicleSession:
         self.recordings_dir.mkdir(parents=True, exist_ok=True)
         self.dt = dt
         self.kind = kind
+        # where the telemetry comes from: "sim" (the embedded simulator, truth known) or "link" (a vehicle)
+        self.source = "sim" if kind == "sim" else "link"
+        self.telemetry_fields = TELEMETRY_FIELDS + (TRUTH_FIELDS if self.source == "sim" else [])
         self.realtime = realtime
         self.period = dt / speed      # wall seconds per tick: speed > 1 flies the simulator faster than real time
         self.record_tail_s = record_tail_s
@@ -336,7 +342,8 @@ class VehicleSession:
         return row
 
     def _make_snapshot(self, row: np.ndarray) -> dict:
-        snap = {k: (None if math.isnan(v := float(row[self.col[k]])) else v) for k in TELEMETRY_FIELDS}
+        snap = {k: (None if math.isnan(v := float(row[self.col[k]])) else v) for k in self.telemetry_fields}
+        snap["source"] = self.source
         st = int(row[self.col["fsm_state"]])
         snap["fsm_state_name"] = STATE_NAMES[st] if 0 <= st < len(STATE_NAMES) else str(st)
         lr = int(row[self.col["land_reason"]])

@@ -9,6 +9,12 @@ pointed to the console, where the token and lease are checked.  The DOP
 isoline slider only changes the picture; its recomputation runs on the view's
 thread at most every ISO_MIN_PERIOD_S, however fast a client sends.
 World frame W (x North, y West, z Up) is viser's frame as it is.
+
+What it draws is what a real vehicle has: the vehicle at its motion-capture
+pose (held where it was last tracked), its trail from the motion capture, the
+height and the onboard attitude estimates in the plots.  The simulator's truth
+is an extra overlay (a thin frame and a grey trail) only when the vehicle is
+simulated (`session.source == "sim"`).
 """
 from __future__ import annotations
 
@@ -19,6 +25,7 @@ import time
 import numpy as np
 
 from sim.guidance.waypoints import Waypoint
+from sim.rotation import quat_from_euler, quat_from_rotmat
 
 CAGE_RADIUS_M = 0.3
 ROTOR_RADIUS_M = 0.1
@@ -28,6 +35,24 @@ PLOT_EVERY = 6          # live plots refresh every 6th view update (5 Hz at 30 H
 PLOT_POINTS = 500       # the last 10 s of the 50 Hz history
 ISO_MIN_PERIOD_S = 1.0
 READ_ONLY = "read-only here: change gains and guidance in the console (token and control lease)"
+MEASURED_POSE = ("mocap_x", "mocap_y", "mocap_z", "mocap_roll", "mocap_pitch", "mocap_yaw")
+TRUE_POSE = ("true_x", "true_y", "true_z", "true_roll", "true_pitch", "true_yaw")
+
+
+def pose_of(snap: dict, names=MEASURED_POSE):
+    """(position (m), wxyz) of a telemetry snapshot's pose fields, W frame; None when one is missing (not tracked)."""
+    v = [snap.get(n) for n in names]
+    if any(x is None for x in v):
+        return None
+    return tuple(v[:3]), _quat_wxyz(*v[3:])
+
+
+def track_of(history: np.ndarray, col: dict, names=MEASURED_POSE) -> np.ndarray:
+    """(n, 3) positions of the history rows where the pose is known (W, m)."""
+    if not len(history) or names[0] not in col:
+        return np.zeros((0, 3))
+    pts = history[:, [col[n] for n in names[:3]]]
+    return pts[np.isfinite(pts).all(axis=1)]
 
 
 class ViewPortTaken(OSError):
@@ -35,11 +60,7 @@ class ViewPortTaken(OSError):
 
 
 def _quat_wxyz(roll, pitch, yaw):
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (cy * cp * cr + sy * sp * sr, cy * cp * sr - sy * sp * cr, cy * sp * cr + sy * cp * sr,
-            sy * cp * cr - cy * sp * sr)
+    return tuple(float(v) for v in quat_from_euler(roll, pitch, yaw))
 
 
 def contour_segments(xs, ys, values, level) -> np.ndarray:
@@ -73,6 +94,7 @@ class View3D:
             raise ViewPortTaken(f"3D view port {port} is taken (by another program); free it, pass "
                                 f"--viser-port, or --no-view")
         self._iso_request: tuple[float, bool] | None = None
+        self.truth = None            # the simulator's true pose, drawn once the vehicle is simulated
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="view3d", daemon=True)
         self._gain_sliders: dict = {}
@@ -117,7 +139,7 @@ class View3D:
             self.server.scene.add_camera_frustum(
                 f"/cameras/{cams.names[i]}", fov=2 * math.atan(cams.tan_half_v[i]),
                 aspect=float(cams.tan_half_h[i] / cams.tan_half_v[i]), scale=0.25, color=(200, 140, 20),
-                wxyz=_rotmat_to_wxyz(cams.rotations[i]), position=tuple(cams.positions[i]))
+                wxyz=tuple(float(v) for v in quat_from_rotmat(np.asarray(cams.rotations[i], float))), position=tuple(cams.positions[i]))
             self.server.scene.add_label(f"/cameras/{cams.names[i]}/label", f"cam {cams.names[i]}")
 
     def show_mission(self, waypoints: list[Waypoint]):
@@ -216,11 +238,11 @@ class View3D:
         from viser import uplot
         with gui.add_folder("Live plots"):
             empty = (np.zeros(2), np.zeros(2), np.zeros(2))
-            self.plot_h = gui.add_uplot(empty, (uplot.Series(label="t (s)"), uplot.Series(label="height", stroke="green"),
+            self.plot_h = gui.add_uplot(empty, (uplot.Series(label="t (s)"), uplot.Series(label="height (mocap)", stroke="green"),
                                                 uplot.Series(label="command", stroke="black", dash=(4, 3))),
                                         title="height (m)", aspect=2.0, scales={"x": uplot.Scale(time=False)})
-            self.plot_att = gui.add_uplot(empty, (uplot.Series(label="t (s)"), uplot.Series(label="roll", stroke="blue"),
-                                                  uplot.Series(label="pitch", stroke="red")),
+            self.plot_att = gui.add_uplot(empty, (uplot.Series(label="t (s)"), uplot.Series(label="roll (est.)", stroke="blue"),
+                                                  uplot.Series(label="pitch (est.)", stroke="red")),
                                           title="roll, pitch (deg)", aspect=2.0, scales={"x": uplot.Scale(time=False)})
 
     def _on_gain(self, sec, key, slider):
@@ -286,31 +308,39 @@ class View3D:
                 iso_at = time.monotonic()
                 self.show_isolines(h, ideal)
             snap = self.state.session.snapshot()
-            if snap and snap.get("true_x") is not None:
-                self.vehicle.position = (snap["true_x"], snap["true_y"], snap["true_z"])
-                self.vehicle.wxyz = _quat_wxyz(snap["true_roll"], snap["true_pitch"], snap["true_yaw"])
-                COL = self.state.session.col      # the flying vehicle's log row
-                h = self.state.session.history()[-trail_n:]
-                if len(h) >= 2:
-                    pts = h[:, [COL["true_x"], COL["true_y"], COL["true_z"]]]
-                    self.server.scene.add_line_segments("/trail", points=np.stack([pts[:-1], pts[1:]], axis=1),
-                                                        colors=(20, 160, 160), thickness=0.006)
-                self.status.content = (f"**{snap['fsm_state_name']}**, waypoint {int(snap['wp_index'] or 0)}  \n"
-                                       f"battery {snap['battery_v'] or 0:.2f} V, t = {snap['t']:.1f} s")
-                self._highlight(int(snap["wp_index"] or 0) if snap["fsm_state"] in (2, 3, 4) else -1)
+            if snap:
+                self._draw(snap, trail_n, k)
                 k += 1
-                if k % PLOT_EVERY == 0 and len(h) >= 2:
-                    tail = h[-PLOT_POINTS:]
-                    t = tail[:, COL["t"]]
-                    self.plot_h.data = (t, tail[:, COL["true_z"]], tail[:, COL["cmd_z"]])
-                    self.plot_att.data = (t, np.degrees(tail[:, COL["true_roll"]]), np.degrees(tail[:, COL["true_pitch"]]))
             time.sleep(period)
 
+    def _draw(self, snap: dict, trail_n: int, k: int) -> None:
+        session = self.state.session
+        pose = pose_of(snap)
+        if pose is not None:                  # not tracked: the vehicle stays where it was last seen
+            self.vehicle.position, self.vehicle.wxyz = pose
+        COL = session.col      # the flying vehicle's log row
+        h = session.history()[-trail_n:]
+        self._line("/trail", track_of(h, COL), (20, 160, 160))
+        if session.source == "sim":
+            truth = pose_of(snap, TRUE_POSE)
+            if truth is not None:
+                if self.truth is None:
+                    self.truth = self.server.scene.add_frame("/truth", axes_length=0.15, axes_radius=0.004)
+                self.truth.position, self.truth.wxyz = truth
+            self._line("/truth_trail", track_of(h, COL, TRUE_POSE), (150, 150, 150))
+        tracked = "tracked" if pose is not None else "**not tracked**"
+        self.status.content = (f"**{snap['fsm_state_name']}**, waypoint {int(snap['wp_index'] or 0)}  \n"
+                               f"battery {snap['battery_v'] or 0:.2f} V, t = {snap['t']:.1f} s, motion capture "
+                               f"{tracked} ({snap.get('source')})")
+        self._highlight(int(snap["wp_index"] or 0) if snap["fsm_state"] in (2, 3, 4) else -1)
+        if k % PLOT_EVERY == 0 and len(h) >= 2:
+            tail = h[-PLOT_POINTS:]
+            t = tail[:, COL["t"]]
+            self.plot_h.data = (t, tail[:, COL["mocap_z"]], tail[:, COL["cmd_z"]])
+            self.plot_att.data = (t, np.degrees(tail[:, COL["est_roll"]]), np.degrees(tail[:, COL["est_pitch"]]))
 
-def _rotmat_to_wxyz(R):
-    R = np.asarray(R, float)
-    w = math.sqrt(max(0.0, 1 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
-    x = math.copysign(math.sqrt(max(0.0, 1 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
-    return (w, x, y, z)
+    def _line(self, name: str, pts: np.ndarray, color) -> None:
+        if len(pts) >= 2:
+            self.server.scene.add_line_segments(name, points=np.stack([pts[:-1], pts[1:]], axis=1), colors=color,
+                                                thickness=0.006)
+

@@ -86,9 +86,11 @@ function connect() {
     if (s.recording !== currentRecording) { currentRecording = s.recording; track.length = 0; if (s.recording) refreshOverview(); }
     buf.push(s);
     while (buf.length && s.t - buf[0].t > HISTORY_S) buf.shift();
-    const x = s.mocap_x ?? s.true_x, y = s.mocap_y ?? s.true_y;
+    // what the vehicle has: its motion-capture pose, held where it was last tracked (truth only as an overlay)
+    if (s.mocap_x != null) lastPose = { x: s.mocap_x, y: s.mocap_y, yaw: s.mocap_yaw };
+    if (s.source !== chartSource) { chartSource = s.source; buildLiveCharts(); }
     if (!track.length || s.t - track[track.length - 1][2] >= 0.1) {
-      track.push([x, y, s.t]);
+      track.push([s.mocap_x, s.mocap_y, s.t]);
       if (track.length > 6000) track.splice(0, track.length - 6000);
     }
     lastFrame = s; lastFrameAt = performance.now();
@@ -106,6 +108,7 @@ const LAND_WORDS = { throttle_down: "throttle down", land_command: "land command
 
 function showState(s) {
   $("vehicle-kind").textContent = "vehicle: " + (s.vehicle_kind === "sim" ? "simulator" : s.vehicle_kind) + (s.mission ? ` / ${s.mission}` : "");
+  $("vehicle-kind").dataset.source = s.source || "";
   let words = STATE_WORDS[s.fsm_state_name] || s.fsm_state_name;
   const plan = overview && overview.plan;
   if (s.fsm_state_name === "continuous_hover" && plan && s.guidance === 1) words = "following the plan";
@@ -121,9 +124,11 @@ function showState(s) {
   const what = link.kind || (link.emulated ? "emulator" : link.emulated === false ? "Qball" : "");
   pill("link", "link: " + (link.connected ? "ok" : "LOST") + (what ? ` (${what})` : "") +
     (link.rx_rejected ? `, ${link.rx_rejected} rejected` : ""), link.connected ? (link.rx_rejected ? "warn" : "ok") : "bad blink");
-  if (s.flag_mocap_lost) pill("mocap", "mocap: LOST", "bad blink");
+  const mc = link.mocap || {};
+  const via = mc.source === "natnet" ? " (Optitrack" + (mc.latency_s != null ? `, ${(1000 * mc.latency_s).toFixed(0)} ms` : "") + ")" : "";
+  if (s.flag_mocap_lost) pill("mocap", "mocap: LOST" + (mc.problem ? ` (${mc.problem})` : ""), "bad blink");
   else if (s.mocap_x == null) pill("mocap", "mocap: no sample", "warn");
-  else pill("mocap", "mocap: tracking", "ok");
+  else pill("mocap", "mocap: tracking" + via, "ok");
   showProgress(s);
 }
 
@@ -176,19 +181,25 @@ async function refreshOverview() {
 // ---------------------------------------------------------------- charts
 const C = { x: "#1565c0", y: "#c62828", z: "#2e7d32", k: "#222", p: "#6a1b9a", o: "#9e9d24" };
 const num = (v, k = 1) => (v == null ? null : v * k);
+let chartSource = null, lastPose = null;   // "sim" | "link" (telemetry source); the last tracked pose
+// the simulator's truth, drawn thin and grey beside the measurement, only when the vehicle is simulated
+const truth = (label, get) => (chartSource === "sim" ? [{ label: label + " true (sim)", color: "#9e9e9e", width: 0.8, get }] : []);
 function liveSeries() {
   return [
     { title: "Position", unit: "m", series: [
-      { label: "x North", color: C.x, get: (f) => f.mocap_x ?? f.true_x }, { label: "x cmd", color: C.x, dash: true, get: (f) => f.cmd_x },
-      { label: "y West", color: C.y, get: (f) => f.mocap_y ?? f.true_y }, { label: "y cmd", color: C.y, dash: true, get: (f) => f.cmd_y }] },
+      { label: "x North", color: C.x, get: (f) => f.mocap_x }, { label: "x cmd", color: C.x, dash: true, get: (f) => f.cmd_x },
+      { label: "y West", color: C.y, get: (f) => f.mocap_y }, { label: "y cmd", color: C.y, dash: true, get: (f) => f.cmd_y },
+      ...truth("x", (f) => f.true_x), ...truth("y", (f) => f.true_y)] },
     { title: "Height", unit: "m", series: [
-      { label: "mocap", color: C.z, get: (f) => f.mocap_z ?? f.true_z }, { label: "sonar", color: C.o, get: (f) => f.sonar },
-      { label: "cmd", color: C.k, dash: true, get: (f) => f.cmd_z_sigmoid ?? f.cmd_z }] },
+      { label: "mocap", color: C.z, get: (f) => f.mocap_z }, { label: "sonar", color: C.o, get: (f) => f.sonar },
+      { label: "cmd", color: C.k, dash: true, get: (f) => f.cmd_z_sigmoid ?? f.cmd_z }, ...truth("z", (f) => f.true_z)] },
     { title: "Attitude", unit: "deg", minSpan: 2, series: [
-      { label: "roll", color: C.x, get: (f) => num(f.est_roll ?? f.true_roll, DEG) }, { label: "roll cmd", color: C.x, dash: true, get: (f) => num(f.cmd_roll, DEG) },
-      { label: "pitch", color: C.y, get: (f) => num(f.est_pitch ?? f.true_pitch, DEG) }, { label: "pitch cmd", color: C.y, dash: true, get: (f) => num(f.cmd_pitch, DEG) }] },
+      { label: "roll (est.)", color: C.x, get: (f) => num(f.est_roll, DEG) }, { label: "roll cmd", color: C.x, dash: true, get: (f) => num(f.cmd_roll, DEG) },
+      { label: "pitch (est.)", color: C.y, get: (f) => num(f.est_pitch, DEG) }, { label: "pitch cmd", color: C.y, dash: true, get: (f) => num(f.cmd_pitch, DEG) },
+      ...truth("roll", (f) => num(f.true_roll, DEG)), ...truth("pitch", (f) => num(f.true_pitch, DEG))] },
     { title: "Heading", unit: "deg", minSpan: 2, series: [
-      { label: "yaw", color: C.p, get: (f) => num(f.mocap_yaw ?? f.true_yaw, DEG) }, { label: "cmd", color: C.p, dash: true, get: (f) => num(f.cmd_yaw, DEG) }] },
+      { label: "yaw (mocap)", color: C.p, get: (f) => num(f.mocap_yaw, DEG) }, { label: "cmd", color: C.p, dash: true, get: (f) => num(f.cmd_yaw, DEG) },
+      ...truth("yaw", (f) => num(f.true_yaw, DEG))] },
     { title: "Motor commands", unit: "PWM duty", minSpan: 0.005, series: [1, 2, 3, 4].map((i) => ({
       label: ["1 rear", "2 front", "3 left", "4 right"][i - 1], color: [C.k, C.y, C.x, C.z][i - 1], get: (f) => f["pwm" + i] })) },
     { title: "Battery", unit: "V", minSpan: 0.2, series: [{ label: "voltage", color: C.o, get: (f) => f.battery_v }] },
@@ -227,7 +238,7 @@ function drawAll() {
     if (ch) { ch.markers = appliedAt; ch.draw(buf, t1 - win, t1); }
   }
   const s = lastFrame || {};
-  QChart.drawAttitude($("adi"), s.est_roll ?? s.true_roll, s.est_pitch ?? s.true_pitch, s.mocap_yaw ?? s.true_yaw);
+  QChart.drawAttitude($("adi"), s.est_roll, s.est_pitch, lastPose ? lastPose.yaw : null);
   QChart.drawMap($("map"), mapScene(s));
   if (lastFrameAt && performance.now() - lastFrameAt > 1000 * ((cfg.telemetry && cfg.telemetry.stale_s) || 2) && $("conn").classList.contains("ok")) {
     pill("conn", "telemetry: stalled", "bad");
@@ -244,7 +255,7 @@ function mapScene(s) {
   const ov = overview && s.mission && overview.mission === s.mission ? overview : null;
   return { bounds: mapBounds(), zone: cfg.zone, obstacles: ov ? ov.obstacles : [], waypoints: ov ? ov.waypoints : [],
     plan: ov && ov.plan ? ov.plan.path : null, track, activeWp: s.wp_index,
-    vehicle: { x: s.mocap_x ?? s.true_x, y: s.mocap_y ?? s.true_y, yaw: s.mocap_yaw ?? s.true_yaw },
+    vehicle: lastPose || { x: null, y: null, yaw: null },
     cmd: { x: s.cmd_x, y: s.cmd_y } };
 }
 

@@ -14,12 +14,13 @@ import math
 import numpy as np
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
-from backend.session import TELEMETRY_FIELDS
+from backend.session import TRUTH_FIELDS
 
 router = APIRouter(tags=["telemetry"])
 SEND_TIMEOUT_S = 2.0
-HISTORY_FIELDS = ["t", "true_x", "true_y", "true_z", "cmd_x", "cmd_y", "cmd_z", "sonar", "true_roll", "true_pitch",
-                  "true_yaw", "cmd_roll", "cmd_pitch", "cmd_yaw", "pwm1", "pwm2", "pwm3", "pwm4"]
+# measured (motion capture, sonar, onboard estimates) and commanded; the truth only for a simulated vehicle
+HISTORY_FIELDS = ["t", "mocap_x", "mocap_y", "mocap_z", "cmd_x", "cmd_y", "cmd_z", "sonar", "est_roll", "est_pitch",
+                  "mocap_yaw", "cmd_roll", "cmd_pitch", "cmd_yaw", "pwm1", "pwm2", "pwm3", "pwm4"]
 
 
 @router.websocket("/ws/telemetry")
@@ -44,12 +45,12 @@ async def telemetry(ws: WebSocket):
 
 
 def history_json(session, seconds: float) -> dict:
-    """Recent telemetry history for charts: {field: [values]}, NaN as null."""
+    """Recent telemetry history for charts: {field: [values]}, NaN as null; `source` says "sim" or "link"."""
     h = session.history()
     if len(h):
         h = h[h[:, session.col["t"]] >= h[-1, session.col["t"]] - seconds]
-    out = {}
-    for f in HISTORY_FIELDS:
+    out = {"source": session.source}
+    for f in HISTORY_FIELDS + (TRUTH_FIELDS if session.source == "sim" else []):
         col = h[:, session.col[f]] if len(h) else np.zeros(0)
         out[f] = [None if math.isnan(v) else round(float(v), 5) for v in col]
     return out

@@ -378,8 +378,9 @@ class LinkVehicle:
                  recording_error=self._recorder.error if self._recorder else "",
                  warnings=(["set_gains: the link layout carries no gains; the vehicle keeps its own"]
                            if self._gains_ignored else []), gains_ignored=self._gains_ignored)
-        h["mocap"] = ({"source": "natnet", "valid": self._mocap_valid, **self.mocap.health()} if self.mocap is not None
-                      else {"source": "vehicle", "valid": self._mocap_valid})
+        valid = bool(self._mocap_valid)
+        h["mocap"] = ({"source": "natnet", "valid": valid, **self.mocap.health()} if self.mocap is not None
+                      else {"source": "vehicle", "valid": valid})
         return h
 
     def wait_for(self, predicate, timeout_s: float) -> bool:

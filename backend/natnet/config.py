@@ -22,7 +22,7 @@ import numpy as np
 from pydantic import Field, field_validator
 
 from sim.config import CONFIG_DIR, _Strict, load
-from sim.rotation import euler_from_rotmat, quat_from_euler, rotmat_from_quat
+from sim.rotation import euler_from_rotmat, quat_from_euler, quat_from_rotmat, rotmat_from_quat
 
 NATNET_DIR = CONFIG_DIR / "natnet"
 DEFAULT_NATNET = NATNET_DIR / "default.yaml"
@@ -148,24 +148,6 @@ class FrameConversion:
         p = self.C.T @ (np.asarray(position_w, float) - self.origin)
         w, x, y, z = quat_from_euler(*euler)
         R = self.C.T @ rotmat_from_quat(w, x, y, z) @ self.C
-        qw, qx, qy, qz = _quat_from_rotmat(R)
+        qw, qx, qy, qz = (float(v) for v in quat_from_rotmat(R))
         return (float(p[0]), float(p[1]), float(p[2])), (qx, qy, qz, qw)
 
-
-def _quat_from_rotmat(R) -> tuple[float, float, float, float]:
-    """(w, x, y, z) of a rotation matrix, w >= 0 (Shepperd's method: the largest diagonal term)."""
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    if tr > 0:
-        s = 2.0 * math.sqrt(1.0 + tr)
-        q = (0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s)
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = ((R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s)
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q = ((R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s)
-    else:
-        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q = ((R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s)
-    w, x, y, z = (float(v) for v in q)
-    return (-w, -x, -y, -z) if w < 0 else (w, x, y, z)
