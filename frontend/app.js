@@ -456,6 +456,16 @@ function renderGains(g) {
     }
     form.appendChild(det);
   }
+  // a link vehicle's onboard gains (its layout does not carry them): shown, not editable here
+  const onboard = new Set(gainsMeta.fields.filter((f) => !f.editable).map((f) => f.path));
+  for (const el of form.querySelectorAll("[name]")) {
+    if (!onboard.has(el.name.replace(/\.\d+$/, ""))) continue;
+    const row = el.closest(".gain");
+    for (const input of row.querySelectorAll("input, select")) input.disabled = true;
+    row.classList.add("onboard");
+    row.title = "onboard: the vehicle's own gain, not carried by the link layout";
+  }
+  if (gainsMeta.note) form.insertAdjacentHTML("afterbegin", `<p class="note" id="gains-note">${gainsMeta.note}</p>`);
   gainsEdited();
 }
 

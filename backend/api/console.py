@@ -47,7 +47,10 @@ def _schema_leaves(schema: dict, defs: dict, prefix: str = ""):
 
 @router.get("/api/gains/meta")
 def gains_meta(state: ServerState = Depends(get_state)):
-    """Every gain field: its loop group, unit, hard bounds (what PATCH /api/params accepts) and slider range."""
+    """Every gain field: its loop group, unit, hard bounds (what PATCH /api/params accepts), slider range, and
+    where it lives: `editable` at the station, or `onboard` (a link vehicle whose layout does not carry it)."""
+    from backend.api.params import onboard_gains
+    carried = onboard_gains(state.session.vehicle)
     schema = GainsConfig.model_json_schema()
     defs = schema.get("$defs", {})
     view = yaml.safe_load((CONFIG_DIR / "console" / "gains.yaml").read_text())
@@ -73,8 +76,14 @@ def gains_meta(state: ServerState = Depends(get_state)):
                        "max_exclusive": "exclusiveMaximum" in prop, "enum": prop.get("enum"),
                        "length": prop.get("minItems") if kind == "list" else None,
                        "item_min": item.get("minimum", item.get("exclusiveMinimum")),
-                       "slider": [info.get("min", 0 if lo is None or lo >= 0 else lo), smax]})
-    return {"groups": view.get("groups", []), "fields": fields}
+                       "slider": [info.get("min", 0 if lo is None or lo >= 0 else lo), smax],
+                       "editable": carried is None or path in carried,
+                       "where": "station" if carried is None or path in carried else "onboard"})
+    note = "" if carried is None else (
+        f"the vehicle keeps its own gains (link layout '{state.session.vehicle.link.name}' carries none): shown "
+        "read-only" if not carried else "gains marked onboard are the vehicle's own; the others go up the link and "
+        "are in force once the vehicle reports them")
+    return {"groups": view.get("groups", []), "fields": fields, "note": note}
 
 
 # ---------------------------------------------------------------- mission progress and the map

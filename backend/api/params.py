@@ -4,6 +4,12 @@ A change is merged into the gains in force under the session's gains lock, so tw
 changes to different fields at once both take effect (none is lost), and it is
 validated whole: the Field bounds of sim/control/gains.py, then the command-unit
 rules of backend/gainrules.py for the vehicle flying.
+
+A vehicle on a link owns its gains unless the link layout carries them
+(backend/link/layout.py): a change to a gain the layout does not carry is
+refused with 409 (it is the vehicle's own, "onboard"); a change to carried
+gains answers only once the vehicle reports the new version in force, or 504
+after the layout's `gains_ack_timeout_s`.
 """
 from __future__ import annotations
 
@@ -21,7 +27,9 @@ from sim.control.gains import GainsConfig
 from sim.config import merge_patch
 
 router = APIRouter(prefix="/api/params", tags=["parameters"])
-REFUSED = {422: {"description": "a value breaks its rule; the old gains stay in force"}}
+REFUSED = {422: {"description": "a value breaks its rule; the old gains stay in force"},
+           409: {"description": "the gain is onboard the vehicle: its link layout does not carry it"},
+           504: {"description": "the vehicle did not report the change in force in time"}}
 STORAGE = {503: {"description": "the presets folder cannot be written"}, 507: {"description": "it is full"}}
 
 
@@ -39,9 +47,52 @@ def gains_or_422(base: GainsConfig, patch: dict, vehicle) -> GainsConfig:
     return new
 
 
+def _leaf_paths(patch: dict, prefix: str = "") -> list[str]:
+    return [p for k, v in patch.items()
+            for p in (_leaf_paths(v, f"{prefix}{k}.") if isinstance(v, dict) else [f"{prefix}{k}"])]
+
+
+def onboard_gains(vehicle) -> tuple[str, ...] | None:
+    """The gain paths the station can change on this vehicle: None for the simulator (all of them)."""
+    return getattr(vehicle, "gain_paths", None)
+
+
+def _refuse_onboard(vehicle, patch: dict) -> None:
+    carried = onboard_gains(vehicle)
+    if carried is None or not isinstance(patch, dict):
+        return
+    layout = vehicle.link.name
+    if not carried:
+        raise HTTPException(409, f"link layout '{layout}' carries no gains: they are the vehicle's own (onboard), "
+                                 f"read-only at the station; fly a layout that carries them (e.g. "
+                                 f"configs/link/thesis_gains.yaml) to tune them from here")
+    onboard = [p for p in _leaf_paths(patch) if p not in carried]
+    if onboard:
+        raise HTTPException(409, f"{', '.join(onboard)}: onboard in link layout '{layout}', which carries only "
+                                 f"{', '.join(carried)}")
+
+
 def apply_gains_patch(state: ServerState, patch: dict) -> GainsConfig:
-    """Validate gains in force + patch; on success swap them in at the next tick. Raises HTTPException(422)."""
-    new = state.session.patch_gains(lambda cur: gains_or_422(cur, patch, state.sim.vehicle))
+    """Validate gains in force + patch; on success swap them in at the next tick (on a link: and wait until the
+    vehicle reports them in force).  Raises HTTPException 409, 422 or 504."""
+    vehicle = state.session.vehicle
+    _refuse_onboard(vehicle, patch)
+
+    def build(cur: GainsConfig) -> GainsConfig:
+        new = gains_or_422(cur, patch, state.sim.vehicle)
+        errors = vehicle.gain_errors(new) if onboard_gains(vehicle) else []
+        if errors:
+            raise HTTPException(422, errors)
+        return new
+
+    new = state.session.patch_gains(build)
+    if onboard_gains(vehicle):
+        version = vehicle.gains_version
+        timeout = vehicle.link.timing.gains_ack_timeout_s
+        if not vehicle.wait_for(lambda: vehicle.gains_confirmed >= version, timeout):
+            raise HTTPException(504, f"the vehicle has not reported gains version {version} in force after "
+                                     f"{timeout:g} s (it reports {vehicle.gains_confirmed}): it may still fly "
+                                     f"the previous gains; the link's health shows when it confirms")
     if state.view:
         state.view.refresh_gains(new)
     return new

@@ -18,6 +18,13 @@ contract of backend/link/vehicle.py):
 - `land`, `abort` as the onboard inputs; the onboard link watchdog feeds
   `link_timeout` (the vehicle lands on its own when the station goes silent).
 
+Gains: with a layout that carries them (`gain:` command fields and
+`gains_version`, backend/link/layout.py) the vehicle applies the carried
+values whenever the version changes, between two control periods, and reports
+the version in force in its telemetry; values the gains config refuses are not
+applied (the old version stays reported, so the station sees no confirmation).
+They stay in force across flights, as a vehicle's parameters do.
+
 Motion capture, two ways.  With `external_mocap` (`qball emulate
 --natnet-out`: the emulator's Optitrack streams NatNet to the station, as
 Motive does in the lab) the vehicle has no tracker of its own, like the real
@@ -34,8 +41,11 @@ import math
 
 import numpy as np
 
-from backend.link.layout import Codec, LinkConfig, check_vehicle
-from sim.config import ConfigError, SimConfig, load_sim_config
+from backend.link.layout import GAINS_VERSION, Codec, LinkConfig, check_vehicle
+from pydantic import ValidationError
+
+from sim.config import ConfigError, SimConfig, load_sim_config, merge_patch
+from sim.control.gains import GainsConfig, gains_for
 from sim.flight import LOG_COLUMNS, Flight
 from sim.guidance.waypoints import Waypoint
 from sim.guidance import waypoints as W
@@ -66,7 +76,12 @@ class EmulatedQball:
             if missing:
                 raise ConfigError(f"link config '{link.name}': host_to_qball lacks {', '.join(missing)}: a vehicle "
                                   f"without its own tracker needs the pose sent up the link")
-        self._gains, self._seed, self._fsm, self.flights = gains, seed, fsm, 0
+        self._gains, self._seed, self._fsm, self.flights = gains or gains_for(self.sim.vehicle), seed, fsm, 0
+        self.gain_fields = [(self.commands.index[n], path) for n, path in link.gain_fields.items()]
+        self._i_gains_version_rx = self.commands.index.get(GAINS_VERSION)
+        self.gains_version = 0                 # the change in force (0: the vehicle's own gains)
+        self._gains_judged = 0                 # the last version looked at (a refused one is not retried)
+        self.gains_refused = 0
         self.flight = self._new_flight(tuple(start_position))
         ci = self.commands.index
         self._c = {n: ci.get(n) for n in ("throttle_stick", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "mode",
@@ -76,7 +91,7 @@ class EmulatedQball:
         for f in link.qball_to_host.fields:
             if f.name in _COL:
                 src.append(_COL[f.name])
-            elif f.name in ("emulated", "mocap_valid"):
+            elif f.name in ("emulated", "mocap_valid", GAINS_VERSION):
                 src.append(0)       # filled below
             elif f.nan_ok:
                 src.append(0)
@@ -90,6 +105,7 @@ class EmulatedQball:
         self._nan = np.array(nan_fill, dtype=int)
         ti = self.telemetry_codec.index
         self._i_emulated, self._i_valid = ti.get("emulated"), ti.get("mocap_valid")
+        self._i_gains_version = ti.get(GAINS_VERSION)
         self.last_command: np.ndarray | None = None
         self.commands_applied = 0
 
@@ -125,8 +141,32 @@ class EmulatedQball:
         if self.external_mocap:
             pose = [g(n, math.nan) for n in MOCAP_FIELDS]
             f.set_mocap(pose, g("mocap_valid") > 0.5 and all(math.isfinite(v) for v in pose))
+        self._take_gains(values)
         self.last_command = values
         self.commands_applied += 1
+
+    def _take_gains(self, values: np.ndarray) -> None:
+        if self._i_gains_version_rx is None:
+            return
+        version = int(values[self._i_gains_version_rx])
+        if version == self._gains_judged or version <= 0:
+            return
+        self._gains_judged = version
+        patch: dict = {}
+        for i, path in self.gain_fields:
+            node = patch
+            *head, leaf = path.split(".")
+            for k in head:
+                node = node.setdefault(k, {})
+            node[leaf] = float(values[i])
+        try:
+            new = GainsConfig.model_validate(merge_patch(self._gains.model_dump(), patch))
+        except ValidationError:
+            self.gains_refused += 1          # not in force, not confirmed: the station times out and says so
+            return
+        self._gains = new
+        self.flight.set_gains(new)
+        self.gains_version = version
 
     def set_link_ok(self, ok: bool) -> None:
         self.flight.set_input("link_timeout", 0.0 if ok else 1.0)
@@ -145,4 +185,6 @@ class EmulatedQball:
             v[self._i_emulated] = 1.0
         if self._i_valid is not None:
             v[self._i_valid] = 1.0 - row[_COL["flag_mocap_lost"]]
+        if self._i_gains_version is not None:
+            v[self._i_gains_version] = self.gains_version
         return v

@@ -11,6 +11,15 @@ telemetry maps onto a recording by name; other names are carried through and
 recorded as they are.  Units are those of the recording: SI, radians, W frame
 (x North, y West, z Up).
 
+Gains over the link: a command field may carry one onboard gain (`gain:
+position.kp`, a path of the gains config, sim/control/gains.py); a layout with
+such fields also carries `gains_version` both ways: the station counts up on
+each change, the vehicle applies the carried values when the number changes
+and reports the version in force, so a change is confirmed only when the
+vehicle flies it.  A layout without them leaves the gains onboard (read-only
+at the station).  A file may `extends: OTHER.yaml` and `append` fields to each
+direction, so a variant of a layout is written once.
+
 `check_vehicle` checks a link config against a vehicle config (the rotors and
 sensors the fields name exist, their limits admit the vehicle's full range, the
 telemetry rate is the vehicle's control rate), so a mismatch fails at load,
@@ -26,7 +35,8 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from sim.config import CONFIG_DIR, ConfigError, SimConfig, _Strict, load
+from sim.config import CONFIG_DIR, ConfigError, SimConfig, _Strict, read_yaml, validate
+from sim.control.gains import GainsConfig
 
 LINK_DIR = CONFIG_DIR / "link"
 DEFAULT_LINK = LINK_DIR / "default.yaml"
@@ -37,6 +47,22 @@ BYTES_PER_VALUE = 8   # float64, QuaRC's "double"
 STATION_TX_REQUIRED = ("throttle_stick", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw")
 STATION_RX_REQUIRED = ("pwm1", "pwm2", "pwm3", "pwm4", "mocap_x", "mocap_y", "mocap_yaw", "sonar")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+GAINS_VERSION = "gains_version"
+
+
+def _gain_leaves(model=GainsConfig, prefix: str = "") -> dict[str, object]:
+    """Every numeric leaf of the gains config: dotted path -> its pydantic field."""
+    out = {}
+    for name, f in model.model_fields.items():
+        ann = f.annotation
+        if isinstance(ann, type) and issubclass(ann, _Strict):
+            out.update(_gain_leaves(ann, f"{prefix}{name}."))
+        elif ann in (float, int):
+            out[prefix + name] = f
+    return out
+
+
+GAIN_PATHS = _gain_leaves()
 
 
 class FieldSpec(_Strict):
@@ -47,12 +73,21 @@ class FieldSpec(_Strict):
     max: float | None = Field(None, description="largest plausible value")
     nan_ok: bool = Field(False, description="NaN means 'missing' here (e.g. Optitrack lost), not an error")
     unit: str = ""
+    gain: str | None = Field(None, description="the onboard gain this command field carries (gains config path, "
+                                               "e.g. position.kp)")
 
     @field_validator("name")
     @classmethod
     def _identifier(cls, v):
         if not _NAME.match(v):
             raise ValueError(f"field name '{v}' must be an identifier (letters, digits, _)")
+        return v
+
+    @field_validator("gain")
+    @classmethod
+    def _gain_path(cls, v):
+        if v is not None and v not in GAIN_PATHS:
+            raise ValueError(f"gain '{v}' is not a numeric gain (e.g. {', '.join(list(GAIN_PATHS)[:4])}, ...)")
         return v
 
     @model_validator(mode="after")
@@ -116,6 +151,8 @@ class LinkTiming(_Strict):
                                                   "with part of a message pending")
     loop_max_lag_s: float = Field(gt=0, description="a paced loop further behind than this skips ahead "
                                                     "instead of bursting to catch up")
+    gains_ack_timeout_s: float = Field(2.0, gt=0, le=30, description="a gain change the vehicle has not reported "
+                                                                      "in force after this is an error")
 
     @model_validator(mode="after")
     def _order(self):
@@ -145,7 +182,22 @@ class LinkConfig(_Strict):
             if missing:
                 raise ValueError(f"{direction}: missing field(s) {', '.join(missing)}, which the ground station's "
                                  f"state machine needs")
+        if any(f.gain for f in self.qball_to_host.fields):
+            raise ValueError("qball_to_host: gains travel up (host_to_qball); the vehicle reports gains_version")
+        carried = [f.gain for f in self.host_to_qball.fields if f.gain]
+        if len(set(carried)) != len(carried):
+            raise ValueError(f"host_to_qball: a gain is carried twice ({', '.join(carried)})")
+        if carried:
+            for direction in ("host_to_qball", "qball_to_host"):
+                if GAINS_VERSION not in getattr(self, direction).names:
+                    raise ValueError(f"{direction}: fields carry gains, so '{GAINS_VERSION}' is needed both ways "
+                                     f"(a change is confirmed when the vehicle reports it)")
         return self
+
+    @property
+    def gain_fields(self) -> dict[str, str]:
+        """Command field name -> the gain path it carries (empty: the gains stay onboard)."""
+        return {f.name: f.gain for f in self.host_to_qball.fields if f.gain}
 
     def with_byte_order(self, order: str) -> "LinkConfig":
         return self.model_copy(update={"byte_order": order})
@@ -153,7 +205,32 @@ class LinkConfig(_Strict):
 
 def load_link_config(path: str | Path | None = None) -> LinkConfig:
     """Load a link config (default `configs/link/default.yaml`, the thesis' setup); ConfigError if bad."""
-    return load(LinkConfig, Path(path) if path is not None else DEFAULT_LINK)
+    path = Path(path) if path is not None else DEFAULT_LINK
+    return validate(LinkConfig, _read_layout(path, ()), path)
+
+
+def _read_layout(path: Path, seen: tuple) -> dict:
+    """The file's mapping with `extends: BASE.yaml` resolved: the base, the file's keys over it, and each
+    direction's `append: [fields]` after the base's fields (message_bytes and rate as the file says)."""
+    data = read_yaml(path)
+    base_name = data.pop("extends", None)
+    if base_name is None:
+        return data
+    base_path = (path.parent / str(base_name)).resolve()
+    if base_path in seen or base_path == path.resolve():
+        raise ConfigError(f"{path}: extends '{base_name}' in a cycle")
+    base = _read_layout(base_path, seen + (path.resolve(),))
+    for key, value in data.items():
+        if key in ("host_to_qball", "qball_to_host") and isinstance(value, dict) and isinstance(base.get(key), dict):
+            merged = {**base[key], **{k: v for k, v in value.items() if k != "append"}}
+            extra = value.get("append", [])
+            if not isinstance(extra, list):
+                raise ConfigError(f"{path}: field '{key}.append': a list of fields")
+            merged["fields"] = list(base[key].get("fields", [])) + extra
+            base[key] = merged
+        else:
+            base[key] = value
+    return base
 
 
 # --------------------------------------------------------------------------- codec

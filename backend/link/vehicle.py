@@ -63,11 +63,12 @@ from pathlib import Path
 
 import numpy as np
 
-from backend.link.layout import Codec, LinkConfig, check_vehicle, load_link_config
+from backend.link.layout import GAINS_VERSION, Codec, LinkConfig, check_vehicle, load_link_config
 from backend.link.recorder import BackgroundRecorder
 from backend.link.stream import StreamEndpoint
 from backend.link.watchdog import Watchdog
 from sim.config import ConfigError, SimConfig, load_sim_config
+from sim.control.gains import gains_for
 from sim.flight import LOG_COLUMNS, NLOG
 from sim.guidance.waypoints import Waypoint
 from sim.guidance import waypoints as W
@@ -131,6 +132,15 @@ class LinkVehicle:
         self._tx_rejected = 0
         self._gains_ignored = 0
         self._closed = False
+        # gains over the link (layout.py): the carried paths, the version sent and the one the vehicle reports
+        self.gain_fields = cfg.gain_fields
+        self.gain_paths = tuple(self.gain_fields.values())
+        self._i_gains_version = self.rx.index.get(GAINS_VERSION)
+        self.gains_version = 1 if self.gain_paths else 0      # the station's gains go up from the first command
+        self.gains_confirmed = 0
+        if self.gain_paths and self.gains_cfg is None:
+            self.gains_cfg = gains_for(self.sim.vehicle)
+        self._gain_values = self._carried(self.gains_cfg) if self.gain_paths else {}
         self._row_map = [(i, _COL[n]) for i, n in enumerate(self.rx.names)
                          if n in _COL and n not in STATION_COLUMNS]
         self._i_lost = self.rx.index.get("flag_mocap_lost")
@@ -196,10 +206,43 @@ class LinkVehicle:
         self.wps = np.array([[w.x_m, w.y_m, w.height_m, w.heading_rad, w.wait_s] for w in waypoints],
                             dtype=float).reshape(-1, 5)
 
+    def _carried(self, gains) -> dict[str, float]:
+        """Command field -> value of the gain it carries."""
+        out = {}
+        for name, path in self.gain_fields.items():
+            v = gains
+            for k in path.split("."):
+                v = getattr(v, k)
+            out[name] = float(v)
+        return out
+
+    def gain_errors(self, gains) -> list[dict]:
+        """Why these gains cannot go up the link: a carried value outside its field's plausibility limits
+        (the vehicle would reject every command), as API error items; empty when they can."""
+        errors = []
+        for name, value in self._carried(gains).items():
+            f = self.tx.layout.field(name)
+            if (f.min is not None and value < f.min) or (f.max is not None and value > f.max):
+                errors.append({"loc": self.gain_fields[name].split("."), "type": "value_error",
+                               "msg": f"{value!r} is outside [{f.min}, {f.max}], what link layout "
+                                      f"'{self.link.name}' carries in field {name}"})
+        return errors
+
     def set_gains(self, gains) -> None:
-        """The default layout carries no gains: kept for the record, not sent (health()['warnings'] says so)."""
+        """Send the carried gains with a new `gains_version` (confirmed when the telemetry reports it).
+
+        A layout without gains keeps them onboard: they are kept for the record, not sent
+        (health()['warnings'] says so; the API refuses such a change before it gets here)."""
         self.gains_cfg = gains
-        self._gains_ignored += 1
+        if not self.gain_paths:
+            self._gains_ignored += 1
+            return
+        self._gain_values = self._carried(gains)
+        self.gains_version += 1
+
+    def gains_in_force(self) -> bool:
+        """True once the vehicle reports the last gains sent (always, for a layout without gains)."""
+        return self.gains_confirmed >= self.gains_version
 
     def set_input(self, name: str, value: float) -> None:
         """throttle | land | abort | link_timeout | guidance (as Flight), or any command field of the layout."""
@@ -262,6 +305,8 @@ class LinkVehicle:
                     self._mocap_age = max(vt - self._vt_valid, 0.0)
             self._vt_last = vt
             self._pos[2] = tm[self._i_sonar]
+            if self._i_gains_version is not None:
+                self.gains_confirmed = int(tm[self._i_gains_version])
         if self.mocap is not None:
             self._take_mocap()
         return new, ok
@@ -353,6 +398,10 @@ class LinkVehicle:
                 v[i] = 1.0 if st == W.ST_ABORTED else 0.0
             elif name == "fsm_state":
                 v[i] = st
+            elif name in self._gain_values:
+                v[i] = self._gain_values[name]
+            elif name == GAINS_VERSION:
+                v[i] = self.gains_version
             elif name == "mode":
                 v[i] = self.inp[W.IN_GUIDANCE]
             elif name == "cmd_vz":
@@ -378,6 +427,8 @@ class LinkVehicle:
                  recording_error=self._recorder.error if self._recorder else "",
                  warnings=(["set_gains: the link layout carries no gains; the vehicle keeps its own"]
                            if self._gains_ignored else []), gains_ignored=self._gains_ignored)
+        h["gains"] = {"carried": list(self.gain_paths), "sent_version": self.gains_version,
+                      "confirmed_version": self.gains_confirmed, "in_force": self.gains_in_force()}
         valid = bool(self._mocap_valid)
         h["mocap"] = ({"source": "natnet", "valid": valid, **self.mocap.health()} if self.mocap is not None
                       else {"source": "vehicle", "valid": valid})

@@ -34,6 +34,7 @@ class NatNetServer:
             self._cmd.close()
             raise OSError(f"NatNet command port {host}:{command_port}: {e.strerror or e}") from None
         self._cmd.setblocking(False)
+        self._port = self._cmd.getsockname()[1]
         self._group = (cfg.stream.multicast_group, cfg.stream.data_port) if self.multicast else None
         if self._group:
             self._cmd.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
@@ -46,7 +47,7 @@ class NatNetServer:
 
     @property
     def port(self) -> int:
-        return self._cmd.getsockname()[1]
+        return self._port
 
     def start(self) -> "NatNetServer":
         self._thread.start()
