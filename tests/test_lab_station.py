@@ -172,3 +172,22 @@ def test_a_layout_without_gains_shows_them_onboard_and_refuses_a_change(tmp_path
             assert c.get("/api/params").json()["position"]["kp"] == state.session.gains.position.kp
     finally:
         state.session.stop()
+
+
+def test_bad_natnet_options_get_one_line_and_exit_code_2(tmp_path, capsys):
+    from backend.cli import main
+    assert main(["serve", "--natnet", "127.0.0.1:1510", "--data-dir", str(tmp_path), "--no-view"]) == 2
+    assert "--natnet is the lab's Optitrack for a real vehicle" in capsys.readouterr().err
+    assert main(["serve", "--vehicle", "qball", "--link", f"tcpip://127.0.0.1:{free_port()}", "--natnet",
+                 "127.0.0.1:port", "--data-dir", str(tmp_path), "--no-view"]) == 2
+    assert "--natnet '127.0.0.1:port': expected HOST[:PORT]" in capsys.readouterr().err
+    assert main(["emulate", "--listen", "tcpip://127.0.0.1:0", "--natnet-out", "127.0.0.1", "--duration", "1"]) == 2
+    assert "--natnet-out '127.0.0.1': expected HOST:PORT" in capsys.readouterr().err
+    bad = tmp_path / "lab.yaml"
+    d = load_natnet_config().model_dump()
+    d["frame"]["w_from_optitrack"] = ["+x", "+z", "+y"]
+    bad.write_text(yaml.safe_dump(d))
+    assert main(["emulate", "--listen", "tcpip://127.0.0.1:0", "--natnet-out", "127.0.0.1:0", "--natnet-config",
+                 str(bad), "--duration", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "lab.yaml" in err and "frame.w_from_optitrack" in err and "reflection" in err

@@ -1,6 +1,7 @@
 """NatNet: the decoder against packets built here byte by byte from the published layout (not by our encoder),
 the lab's frame conversion signs, the config's rules, and client <-> emulated Motive on loopback."""
 import math
+import socket
 import struct
 import time
 
@@ -197,3 +198,31 @@ def test_an_unknown_body_name_is_reported_with_the_names_motive_has():
     c.handle(b"\x07\x00\xff\x00junk", 0.0)
     assert c.decode_errors == 1 and "header says" in c.health()["last_error"]
     c.close()
+
+
+def test_multicast_frames_reach_a_client_on_the_group():
+    cfg = load_natnet_config()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        data_port = s.getsockname()[1]
+    cfg = cfg.model_copy(update={"stream": cfg.stream.model_copy(update={"multicast": True, "data_port": data_port,
+                                                                          "interface": "127.0.0.1"})})
+    try:
+        server = NatNetServer("127.0.0.1", 0, cfg).start()
+        client = NatNetClient("127.0.0.1", cfg, server.port).start()
+    except OSError as e:
+        pytest.skip(f"no multicast on this machine's loopback: {e}")
+    try:
+        deadline = time.monotonic() + 10
+        k = 0
+        while client.latest() is None and time.monotonic() < deadline:
+            k += 1
+            server.publish(P.FrameOfData(k, [P.RigidBodySample(1, (0.0, 1.0, 0.0), (0, 0, 0, 1))]))
+            time.sleep(0.01)
+        if client.latest() is None and server.send_errors:
+            pytest.skip("multicast sends fail on this machine")
+        assert client.latest() is not None and client.latest().position_w[2] == pytest.approx(1.0)
+        assert server.health()["clients"] == 0        # multicast: no unicast client list
+    finally:
+        client.close()
+        server.close()

@@ -141,8 +141,6 @@ class LinkVehicle:
         if self.gain_paths and self.gains_cfg is None:
             self.gains_cfg = gains_for(self.sim.vehicle)
         self._gain_values = self._carried(self.gains_cfg) if self.gain_paths else {}
-        self._row_map = [(i, _COL[n]) for i, n in enumerate(self.rx.names)
-                         if n in _COL and n not in STATION_COLUMNS]
         self._i_lost = self.rx.index.get("flag_mocap_lost")
         self._i_valid = self.rx.index.get("mocap_valid")
         self._i_mocap = [self.rx.index[n] if n in self.rx.index else None for n in _MOCAP]
@@ -164,8 +162,11 @@ class LinkVehicle:
                                         name=f"link-{role}", peer=peer)
         self._watchdog = Watchdog(cfg.timing.watchdog_s / self.rate_factor)
         self._recorder = None
+        # with its own Optitrack the station measures the pose columns; the vehicle's report of them is recorded
+        own = STATION_COLUMNS + ((_MOCAP + ("flag_mocap_lost",)) if mocap is not None else ())
+        self._row_map = [(i, _COL[n]) for i, n in enumerate(self.rx.names) if n in _COL and n not in own]
         self._record_extra = [(i, n if n not in _COL else f"rx_{n}") for i, n in enumerate(self.rx.names)
-                              if n not in _COL or n in STATION_COLUMNS]
+                              if n not in _COL or n in own]
         try:
             self._open(role, record_path, meta)
         except BaseException:
