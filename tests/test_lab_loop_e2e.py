@@ -2,12 +2,14 @@
 the ground station (LinkVehicle with its NatNet client) -> QuaRC stream -> the emulated Qball, which has no
 tracker of its own and flies on the pose the station sends up, as the real one does.
 
-Scenario 1 at 2x real time (both ends `--rate-factor 2`, as tests/test_emulator_e2e.py at 4x), flown until the
+Scenario 1 in real time (as the lab flies it: a loaded test machine stalls a loop by wall seconds, which at
+k x real time would be k times as long in flight time), flown until the
 station's state machine hovers at the last waypoint (the mission's 55 s, plus up to 30 s if a loaded machine
 stretched it), judged as the
 thesis judges its flight: maximum cross-track error of the Optitrack ground track from the commanded path
 (sim/scenario.py mission_metrics), at most 0.1 m (the thesis' real flight: about 0.1 m).  The watchdog is
-raised to 5 s of flight time so a loaded machine does not fake a link loss.
+raised to 5 s of flight time and the station's motion-capture timeout to 2 s (0.5 s) so a loaded machine
+(a starved thread) does not fake a loss; the vehicle keeps its own 0.5 s.
 """
 import json
 import socket
@@ -29,7 +31,7 @@ from sim.recording import read_recording
 from sim.scenario import mission_metrics
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
-RATE_FACTOR = 2.0
+RATE_FACTOR = 1.0
 EXTRA_S = 30.0
 WAIT_S = 60.0
 
@@ -51,7 +53,8 @@ def flown(tmp_path_factory):
     mission = load_waypoint_mission("scenario1")
     natnet_port = free_udp_port()
     mocap = NatNetClient("127.0.0.1", load_natnet_config(), natnet_port)
-    v = LinkVehicle("server", "tcpip://127.0.0.1:0", link=layout, waypoints=mission.waypoint_list(),
+    fsm = W.load_fsm_config().model_copy(update={"mocap_timeout_s": 2.0})
+    v = LinkVehicle("server", "tcpip://127.0.0.1:0", link=layout, waypoints=mission.waypoint_list(), fsm=fsm,
                     rate_factor=RATE_FACTOR, record_path=tmp / "station.csv", mocap=mocap)
     mocap.start()
     emu = subprocess.Popen([sys.executable, "-m", "backend.cli", "emulate", "--connect",
@@ -84,6 +87,8 @@ def flown(tmp_path_factory):
 def test_scenario1_flies_on_the_stations_optitrack(flown):
     st, veh = flown["station"], flown["vehicle"]
     metrics = mission_metrics(flown["mission"], st)
+    print(json.dumps({k: metrics[k] for k in ("max_cross_track_error_m", "rms_cross_track_error_m",
+                                               "all_steps_settled")}))
     assert metrics["max_cross_track_error_m"] <= 0.1, metrics
     # the whole mission: every waypoint reached, then hovering at the last one (W: -1, -1, 0.5)
     assert st["wp_index"].max() == 2 and st["fsm_state"][-1] == W.ST_CONT_HOVER
@@ -93,8 +98,9 @@ def test_scenario1_flies_on_the_stations_optitrack(flown):
 def test_the_vehicle_flew_on_the_pose_the_station_sent(flown):
     st, veh = flown["station"], flown["vehicle"]
     # the emulator's onboard mocap is what arrived in the commands (rx_mocap_x), not its own tracker
-    airborne = veh["fsm_state"] >= 1
-    assert np.allclose(veh["mocap_x"][airborne], veh["rx_mocap_x"][airborne], equal_nan=True)
+    flown_on = (veh["fsm_state"] >= 1) & np.isfinite(veh["mocap_x"])      # (NaN: a pose held too long)
+    assert flown_on.any()
+    assert np.array_equal(veh["mocap_x"][flown_on], veh["rx_mocap_x"][flown_on])
     # and the station's measurement (NatNet, converted to W) follows the vehicle's true position
     sel = np.isfinite(st["mocap_x"]) & (st["fsm_state"] >= 2)
     assert sel.sum() > 0

@@ -7,7 +7,8 @@ can stop its parts one at a time and see what the vehicle itself does).
   the layout does not carry (or any gain, over a layout without them) is refused with 409;
 - stopping the Optitrack lands the vehicle (reason: motion capture lost), and so does cutting the link.
 
-The link watchdog is 1 s here (200 ms in the lab) so a loaded machine does not fake a loss.
+The link watchdog is 1 s here (200 ms in the lab) and the motion-capture timeout 1.5 s (0.5 s), at the
+station and onboard, so a loaded machine (a starved thread) does not fake a loss.
 """
 import argparse
 import socket
@@ -60,7 +61,9 @@ def _station(tmp_path, layout, natnet: str | None):
 
 
 @pytest.fixture
-def lab(tmp_path):
+def lab(tmp_path, monkeypatch):
+    load = W.load_fsm_config
+    monkeypatch.setattr(W, "load_fsm_config", lambda *a, **k: load(*a, **k).model_copy(update={"mocap_timeout_s": 1.5}))
     layout = _layout(tmp_path, "thesis_gains.yaml")
     natnet_port = free_port(socket.SOCK_DGRAM)
     state, app, uri = _station(tmp_path, layout, f"127.0.0.1:{natnet_port}")
@@ -81,14 +84,29 @@ def lab(tmp_path):
         state.session.stop()
 
 
+def _until(c, pred, what: str, period=0.05):
+    """The telemetry once pred(telemetry) holds; on timeout an error with the last telemetry seen."""
+    last = {}
+
+    def check():
+        nonlocal last
+        last = c.get("/api/status").json()["telemetry"] or {}
+        return pred(last)
+    try:
+        wait_for(check, timeout=WAIT_S, period=period)
+    except AssertionError:
+        keep = ("fsm_state_name", "land_reason_name", "sonar", "mocap_x", "mocap_y", "flag_mocap_lost")
+        raise AssertionError(f"{what} not reached: {({k: last.get(k) for k in keep})}, link "
+                             f"{(last.get('link') or {}).get('mocap')}") from None
+    return last
+
+
 def _hover(c) -> dict:
-    wait_for(lambda: (t := c.get("/api/status").json()["telemetry"]) and t["link"].get("connected")
-             and t["link"]["mocap"]["tracked"], timeout=WAIT_S)
+    _until(c, lambda t: t.get("link", {}).get("connected") and t["link"]["mocap"]["tracked"], "Optitrack tracking")
     h = auth(c.post("/api/control/acquire", json={"operator": "t"}, headers=auth()).json()["lease"])
     assert c.post("/api/vehicle/arm", json={"mission": "hover"}, headers=h).status_code == 200
     c.post("/api/vehicle/takeoff", headers=h)
-    wait_for(lambda: c.get("/api/status").json()["telemetry"]["fsm_state"] in (W.ST_HOVER, W.ST_CONT_HOVER),
-             timeout=WAIT_S, period=0.1)
+    _until(c, lambda t: t["fsm_state"] in (W.ST_HOVER, W.ST_CONT_HOVER), "hover")
     return h
 
 
@@ -142,10 +160,10 @@ def test_losing_the_optitrack_lands_the_vehicle(lab):
     state, c, emu = lab
     _hover(c)
     emu.mocap_out.close()                  # Motive gone: no more frames
-    tel = wait_for(lambda: (t := _tel(c))["land_reason_name"] == "mocap_lost" and t, timeout=WAIT_S, period=0.05)
+    tel = _until(c, lambda t: t["land_reason_name"] == "mocap_lost", "landing for motion capture lost")
     assert tel["flag_mocap_lost"] == 1
     wait_for(lambda: _vehicle_landed(emu), timeout=WAIT_S, period=0.1)
-    wait_for(lambda: _tel(c)["fsm_state"] == W.ST_LANDED, timeout=WAIT_S, period=0.1)
+    _until(c, lambda t: t["fsm_state"] == W.ST_LANDED, "landed")
 
 
 @pytest.mark.e2e
@@ -154,7 +172,7 @@ def test_cutting_the_link_lands_the_vehicle(lab):
     state, c, emu = lab
     _hover(c)
     emu.endpoint.close()                   # the stream is gone, the vehicle flies on
-    wait_for(lambda: _tel(c)["land_reason_name"] == "link_timeout", timeout=WAIT_S, period=0.05)
+    _until(c, lambda t: t["land_reason_name"] == "link_timeout", "landing for link timeout")
     wait_for(lambda: _vehicle_landed(emu), timeout=WAIT_S, period=0.1)
     assert W.LAND_REASONS[int(emu.onboard.flight.fm[W.FM_LAND_REASON])] in ("link_timeout", "mocap_lost")
 

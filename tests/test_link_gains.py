@@ -97,5 +97,14 @@ def test_without_its_own_tracker_the_vehicle_flies_on_the_pose_sent_up(gains_lin
     row = q.step()
     assert row[COL["mocap_x"]] == 1.25 and row[COL["mocap_yaw"]] == 0.2 and row[COL["flag_mocap_lost"]] == 0.0
     assert row[COL["true_x"]] == pytest.approx(0.4)           # where it really is: the tracker lies, it believes it
+    # no new command: the pose is held for pose_hold_s, then it is not tracked (the onboard timeout counts)
+    hold = round(gains_link.timing.pose_hold_s / q.flight.dt)
+    for _ in range(hold):
+        q.no_command()
+        assert q.step()[COL["mocap_x"]] == 1.25
+    q.no_command()
+    assert q.step()[COL["flag_mocap_lost"]] == 1.0
+    q.apply(command(c, mocap_x=1.25, mocap_y=-0.5, mocap_z=0.1, mocap_yaw=0.2, mocap_valid=1.0))
+    assert q.step()[COL["flag_mocap_lost"]] == 0.0
     q.set_link_ok(False)                                      # the pose came over the link: gone with it
     assert q.step()[COL["flag_mocap_lost"]] == 1.0

@@ -29,7 +29,10 @@ Motion capture, two ways.  With `external_mocap` (`qball emulate
 --natnet-out`: the emulator's Optitrack streams NatNet to the station, as
 Motive does in the lab) the vehicle has no tracker of its own, like the real
 Qball: it flies on the pose the station sends up in `mocap_*` /
-`mocap_valid`, and a lost link is a lost pose too.  Without it the emulator
+`mocap_valid`; a pose not renewed by a command for the layout's
+`timing.pose_hold_s` counts as not tracked (so a stalled station lands the
+vehicle after its motion-capture timeout rather than when the link watchdog
+trips), and a lost link is a lost pose too.  Without it the emulator
 plays the Optitrack onboard: the pose its simulated tracker measures is used
 and sent in the telemetry, and the pose the station forwards back is recorded,
 not flown on (the round trip would only add latency).  Telemetry says
@@ -41,8 +44,9 @@ import math
 
 import numpy as np
 
-from backend.link.layout import GAINS_VERSION, Codec, LinkConfig, check_vehicle
 from pydantic import ValidationError
+
+from backend.link.layout import GAINS_VERSION, Codec, LinkConfig, check_vehicle
 
 from sim.config import ConfigError, SimConfig, load_sim_config, merge_patch
 from sim.control.gains import GainsConfig, gains_for
@@ -107,6 +111,7 @@ class EmulatedQball:
         self._i_emulated, self._i_valid = ti.get("emulated"), ti.get("mocap_valid")
         self._i_gains_version = ti.get(GAINS_VERSION)
         self.last_command: np.ndarray | None = None
+        self._since_command = 0.0
         self.commands_applied = 0
 
     def _new_flight(self, start_position) -> Flight:
@@ -142,6 +147,7 @@ class EmulatedQball:
             pose = [g(n, math.nan) for n in MOCAP_FIELDS]
             f.set_mocap(pose, g("mocap_valid") > 0.5 and all(math.isfinite(v) for v in pose))
         self._take_gains(values)
+        self._since_command = 0.0
         self.last_command = values
         self.commands_applied += 1
 
@@ -167,6 +173,12 @@ class EmulatedQball:
         self._gains = new
         self.flight.set_gains(new)
         self.gains_version = version
+
+    def no_command(self) -> None:
+        """This period brought no new command, so no new pose: held up to `pose_hold_s`, then not tracked."""
+        self._since_command += self.flight.dt
+        if self.external_mocap and self._since_command > self.link.timing.pose_hold_s:
+            self.flight.inp[W.IN_MOCAP + 6] = 0.0
 
     def set_link_ok(self, ok: bool) -> None:
         self.flight.set_input("link_timeout", 0.0 if ok else 1.0)

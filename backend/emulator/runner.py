@@ -82,6 +82,8 @@ class Emulator:
             self._seq = seq
             self.onboard.apply(values)
             self._cmd = values
+        else:
+            self.onboard.no_command()
         self.onboard.set_link_ok(self._link_ok)
         row = self.onboard.step()
         if self.mocap_out is not None:

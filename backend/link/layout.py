@@ -153,6 +153,8 @@ class LinkTiming(_Strict):
                                                     "instead of bursting to catch up")
     gains_ack_timeout_s: float = Field(2.0, gt=0, le=30, description="a gain change the vehicle has not reported "
                                                                       "in force after this is an error")
+    pose_hold_s: float = Field(0.05, gt=0, le=1.0, description="onboard: the Optitrack pose of the last command "
+                                                                "is held this long, then counts as not tracked")
 
     @model_validator(mode="after")
     def _order(self):

@@ -98,3 +98,5 @@ timing:                   # wall-clock seconds (a --rate-factor k divides them b
   mismatch_fraction: 0.5
   residue_check: true
   loop_max_lag_s: 0.1
+  gains_ack_timeout_s: 2.0    # a gain change not reported in force by the vehicle after this is an error
+  pose_hold_s: 0.05           # onboard: the pose of the last command is held this long, then "not tracked"
