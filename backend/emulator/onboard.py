@@ -43,11 +43,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from pydantic import ValidationError
 
 from backend.link.layout import GAINS_VERSION, Codec, LinkConfig, check_vehicle
-
 from sim.config import ConfigError, SimConfig, load_sim_config, merge_patch
 from sim.control.gains import GainsConfig, gains_for
 from sim.flight import LOG_COLUMNS, Flight
