@@ -191,7 +191,9 @@ def run(args) -> int:
     if state.token_generated:
         print(f"operator token (shown once): {state.authority.token}", file=sys.stderr, flush=True)
     print(f"console: http://{s.host}:{s.port}/   3D view: "
-          f"{'off' if args.no_view else f'http://{s.host}:{state.view.port}/'}   vehicle: {state.session.kind}",
+          f"{'off' if args.no_view else f'http://{s.host}:{state.view.port}/'}   vehicle: {state.session.kind}"
+          + (f"   Optitrack: NatNet {mocap.server[0]}:{mocap.server[1]}, rigid body {mocap.body}"
+             if (mocap := getattr(state.session.vehicle, "mocap", None)) is not None else ""),
           file=sys.stderr, flush=True)
     try:
         uvicorn.run(app, host=s.host, port=s.port, log_level="warning")
