@@ -13,6 +13,12 @@ layer's controls only change the picture; a height from a client is snapped to t
 slider's steps, so at most a few dozen layers are ever computed (and cached).
 viser's own panel starts minimised so it does not cover the view.
 World frame W (x North, y West, z Up) is viser's frame as it is.
+
+What it draws is what a real vehicle has: the vehicle at its motion-capture
+pose (held where it was last tracked), its trail from the motion capture, the
+height and the onboard attitude estimates in the plots.  The simulator's truth
+is an extra overlay (a thin frame and a grey trail) only when the vehicle is
+simulated (`session.source == "sim"`).
 """
 from __future__ import annotations
 
@@ -23,6 +29,7 @@ import time
 import numpy as np
 
 from sim.guidance.waypoints import Waypoint
+from sim.rotation import quat_from_euler, quat_from_rotmat
 
 CAGE_RADIUS_M = 0.3
 ROTOR_RADIUS_M = 0.1
@@ -32,6 +39,24 @@ PLOT_POINTS = 500       # the last 10 s of the 50 Hz history
 VEHICLE_COLORS = ((90, 90, 200), (200, 90, 160), (60, 160, 90), (200, 140, 40))   # cage colours, in vehicle order
 TRAIL_COLORS = ((20, 160, 160), (200, 60, 200), (40, 140, 40), (200, 120, 0))
 READ_ONLY = "read-only here: change gains and guidance in the console (token and control lease)"
+MEASURED_POSE = ("mocap_x", "mocap_y", "mocap_z", "mocap_roll", "mocap_pitch", "mocap_yaw")
+TRUE_POSE = ("true_x", "true_y", "true_z", "true_roll", "true_pitch", "true_yaw")
+
+
+def pose_of(snap: dict, names=MEASURED_POSE):
+    """(position (m), wxyz) of a telemetry snapshot's pose fields, W frame; None when one is missing (not tracked)."""
+    v = [snap.get(n) for n in names]
+    if any(x is None for x in v):
+        return None
+    return tuple(v[:3]), _quat_wxyz(*v[3:])
+
+
+def track_of(history: np.ndarray, col: dict, names=MEASURED_POSE) -> np.ndarray:
+    """(n, 3) positions of the history rows where the pose is known (W, m)."""
+    if not len(history) or names[0] not in col:
+        return np.zeros((0, 3))
+    pts = history[:, [col[n] for n in names[:3]]]
+    return pts[np.isfinite(pts).all(axis=1)]
 
 
 class ViewPortTaken(OSError):
@@ -39,11 +64,7 @@ class ViewPortTaken(OSError):
 
 
 def _quat_wxyz(roll, pitch, yaw):
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (cy * cp * cr + sy * sp * sr, cy * cp * sr - sy * sp * cr, cy * sp * cr + sy * cp * sr,
-            sy * cp * cr - cy * sp * sr)
+    return tuple(float(v) for v in quat_from_euler(roll, pitch, yaw))
 
 
 class View3D:
@@ -66,6 +87,7 @@ class View3D:
         self._layer_pending = None            # (layer, future) being computed in the worker
         self._layer_handles: list = []
         self.layer_shown: dict | None = None  # what the DOP layer draws now (layer, height, grids, colours)
+        self.truth: dict = {}        # per vehicle: the simulator's true pose, drawn once the vehicle is simulated
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="view3d", daemon=True)
         self._gain_sliders: dict = {}
@@ -118,7 +140,7 @@ class View3D:
             self.server.scene.add_camera_frustum(
                 f"/cameras/{cams.names[i]}", fov=2 * math.atan(cams.tan_half_v[i]),
                 aspect=float(cams.tan_half_h[i] / cams.tan_half_v[i]), scale=0.25, color=(200, 140, 20),
-                wxyz=_rotmat_to_wxyz(cams.rotations[i]), position=tuple(cams.positions[i]))
+                wxyz=tuple(float(v) for v in quat_from_rotmat(np.asarray(cams.rotations[i], float))), position=tuple(cams.positions[i]))
             self.server.scene.add_label(f"/cameras/{cams.names[i]}/label", f"cam {cams.names[i]}")
 
     def _vehicle(self, vehicle: str | None) -> str:
@@ -311,11 +333,11 @@ class View3D:
             names = list(self.state.sessions)
             self.plot_vehicle = gui.add_dropdown("vehicle", names, initial_value=names[0], visible=len(names) > 1)
             empty = (np.zeros(2), np.zeros(2), np.zeros(2))
-            self.plot_h = gui.add_uplot(empty, (uplot.Series(label="t (s)"), uplot.Series(label="height", stroke="green"),
+            self.plot_h = gui.add_uplot(empty, (uplot.Series(label="t (s)"), uplot.Series(label="height (mocap)", stroke="green"),
                                                 uplot.Series(label="command", stroke="black", dash=(4, 3))),
                                         title="height (m)", aspect=2.0, scales={"x": uplot.Scale(time=False)})
-            self.plot_att = gui.add_uplot(empty, (uplot.Series(label="t (s)"), uplot.Series(label="roll", stroke="blue"),
-                                                  uplot.Series(label="pitch", stroke="red")),
+            self.plot_att = gui.add_uplot(empty, (uplot.Series(label="t (s)"), uplot.Series(label="roll (est.)", stroke="blue"),
+                                                  uplot.Series(label="pitch (est.)", stroke="red")),
                                           title="roll, pitch (deg)", aspect=2.0, scales={"x": uplot.Scale(time=False)})
 
     def _on_gain(self, sec, key, slider):
@@ -383,25 +405,8 @@ class View3D:
             lines = []
             for n, (name, session) in enumerate(self.state.sessions.items()):
                 snap = session.snapshot()
-                if not snap or snap.get("true_x") is None:
-                    continue
-                self.vehicles[name].position = (snap["true_x"], snap["true_y"], snap["true_z"])
-                self.vehicles[name].wxyz = _quat_wxyz(snap["true_roll"], snap["true_pitch"], snap["true_yaw"])
-                COL = session.col      # the flying vehicle's log row
-                h = session.history()[-trail_n:]
-                if len(h) >= 2:
-                    pts = h[:, [COL["true_x"], COL["true_y"], COL["true_z"]]]
-                    self.server.scene.add_line_segments(f"/trails/{name}", points=np.stack([pts[:-1], pts[1:]], axis=1),
-                                                        colors=TRAIL_COLORS[n % len(TRAIL_COLORS)], thickness=0.006)
-                who = f"{name}: " if len(self.state.sessions) > 1 else ""
-                lines.append(f"{who}**{snap['fsm_state_name']}**, waypoint {int(snap['wp_index'] or 0)}, "
-                             f"battery {snap['battery_v'] or 0:.2f} V, t = {snap['t']:.1f} s")
-                self._highlight(name, int(snap["wp_index"] or 0) if snap["fsm_state"] in (2, 3, 4) else -1)
-                if name == self.plot_vehicle.value and k % PLOT_EVERY == 0 and len(h) >= 2:
-                    tail = h[-PLOT_POINTS:]
-                    t = tail[:, COL["t"]]
-                    self.plot_h.data = (t, tail[:, COL["true_z"]], tail[:, COL["cmd_z"]])
-                    self.plot_att.data = (t, np.degrees(tail[:, COL["true_roll"]]), np.degrees(tail[:, COL["true_pitch"]]))
+                if snap:
+                    lines.append(self._draw(name, n, session, snap, trail_n, k))
             if self.state.separation is not None:
                 for p in self.state.separation.report():
                     if p["now_m"] is not None:
@@ -411,11 +416,36 @@ class View3D:
             k += 1
             time.sleep(period)
 
+    def _draw(self, name: str, n: int, session, snap: dict, trail_n: int, k: int) -> str:
+        """One vehicle's pose, trail (and the simulator's truth), active waypoint, plots; its status line."""
+        pose = pose_of(snap)
+        if pose is not None:                  # not tracked: the vehicle stays where it was last seen
+            self.vehicles[name].position, self.vehicles[name].wxyz = pose
+        COL = session.col      # the flying vehicle's log row
+        h = session.history()[-trail_n:]
+        self._line(f"/trails/{name}", track_of(h, COL), TRAIL_COLORS[n % len(TRAIL_COLORS)])
+        if session.source == "sim":
+            truth = pose_of(snap, TRUE_POSE)
+            if truth is not None:
+                if name not in self.truth:
+                    self.truth[name] = self.server.scene.add_frame(f"/truth/{name}", axes_length=0.15,
+                                                                   axes_radius=0.004)
+                self.truth[name].position, self.truth[name].wxyz = truth
+            self._line(f"/truth_trails/{name}", track_of(h, COL, TRUE_POSE), (150, 150, 150))
+        self._highlight(name, int(snap["wp_index"] or 0) if snap["fsm_state"] in (2, 3, 4) else -1)
+        if name == self.plot_vehicle.value and k % PLOT_EVERY == 0 and len(h) >= 2:
+            tail = h[-PLOT_POINTS:]
+            t = tail[:, COL["t"]]
+            self.plot_h.data = (t, tail[:, COL["mocap_z"]], tail[:, COL["cmd_z"]])
+            self.plot_att.data = (t, np.degrees(tail[:, COL["est_roll"]]), np.degrees(tail[:, COL["est_pitch"]]))
+        tracked = "tracked" if pose is not None else "**not tracked**"
+        who = f"{name}: " if len(self.state.sessions) > 1 else ""
+        return (f"{who}**{snap['fsm_state_name']}**, waypoint {int(snap['wp_index'] or 0)}, "
+                f"battery {snap['battery_v'] or 0:.2f} V, t = {snap['t']:.1f} s, motion capture {tracked} "
+                f"({snap.get('source')})")
 
-def _rotmat_to_wxyz(R):
-    R = np.asarray(R, float)
-    w = math.sqrt(max(0.0, 1 + R[0, 0] + R[1, 1] + R[2, 2])) / 2
-    x = math.copysign(math.sqrt(max(0.0, 1 + R[0, 0] - R[1, 1] - R[2, 2])) / 2, R[2, 1] - R[1, 2])
-    y = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] + R[1, 1] - R[2, 2])) / 2, R[0, 2] - R[2, 0])
-    z = math.copysign(math.sqrt(max(0.0, 1 - R[0, 0] - R[1, 1] + R[2, 2])) / 2, R[1, 0] - R[0, 1])
-    return (w, x, y, z)
+    def _line(self, name: str, pts: np.ndarray, color) -> None:
+        if len(pts) >= 2:
+            self.server.scene.add_line_segments(name, points=np.stack([pts[:-1], pts[1:]], axis=1), colors=color,
+                                                thickness=0.006)
+

@@ -33,8 +33,8 @@ def _plan(m, state: ServerState) -> dict:
     state.last_plan = {"mission": m.name, "report": report, "paths": paths}
     if state.view:
         obstacles = [o.model_dump() for o in getattr(m, "obstacles", [])]
-        for p in paths:
-            state.view.show_plan(np.array(p), obstacles)
+        for i, p in enumerate(paths):       # drawn beside the vehicles' own plans, not over them
+            state.view.show_plan(np.array(p), obstacles, vehicle=f"preview{i}")
     return state.last_plan
 
 

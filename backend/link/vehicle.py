@@ -9,9 +9,16 @@ Design: where the waypoint state machine runs
 ---------------------------------------------
 The ground station runs it.  Every `tick()` it steps `sim.guidance.waypoints.
 fsm_step` (the same compiled machine as onboard the simulator) on the latest
-telemetry: position and heading from the Optitrack pose the vehicle reports
-(held at the last valid sample), height from its sonar, the Optitrack age from
-its tracking flag.  It sends the result as position/height/heading commands
+measurements: position and heading from the Optitrack (held at the last valid
+sample), height from the vehicle's sonar, the Optitrack age.  The Optitrack is
+the station's own NatNet client (`mocap`, backend/natnet/client.py: the lab's
+Motive, or `qball emulate --natnet-out`), whose pose is also sent up the
+stream (`mocap_*`, `mocap_valid`) for the vehicle's estimator; without one
+(an emulator that plays the Optitrack onboard) the pose the vehicle reports is
+used and echoed back.  Motion-capture loss (no valid pose for the machine's
+`mocap_timeout_s`) lands the vehicle: the machine goes to Landing (land
+reason `mocap_lost`), the command says `land`, and the vehicle, sent
+`mocap_valid = 0`, counts its own Optitrack timeout too.  It sends the result as position/height/heading commands
 `cmd_x, cmd_y, cmd_z, cmd_yaw` (W frame, m, rad) plus `throttle_stick`,
 `mode` (the guidance source: 0 set-points for the vehicle's waypoint
 controllers, 1 a trajectory reference for its follower, with feed-forward
@@ -56,11 +63,12 @@ from pathlib import Path
 
 import numpy as np
 
-from backend.link.layout import Codec, LinkConfig, check_vehicle, load_link_config
+from backend.link.layout import GAINS_VERSION, Codec, LinkConfig, check_vehicle, load_link_config
 from backend.link.recorder import BackgroundRecorder
 from backend.link.stream import StreamEndpoint
 from backend.link.watchdog import Watchdog
 from sim.config import ConfigError, SimConfig, load_sim_config
+from sim.control.gains import gains_for
 from sim.flight import LOG_COLUMNS, NLOG
 from sim.guidance.waypoints import Waypoint
 from sim.guidance import waypoints as W
@@ -84,7 +92,8 @@ class LinkVehicle:
     def __init__(self, role: str = "server", uri: str | None = None, link: LinkConfig | str | Path | None = None,
                  sim: SimConfig | None = None, waypoints: list[Waypoint] | None = None, fsm=None,
                  land_at_end: bool = False, record_path: str | Path | None = None, rate_factor: float = 1.0,
-                 byte_order: str | None = None, gains=None, meta: dict | None = None, peer: str | None = None):
+                 byte_order: str | None = None, gains=None, meta: dict | None = None, peer: str | None = None,
+                 mocap=None):
         if not rate_factor > 0:
             raise ValueError(f"rate_factor must be > 0 (got {rate_factor})")
         cfg = link if isinstance(link, LinkConfig) else load_link_config(link)
@@ -123,22 +132,41 @@ class LinkVehicle:
         self._tx_rejected = 0
         self._gains_ignored = 0
         self._closed = False
-        self._row_map = [(i, _COL[n]) for i, n in enumerate(self.rx.names)
-                         if n in _COL and n not in STATION_COLUMNS]
+        # gains over the link (layout.py): the carried paths, the version sent and the one the vehicle reports
+        self.gain_fields = cfg.gain_fields
+        self.gain_paths = tuple(self.gain_fields.values())
+        self._i_gains_version = self.rx.index.get(GAINS_VERSION)
+        self.gains_version = 1 if self.gain_paths else 0      # the station's gains go up from the first command
+        self.gains_confirmed = 0
+        if self.gain_paths and self.gains_cfg is None:
+            self.gains_cfg = gains_for(self.sim.vehicle)
+        self._gain_values = self._carried(self.gains_cfg) if self.gain_paths else {}
         self._i_lost = self.rx.index.get("flag_mocap_lost")
         self._i_valid = self.rx.index.get("mocap_valid")
         self._i_mocap = [self.rx.index[n] if n in self.rx.index else None for n in _MOCAP]
         self._i_sonar = self.rx.index["sonar"]
         self._i_t = self.rx.index.get("t")
         self._i_emulated = self.rx.index.get("emulated")
+        # the station's Optitrack (a NatNetClient: latest(), health(), cfg), owned and closed by this vehicle
+        self.mocap = mocap
+        self._mocap_stale_s = mocap.cfg.stale_s if mocap is not None else math.inf
+        self._mocap_pose = np.full(6, math.nan)     # what the station measured (NaN: none fresh)
+        if mocap is not None:
+            missing = [n for n in _MOCAP + ("mocap_valid",) if n not in self.tx.index]
+            if missing:
+                raise ConfigError(f"link config '{cfg.name}': host_to_qball lacks {', '.join(missing)}, needed "
+                                  f"to send the Optitrack pose to the vehicle")
 
         self._endpoint = StreamEndpoint(role, uri or cfg.host_uri, self.rx, self.tx, cfg.timing,
                                         tx_rate_hz=cfg.host_to_qball.rate_hz * self.rate_factor,
                                         name=f"link-{role}", peer=peer)
         self._watchdog = Watchdog(cfg.timing.watchdog_s / self.rate_factor)
         self._recorder = None
+        # with its own Optitrack the station measures the pose columns; the vehicle's report of them is recorded
+        own = STATION_COLUMNS + ((_MOCAP + ("flag_mocap_lost",)) if mocap is not None else ())
+        self._row_map = [(i, _COL[n]) for i, n in enumerate(self.rx.names) if n in _COL and n not in own]
         self._record_extra = [(i, n if n not in _COL else f"rx_{n}") for i, n in enumerate(self.rx.names)
-                              if n not in _COL or n in STATION_COLUMNS]
+                              if n not in _COL or n in own]
         try:
             self._open(role, record_path, meta)
         except BaseException:
@@ -179,10 +207,43 @@ class LinkVehicle:
         self.wps = np.array([[w.x_m, w.y_m, w.height_m, w.heading_rad, w.wait_s] for w in waypoints],
                             dtype=float).reshape(-1, 5)
 
+    def _carried(self, gains) -> dict[str, float]:
+        """Command field -> value of the gain it carries."""
+        out = {}
+        for name, path in self.gain_fields.items():
+            v = gains
+            for k in path.split("."):
+                v = getattr(v, k)
+            out[name] = float(v)
+        return out
+
+    def gain_errors(self, gains) -> list[dict]:
+        """Why these gains cannot go up the link: a carried value outside its field's plausibility limits
+        (the vehicle would reject every command), as API error items; empty when they can."""
+        errors = []
+        for name, value in self._carried(gains).items():
+            f = self.tx.layout.field(name)
+            if (f.min is not None and value < f.min) or (f.max is not None and value > f.max):
+                errors.append({"loc": self.gain_fields[name].split("."), "type": "value_error",
+                               "msg": f"{value!r} is outside [{f.min}, {f.max}], what link layout "
+                                      f"'{self.link.name}' carries in field {name}"})
+        return errors
+
     def set_gains(self, gains) -> None:
-        """The default layout carries no gains: kept for the record, not sent (health()['warnings'] says so)."""
+        """Send the carried gains with a new `gains_version` (confirmed when the telemetry reports it).
+
+        A layout without gains keeps them onboard: they are kept for the record, not sent
+        (health()['warnings'] says so; the API refuses such a change before it gets here)."""
         self.gains_cfg = gains
-        self._gains_ignored += 1
+        if not self.gain_paths:
+            self._gains_ignored += 1
+            return
+        self._gain_values = self._carried(gains)
+        self.gains_version += 1
+
+    def gains_in_force(self) -> bool:
+        """True once the vehicle reports the last gains sent (always, for a layout without gains)."""
+        return self.gains_confirmed >= self.gains_version
 
     def set_input(self, name: str, value: float) -> None:
         """throttle | land | abort | link_timeout | guidance (as Flight), or any command field of the layout."""
@@ -234,17 +295,38 @@ class LinkVehicle:
             # Optitrack age on the vehicle's clock: a late message is the link watchdog's business, not
             # a tracking loss (a stalled link must not read as "Optitrack lost")
             vt = tm[self._i_t] if self._i_t is not None else self._vt_last + new * self.dt
-            if valid:
-                self._pos[0] = x
-                self._pos[1] = tm[self._i_mocap[1]]
-                self._pos[3] = tm[self._i_mocap[5]]
-                self._mocap_age = 0.0
-                self._vt_valid = vt
-            elif self._vt_valid is not None:
-                self._mocap_age = max(vt - self._vt_valid, 0.0)
+            if self.mocap is None:
+                if valid:
+                    self._pos[0] = x
+                    self._pos[1] = tm[self._i_mocap[1]]
+                    self._pos[3] = tm[self._i_mocap[5]]
+                    self._mocap_age = 0.0
+                    self._vt_valid = vt
+                elif self._vt_valid is not None:
+                    self._mocap_age = max(vt - self._vt_valid, 0.0)
             self._vt_last = vt
             self._pos[2] = tm[self._i_sonar]
+            if self._i_gains_version is not None:
+                self.gains_confirmed = int(tm[self._i_gains_version])
+        if self.mocap is not None:
+            self._take_mocap()
         return new, ok
+
+    def _take_mocap(self) -> None:
+        """The station's Optitrack: the newest valid pose, its age (vehicle seconds: wall age x rate factor)."""
+        sample = self.mocap.latest()
+        if sample is None:
+            self._mocap_valid = False
+            return
+        age = (time.monotonic() - sample.arrived_s) * self.rate_factor
+        self._mocap_age = age
+        self._pos[0], self._pos[1] = sample.position_w[0], sample.position_w[1]
+        self._pos[3] = sample.euler[2]
+        # a pose a few frames old is still the best there is (the vehicle holds it, as between two samples);
+        # older, it goes up as 'not tracked' so the vehicle's own Optitrack timeout counts as well
+        self._mocap_valid = age <= self._mocap_stale_s
+        self._mocap_pose[:3] = sample.position_w
+        self._mocap_pose[3:] = sample.euler
 
     def tick(self) -> np.ndarray:
         """One station period: read the latest telemetry, step the state machine, queue the commands.
@@ -270,6 +352,11 @@ class LinkVehicle:
         tm = self._telemetry
         for i, j in self._row_map:
             row[j] = tm[i]
+        if self.mocap is not None:
+            # the station's own measurement, not the vehicle's echo of it (NaN while not tracked)
+            for k, name in enumerate(_MOCAP):
+                row[_COL[name]] = self._mocap_pose[k] if self._mocap_valid else math.nan
+            row[_COL["flag_mocap_lost"]] = 0.0 if self._mocap_valid else 1.0
         fo = self.fo
         row[_COL["t"]] = self.fm[W.FM_T] - self.dt
         row[_COL["cmd_x"]], row[_COL["cmd_y"]] = fo[W.FO_CMD_X], fo[W.FO_CMD_Y]
@@ -298,9 +385,12 @@ class LinkVehicle:
             elif name == "throttle_stick":
                 v[i] = throttle
             elif name in _MOCAP:
-                # the station forwards the Optitrack pose; here the vehicle's own report of it
-                k = self._i_mocap[_MOCAP.index(name)]
-                v[i] = tm[k] if k is not None else math.nan
+                if self.mocap is not None:
+                    v[i] = self._mocap_pose[_MOCAP.index(name)] if self._mocap_valid else math.nan
+                else:
+                    # no Optitrack at the station: the vehicle's own report of its pose, echoed
+                    k = self._i_mocap[_MOCAP.index(name)]
+                    v[i] = tm[k] if k is not None else math.nan
             elif name == "mocap_valid":
                 v[i] = 1.0 if self._mocap_valid else 0.0
             elif name == "land":
@@ -309,6 +399,10 @@ class LinkVehicle:
                 v[i] = 1.0 if st == W.ST_ABORTED else 0.0
             elif name == "fsm_state":
                 v[i] = st
+            elif name in self._gain_values:
+                v[i] = self._gain_values[name]
+            elif name == GAINS_VERSION:
+                v[i] = self.gains_version
             elif name == "mode":
                 v[i] = self.inp[W.IN_GUIDANCE]
             elif name == "cmd_vz":
@@ -334,6 +428,11 @@ class LinkVehicle:
                  recording_error=self._recorder.error if self._recorder else "",
                  warnings=(["set_gains: the link layout carries no gains; the vehicle keeps its own"]
                            if self._gains_ignored else []), gains_ignored=self._gains_ignored)
+        h["gains"] = {"carried": list(self.gain_paths), "sent_version": self.gains_version,
+                      "confirmed_version": self.gains_confirmed, "in_force": self.gains_in_force()}
+        valid = bool(self._mocap_valid)
+        h["mocap"] = ({"source": "natnet", "valid": valid, **self.mocap.health()} if self.mocap is not None
+                      else {"source": "vehicle", "valid": valid})
         return h
 
     def wait_for(self, predicate, timeout_s: float) -> bool:
@@ -345,6 +444,8 @@ class LinkVehicle:
             return
         self._closed = True
         self._endpoint.close()
+        if self.mocap is not None:
+            self.mocap.close()
         if self._recorder is not None:
             self._recorder.close()
 
