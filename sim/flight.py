@@ -293,13 +293,14 @@ class Flight:
 
     def __init__(self, sim: SimConfig | None = None, gains: GainsConfig | None = None,
                  waypoints: list[Waypoint] | None = None, seed: int = 0, land_at_end: bool = False,
-                 fsm=None, start_position=(0.0, 0.0, 0.0), start_yaw_rad: float = 0.0):
+                 fsm=None, start_position=(0.0, 0.0, 0.0), start_yaw_rad: float = 0.0, battery_soc: float = 1.0):
         self.sim = sim or load_sim_config()
         self.gains_cfg = gains or gains_for(self.sim.vehicle)
         self.dt = self.sim.settings.dt_s
         self.p = vehicle_params(self.sim)
         self.method = integrator_code(self.sim)
         self.x = initial_state(self.p, position=start_position, euler=(0.0, 0.0, start_yaw_rad))
+        self.x[L.E] = (1.0 - battery_soc) * self.p[L.E_CAP]     # battery_soc: state of charge at the start, 0..1
         self.sp = sensor_params(self.sim)
         self.hist = np.zeros((history_length(self.sp), 6))
         self.ss = np.zeros(S.NSS)

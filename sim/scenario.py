@@ -33,12 +33,12 @@ class FlightResult:
 
 def fly_mission(mission: WaypointMission, sim: SimConfig | None = None, gains: GainsConfig | None = None,
                 seed: int = 0, duration_s: float | None = None, out_csv: Path | None = None,
-                progress=None) -> FlightResult:
+                progress=None, battery_soc: float = 1.0) -> FlightResult:
     """Fly the mission; optionally stream the recording to out_csv; return recording and metrics."""
     sim = sim or load_sim_config()
     sim, gains = mission_configs(mission, sim, gains or gains_for(sim.vehicle))
     flight = Flight(sim, gains, mission.waypoint_list(), seed=seed, land_at_end=mission.land_at_end,
-                    start_position=tuple(mission.start_position_m))
+                    start_position=tuple(mission.start_position_m), battery_soc=battery_soc)
     duration = duration_s if duration_s is not None else mission.duration_s
     meta = {"vehicle": sim.vehicle.name, "source": "sim", "rate_hz": f"{1.0 / sim.settings.dt_s:g}",
             "mission": mission.name, "controller": gains.controller, "seed": seed,

@@ -1,0 +1,148 @@
+"""Many closed-loop flights at once: what a campaign worker calls (`fly_fleet`).
+
+A `FlightSpec` names one flight: the waypoint mission, the vehicle, gains and
+effect overrides, sensor-noise scale, wind, battery state of charge and seed.
+`fly_fleet` flies a list of them and returns one metrics dict per flight; it is
+pure (no files written, nothing printed) so a Dask task can call it as is.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from pydantic import Field, field_validator
+
+from sim.config import SimConfig, apply_overrides, load_sim_config
+from sim.control.gains import GainsConfig, gains_for
+from sim.effects import REGISTRY
+from sim.mission import WaypointMission, load_waypoint_mission, mission_configs
+from sim.schema import Strict
+
+
+class WindSpec(Strict):
+    """A steady horizontal force in W with optional gusts (the `wind` effect's config)."""
+
+    fx_n: float = 0.0
+    fy_n: float = 0.0
+    gust_std_n: float = Field(0.0, ge=0)
+    gust_time_constant_s: float = Field(1.0, gt=0)
+
+
+class FlightSpec(Strict):
+    """One flight of a campaign.  Everything not named here is the vehicle's and mission's own."""
+
+    mission: str | WaypointMission = Field(description="a waypoint mission: name under configs/missions/, "
+                                           "a YAML/JSON file, or the mission itself")
+    vehicle: str | None = Field(None, description="vehicle file (configs/vehicle/*.yaml); None: the default config's")
+    sim: SimConfig | None = Field(None, description="a whole simulator config (replaces `vehicle`)")
+    sim_overrides: dict[str, Any] = Field(default_factory=dict, description="nested patch of the SimConfig")
+    gains_overrides: dict[str, Any] = Field(default_factory=dict, description="nested patch of the GainsConfig")
+    effects: dict[str, dict[str, float]] = Field(
+        default_factory=dict, description="hidden-physics effects switched on, by registry name (sim/effects/), "
+        "with the effect's parameters as the diagnosis names them, e.g. {'motor_gain_mismatch': {'d3': -0.07}}")
+    noise_scale: float = Field(1.0, ge=0, le=100, description="multiplies every sensor noise std")
+    wind: WindSpec | None = None
+    battery_soc: float = Field(1.0, gt=0, le=1, description="state of charge at take-off, 1 = full")
+    seed: int = Field(0, ge=0, description="the flight's noise stream")
+    record_every: int = Field(0, ge=0, le=10_000, description="keep every k-th log row as a recording "
+                              "(1 = full rate, what diagnosis needs); 0 = metrics only")
+
+    @field_validator("effects")
+    @classmethod
+    def _known_effects(cls, v):
+        for name in v:
+            if name not in REGISTRY or REGISTRY[name].config is None:
+                known = ", ".join(n for n, e in REGISTRY.items() if e.config is not None)
+                raise ValueError(f"unknown effect '{name}' (known: {known})")
+        return v
+
+
+def fly_fleet(specs: list[FlightSpec], duration_s: float | None = None) -> list[dict]:
+    """Fly every spec (closed loop: sensors, flight software, plant) and return one metrics dict per spec, in order.
+
+    duration_s: simulated seconds per flight; None flies each mission's own `duration_s`.  A flight
+    whose vehicle has landed (or aborted) and rests on the floor stops early: it costs nothing more.
+    Flight i is the flight `Flight` gives with the same configs and seed, flown alone.
+
+    Keys of each dict (times in s from the start of the flight, W frame, SI units):
+      mission (str), seed (int), vehicle (str: the airframe's name),
+      duration_s: the flight's planned length; flown_s: simulated until it stopped (<= duration_s),
+      max_cross_track_error_m, rms_cross_track_error_m: the motion-capture ground track's distance from the
+          commanded path, from the first waypoint reached, while flying (as sim/scenario.py `mission_metrics`);
+          None for a mission without horizontal moves,
+      final_fsm_state (int, sim/guidance/waypoints.py ST_*), final_state (its name), land_reason ('' if none),
+      waypoint_arrival_s: list, per waypoint, of the first time the vehicle hovered at it (None: never),
+      all_waypoints_reached (bool),
+      max_tilt_deg: largest true tilt from vertical while the motors ran, deg,
+      max_height_m: largest true height, m,
+      final_position_m [x, y, z], final_speed_m_s, final_battery_v (true pack voltage), energy_used_j,
+      recording: a sim.recording.Recording of every `record_every`-th log row (only when record_every > 0).
+    """
+    # interim body (the batched engine replaces it): one flight at a time
+    from sim.guidance.waypoints import LAND_REASONS, STATE_NAMES
+    from sim.scenario import fly_mission, mission_metrics
+    out = []
+    for spec in specs:
+        mission, sim, gains = resolve(spec)
+        res = fly_mission(mission, sim, gains, seed=spec.seed, duration_s=duration_s, battery_soc=spec.battery_soc)
+        rec = res.recording
+        mm = mission_metrics(mission, rec)
+        st = int(rec["fsm_state"][-1])
+        m = {"mission": mission.name, "seed": spec.seed, "vehicle": sim.vehicle.name,
+             "duration_s": mm["duration_s"], "flown_s": mm["duration_s"],
+             "max_cross_track_error_m": mm.get("max_cross_track_error_m"),
+             "rms_cross_track_error_m": mm.get("rms_cross_track_error_m"),
+             "final_fsm_state": st, "final_state": STATE_NAMES[st],
+             "land_reason": LAND_REASONS[int(rec["land_reason"][-1])]}
+        if spec.record_every:
+            m["recording"] = rec.slice(np.arange(len(rec)) % spec.record_every == 0)
+        out.append(m)
+    return out
+
+
+def resolve(spec: FlightSpec) -> tuple[WaypointMission, SimConfig, GainsConfig]:
+    """The spec's mission and its final simulator and gains configs (mission overrides applied last)."""
+    mission = spec.mission if isinstance(spec.mission, WaypointMission) else load_waypoint_mission(spec.mission)
+    sim = spec.sim or load_sim_config(vehicle=spec.vehicle)
+    patch: dict = {}
+    for name, values in spec.effects.items():
+        _merge(patch, REGISTRY[name].to_patch(_with_nominal(name, values, sim), sim))
+    if spec.wind is not None:
+        _merge(patch, {"environment": {"wind": {"enabled": True, **spec.wind.model_dump()}}})
+    if spec.noise_scale != 1.0:
+        _merge(patch, {"sensors": _scaled_noise(sim, spec.noise_scale)})
+    sim = apply_overrides(sim, patch, "flight spec")
+    sim = apply_overrides(sim, spec.sim_overrides, "flight spec sim_overrides")
+    gains = apply_overrides(gains_for(sim.vehicle), spec.gains_overrides, "flight spec gains_overrides")
+    sim, gains = mission_configs(mission, sim, gains)
+    return mission, sim, gains
+
+
+def _merge(into: dict, patch: dict) -> None:
+    for k, v in patch.items():
+        if isinstance(v, dict) and isinstance(into.get(k), dict):
+            _merge(into[k], v)
+        else:
+            into[k] = v
+
+
+def _with_nominal(name: str, values: dict[str, float], sim: SimConfig) -> dict[str, float]:
+    """The effect's parameters, the ones not given at their nominal value; an unknown parameter is refused."""
+    params = {p.name: p.nominal for p in REGISTRY[name].params(sim)}
+    unknown = set(values) - set(params)
+    if unknown:
+        raise ValueError(f"effects.{name}: unknown parameter(s) {', '.join(sorted(unknown))} "
+                         f"(it has {', '.join(params)})")
+    return {**params, **values}
+
+
+def _scaled_noise(sim: SimConfig, k: float) -> dict:
+    """A sensors patch with every noise std (the fields named *noise*) multiplied by k."""
+    out: dict = {}
+    for section, model in sim.sensors:
+        if isinstance(model, Strict):
+            fields = {f: v * k for f, v in model if "noise" in f and isinstance(v, float)}
+            if fields:
+                out[section] = fields
+    return out
