@@ -9,14 +9,16 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 
 from pydantic import Field, field_validator
 
+from sim.batch import Fleet
 from sim.config import SimConfig, apply_overrides, load_sim_config
 from sim.control.gains import GainsConfig, gains_for
 from sim.effects import REGISTRY
 from sim.mission import WaypointMission, load_waypoint_mission, mission_configs
+from sim.recording import Recording
+from sim.scenario import mission_flight, recording_meta
 from sim.schema import Strict
 
 
@@ -79,25 +81,32 @@ def fly_fleet(specs: list[FlightSpec], duration_s: float | None = None) -> list[
       final_position_m [x, y, z], final_speed_m_s, final_battery_v (true pack voltage), energy_used_j,
       recording: a sim.recording.Recording of every `record_every`-th log row (only when record_every > 0).
     """
-    # interim body (the batched engine replaces it): one flight at a time
-    from sim.guidance.waypoints import LAND_REASONS, STATE_NAMES
-    from sim.scenario import fly_mission, mission_metrics
-    out = []
-    for spec in specs:
-        mission, sim, gains = resolve(spec)
-        res = fly_mission(mission, sim, gains, seed=spec.seed, duration_s=duration_s, battery_soc=spec.battery_soc)
-        rec = res.recording
-        mm = mission_metrics(mission, rec)
-        st = int(rec["fsm_state"][-1])
-        m = {"mission": mission.name, "seed": spec.seed, "vehicle": sim.vehicle.name,
-             "duration_s": mm["duration_s"], "flown_s": mm["duration_s"],
-             "max_cross_track_error_m": mm.get("max_cross_track_error_m"),
-             "rms_cross_track_error_m": mm.get("rms_cross_track_error_m"),
-             "final_fsm_state": st, "final_state": STATE_NAMES[st],
-             "land_reason": LAND_REASONS[int(rec["land_reason"][-1])]}
-        if spec.record_every:
-            m["recording"] = rec.slice(np.arange(len(rec)) % spec.record_every == 0)
-        out.append(m)
+    resolved = [resolve(s) for s in specs]
+    out: list[dict | None] = [None] * len(specs)
+    by_rotors: dict[int, list[int]] = {}
+    for i, (_, sim, _) in enumerate(resolved):
+        by_rotors.setdefault(sim.vehicle.n_rotors, []).append(i)
+    for idx in by_rotors.values():          # one fleet per rotor count (the stacked arrays share their shapes)
+        flights, n_ticks, events = [], [], []
+        for i in idx:
+            mission, sim, gains = resolved[i]
+            f = mission_flight(mission, sim, gains, specs[i].seed, specs[i].battery_soc)
+            duration = duration_s if duration_s is not None else mission.duration_s
+            phases = mission.throttle_phases(duration, f.dt)
+            flights.append(f)
+            n_ticks.append(sum(n for n, _ in phases))
+            events.append([(sum(n for n, _ in phases[:k]), "throttle", thr) for k, (_, thr) in enumerate(phases)])
+        fleet = Fleet(flights, n_ticks, events, [resolved[i][0].ground_path() for i in idx],
+                      [specs[i].record_every for i in idx])
+        fleet.run()
+        for j, i in enumerate(idx):
+            mission, sim, gains = resolved[i]
+            m = {"mission": mission.name, "seed": specs[i].seed, "vehicle": sim.vehicle.name,
+                 "duration_s": n_ticks[j] * float(fleet.dt[j]), **fleet.metrics(j)}
+            if specs[i].record_every:
+                m["recording"] = Recording.from_array(fleet.columns, fleet.log(j),
+                                                      recording_meta(mission, sim, gains, specs[i].seed))
+            out[i] = m
     return out
 
 

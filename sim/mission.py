@@ -12,6 +12,7 @@ import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
+import numpy as np
 from pydantic import Field, model_validator
 
 from sim.config import CONFIG_DIR, ConfigError, SimConfig, _Strict, apply_overrides, read_yaml, validate
@@ -23,6 +24,7 @@ MAX_WAYPOINTS = 1000         # the thesis' missions have under ten; each waypoin
 MAX_COORD_M = 100.0          # no lab is larger; the station checks its own flyable zone on top of this
 MAX_TIME_S = 3600.0
 MAX_SWEEP_VALUES = 50
+FLY_THROTTLE = 0.6           # the stick the operator holds after throttle-up (above the state machine's threshold)
 Coord = Annotated[float, Field(ge=-MAX_COORD_M, le=MAX_COORD_M)]
 
 
@@ -65,6 +67,21 @@ class WaypointMission(_Strict):
 
     def waypoint_list(self) -> list[Waypoint]:
         return [w.to_waypoint() for w in self.waypoints]
+
+    def throttle_phases(self, duration_s: float, dt: float) -> list[tuple[int, float]]:
+        """How the operator flies it: (ticks, throttle stick) phases, down until throttle_up_s, then up."""
+        n = int(round(duration_s / dt))
+        n0 = min(int(round(self.throttle_up_s / dt)), n)
+        return [(n0, 0.0), (n - n0, FLY_THROTTLE)]
+
+    def ground_path(self) -> np.ndarray | None:
+        """The commanded ground path (k, 2) in W, m: the waypoints where the vehicle moves horizontally
+        (repeats dropped); None if it never does (a hover or a climb has no cross-track error)."""
+        xy = np.array([[w.x_m, w.y_m] for w in self.waypoints])
+        moves = np.linalg.norm(np.diff(xy, axis=0), axis=1) > 1e-6
+        if not moves.any():
+            return None
+        return np.vstack([xy[0], xy[1:][moves]])
 
 
 def resolve_mission_path(name_or_path: str) -> Path:

@@ -31,39 +31,49 @@ class FlightResult:
     wall_s: float
 
 
+def mission_flight(mission: WaypointMission, sim: SimConfig, gains: GainsConfig, seed: int = 0,
+                   battery_soc: float = 1.0) -> Flight:
+    """The unflown Flight of a mission (its configs already patched by `mission_configs`)."""
+    return Flight(sim, gains, mission.waypoint_list(), seed=seed, land_at_end=mission.land_at_end,
+                  start_position=tuple(mission.start_position_m), battery_soc=battery_soc)
+
+
+def recording_meta(mission: WaypointMission, sim: SimConfig, gains: GainsConfig, seed: int) -> dict:
+    return {"vehicle": sim.vehicle.name, "source": "sim", "rate_hz": f"{1.0 / sim.settings.dt_s:g}",
+            "mission": mission.name, "controller": gains.controller, "seed": seed,
+            "integrator": sim.settings.integrator, "kinematics": sim.settings.kinematics}
+
+
 def fly_mission(mission: WaypointMission, sim: SimConfig | None = None, gains: GainsConfig | None = None,
                 seed: int = 0, duration_s: float | None = None, out_csv: Path | None = None,
                 progress=None, battery_soc: float = 1.0) -> FlightResult:
     """Fly the mission; optionally stream the recording to out_csv; return recording and metrics."""
     sim = sim or load_sim_config()
     sim, gains = mission_configs(mission, sim, gains or gains_for(sim.vehicle))
-    flight = Flight(sim, gains, mission.waypoint_list(), seed=seed, land_at_end=mission.land_at_end,
-                    start_position=tuple(mission.start_position_m), battery_soc=battery_soc)
+    flight = mission_flight(mission, sim, gains, seed, battery_soc)
     duration = duration_s if duration_s is not None else mission.duration_s
-    meta = {"vehicle": sim.vehicle.name, "source": "sim", "rate_hz": f"{1.0 / sim.settings.dt_s:g}",
-            "mission": mission.name, "controller": gains.controller, "seed": seed,
-            "integrator": sim.settings.integrator, "kinematics": sim.settings.kinematics}
+    meta = recording_meta(mission, sim, gains, seed)
     writer = RecordingWriter(out_csv, LOG_COLUMNS, meta) if out_csv else None
     chunks = []
     t0 = time.perf_counter()
+    dt = flight.dt
+    chunk = int(round(1.0 / dt))         # one simulated second per chunk
+    phases = mission.throttle_phases(duration, dt)
+    total = sum(n for n, _ in phases)
     try:
-        throttle_at = mission.throttle_up_s
-        # before the throttle goes up, then after: two phases with constant operator input
-        phases = [(min(throttle_at, duration), 0.0), (max(duration - throttle_at, 0.0), 0.6)]
-        done = 0.0
-        for length, throttle in phases:
+        done = 0
+        for ticks, throttle in phases:
             flight.set_input("throttle", throttle)
-            remaining = length
-            while remaining > 1e-9:
-                chunk = min(1.0, remaining)
-                rows = flight.run(chunk)
+            while ticks > 0:
+                n = min(chunk, ticks)
+                rows = flight.run(n * dt)
                 chunks.append(rows)
                 if writer:
                     writer.write_rows(rows)
-                remaining -= chunk
-                done += chunk
+                ticks -= n
+                done += n
                 if progress:
-                    progress(done, duration)
+                    progress(duration * done / total, duration)
     finally:
         if writer:
             writer.close()
@@ -76,13 +86,11 @@ def mission_metrics(mission: WaypointMission, rec: Recording) -> dict:
     steps = all_steps(rec)
     m: dict = {"mission": mission.name, "duration_s": float(rec["t"][-1] - rec["t"][0]), "steps": steps,
                "all_steps_settled": all(s["settled"] for s in steps)}
-    xy = np.array([[w.x_m, w.y_m] for w in mission.waypoints])
-    moves = np.linalg.norm(np.diff(xy, axis=0), axis=1) > 1e-6 if len(xy) > 1 else np.array([])
-    if moves.any():
+    path = mission.ground_path()
+    if path is not None:
         # from reaching the first waypoint onwards: the path the operator commanded
         reached = np.flatnonzero(rec["fsm_state"] >= 3)
         t_from = float(rec["t"][reached[0]]) if reached.size else float(rec["t"][0])
-        path = np.vstack([xy[0], xy[1:][moves]])
         ct = cross_track_error(rec, path, t_from)
         m["max_cross_track_error_m"] = float(ct.max()) if ct.size else None
         m["rms_cross_track_error_m"] = float(np.sqrt(np.mean(ct ** 2))) if ct.size else None

@@ -1,7 +1,8 @@
 """Sensor models (model.md "Sensors"), compiled: IMU, magnetometer, sonar, Optitrack, battery.
 
-All randomness comes in as pre-drawn noise rows (`NoiseSource`), so a run is
-reproducible from its seed and the compiled code keeps no hidden generator.
+All randomness comes in as noise rows drawn from a per-vehicle seeded generator
+(`NoiseSource`, `draw_noise_row`), so a run is reproducible from its seed and
+the compiled code keeps no hidden generator.
 
 Measurement vector y (indices below): accelerometer (body specific force,
 m/s^2), gyro (body rates, rad/s), magnetometer heading (rad), sonar (m),
@@ -97,29 +98,49 @@ def history_length(sp: np.ndarray) -> int:
 
 
 class NoiseSource:
-    """Seeded blocks of noise rows for the compiled sensors (one row per control tick)."""
+    """The seeded noise rows of one vehicle, one row per control tick (`draw_noise`).
+
+    Row k depends only on the seed and k, never on how the rows are taken (one at a time, in
+    blocks, or inside `sim/batch.py`'s fleet loop, which draws from the same generator).
+    """
 
     def __init__(self, seed: int, block: int = 4096):
-        self.rng = np.random.default_rng(seed)
+        self.gen = noise_generator(seed)
         self.block = block
-        self.rows = self._draw()
+        self.rows = np.empty((0, NNOISE))
         self.i = 0
 
-    def _draw(self) -> np.ndarray:
-        rows = self.rng.standard_normal((self.block, NNOISE))
-        rows[:, N_UNIFORM] = self.rng.random(self.block)
-        return rows
-
     def take(self, n: int) -> np.ndarray:
-        """The next n rows (a fresh block when the current one runs out)."""
-        if self.i + n > self.block:
-            if n > self.block:
-                self.block = n
-            self.rows = self._draw()
-            self.i = 0
+        """The next n rows (n, NNOISE)."""
+        if self.i + n > len(self.rows):
+            # a fresh block that starts with the rows drawn but not used yet: the stream stays in order
+            left = len(self.rows) - self.i
+            rows = np.empty((max(self.block, n), NNOISE))
+            rows[:left] = self.rows[self.i:]
+            draw_noise(self.gen, rows[left:])
+            self.rows, self.i = rows, 0
         out = self.rows[self.i:self.i + n]
         self.i += n
         return out
+
+
+def noise_generator(seed: int) -> np.random.Generator:
+    """The generator of one vehicle's noise stream (numpy's default PCG64, usable inside numba code)."""
+    return np.random.default_rng(seed)
+
+
+@njit(cache=True, error_model="numpy")
+def draw_noise_row(gen, row):
+    """One noise row (NOISE layout) from gen: standard normals, the N_UNIFORM slot uniform in [0, 1)."""
+    for j in range(NNOISE):
+        row[j] = gen.random() if j == N_UNIFORM else gen.standard_normal()
+
+
+@njit(cache=True, error_model="numpy")
+def draw_noise(gen, rows):
+    """Fill rows (n, NNOISE) in order, row by row."""
+    for k in range(rows.shape[0]):
+        draw_noise_row(gen, rows[k])
 
 
 @njit(cache=True, error_model="numpy")

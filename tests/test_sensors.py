@@ -103,3 +103,16 @@ def test_noise_source_is_seeded():
     a, b = S.NoiseSource(7), S.NoiseSource(7)
     assert np.array_equal(a.take(5000), b.take(5000))
     assert not np.array_equal(S.NoiseSource(8).take(10), S.NoiseSource(7).take(10))
+
+
+def test_noise_stream_is_independent_of_how_it_is_taken():
+    """Row k is a function of the seed and k: taken one by one, in blocks or across a refill, the same rows."""
+    whole = S.NoiseSource(3, block=64).take(200)
+    src = S.NoiseSource(3, block=64)
+    parts = np.vstack([src.take(1), src.take(60), src.take(5), src.take(100), src.take(34)])
+    assert np.array_equal(parts, whole)
+    # and it is numpy's generator drawn row by row: normals, the N_UNIFORM slot uniform
+    gen = np.random.default_rng(3)
+    for k in range(3):
+        row = [gen.random() if j == S.N_UNIFORM else gen.standard_normal() for j in range(S.NNOISE)]
+        assert np.array_equal(whole[k], row)
