@@ -21,17 +21,13 @@ from numba.typed import List
 
 from sim import layout as L
 from sim.dynamics import GROUND_EPS_M, battery_voltage
-from sim.flight import Flight, tick
+from sim import sensors as S
+from sim.flight import TICK_WS, Flight, tick
 from sim.guidance import waypoints as W
 from sim.layout import Layout
 from sim.sensors import NNOISE, draw_noise_row
 
-# the log columns the metrics read (their indices in a vehicle's log row are passed in, in this order)
-METRIC_INPUTS = Layout("metric_inputs", [
-    ("c_t", "t"), ("c_mocap_x", "mocap_x"), ("c_mocap_y", "mocap_y"), ("c_fsm", "fsm_state"),
-    ("c_wp", "wp_index"), ("c_true_z", "true_z"), ("c_roll", "true_roll"), ("c_pitch", "true_pitch"),
-])
-METRIC_INPUTS.export(globals(), prefix="_")
+_R22 = TICK_WS["rot"] + 8        # cos of the tilt: R[2, 2] of the tick's body-to-world rotation (row-major)
 
 # per-vehicle on-line metrics (compiled accumulators); cross-track as sim/scenario.py mission_metrics computes it:
 # from the first row with the vehicle hovering at a waypoint (all rows if it never does), while flying (state <= 4)
@@ -41,7 +37,7 @@ FLEET_METRICS = Layout("fleet_metrics", [
     ("ct_max_all", "max cross-track error over every flying row, m"), ("ct_sq_all", "sum of squares, m^2"),
     ("ct_n_all", "rows"),
     ("ct_max", "the same from the first waypoint reached on, m"), ("ct_sq", "m^2"), ("ct_n", "rows"),
-    ("max_tilt", "largest true tilt from vertical with the motors running, rad"),
+    ("min_cos_tilt", "smallest cosine of the true tilt from vertical with the motors running"),
     ("max_height", "largest true height, m"),
     ("e0", "battery energy drawn at the start, J"),
 ])
@@ -62,21 +58,23 @@ def _cross_track(px, py, path, n):
 
 
 @njit(cache=True, error_model="numpy")
-def _accumulate(row, ci, acc, arrival, path, npath):
-    """Fold one log row into the vehicle's metrics (FLEET_METRICS) and waypoint arrival times."""
-    st = row[ci[_C_FSM]]
-    t = row[ci[_C_T]]
+def _accumulate(x, y, fm, ws, dt, z0, acc, arrival, path, npath):
+    """Fold the tick just run into the vehicle's metrics (FLEET_METRICS) and waypoint arrival times.
+
+    What the tick's log row would hold: its time fm_t - dt, the state machine after it, the motion capture
+    it sampled, the true attitude at its start (ws's rotation, R22 = cos tilt) and z0, the height it started at.
+    """
+    st = fm[W.FM_STATE]
     if st == W.ST_HOVER:
-        k = int(row[ci[_C_WP]])
+        k = int(fm[W.FM_WP])
         if math.isnan(arrival[k]):
-            arrival[k] = t
+            arrival[k] = fm[W.FM_T] - dt
     if st >= W.ST_HOVER:
         acc[_REACHED] = 1.0
     if W.ST_TAKEOFF <= st <= W.ST_LANDING:
-        c = math.cos(row[ci[_C_ROLL]]) * math.cos(row[ci[_C_PITCH]])
-        acc[_MAX_TILT] = max(acc[_MAX_TILT], math.acos(min(max(c, -1.0), 1.0)))
-    acc[_MAX_HEIGHT] = max(acc[_MAX_HEIGHT], row[ci[_C_TRUE_Z]])
-    px, py = row[ci[_C_MOCAP_X]], row[ci[_C_MOCAP_Y]]
+        acc[_MIN_COS_TILT] = min(acc[_MIN_COS_TILT], ws[_R22])
+    acc[_MAX_HEIGHT] = max(acc[_MAX_HEIGHT], z0)
+    px, py = y[S.MOCAP_X], y[S.MOCAP_Y]
     if npath >= 2 and st <= W.ST_CONT_HOVER and not (math.isnan(px) or math.isnan(py)):
         d = _cross_track(px, py, path, npath)
         acc[_CT_MAX_ALL] = max(acc[_CT_MAX_ALL], d)
@@ -104,7 +102,7 @@ def _resting(x, fm):
 
 @njit(cache=True, error_model="numpy")
 def run_fleet(plant, sensor, world, fsw, nwp, gens, dt, method, n_ticks, events, n_events, next_event,
-              paths, n_path, ci, acc, arrival, log_every, log_slot, logs, log_n, row, noise, n_run):
+              paths, n_path, acc, arrival, log_every, log_slot, logs, log_n, no_row, noise, n_run):
     """Up to n_run more ticks of every vehicle that has not finished (n_ticks) or stopped (resting).
 
     The stacked arrays: plant (X, P, WS, RK), sensor (SP, HIST, SS, Y), world (WIND, GUST),
@@ -112,9 +110,9 @@ def run_fleet(plant, sensor, world, fsw, nwp, gens, dt, method, n_ticks, events,
     waypoints.  gens: each vehicle's noise generator.  events (N, E, 3): operator inputs as rows
     (tick, input slot, value), applied before that tick, n_events[i] of them, next_event[i] the next one.
     paths (N, K, 2) / n_path: the commanded ground path of the cross-track metric (n_path < 2: none).
-    ci: the log-row index of each METRIC_INPUTS column.  acc (N, FLEET_METRICS), arrival (N, max waypoints):
-    the metrics.  log_every[i] > 0 keeps every k-th row of vehicle i in logs[log_slot[i]] (log_n rows so far).
-    row, noise: scratch of one log row and one noise row.
+    acc (N, FLEET_METRICS), arrival (N, max waypoints): the metrics.  log_every[i] > 0 keeps every k-th log
+    row of vehicle i in logs[log_slot[i]] (log_n rows so far); the other ticks write none (no_row, empty).
+    noise: scratch of one noise row.
     """
     X, P, WS, RK = plant
     SP, HIST, SS, Y = sensor
@@ -136,11 +134,13 @@ def run_fleet(plant, sensor, world, fsw, nwp, gens, dt, method, n_ticks, events,
                 INP[i, int(events[i, next_event[i], 1])] = events[i, next_event[i], 2]
                 next_event[i] += 1
             draw_noise_row(gen, noise)
-            tick(pl, se, wo, fs, noise, row, dt[i], method[i])
-            _accumulate(row, ci, acc[i], arrival[i], paths[i], n_path[i])
+            z0 = X[i, L.Z]
             if log_every[i] > 0 and k % log_every[i] == 0:
-                logs[log_slot[i], log_n[i]] = row
+                tick(pl, se, wo, fs, noise, logs[log_slot[i], log_n[i]], dt[i], method[i])
                 log_n[i] += 1
+            else:
+                tick(pl, se, wo, fs, noise, no_row, dt[i], method[i])
+            _accumulate(X[i], Y[i], FM[i], WS[i], dt[i], z0, acc[i], arrival[i], paths[i], n_path[i])
             acc[i, _TICKS] = k + 1
             if _resting(X[i], FM[i]):
                 acc[i, _STOPPED] = 1.0
@@ -200,8 +200,9 @@ class Fleet:
         for i, p in enumerate(pts):
             self.paths[i, :len(p)] = p
         self.n_path = np.array([len(p) for p in pts], dtype=np.int64)
-        self.ci = np.array([self.columns.index(s.doc) for s in METRIC_INPUTS.slots.values()], dtype=np.int64)
         self.acc = np.zeros((n, _NMET))
+        self.acc[:, _MIN_COS_TILT] = 1.0
+        self.acc[:, _MAX_HEIGHT] = -np.inf
         self.acc[:, _E0] = self.plant[0][:, L.E]
         self.arrival = np.full((n, max(1, int(self.nwp.max()))), np.nan)
         self.log_every = np.zeros(n, dtype=np.int64) if log_every is None else np.asarray(log_every, np.int64)
@@ -211,7 +212,7 @@ class Fleet:
         rows = max([-(-int(self.n_ticks[i]) // int(self.log_every[i])) for i in logged], default=0)
         self.logs = np.zeros((max(1, len(logged)), rows, len(self.columns)))
         self.log_n = np.zeros(n, dtype=np.int64)
-        self._row = np.empty(len(self.columns))
+        self._no_row = np.empty(0)
         self._noise = np.empty(NNOISE)
 
     @property
@@ -223,8 +224,8 @@ class Fleet:
         """Fly every vehicle up to n_ticks more ticks (None: to its end)."""
         n_run = int(self.n_ticks.max()) if n_ticks is None else int(n_ticks)
         run_fleet(self.plant, self.sensor, self.world, self.fsw, self.nwp, self.gens, self.dt, self.method,
-                  self.n_ticks, self.events, self.n_events, self.next_event, self.paths, self.n_path, self.ci,
-                  self.acc, self.arrival, self.log_every, self.log_slot, self.logs, self.log_n, self._row,
+                  self.n_ticks, self.events, self.n_events, self.next_event, self.paths, self.n_path,
+                  self.acc, self.arrival, self.log_every, self.log_slot, self.logs, self.log_n, self._no_row,
                   self._noise, n_run)
 
     @property
@@ -255,7 +256,7 @@ class Fleet:
             "final_fsm_state": st, "final_state": W.STATE_NAMES[st],
             "land_reason": W.LAND_REASONS[int(fm[W.FM_LAND_REASON])],
             "waypoint_arrival_s": arr, "all_waypoints_reached": all(v is not None for v in arr),
-            "max_tilt_deg": math.degrees(a[_MAX_TILT]), "max_height_m": float(a[_MAX_HEIGHT]),
+            "max_tilt_deg": math.degrees(math.acos(min(max(a[_MIN_COS_TILT], -1.0), 1.0))), "max_height_m": float(a[_MAX_HEIGHT]),
             "final_position_m": [float(v) for v in x[L.X:L.Z + 1]],
             "final_speed_m_s": float(np.linalg.norm(x[L.VX:L.VZ + 1])),
             "final_battery_v": float(battery_voltage(x[L.E], self.plant[1][i])),

@@ -135,7 +135,7 @@ def tick(plant, sensor, world, fsw, noise, log, dt, method):
       world  = (wp, gust)            wind parameters, gust state
       fsw    = (g, m, fp, fm, wps, inp, u)   gains, memory, state machine parameters and memory,
                                              waypoints, operator inputs, motor commands
-    noise: this tick's noise row; log: this tick's log row (written).
+    noise: this tick's noise row; log: this tick's log row (written; an empty array: none).
     """
     x, p, ws, rk = plant
     sp, hist, ss, y = sensor
@@ -208,59 +208,61 @@ def tick(plant, sensor, world, fsw, noise, log, dt, method):
         h_cmd = 0.0
     mix(u_th, u_phi, u_theta, u_psi, g, enabled, u)
 
-    # --- log the row of this tick (the true attitude at the tick's start, before the plant step)
+    # --- log the row of this tick (the true attitude at the tick's start, before the plant step);
+    # an empty log array asks for no row (the fleet keeps on-line metrics instead, sim/batch.py)
     j = 0
-    nrot = int(p[L.NROT])
-    log[j] = fm[W.FM_T] - dt; j += 1
-    for i in range(nrot):
-        log[j] = u[i]; j += 1
-    for i in range(3):
-        log[j] = y[S.GYRO_X + i]; j += 1
-    for i in range(3):
-        log[j] = y[S.ACC_X + i]; j += 1
-    for i in range(6):
-        log[j] = y[S.MOCAP_X + i]; j += 1
-    log[j] = y[S.SONAR]; j += 1
-    log[j] = y[S.BATTERY_V]; j += 1
-    log[j] = y[S.MAG_HEADING]; j += 1
-    log[j] = fo[W.FO_CMD_X]; j += 1
-    log[j] = fo[W.FO_CMD_Y]; j += 1
-    log[j] = fo[W.FO_CMD_H]; j += 1
-    log[j] = fo[W.FO_CMD_YAW]; j += 1
-    log[j] = roll_c; j += 1
-    log[j] = pitch_c; j += 1
-    log[j] = h_cmd; j += 1
-    log[j] = m[M.M_PHI]; j += 1
-    log[j] = m[M.M_THETA]; j += 1
-    log[j] = m[M.M_VX]; j += 1
-    log[j] = m[M.M_VY]; j += 1
-    log[j] = m[M.M_VZ]; j += 1
-    log[j] = u_th; j += 1
-    log[j] = u_phi; j += 1
-    log[j] = u_theta; j += 1
-    log[j] = u_psi; j += 1
-    log[j] = inp[W.IN_THROTTLE]; j += 1
-    log[j] = fm[W.FM_STATE]; j += 1
-    log[j] = fm[W.FM_WP]; j += 1
-    log[j] = inp[W.IN_GUIDANCE]; j += 1
-    log[j] = 1.0 if y[S.MOCAP_VALID] < 0.5 else 0.0; j += 1
-    log[j] = 1.0 if inp[W.IN_LINK_TIMEOUT] > 0.5 else 0.0; j += 1
-    st = fm[W.FM_STATE]
-    log[j] = 1.0 if (st == W.ST_LANDING or st == W.ST_LANDED) else 0.0; j += 1
-    log[j] = fm[W.FM_LAND_REASON]; j += 1
-    for i in range(6):
-        log[j] = x[L.X + i]; j += 1
-    log[j] = phi; j += 1
-    log[j] = theta; j += 1
-    log[j] = psi_true; j += 1
-    for i in range(3):
-        log[j] = x[L.P + i]; j += 1
-    for i in range(nrot):
-        log[j] = x[L.V1 + i]; j += 1
-    frac = min(x[L.E] / p[L.E_CAP], 1.0)
-    log[j] = p[L.V_FULL] - (p[L.V_FULL] - p[L.V_EMPTY]) * frac; j += 1
-    log[j] = f_ext[0]; j += 1
-    log[j] = f_ext[1]; j += 1
+    if log.shape[0] > 0:
+        nrot = int(p[L.NROT])
+        log[j] = fm[W.FM_T] - dt; j += 1
+        for i in range(nrot):
+            log[j] = u[i]; j += 1
+        for i in range(3):
+            log[j] = y[S.GYRO_X + i]; j += 1
+        for i in range(3):
+            log[j] = y[S.ACC_X + i]; j += 1
+        for i in range(6):
+            log[j] = y[S.MOCAP_X + i]; j += 1
+        log[j] = y[S.SONAR]; j += 1
+        log[j] = y[S.BATTERY_V]; j += 1
+        log[j] = y[S.MAG_HEADING]; j += 1
+        log[j] = fo[W.FO_CMD_X]; j += 1
+        log[j] = fo[W.FO_CMD_Y]; j += 1
+        log[j] = fo[W.FO_CMD_H]; j += 1
+        log[j] = fo[W.FO_CMD_YAW]; j += 1
+        log[j] = roll_c; j += 1
+        log[j] = pitch_c; j += 1
+        log[j] = h_cmd; j += 1
+        log[j] = m[M.M_PHI]; j += 1
+        log[j] = m[M.M_THETA]; j += 1
+        log[j] = m[M.M_VX]; j += 1
+        log[j] = m[M.M_VY]; j += 1
+        log[j] = m[M.M_VZ]; j += 1
+        log[j] = u_th; j += 1
+        log[j] = u_phi; j += 1
+        log[j] = u_theta; j += 1
+        log[j] = u_psi; j += 1
+        log[j] = inp[W.IN_THROTTLE]; j += 1
+        log[j] = fm[W.FM_STATE]; j += 1
+        log[j] = fm[W.FM_WP]; j += 1
+        log[j] = inp[W.IN_GUIDANCE]; j += 1
+        log[j] = 1.0 if y[S.MOCAP_VALID] < 0.5 else 0.0; j += 1
+        log[j] = 1.0 if inp[W.IN_LINK_TIMEOUT] > 0.5 else 0.0; j += 1
+        st = fm[W.FM_STATE]
+        log[j] = 1.0 if (st == W.ST_LANDING or st == W.ST_LANDED) else 0.0; j += 1
+        log[j] = fm[W.FM_LAND_REASON]; j += 1
+        for i in range(6):
+            log[j] = x[L.X + i]; j += 1
+        log[j] = phi; j += 1
+        log[j] = theta; j += 1
+        log[j] = psi_true; j += 1
+        for i in range(3):
+            log[j] = x[L.P + i]; j += 1
+        for i in range(nrot):
+            log[j] = x[L.V1 + i]; j += 1
+        frac = min(x[L.E] / p[L.E_CAP], 1.0)
+        log[j] = p[L.V_FULL] - (p[L.V_FULL] - p[L.V_EMPTY]) * frac; j += 1
+        log[j] = f_ext[0]; j += 1
+        log[j] = f_ext[1]; j += 1
 
     # --- plant: one step with the new PWM
     step_ws(x, u, f_ext, p, dt, method, rk)

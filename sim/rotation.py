@@ -93,5 +93,8 @@ def euler_from_quat(w, x, y, z):
 
 @njit(cache=True, error_model="numpy")
 def wrap_angle(a):
-    """Wrap to (-pi, pi]."""
+    """Wrap to (-pi, pi]; an angle already in range is returned as it is (exactly, and without the
+    three transcendental calls: the control tick wraps several angles, nearly always in range)."""
+    if -math.pi < a <= math.pi:
+        return a
     return math.atan2(math.sin(a), math.cos(a))

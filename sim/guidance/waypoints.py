@@ -24,6 +24,7 @@ from pydantic import Field, model_validator
 
 from sim.config import CONFIG_DIR, _Strict, load
 from sim.layout import Layout
+from sim.rotation import wrap_angle
 
 
 
@@ -287,8 +288,7 @@ def fsm_step(fm, fp, wps, inp, pos_x, pos_y, height, yaw, mocap_age, dt, out):
     out[FO_CMD_H] = ch
     # heading slews at a bounded rate: a 120 deg step would spin the vehicle past the gyro's
     # +-75 deg/s range, where the yaw damper goes blind and the turn overshoots
-    dyaw = math.atan2(math.sin(cyaw - fm[FM_CMD_YAW]), math.cos(cyaw - fm[FM_CMD_YAW]))
+    dyaw = wrap_angle(cyaw - fm[FM_CMD_YAW])
     ystep = fp[FP_HDG_RATE] * dt
-    fm[FM_CMD_YAW] = math.atan2(math.sin(fm[FM_CMD_YAW] + _clip(dyaw, -ystep, ystep)),
-                                math.cos(fm[FM_CMD_YAW] + _clip(dyaw, -ystep, ystep)))
+    fm[FM_CMD_YAW] = wrap_angle(fm[FM_CMD_YAW] + _clip(dyaw, -ystep, ystep))
     out[FO_CMD_YAW] = fm[FM_CMD_YAW]

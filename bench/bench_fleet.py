@@ -1,0 +1,109 @@
+"""Closed-loop fleet throughput: vehicle-steps per second at N = 1, 10, 100, 1000 against one Flight.
+
+    NUMBA_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python bench/bench_fleet.py [--seconds 10] [--sizes 1,10,100,1000]
+
+Every vehicle flies the hover mission's take-off and hover with sensors, noise and the full flight software
+(`sim/batch.py` `Fleet`: exactly `sim.flight.tick` per vehicle, in one compiled call); each vehicle has its
+own seed, and every fourth a weak rotor and wind, so the fleet is not N copies of one flight.  The baseline
+is the single-vehicle compiled loop (`Flight.run`, one log row per tick) in the same run.  Compile time is
+measured apart (the first call of each, in this process).  Rates are best of --repeats; both wall clock
+and this thread's CPU time are printed (the machine is shared: CPU time is what the code costs, wall clock
+what a user waits), with the load average.  Nothing here is asserted.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from sim.fleet import FlightSpec, resolve  # noqa: E402
+from sim.mission import FLY_THROTTLE  # noqa: E402
+from sim.scenario import mission_flight  # noqa: E402
+
+MISSION = "hover"
+TAKEOFF_S = 7.0          # throttle up at 0, airborne and hovering by then: the timed part is steady flight
+
+
+def _configs(n: int):
+    """n (mission, sim, gains, seed): every fourth vehicle with a 5 % weak rotor 3 and a 0.1 N wind."""
+    odd = resolve(FlightSpec(mission=MISSION, effects={"motor_gain_mismatch": {"d3": -0.05}}, wind={"fx_n": 0.1}))
+    plain = resolve(FlightSpec(mission=MISSION))
+    return [(*(odd if i % 4 == 3 else plain), i) for i in range(n)]
+
+
+def _timed(fn) -> tuple[float, float]:
+    w0, c0 = time.perf_counter(), time.thread_time()
+    fn()
+    return time.perf_counter() - w0, time.thread_time() - c0
+
+
+def fleet_rate(n: int, seconds: float, repeats: int) -> tuple[float, float]:
+    """Best (wall, cpu) vehicle-steps/s of a fleet of n flying `seconds` after take-off."""
+    from sim.batch import Fleet
+    configs = _configs(n)
+    best_w = best_c = 0.0
+    for _ in range(repeats):
+        flights = [mission_flight(m, s, g, seed) for m, s, g, seed in configs]
+        dt = flights[0].dt
+        ticks = int(round((TAKEOFF_S + seconds) / dt))
+        fleet = Fleet(flights, [ticks] * n, [[(0, "throttle", FLY_THROTTLE)]] * n)
+        fleet.run(int(round(TAKEOFF_S / dt)))     # take off and settle: not timed
+        before = fleet.steps
+        wall, cpu = _timed(fleet.run)
+        steps = fleet.steps - before
+        best_w, best_c = max(best_w, steps / wall), max(best_c, steps / cpu)
+    return best_w, best_c
+
+
+def single_rate(seconds: float, repeats: int) -> tuple[float, float]:
+    """Best (wall, cpu) steps/s of one Flight's compiled run() (log row per tick), after take-off."""
+    f = mission_flight(*_configs(1)[0])
+    f.set_input("throttle", FLY_THROTTLE)
+    f.run(TAKEOFF_S)
+    n = int(round(seconds / f.dt))
+    best_w = best_c = 0.0
+    for _ in range(repeats):
+        wall, cpu = _timed(lambda: f.run(seconds))
+        best_w, best_c = max(best_w, n / wall), max(best_c, n / cpu)
+    return best_w, best_c
+
+
+def compile_times() -> tuple[float, float]:
+    """Seconds of the first call of Flight.run and of Fleet.run in this process (cached or compiled)."""
+    from sim.batch import Fleet
+    config = _configs(1)[0]
+    f = mission_flight(*config)
+    single, _ = _timed(lambda: f.run(0.005))
+    fleet = Fleet([mission_flight(*config)], [1])
+    batch, _ = _timed(lambda: fleet.run(1))
+    return single, batch
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds timed per vehicle")
+    ap.add_argument("--sizes", default="1,10,100,1000")
+    ap.add_argument("--repeats", type=int, default=3)
+    a = ap.parse_args()
+    sizes = [int(s) for s in a.sizes.split(",")]
+    print(f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', '(unset: all cores)')}  "
+          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', '(unset)')}  "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    c_single, c_fleet = compile_times()
+    print(f"first call (compile or cache load): Flight.run {c_single:.1f} s, Fleet.run {c_fleet:.1f} s")
+    base_w, base_c = single_rate(a.seconds, a.repeats)
+    print(f"{'case':40s} {'wall steps/s':>14s} {'cpu steps/s':>14s} {'x single (cpu)':>15s}")
+    print(f"{'single Flight.run (baseline)':40s} {base_w:14.0f} {base_c:14.0f} {1.0:15.2f}")
+    for n in sizes:
+        w, c = fleet_rate(n, a.seconds, a.repeats if n < 1000 else max(1, a.repeats - 1))
+        print(f"{f'Fleet, N = {n}':40s} {w:14.0f} {c:14.0f} {c / base_c:15.2f}")
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
+
+
+if __name__ == "__main__":
+    main()
