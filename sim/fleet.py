@@ -13,9 +13,10 @@ from typing import Any
 from pydantic import Field, field_validator
 
 from sim.batch import Fleet
-from sim.config import SimConfig, apply_overrides, load_sim_config
+from sim.config import SimConfig, apply_overrides, load_sim_config, merge_patch
 from sim.control.gains import GainsConfig, gains_for
 from sim.effects import REGISTRY
+from sim.guidance.waypoints import load_fsm_config
 from sim.mission import WaypointMission, load_waypoint_mission, mission_configs
 from sim.recording import Recording
 from sim.scenario import mission_flight, recording_meta
@@ -81,7 +82,9 @@ def fly_fleet(specs: list[FlightSpec], duration_s: float | None = None) -> list[
       final_position_m [x, y, z], final_speed_m_s, final_battery_v (true pack voltage), energy_used_j,
       recording: a sim.recording.Recording of every `record_every`-th log row (only when record_every > 0).
     """
-    resolved = [resolve(s) for s in specs]
+    cache: dict = {}
+    resolved = [resolve(s, cache) for s in specs]
+    fsm = load_fsm_config()
     out: list[dict | None] = [None] * len(specs)
     by_rotors: dict[int, list[int]] = {}
     for i, (_, sim, _) in enumerate(resolved):
@@ -90,7 +93,7 @@ def fly_fleet(specs: list[FlightSpec], duration_s: float | None = None) -> list[
         flights, n_ticks, events = [], [], []
         for i in idx:
             mission, sim, gains = resolved[i]
-            f = mission_flight(mission, sim, gains, specs[i].seed, specs[i].battery_soc)
+            f = mission_flight(mission, sim, gains, specs[i].seed, specs[i].battery_soc, fsm)
             duration = duration_s if duration_s is not None else mission.duration_s
             phases = mission.throttle_phases(duration, f.dt)
             flights.append(f)
@@ -110,30 +113,37 @@ def fly_fleet(specs: list[FlightSpec], duration_s: float | None = None) -> list[
     return out
 
 
-def resolve(spec: FlightSpec) -> tuple[WaypointMission, SimConfig, GainsConfig]:
-    """The spec's mission and its final simulator and gains configs (mission overrides applied last)."""
-    mission = spec.mission if isinstance(spec.mission, WaypointMission) else load_waypoint_mission(spec.mission)
-    sim = spec.sim or load_sim_config(vehicle=spec.vehicle)
+def resolve(spec: FlightSpec, cache: dict | None = None) -> tuple[WaypointMission, SimConfig, GainsConfig]:
+    """The spec's mission and its final simulator and gains configs (mission overrides applied last).
+
+    cache: a dict kept across calls so that files shared by many specs (missions, vehicles, gains) are
+    read once."""
+    cache = {} if cache is None else cache
+
+    def once(key, load):
+        if key not in cache:
+            cache[key] = load()
+        return cache[key]
+
+    # specs that differ only in what the Flight takes directly (seed, battery, recording) share their configs
+    key = ("resolved", spec.model_dump_json(exclude={"seed", "battery_soc", "record_every"}))
+    if key in cache:
+        return cache[key]
+    mission = spec.mission if isinstance(spec.mission, WaypointMission) else \
+        once(("mission", spec.mission), lambda: load_waypoint_mission(spec.mission))
+    sim = spec.sim or once(("vehicle", spec.vehicle), lambda: load_sim_config(vehicle=spec.vehicle))
     patch: dict = {}
     for name, values in spec.effects.items():
-        _merge(patch, REGISTRY[name].to_patch(_with_nominal(name, values, sim), sim))
+        patch = merge_patch(patch, REGISTRY[name].to_patch(_with_nominal(name, values, sim), sim))
     if spec.wind is not None:
-        _merge(patch, {"environment": {"wind": {"enabled": True, **spec.wind.model_dump()}}})
+        patch = merge_patch(patch, {"environment": {"wind": {"enabled": True, **spec.wind.model_dump()}}})
     if spec.noise_scale != 1.0:
-        _merge(patch, {"sensors": _scaled_noise(sim, spec.noise_scale)})
-    sim = apply_overrides(sim, patch, "flight spec")
-    sim = apply_overrides(sim, spec.sim_overrides, "flight spec sim_overrides")
-    gains = apply_overrides(gains_for(sim.vehicle), spec.gains_overrides, "flight spec gains_overrides")
-    sim, gains = mission_configs(mission, sim, gains)
-    return mission, sim, gains
-
-
-def _merge(into: dict, patch: dict) -> None:
-    for k, v in patch.items():
-        if isinstance(v, dict) and isinstance(into.get(k), dict):
-            _merge(into[k], v)
-        else:
-            into[k] = v
+        patch = merge_patch(patch, {"sensors": _scaled_noise(sim, spec.noise_scale)})
+    sim = apply_overrides(sim, merge_patch(patch, spec.sim_overrides), "flight spec")
+    base_gains = once(("gains", sim.vehicle.gains_file), lambda: gains_for(sim.vehicle))
+    gains = apply_overrides(base_gains, spec.gains_overrides, "flight spec gains_overrides")
+    cache[key] = (mission, *mission_configs(mission, sim, gains))
+    return cache[key]
 
 
 def _with_nominal(name: str, values: dict[str, float], sim: SimConfig) -> dict[str, float]:

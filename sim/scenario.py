@@ -32,10 +32,11 @@ class FlightResult:
 
 
 def mission_flight(mission: WaypointMission, sim: SimConfig, gains: GainsConfig, seed: int = 0,
-                   battery_soc: float = 1.0) -> Flight:
-    """The unflown Flight of a mission (its configs already patched by `mission_configs`)."""
+                   battery_soc: float = 1.0, fsm=None) -> Flight:
+    """The unflown Flight of a mission (its configs already patched by `mission_configs`); fsm: the state
+    machine's config (None: configs/guidance/waypoint_fsm.yaml, read again)."""
     return Flight(sim, gains, mission.waypoint_list(), seed=seed, land_at_end=mission.land_at_end,
-                  start_position=tuple(mission.start_position_m), battery_soc=battery_soc)
+                  start_position=tuple(mission.start_position_m), battery_soc=battery_soc, fsm=fsm)
 
 
 def recording_meta(mission: WaypointMission, sim: SimConfig, gains: GainsConfig, seed: int) -> dict:

@@ -14,6 +14,8 @@ algebraic Riccati equation with Q = diag(q) and R = r.
 """
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.linalg import solve_continuous_are
 
@@ -36,6 +38,14 @@ def attitude_model(vehicle: VehicleConfig, axis: str) -> tuple[np.ndarray, np.nd
 
 def lqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Continuous-time LQR gain K (u = -K x)."""
+    mats = [np.ascontiguousarray(M, dtype=float) for M in (A, B, Q, R)]
+    return _lqr_of(*((M.shape, M.tobytes()) for M in mats)).copy()
+
+
+@lru_cache(maxsize=256)
+def _lqr_of(*mats) -> np.ndarray:
+    """The gain for matrices given as (shape, bytes): a campaign builds thousands of vehicles from a few designs."""
+    A, B, Q, R = (np.frombuffer(b).reshape(shape) for shape, b in mats)
     P = solve_continuous_are(A, B, Q, R)
     return np.linalg.solve(R, B.T @ P)
 
