@@ -121,29 +121,30 @@ def run_fleet(plant, sensor, world, fsw, nwp, gens, dt, method, n_ticks, events,
     for i in range(X.shape[0]):
         if acc[i, _STOPPED] > 0.0 or acc[i, _TICKS] >= n_ticks[i]:
             continue
-        pl = (X[i], P[i], WS[i], RK[i])
-        se = (SP[i], HIST[i], SS[i], Y[i])
+        x, ws, y, fm, inp, a, arr = X[i], WS[i], Y[i], FM[i], INP[i], acc[i], arrival[i]
+        pl = (x, P[i], ws, RK[i])
+        se = (SP[i], HIST[i], SS[i], y)
         wo = (WIND[i], GUST[i])
-        fs = (G[i], M[i], FP[i], FM[i], WPS[i, :nwp[i]], INP[i], U[i])
-        gen = gens[i]
+        fs = (G[i], M[i], FP[i], fm, WPS[i, :nwp[i]], inp, U[i])
+        gen, path, npath, dti, mi, every = gens[i], paths[i], n_path[i], dt[i], method[i], log_every[i]
         for _ in range(n_run):
-            k = int(acc[i, _TICKS])
+            k = int(a[_TICKS])
             if k >= n_ticks[i]:
                 break
             while next_event[i] < n_events[i] and events[i, next_event[i], 0] <= k:
-                INP[i, int(events[i, next_event[i], 1])] = events[i, next_event[i], 2]
+                inp[int(events[i, next_event[i], 1])] = events[i, next_event[i], 2]
                 next_event[i] += 1
             draw_noise_row(gen, noise)
-            z0 = X[i, L.Z]
-            if log_every[i] > 0 and k % log_every[i] == 0:
-                tick(pl, se, wo, fs, noise, logs[log_slot[i], log_n[i]], dt[i], method[i])
+            z0 = x[L.Z]
+            if every > 0 and k % every == 0:
+                tick(pl, se, wo, fs, noise, logs[log_slot[i], log_n[i]], dti, mi)
                 log_n[i] += 1
             else:
-                tick(pl, se, wo, fs, noise, no_row, dt[i], method[i])
-            _accumulate(X[i], Y[i], FM[i], WS[i], dt[i], z0, acc[i], arrival[i], paths[i], n_path[i])
-            acc[i, _TICKS] = k + 1
-            if _resting(X[i], FM[i]):
-                acc[i, _STOPPED] = 1.0
+                tick(pl, se, wo, fs, noise, no_row, dti, mi)
+            _accumulate(x, y, fm, ws, dti, z0, a, arr, path, npath)
+            a[_TICKS] = k + 1
+            if _resting(x, fm):
+                a[_STOPPED] = 1.0
                 break
 
 
