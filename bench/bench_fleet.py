@@ -5,7 +5,9 @@
 Every vehicle flies the hover mission's take-off and hover with sensors, noise and the full flight software
 (`sim/batch.py` `Fleet`: exactly `sim.flight.tick` per vehicle, in one compiled call); each vehicle has its
 own seed, and every fourth a weak rotor and wind, so the fleet is not N copies of one flight.  The baseline
-is the single-vehicle compiled loop (`Flight.run`, one log row per tick) in the same run.  Compile time is
+is the single-vehicle compiled loop (`Flight.run`, one log row per tick) in the same run; for scale, also
+flights flown one at a time as `qball sim` flies them (`fly_mission`: take-off included, recording and
+`mission_metrics`), what a campaign would do without the fleet.  Compile time is
 measured apart (the first call of each, in this process).  Rates are best of --repeats; both wall clock
 and this thread's CPU time are printed (the machine is shared: CPU time is what the code costs, wall clock
 what a user waits), with the load average.  Nothing here is asserted.
@@ -73,6 +75,18 @@ def single_rate(seconds: float, repeats: int) -> tuple[float, float]:
     return best_w, best_c
 
 
+def per_flight_rate(n: int, seconds: float) -> tuple[float, float]:
+    """(wall, cpu) vehicle-steps/s of n flights flown one after the other the way `qball sim` does
+    (sim/scenario.py fly_mission: recording kept, then mission_metrics): a campaign's loop without the fleet."""
+    from sim.scenario import fly_mission
+    configs = _configs(n)
+    dt = configs[0][1].settings.dt_s
+    duration = TAKEOFF_S + seconds
+    wall, cpu = _timed(lambda: [fly_mission(m, s, g, seed, duration) for m, s, g, seed in configs])
+    steps = n * int(round(duration / dt))
+    return steps / wall, steps / cpu
+
+
 def compile_times() -> tuple[float, float]:
     """Seconds of the first call of Flight.run and of Fleet.run in this process (cached or compiled)."""
     from sim.batch import Fleet
@@ -99,6 +113,8 @@ def main():
     base_w, base_c = single_rate(a.seconds, a.repeats)
     print(f"{'case':40s} {'wall steps/s':>14s} {'cpu steps/s':>14s} {'x single (cpu)':>15s}")
     print(f"{'single Flight.run (baseline)':40s} {base_w:14.0f} {base_c:14.0f} {1.0:15.2f}")
+    w, c = per_flight_rate(10, a.seconds)
+    print(f"{'10 x fly_mission (recording + metrics)':40s} {w:14.0f} {c:14.0f} {c / base_c:15.2f}")
     for n in sizes:
         w, c = fleet_rate(n, a.seconds, a.repeats if n < 1000 else max(1, a.repeats - 1))
         print(f"{f'Fleet, N = {n}':40s} {w:14.0f} {c:14.0f} {c / base_c:15.2f}")

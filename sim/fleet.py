@@ -7,6 +7,7 @@ pure (no files written, nothing printed) so a Dask task can call it as is.
 """
 from __future__ import annotations
 
+import math
 from typing import Any
 
 
@@ -17,10 +18,14 @@ from sim.config import SimConfig, apply_overrides, load_sim_config, merge_patch
 from sim.control.gains import GainsConfig, gains_for
 from sim.effects import REGISTRY
 from sim.guidance.waypoints import load_fsm_config
-from sim.mission import WaypointMission, load_waypoint_mission, mission_configs
+from sim.mission import MAX_TIME_S, WaypointMission, load_waypoint_mission, mission_configs
 from sim.recording import Recording
 from sim.scenario import mission_flight, recording_meta
 from sim.schema import Strict
+
+
+FLEET_MAX_VEHICLES = 1000      # vehicles stacked in one fleet: a few MB of arrays, and the benchmark's largest N
+FLEET_MAX_LOG_ROWS = 250_000   # kept log rows per fleet (about 130 MB): some 20 full-rate 60 s recordings
 
 
 class WindSpec(Strict):
@@ -82,20 +87,18 @@ def fly_fleet(specs: list[FlightSpec], duration_s: float | None = None) -> list[
       final_position_m [x, y, z], final_speed_m_s, final_battery_v (true pack voltage), energy_used_j,
       recording: a sim.recording.Recording of every `record_every`-th log row (only when record_every > 0).
     """
+    if duration_s is not None and not 0 < duration_s <= MAX_TIME_S:
+        raise ValueError(f"duration_s: {duration_s} is not in (0, {MAX_TIME_S:g}] s")
     cache: dict = {}
     resolved = [resolve(s, cache) for s in specs]
     fsm = load_fsm_config()
     out: list[dict | None] = [None] * len(specs)
-    by_rotors: dict[int, list[int]] = {}
-    for i, (_, sim, _) in enumerate(resolved):
-        by_rotors.setdefault(sim.vehicle.n_rotors, []).append(i)
-    for idx in by_rotors.values():          # one fleet per rotor count (the stacked arrays share their shapes)
+    for idx in _fleets(specs, resolved, duration_s):
         flights, n_ticks, events = [], [], []
         for i in idx:
             mission, sim, gains = resolved[i]
             f = mission_flight(mission, sim, gains, specs[i].seed, specs[i].battery_soc, fsm)
-            duration = duration_s if duration_s is not None else mission.duration_s
-            phases = mission.throttle_phases(duration, f.dt)
+            phases = mission.throttle_phases(_duration(mission, duration_s), f.dt)
             flights.append(f)
             n_ticks.append(sum(n for n, _ in phases))
             events.append([(sum(n for n, _ in phases[:k]), "throttle", thr) for k, (_, thr) in enumerate(phases)])
@@ -110,6 +113,33 @@ def fly_fleet(specs: list[FlightSpec], duration_s: float | None = None) -> list[
                 m["recording"] = Recording.from_array(fleet.columns, fleet.log(j),
                                                       recording_meta(mission, sim, gains, specs[i].seed))
             out[i] = m
+    return out
+
+
+def _duration(mission: WaypointMission, duration_s: float | None) -> float:
+    return duration_s if duration_s is not None else mission.duration_s
+
+
+def _fleets(specs, resolved, duration_s) -> list[list[int]]:
+    """The specs' indices split into fleets: one rotor count each (the stacked arrays share their shapes),
+    at most FLEET_MAX_VEHICLES vehicles and FLEET_MAX_LOG_ROWS kept log rows (bounded memory)."""
+    out: list[list[int]] = []
+    by_rotors: dict[int, list[int]] = {}
+    for i, (_, sim, _) in enumerate(resolved):
+        by_rotors.setdefault(sim.vehicle.n_rotors, []).append(i)
+    for idx in by_rotors.values():
+        cur: list[int] = []
+        rows = 0
+        for i in idx:
+            mission, sim, _ = resolved[i]
+            k = specs[i].record_every
+            r = math.ceil(_duration(mission, duration_s) / sim.settings.dt_s / k) if k else 0
+            if cur and (len(cur) >= FLEET_MAX_VEHICLES or rows + r > FLEET_MAX_LOG_ROWS):
+                out.append(cur)
+                cur, rows = [], 0
+            cur.append(i)
+            rows += r
+        out.append(cur)
     return out
 
 

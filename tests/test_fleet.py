@@ -150,3 +150,18 @@ def test_a_fleet_starts_from_unflown_flights():
     f.run(0.01)
     with pytest.raises(ValueError, match="unflown"):
         Fleet([f], [10])
+
+
+def test_fleets_are_split_to_bound_memory(monkeypatch):
+    """More vehicles (or kept rows) than one fleet holds: several fleets, the same flights, in order."""
+    import sim.fleet as F
+    specs = [FlightSpec(mission="hover", seed=s, record_every=4 if s == 2 else 0) for s in range(5)]
+    whole = fly_fleet(specs, 3.0)
+    monkeypatch.setattr(F, "FLEET_MAX_VEHICLES", 2)
+    split = fly_fleet(specs, 3.0)
+    for a, b in zip(whole, split):
+        assert {k: v for k, v in a.items() if k != "recording"} == {k: v for k, v in b.items() if k != "recording"}
+    assert np.array_equal(whole[2]["recording"]["true_z"], split[2]["recording"]["true_z"])
+    assert [m["seed"] for m in split] == list(range(5))
+    with pytest.raises(ValueError, match="duration_s"):
+        fly_fleet(specs, -1.0)
