@@ -8,7 +8,7 @@ own seed, and every fourth a weak rotor and wind, so the fleet is not N copies o
 is the single-vehicle compiled loop (`Flight.run`, one log row per tick) in the same run; for scale, also
 flights flown one at a time as `qball sim` flies them (`fly_mission`: take-off included, recording and
 `mission_metrics`), what a campaign would do without the fleet.  Compile time is
-measured apart (the first call of each, in this process).  Rates are best of --repeats; both wall clock
+measured apart (a fresh process with an empty numba cache).  Rates are best of --repeats; both wall clock
 and this thread's CPU time are printed (the machine is shared: CPU time is what the code costs, wall clock
 what a user waits), with the load average.  Nothing here is asserted.
 """
@@ -87,15 +87,33 @@ def per_flight_rate(n: int, seconds: float) -> tuple[float, float]:
     return steps / wall, steps / cpu
 
 
-def compile_times() -> tuple[float, float]:
-    """Seconds of the first call of Flight.run and of Fleet.run in this process (cached or compiled)."""
-    from sim.batch import Fleet
-    config = _configs(1)[0]
-    f = mission_flight(*config)
-    single, _ = _timed(lambda: f.run(0.005))
-    fleet = Fleet([mission_flight(*config)], [1])
-    batch, _ = _timed(lambda: fleet.run(1))
-    return single, batch
+# A fresh process with an empty numba cache: import, build one vehicle, first call of each loop.
+_COLD_WORKER = r"""
+import json, sys, time
+sys.path.insert(0, sys.argv[1])
+from sim.batch import Fleet
+from sim.fleet import FlightSpec, resolve
+from sim.scenario import mission_flight
+config = resolve(FlightSpec(mission="hover"))
+t0 = time.perf_counter()
+mission_flight(*config).run(0.005)
+t1 = time.perf_counter()
+Fleet([mission_flight(*config)], [1]).run(1)
+t2 = time.perf_counter()
+print(json.dumps({"single": t1 - t0, "fleet": t2 - t1}))
+"""
+
+
+def compile_times() -> dict:
+    """Cold compile seconds of Flight.run (tick and its callees) and then of Fleet.run (on top), in a fresh
+    process with an empty numba cache."""
+    import json
+    import subprocess
+    import tempfile
+    with tempfile.TemporaryDirectory() as cache:
+        out = subprocess.run([sys.executable, "-c", _COLD_WORKER, str(ROOT)], capture_output=True, text=True,
+                             check=True, env={**os.environ, "NUMBA_CACHE_DIR": cache})
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def main():
@@ -103,13 +121,16 @@ def main():
     ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds timed per vehicle")
     ap.add_argument("--sizes", default="1,10,100,1000")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-compile", action="store_true", help="skip the cold-compile measurement")
     a = ap.parse_args()
     sizes = [int(s) for s in a.sizes.split(",")]
     print(f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', '(unset: all cores)')}  "
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', '(unset)')}  "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-    c_single, c_fleet = compile_times()
-    print(f"first call (compile or cache load): Flight.run {c_single:.1f} s, Fleet.run {c_fleet:.1f} s")
+    if not a.no_compile:
+        c = compile_times()
+        print(f"cold compile (fresh process, empty numba cache): Flight.run {c['single']:.1f} s, "
+              f"then Fleet.run {c['fleet']:.1f} s more")
     base_w, base_c = single_rate(a.seconds, a.repeats)
     print(f"{'case':40s} {'wall steps/s':>14s} {'cpu steps/s':>14s} {'x single (cpu)':>15s}")
     print(f"{'single Flight.run (baseline)':40s} {base_w:14.0f} {base_c:14.0f} {1.0:15.2f}")

@@ -4,7 +4,7 @@ Each vehicle is a `Flight` (its own configs, gains, effects, waypoints, seed);
 the fleet stacks the arrays of all of them into (N, ...) arrays and runs, in
 compiled code, every vehicle's ticks with exactly `sim.flight.tick` on views of
 its rows.  Noise comes from each vehicle's own generator inside the loop
-(`sim.sensors.draw_noise_row`, the stream `Flight` draws), so vehicle i flies
+(`sim.sensors.draw_noise`, the stream `Flight` draws), so vehicle i flies
 the flight it would fly alone.  Instead of keeping every log row the loop
 accumulates on-line metrics per vehicle (`FLEET_METRICS`) from the log row it
 has just written, and keeps a decimated log only for the vehicles asked.  A
@@ -25,8 +25,9 @@ from sim import sensors as S
 from sim.flight import TICK_WS, Flight, tick
 from sim.guidance import waypoints as W
 from sim.layout import Layout
-from sim.sensors import NNOISE, draw_noise_row
+from sim.sensors import NNOISE, draw_noise
 
+NOISE_BLOCK = 256    # noise rows drawn at once per vehicle (37 kB: stays in cache with the vehicle's arrays)
 _R22 = TICK_WS["rot"] + 8        # cos of the tilt: R[2, 2] of the tick's body-to-world rotation (row-major)
 
 # per-vehicle on-line metrics (compiled accumulators); cross-track as sim/scenario.py mission_metrics computes it:
@@ -112,7 +113,7 @@ def run_fleet(plant, sensor, world, fsw, nwp, gens, dt, method, n_ticks, events,
     paths (N, K, 2) / n_path: the commanded ground path of the cross-track metric (n_path < 2: none).
     acc (N, FLEET_METRICS), arrival (N, max waypoints): the metrics.  log_every[i] > 0 keeps every k-th log
     row of vehicle i in logs[log_slot[i]] (log_n rows so far); the other ticks write none (no_row, empty).
-    noise: scratch of one noise row.
+    noise (B, NNOISE): scratch for a block of noise rows.
     """
     X, P, WS, RK = plant
     SP, HIST, SS, Y = sensor
@@ -127,25 +128,28 @@ def run_fleet(plant, sensor, world, fsw, nwp, gens, dt, method, n_ticks, events,
         wo = (WIND[i], GUST[i])
         fs = (G[i], M[i], FP[i], fm, WPS[i, :nwp[i]], inp, U[i])
         gen, path, npath, dti, mi, every = gens[i], paths[i], n_path[i], dt[i], method[i], log_every[i]
-        for _ in range(n_run):
-            k = int(a[_TICKS])
-            if k >= n_ticks[i]:
-                break
-            while next_event[i] < n_events[i] and events[i, next_event[i], 0] <= k:
-                inp[int(events[i, next_event[i], 1])] = events[i, next_event[i], 2]
-                next_event[i] += 1
-            draw_noise_row(gen, noise)
-            z0 = x[L.Z]
-            if every > 0 and k % every == 0:
-                tick(pl, se, wo, fs, noise, logs[log_slot[i], log_n[i]], dti, mi)
-                log_n[i] += 1
-            else:
-                tick(pl, se, wo, fs, noise, no_row, dti, mi)
-            _accumulate(x, y, fm, ws, dti, z0, a, arr, path, npath)
-            a[_TICKS] = k + 1
-            if _resting(x, fm):
-                a[_STOPPED] = 1.0
-                break
+        k = int(a[_TICKS])
+        end = min(n_ticks[i], k + n_run)
+        while k < end and a[_STOPPED] == 0.0:
+            # the noise of the next block of ticks at once (the rows of this vehicle's stream, in order)
+            rows = noise[:min(noise.shape[0], end - k)]
+            draw_noise(gen, rows)
+            for r in range(rows.shape[0]):
+                while next_event[i] < n_events[i] and events[i, next_event[i], 0] <= k:
+                    inp[int(events[i, next_event[i], 1])] = events[i, next_event[i], 2]
+                    next_event[i] += 1
+                z0 = x[L.Z]
+                if every > 0 and k % every == 0:
+                    tick(pl, se, wo, fs, rows[r], logs[log_slot[i], log_n[i]], dti, mi)
+                    log_n[i] += 1
+                else:
+                    tick(pl, se, wo, fs, rows[r], no_row, dti, mi)
+                _accumulate(x, y, fm, ws, dti, z0, a, arr, path, npath)
+                k += 1
+                a[_TICKS] = k
+                if _resting(x, fm):
+                    a[_STOPPED] = 1.0     # the rows drawn for the rest of the block are never needed
+                    break
 
 
 def _stack(arrays: list[np.ndarray]) -> np.ndarray:
@@ -214,7 +218,7 @@ class Fleet:
         self.logs = np.zeros((max(1, len(logged)), rows, len(self.columns)))
         self.log_n = np.zeros(n, dtype=np.int64)
         self._no_row = np.empty(0)
-        self._noise = np.empty(NNOISE)
+        self._noise = np.empty((NOISE_BLOCK, NNOISE))
 
     @property
     def done(self) -> bool:

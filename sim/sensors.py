@@ -1,7 +1,7 @@
 """Sensor models (model.md "Sensors"), compiled: IMU, magnetometer, sonar, Optitrack, battery.
 
 All randomness comes in as noise rows drawn from a per-vehicle seeded generator
-(`NoiseSource`, `draw_noise_row`), so a run is reproducible from its seed and
+(`NoiseSource`, `draw_noise`), so a run is reproducible from its seed and
 the compiled code keeps no hidden generator.
 
 Measurement vector y (indices below): accelerometer (body specific force,
