@@ -59,23 +59,22 @@ def _cross_track(px, py, path, n):
 
 
 @njit(cache=True, error_model="numpy")
-def _accumulate(x, y, fm, ws, dt, z0, acc, arrival, path, npath):
+def _accumulate(st, wp, t, cos_tilt, px, py, z0, acc, arrival, path, npath):
     """Fold the tick just run into the vehicle's metrics (FLEET_METRICS) and waypoint arrival times.
 
-    What the tick's log row would hold: its time fm_t - dt, the state machine after it, the motion capture
-    it sampled, the true attitude at its start (ws's rotation, R22 = cos tilt) and z0, the height it started at.
+    The values its log row would hold (scalars: cheaper to pass than the arrays): the state machine's
+    state and waypoint after it, its time t, the cosine of the true tilt at its start, the motion-capture
+    x, y it sampled and z0, the true height it started at.
     """
-    st = fm[W.FM_STATE]
     if st == W.ST_HOVER:
-        k = int(fm[W.FM_WP])
+        k = int(wp)
         if math.isnan(arrival[k]):
-            arrival[k] = fm[W.FM_T] - dt
+            arrival[k] = t
     if st >= W.ST_HOVER:
         acc[_REACHED] = 1.0
     if W.ST_TAKEOFF <= st <= W.ST_LANDING:
-        acc[_MIN_COS_TILT] = min(acc[_MIN_COS_TILT], ws[_R22])
+        acc[_MIN_COS_TILT] = min(acc[_MIN_COS_TILT], cos_tilt)
     acc[_MAX_HEIGHT] = max(acc[_MAX_HEIGHT], z0)
-    px, py = y[S.MOCAP_X], y[S.MOCAP_Y]
     if npath >= 2 and st <= W.ST_CONT_HOVER and not (math.isnan(px) or math.isnan(py)):
         d = _cross_track(px, py, path, npath)
         acc[_CT_MAX_ALL] = max(acc[_CT_MAX_ALL], d)
@@ -88,11 +87,8 @@ def _accumulate(x, y, fm, ws, dt, z0, acc, arrival, path, npath):
 
 
 @njit(cache=True, error_model="numpy")
-def _resting(x, fm):
-    """Landed or aborted (motors off for good) and at rest on the floor."""
-    st = fm[W.FM_STATE]
-    if st != W.ST_LANDED and st != W.ST_ABORTED:
-        return False
+def _resting(x):
+    """At rest on the floor (asked of a vehicle landed or aborted: its motors are off for good)."""
     if x[L.Z] > GROUND_EPS_M:
         return False
     for k in (L.VX, L.VY, L.VZ, L.P, L.Q, L.R):
@@ -144,10 +140,12 @@ def run_fleet(plant, sensor, world, fsw, nwp, gens, dt, method, n_ticks, events,
                     log_n[i] += 1
                 else:
                     tick(pl, se, wo, fs, rows[r], no_row, dti, mi)
-                _accumulate(x, y, fm, ws, dti, z0, a, arr, path, npath)
+                st = fm[W.FM_STATE]
+                _accumulate(st, fm[W.FM_WP], fm[W.FM_T] - dti, ws[_R22], y[S.MOCAP_X], y[S.MOCAP_Y], z0,
+                            a, arr, path, npath)
                 k += 1
                 a[_TICKS] = k
-                if _resting(x, fm):
+                if (st == W.ST_LANDED or st == W.ST_ABORTED) and _resting(x):
                     a[_STOPPED] = 1.0     # the rows drawn for the rest of the block are never needed
                     break
 
