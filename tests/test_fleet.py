@@ -6,6 +6,7 @@ import pytest
 
 from sim import layout as L
 from sim.batch import Fleet
+from sim.config import CONFIG_DIR
 from sim.fleet import FlightSpec, fly_fleet, resolve
 from sim.guidance import waypoints as W
 from sim.mission import FLY_THROTTLE, WaypointMission
@@ -165,3 +166,17 @@ def test_fleets_are_split_to_bound_memory(monkeypatch):
     assert [m["seed"] for m in split] == list(range(5))
     with pytest.raises(ValueError, match="duration_s"):
         fly_fleet(specs, -1.0)
+
+
+def test_two_airframes_in_one_fleet():
+    """A Qball-X4 and a Crazyflie 2.1 (other mass, rotors, sensors, gains) side by side: each flies its own flight."""
+    specs = [FlightSpec(mission="hover", seed=3, record_every=1),
+             FlightSpec(mission="hover", seed=3, vehicle=str(CONFIG_DIR / "vehicle" / "crazyflie21.yaml"), record_every=1)]
+    metrics = fly_fleet(specs, 12.0)
+    assert [m["vehicle"] for m in metrics] == ["qball_x4", "crazyflie21"]
+    for spec, m in zip(specs, metrics):
+        rec, _, _ = fly_alone(spec, 12.0)
+        for name in ("true_z", "pwm1", "mocap_x", "fsm_state"):
+            assert np.array_equal(m["recording"][name], rec[name], equal_nan=True), name
+        assert m["waypoint_arrival_s"][0] is not None and abs(m["final_position_m"][2] - 0.5) < 0.05
+    assert metrics[0]["energy_used_j"] > 10 * metrics[1]["energy_used_j"]     # 1.4 kg against 27 g
