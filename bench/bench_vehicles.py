@@ -1,6 +1,6 @@
 """Two vehicles and the 3D view's DOP layer against the control loop.
 
-    python bench/bench_fleet.py [--seconds 15] [--heights 12]
+    python bench/bench_vehicles.py [--seconds 15] [--heights 12]
 
 1. Loop timing with one simulated vehicle, then two (each its own 200 Hz loop thread), same run.
 2. One vehicle's loop while DOP layers are computed for `--heights` heights: in a thread of the
