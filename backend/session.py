@@ -28,6 +28,7 @@ import numpy as np
 
 from sim.control.gains import GainsConfig
 from sim.flight import LOG_COLUMNS, Flight
+from sim.guidance import waypoints as W
 from sim.guidance.waypoints import Waypoint
 from sim.guidance.waypoints import ST_ABORTED, ST_LANDED, STATE_NAMES, LAND_REASONS
 from sim.recording import RecordingWriter
@@ -121,6 +122,9 @@ class VehicleSession:
         self._thread = threading.Thread(target=self._run, name="vehicle-loop", daemon=True)
         self.running = threading.Event()
         self.error: str | None = None
+        # called on the loop thread after every tick with (session, row): the interlocks' flight monitor
+        self.monitors: list[Callable[[VehicleSession, np.ndarray], None]] = []
+        self.land_at_end = False        # the armed mission lands once flown (backend/interlocks.py)
 
     # ------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -158,7 +162,7 @@ class VehicleSession:
 
     def arm(self, mission_name: str, waypoints: list[Waypoint], feeder=None,
             start_position=(0.0, 0.0, 0.0), start_yaw_rad: float = 0.0, gains: GainsConfig | None = None,
-            sim=None) -> str:
+            sim=None, land_at_end: bool = False) -> str:
         """A fresh vehicle on the floor with this mission; a new recording starts. Returns its file name.
 
         The recording is opened first: if the folder cannot take it (StorageError) the vehicle is not
@@ -166,6 +170,8 @@ class VehicleSession:
         arming never stretches a tick.
         feeder: a ReferenceFeeder for an IDVD mission (take off and hover at the start, then follow).
         gains, sim: this flight's configs (a mission's overrides); the gains stay in force after it.
+        land_at_end: land once the mission is flown (the state machine's, for waypoints; the flight
+        monitor's, once an IDVD plan is flown).
         """
         gains = gains or self.gains
         writer = self._new_writer(mission_name, gains)
@@ -189,6 +195,12 @@ class VehicleSession:
                 self.vehicle.new_flight(waypoints)
                 if gains is not self.gains:
                     self.vehicle.set_gains(gains)
+            fp = getattr(self.vehicle, "fp", None)
+            if fp is not None:
+                fp[W.FP_LAND_AT_END] = 1.0 if (land_at_end and feeder is None) else 0.0
+            self.land_at_end = land_at_end
+            for mon in self.monitors:
+                getattr(mon, "on_arm", lambda: None)()
             self.gains = gains
             self.mission_name = mission_name
             self.waypoints = list(waypoints)
@@ -329,6 +341,8 @@ class VehicleSession:
         if self.feeder is not None:
             self.feeder.step(self.vehicle, _measured(self.vehicle))
         row = self.vehicle.tick()
+        for mon in self.monitors:
+            mon(self, row)
         self._record(row)
         if self.timing.ticks % HISTORY_DECIMATION == 0:
             self._history.append(row)
@@ -346,6 +360,8 @@ class VehicleSession:
         snap["vehicle_kind"] = self.kind
         health = getattr(self.vehicle, "health", None)
         snap["link"] = health() if health else {"connected": True, "kind": "embedded simulator"}
+        for mon in self.monitors:
+            snap.update(getattr(mon, "telemetry", dict)())
         return snap
 
     def _run(self) -> None:

@@ -34,6 +34,18 @@ class ViewSettings(_Strict):
     lab_bounds_m: LabBounds
 
 
+class Interlocks(_Strict):
+    """What the station refuses or does on its own to keep a real vehicle safe (backend/interlocks.py)."""
+
+    phase_margin_min_deg: float = Field(ge=0, le=90, description="a gain change is refused when a linearized loop "
+                                                                 "has less phase margin than this, deg")
+    gain_margin_min_db: float = Field(ge=0, le=40, description="... or less gain margin (up or down), dB")
+    land_at_mission_end: bool = Field(description="land once the mission is flown (a mission's own land_at_end wins)")
+    mission_end_hover_s: float = Field(ge=0, le=600, description="hover this long at an IDVD goal before landing, s")
+    low_battery_land: bool = Field(description="land when the battery stays below the critical level "
+                                               "(configs/console/health.yaml battery.critical_fraction)")
+
+
 class ServerSettings(_Strict):
     host: str
     port: int = Field(ge=0, le=65535)
@@ -45,6 +57,7 @@ class ServerSettings(_Strict):
     record_tail_s: float = Field(ge=0)
     flyable_zone: Zone
     view: ViewSettings
+    interlocks: Interlocks
     allowed_hosts: list[str] = Field(default_factory=list, max_length=32,
                                      description="extra names this station answers to (Host header), "
                                                  "besides localhost, its own names and addresses")

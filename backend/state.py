@@ -44,6 +44,9 @@ def build_state(settings: ServerSettings, sim: SimConfig | None = None, gains: G
                                  dt=sim.settings.dt_s, record_tail_s=settings.record_tail_s, speed=speed)
     session.min_free_bytes = settings.min_free_bytes
     token = settings.operator_token or secrets.token_urlsafe(18)
-    return ServerState(settings=settings, session=session, authority=ControlAuthority(token, settings.control_lease_s),
+    state = ServerState(settings=settings, session=session, authority=ControlAuthority(token, settings.control_lease_s),
                        missions=Folder(data / "missions", ".yaml"), presets=Folder(data / "presets", ".yaml"),
                        recordings_dir=rec_dir, sim=sim, fsm=fsm, token_generated=settings.operator_token is None)
+    from backend import interlocks
+    interlocks.install(state)
+    return state

@@ -68,11 +68,12 @@ def _pydantic_errors(e: ValidationError, prefix=()) -> list[dict]:
             for x in e.errors()]
 
 
-def validate_mission(data: Any, zone: Zone, fsm: FsmConfig, gains=None, sim=None):
+def validate_mission(data: Any, zone: Zone, fsm: FsmConfig, gains=None, sim=None, rules=None):
     """A WaypointMission or an IDVD mission from a parsed JSON/YAML document, with the lab's rules applied.
 
     gains, sim: the station's; a waypoint mission's gains_overrides and sim_overrides are applied to
-    them and must validate (with the command-unit rules of backend/gainrules.py) to be accepted.
+    them and must validate (with the command-unit rules of backend/gainrules.py and, given the
+    interlock settings `rules`, the loops' stability margins) to be accepted.
     """
     if not isinstance(data, dict):
         raise MissionRejected([_err(["body"], "a mission is a mapping (JSON object / YAML mapping)")])
@@ -95,50 +96,32 @@ def validate_mission(data: Any, zone: Zone, fsm: FsmConfig, gains=None, sim=None
         check_name(m.name, "name")
     except ValueError as e:
         raise MissionRejected([_err(["name"], str(e))]) from None
-    errors = []
+    from backend.interlocks import mission_zone_errors
+    errors = mission_zone_errors(m, zone, fsm)
     if kind == "waypoints":
-        hmax = min(zone.height_m[1], fsm.height_limits_m[1])
-        for i, w in enumerate(m.waypoints):
-            if not zone.x_m[0] <= w.x_m <= zone.x_m[1]:
-                errors.append(_err(["waypoints", i, "x_m"], f"{w.x_m} m is outside the flyable zone x {list(zone.x_m)} m"))
-            if not zone.y_m[0] <= w.y_m <= zone.y_m[1]:
-                errors.append(_err(["waypoints", i, "y_m"], f"{w.y_m} m is outside the flyable zone y {list(zone.y_m)} m"))
-            if not zone.height_m[0] <= w.height_m <= hmax:
-                errors.append(_err(["waypoints", i, "height_m"],
-                                   f"{w.height_m} m is outside the allowed height {zone.height_m[0]}..{hmax} m"))
-            if abs(w.heading_deg) > fsm.heading_limit_deg:
-                errors.append(_err(["waypoints", i, "heading_deg"],
-                                   f"{w.heading_deg} deg exceeds the heading limit +-{fsm.heading_limit_deg} deg"))
-            if len(errors) >= 20:
-                break       # enough to fix; a huge bad mission must not make a huge answer
-        sx, sy, sz = m.start_position_m
-        for k, v, (lo, hi) in ((0, sx, zone.x_m), (1, sy, zone.y_m)):
-            if not lo <= v <= hi:
-                errors.append(_err(["start_position_m", k], f"{v} m is outside the flyable zone "
-                                                            f"{'xy'[k]} {[lo, hi]} m: the vehicle starts there"))
-        if not 0.0 <= sz <= zone.height_m[1]:
-            errors.append(_err(["start_position_m", 2], f"{sz} m: the start height must lie in 0..{zone.height_m[1]} m"))
         if m.sweep is not None:
             errors.append(_err(["sweep"], "a sweep flies once per value with `qball sim`; the station flies one "
                                           "flight per arm: upload one mission per value"))
-        errors += override_errors(m, gains, sim)
+        errors += override_errors(m, gains, sim, rules)
     if errors:
         raise MissionRejected(errors)
     return m
 
 
-def override_errors(m, gains, sim) -> list[dict]:
+def override_errors(m, gains, sim, rules=None) -> list[dict]:
     """The mission's gains_overrides / sim_overrides applied to the station's configs: their errors."""
     errors = []
     if gains is not None and m.gains_overrides:
         from backend.gainrules import command_unit_errors
+        from backend.interlocks import gain_errors
         try:
             g = type(gains).model_validate(merge_patch(gains.model_dump(), m.gains_overrides))
         except ValidationError as e:
             errors += _pydantic_errors(e, ("gains_overrides",))
         else:
             if sim is not None:
-                errors += [{**x, "loc": ["gains_overrides", *x["loc"]]} for x in command_unit_errors(g, sim.vehicle)]
+                found = gain_errors(g, sim.vehicle, rules, gains) if rules is not None else command_unit_errors(g, sim.vehicle)
+                errors += [{**x, "loc": ["gains_overrides", *x["loc"]]} for x in found]
     if sim is not None and m.sim_overrides:
         try:
             type(sim).model_validate(merge_patch(sim.model_dump(), m.sim_overrides))

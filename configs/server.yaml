@@ -11,6 +11,14 @@ flyable_zone:               # the lab's flyable zone (idvd.md lab drawing), W fr
   x_m: [-1.5, 2.0]
   y_m: [-1.5, 1.0]
   height_m: [0.2, 2.0]
+interlocks:                 # backend/interlocks.py
+  # a gain change must leave every linearized loop (sim/control/stability.py) stable with at least these margins;
+  # the shipped Quanser position gains (Table 8) have 7 deg and 1.5 dB (a 0.93 Hz ringing the simulator shows too)
+  phase_margin_min_deg: 5.0
+  gain_margin_min_db: 1.0
+  land_at_mission_end: true # a mission's own land_at_end (true/false) overrides this
+  mission_end_hover_s: 3.0  # an IDVD flight hovers this long at its goal, then lands
+  low_battery_land: true    # land when the battery stays below health.yaml's critical level
 view:
   trail_s: 20.0             # trail length in the 3D view
   update_hz: 30

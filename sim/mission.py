@@ -44,7 +44,8 @@ class WaypointMission(_Strict):
     waypoints: list[WaypointSpec] = Field(min_length=1, max_length=MAX_WAYPOINTS)
     throttle_up_s: float = Field(1.0, ge=0, le=MAX_TIME_S, description="when the operator raises the throttle stick")
     duration_s: float = Field(gt=0, le=3600)
-    land_at_end: bool = False
+    land_at_end: bool | None = Field(None, description="land once the last waypoint's wait is over; null: "
+                                                        "`qball sim` hovers on, the station follows its settings")
     start_position_m: list[Coord] = Field(default_factory=lambda: [0.0, 0.0, 0.0], min_length=3, max_length=3)
     sweep: dict[str, Annotated[list[float], Field(max_length=MAX_SWEEP_VALUES)]] | None = Field(
         None, description="run once per value of one gains.limits field")

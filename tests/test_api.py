@@ -156,8 +156,9 @@ def test_fly_scenario1_over_the_api_and_download_the_recording(tmp_path):
             assert r.status_code == 200
             name = r.json()["recording"]
             assert c.post("/api/vehicle/takeoff", headers=h).status_code == 200
+            # the station lands a finished mission itself (interlocks.land_at_mission_end)
             wait_for(lambda: (c.get("/api/status").json()["telemetry"] or {}).get("wp_index") == 2 and
-                     c.get("/api/status").json()["telemetry"]["fsm_state"] == 4, timeout=120)
+                     c.get("/api/status").json()["telemetry"]["fsm_state"] in (4, 5, 6), timeout=120)
             # the file reads while it is being written (flushed every simulated second)
             rec = read_recording(tmp_path / "recordings" / name)
             assert len(rec) > 100
@@ -209,9 +210,9 @@ def test_fly_the_idvd_mission_over_the_api(tmp_path):
             name = r.json()["recording"]
             c.post("/api/vehicle/takeoff", headers=h)
             wait_for(lambda: s.session.feeder.t_start is not None, timeout=120)
-            wait_for(lambda: s.session.feeder.tau > 36.0, timeout=120)
-            c.post("/api/vehicle/land", headers=h)
-            wait_for(lambda: c.get("/api/status").json()["telemetry"]["fsm_state"] == 6, timeout=120)
+            # a finished plan lands by itself (interlocks: mission_end_hover_s at the goal, then land)
+            wait_for(lambda: c.get("/api/status").json()["telemetry"]["fsm_state"] == 6, timeout=240)
+            assert c.get("/api/status").json()["telemetry"]["land_reason_name"] == "mission_end"
         rec = read_recording(tmp_path / "recordings" / name)
         follow = rec["guidance"] == 1
         assert follow.sum() > 30 / 0.005

@@ -228,12 +228,8 @@ async def import_plan(request: Request, name: str = Query(..., min_length=1, max
 @router.get("/api/console/config")
 def console_config(state: ServerState = Depends(get_state)):
     """Thresholds of the console's health lights (configs/console/health.yaml) in the vehicle's units."""
+    from backend.interlocks import battery_levels
     h = yaml.safe_load((CONFIG_DIR / "console" / "health.yaml").read_text())
-    bat = state.sim.battery
-    span = bat.v_full_v - bat.v_empty_v
-    b = h["battery"]
-    return {"battery": {"full_v": bat.v_full_v, "empty_v": bat.v_empty_v,
-                        "warn_v": round(bat.v_empty_v + b["warn_fraction"] * span, 3),
-                        "critical_v": round(bat.v_empty_v + b["critical_fraction"] * span, 3)},
+    return {"battery": battery_levels(state.sim.battery), "lease_s": state.authority.lease_s,
             "loop": {**h["loop"], "period_s": state.session.period}, "telemetry": h["telemetry"],
             "zone": state.settings.flyable_zone.model_dump(), "lab_bounds_m": state.settings.view.lab_bounds_m.model_dump()}

@@ -104,7 +104,7 @@ def mission_or_422(data, state: ServerState, yaml_text: bytes | None = None):
     """The validated mission (lab rules applied), or an HTTP 422 whose entries name field (and line) and rule."""
     try:
         return validate_mission(data, state.settings.flyable_zone, state.fsm, gains=state.session.gains,
-                                sim=state.sim)
+                                sim=state.sim, rules=state.settings.interlocks)
     except MissionRejected as e:
         errors = []
         for x in e.errors:

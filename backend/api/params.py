@@ -3,7 +3,9 @@
 A change is merged into the gains in force under the session's gains lock, so two
 changes to different fields at once both take effect (none is lost), and it is
 validated whole: the Field bounds of sim/control/gains.py, then the command-unit
-rules of backend/gainrules.py for the vehicle flying.
+rules of backend/gainrules.py for the vehicle flying, then the stability margins of
+the linearized loops (backend/interlocks.py); the controller structure changes only
+on the ground (409).
 """
 from __future__ import annotations
 
@@ -13,7 +15,7 @@ from fastapi import APIRouter, Body, Depends, HTTPException, Path as PathParam
 from pydantic import ValidationError
 
 from backend.api.deps import get_state
-from backend.gainrules import command_unit_errors
+from backend import interlocks
 from backend.security import CONTROL_RESPONSES, require_control
 from backend.state import ServerState
 from backend.store import NAME_RE, StoreFull, check_name
@@ -21,11 +23,12 @@ from sim.control.gains import GainsConfig
 from sim.config import merge_patch
 
 router = APIRouter(prefix="/api/params", tags=["parameters"])
-REFUSED = {422: {"description": "a value breaks its rule; the old gains stay in force"}}
+REFUSED = {422: {"description": "a value breaks its rule, or a loop would be unstable; the old gains stay in force"},
+           409: {"description": "a controller switch in flight"}}
 STORAGE = {503: {"description": "the presets folder cannot be written"}, 507: {"description": "it is full"}}
 
 
-def gains_or_422(base: GainsConfig, patch: dict, vehicle) -> GainsConfig:
+def gains_or_422(base: GainsConfig, patch: dict, vehicle, rules) -> GainsConfig:
     if not isinstance(patch, dict):
         raise HTTPException(422, [{"loc": ["body"], "msg": "expected an object of gain fields", "type": "type_error"}])
     try:
@@ -33,15 +36,19 @@ def gains_or_422(base: GainsConfig, patch: dict, vehicle) -> GainsConfig:
     except ValidationError as e:
         raise HTTPException(422, [{"loc": list(x["loc"]), "msg": x["msg"].removeprefix("Value error, "),
                                    "type": x["type"]} for x in e.errors()]) from None
-    errors = command_unit_errors(new, vehicle)
+    errors = interlocks.gain_errors(new, vehicle, rules, base)
     if errors:
         raise HTTPException(422, errors)
     return new
 
 
 def apply_gains_patch(state: ServerState, patch: dict) -> GainsConfig:
-    """Validate gains in force + patch; on success swap them in at the next tick. Raises HTTPException(422)."""
-    new = state.session.patch_gains(lambda cur: gains_or_422(cur, patch, state.sim.vehicle))
+    """Validate gains in force + patch; on success swap them in at the next tick. Raises HTTPException(422, 409)."""
+    def build(cur: GainsConfig) -> GainsConfig:
+        new = gains_or_422(cur, patch, state.sim.vehicle, state.settings.interlocks)
+        interlocks.check_structure_change(new, cur, state.session)
+        return new
+    new = state.session.patch_gains(build)
     if state.view:
         state.view.refresh_gains(new)
     return new

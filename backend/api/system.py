@@ -6,7 +6,7 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 
 from backend.api.deps import get_state
-from backend.security import AUTH_RESPONSES, require_token
+from backend.security import AUTH_RESPONSES, CONTROL_RESPONSES, Lease, require_control, require_token
 from backend.state import ServerState
 
 router = APIRouter(tags=["system"])
@@ -62,6 +62,14 @@ def acquire(req: AcquireRequest, x_control_lease: str | None = Header(None),
 
     Send the lease with every command.  A name alone never gets the holder's lease back."""
     lease = state.authority.acquire(req.operator, x_control_lease)
+    return {"lease": lease.id, "operator": lease.operator, "expires_in_s": state.authority.lease_s}
+
+
+@router.post("/api/control/heartbeat", response_model=LeaseOut, responses=CONTROL_RESPONSES)
+def heartbeat(lease: Lease = Depends(require_control), state: ServerState = Depends(get_state)):
+    """Keep the lease alive (the console sends this while it is open); 409 once it has lapsed or been taken.
+
+    Unlike acquire, a heartbeat never hands out a new lease: a console that lost control is told so."""
     return {"lease": lease.id, "operator": lease.operator, "expires_in_s": state.authority.lease_s}
 
 

@@ -1,4 +1,9 @@
-"""Vehicle commands: arm a mission, take off, land, abort, guidance source, reset."""
+"""Vehicle commands: arm a mission, take off, land, abort, guidance source.
+
+Land and Abort need only the operator token: they are never refused to an
+authenticated operator, whoever holds the control lease (or none does).  The rest
+needs the lease too; the refusals of backend/interlocks.py apply.
+"""
 from __future__ import annotations
 
 from typing import Literal
@@ -9,7 +14,8 @@ from fastapi import APIRouter, Depends, HTTPException
 from pydantic import BaseModel, Field
 
 from backend.api.deps import get_state
-from backend.security import CONTROL_RESPONSES, require_control
+from backend import interlocks
+from backend.security import AUTH_RESPONSES, CONTROL_RESPONSES, require_control, require_token
 from backend.session import StorageError
 from backend.state import ServerState
 from backend.api.missions import mission_or_422
@@ -18,6 +24,8 @@ from sim.guidance.waypoints import ST_INIT, ST_LANDED, ST_ABORTED
 
 router = APIRouter(prefix="/api/vehicle", tags=["vehicle"], dependencies=[Depends(require_control)],
                    responses=CONTROL_RESPONSES)
+safety_router = APIRouter(prefix="/api/vehicle", tags=["vehicle"], dependencies=[Depends(require_token)],
+                          responses=AUTH_RESPONSES)
 STORAGE = {503: {"description": "the recordings folder cannot be written"},
            507: {"description": "the recordings folder is full"}}
 
@@ -32,11 +40,6 @@ class GuidanceRequest(BaseModel):
     source: Literal[0, 1] = Field(description="0 waypoint state machine, 1 trajectory (IDVD)")
 
 
-def _state_of(state: ServerState) -> int:
-    snap = state.session.snapshot()
-    return int(snap["fsm_state"]) if snap and snap.get("fsm_state") is not None else ST_INIT
-
-
 @router.post("/arm", responses={404: {"description": "no such mission"},
                                 422: {"description": "the mission breaks a rule"}, **STORAGE})
 def arm(req: ArmRequest, state: ServerState = Depends(get_state)):
@@ -49,14 +52,15 @@ def arm(req: ArmRequest, state: ServerState = Depends(get_state)):
     except (FileNotFoundError, ValueError):
         raise HTTPException(404, f"mission '{req.mission}' is not stored") from None
     m = mission_or_422(data, state)
-    if _state_of(state) not in (ST_INIT, ST_LANDED, ST_ABORTED):
+    if interlocks.flight_state(state.session) not in (ST_INIT, ST_LANDED, ST_ABORTED):
         raise HTTPException(409, "the vehicle is flying: land or abort first")
     try:
         if m.kind == "idvd":
             return _arm_idvd(m, state)
         gains, sim = _flight_configs(m, state)
         sx, sy, sz = m.start_position_m
-        name = state.session.arm(m.name, m.waypoint_list(), start_position=(sx, sy, sz), gains=gains, sim=sim)
+        name = state.session.arm(m.name, m.waypoint_list(), start_position=(sx, sy, sz), gains=gains, sim=sim,
+                                 land_at_end=interlocks.land_at_end(m, state.settings.interlocks))
     except StorageError as e:
         raise HTTPException(e.status, str(e)) from None
     if state.view:
@@ -94,12 +98,15 @@ def _arm_idvd(m, state: ServerState) -> dict:
         raise HTTPException(422, [{"loc": ["mission"], "msg": f"the plan is infeasible: {report.get('infeasible_reason')}",
                                    "type": "value_error"}])
     plan = result.plans[0]        # the console flies one vehicle: the mission's first
+    outside = interlocks.path_zone_errors(plan.reference.position, state.settings.flyable_zone, state.fsm)
+    if outside:
+        raise HTTPException(422, outside)
     start = plan.problem.start[0]
     yaw = float(plan.problem.heading_rad)
     wp = [Waypoint(float(start[0]), float(start[1]), float(start[2]), yaw, float(m.hover_before_s))]
     feeder = ReferenceFeeder(plan, state.session.gains.trajectory.replan)
     name = state.session.arm(m.name, wp, feeder=feeder, start_position=(float(start[0]), float(start[1]), 0.0),
-                             start_yaw_rad=yaw)
+                             start_yaw_rad=yaw, land_at_end=interlocks.land_at_end(m, state.settings.interlocks))
     if state.view:
         state.view.show_mission(wp)
         state.view.show_plan(np.asarray(plan.reference.position), [o.model_dump() for o in m.obstacles])
@@ -112,7 +119,7 @@ def takeoff(state: ServerState = Depends(get_state)):
     """Raise the throttle: the state machine takes off (after its 3 s initialise) and flies the mission."""
     if state.session.mission_name is None:
         raise HTTPException(409, "no mission armed: POST /api/vehicle/arm first")
-    if _state_of(state) == ST_INIT and state.session.recording_name is None:
+    if interlocks.flight_state(state.session) == ST_INIT and state.session.recording_name is None:
         err = state.session.storage_error
         raise HTTPException(state.session.storage_status if err else 409,
                             f"this flight would not be recorded ({err or 'its recording has ended'}): arm again")
@@ -127,20 +134,23 @@ def start(state: ServerState = Depends(get_state)):
     return takeoff(state)
 
 
-@router.post("/land")
+@safety_router.post("/land")
 def land(state: ServerState = Depends(get_state)):
+    """Land where the vehicle is (operator token; no lease needed)."""
     state.session.set_input("land", 1)
     return {"land": True}
 
 
-@router.post("/abort")
+@safety_router.post("/abort")
 def abort(state: ServerState = Depends(get_state)):
-    """Motors off now."""
+    """Motors off now (operator token; no lease needed)."""
     state.session.set_input("abort", 1)
     return {"abort": True}
 
 
-@router.post("/guidance")
+@router.post("/guidance", responses={409: {"description": "no reference for that source"}})
 def guidance(req: GuidanceRequest, state: ServerState = Depends(get_state)):
+    """Switch the guidance source; the trajectory only while one is being fed."""
+    interlocks.check_guidance(req.source, state.session)
     state.session.set_input("guidance", req.source)
     return {"guidance": req.source}

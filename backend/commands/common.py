@@ -4,6 +4,12 @@ from __future__ import annotations
 from pathlib import Path
 
 
+def add_zone_option(p) -> None:
+    p.add_argument("--settings", type=Path, default=None, metavar="FILE",
+                   help="server settings YAML whose flyable_zone the mission must keep to "
+                        "(default configs/server.yaml, the station's)")
+
+
 def add_vehicle_options(p, vehicle_flag: str = "--vehicle", gains: bool = True) -> None:
     p.add_argument(vehicle_flag, dest="vehicle_file", type=Path, default=None, metavar="FILE",
                    help="vehicle file (airframe, rotors, sensors; e.g. configs/vehicle/crazyflie21.yaml); "
@@ -23,3 +29,19 @@ def load_sim(args):
     sim = load_sim_config(getattr(args, "config", None), vehicle=getattr(args, "vehicle_file", None))
     gains_path = getattr(args, "gains", None)
     return sim, (load_gains(gains_path) if gains_path else gains_for(sim.vehicle))
+
+
+def check_zone(args, mission, path=None, what: str = "mission") -> None:
+    """UserError (one line) when the mission leaves the flyable zone: the station's check, before flying."""
+    from backend.cli import UserError
+    from backend.interlocks import mission_zone_errors, path_zone_errors
+    from backend.settings import load_settings
+    from sim.guidance.waypoints import load_fsm_config
+
+    zone = load_settings(getattr(args, "settings", None)).flyable_zone
+    fsm = load_fsm_config()
+    errors = path_zone_errors(path, zone, fsm) if path is not None else mission_zone_errors(mission, zone, fsm)
+    if errors:
+        where = lambda loc: ".".join(str(p) for p in loc)  # noqa: E731
+        raise UserError(f"{what} '{mission.name}' leaves the flyable zone: "
+                        + "; ".join(f"{where(e['loc'])}: {e['msg']}" for e in errors[:5]))

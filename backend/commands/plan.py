@@ -13,7 +13,7 @@ import argparse
 from pathlib import Path
 
 from backend.cli import UserError
-from backend.commands.common import add_vehicle_options
+from backend.commands.common import add_vehicle_options, add_zone_option, check_zone
 from sim.config import ConfigError, load_sim_config
 
 
@@ -24,6 +24,7 @@ def register(subparsers) -> None:
     p.add_argument("--json", metavar="OUT.json", help="write the report as JSON")
     p.add_argument("--out", metavar="DIR", help="write figures (PNG) and the 200 Hz reference (CSV) into DIR")
     add_vehicle_options(p, gains=False)
+    add_zone_option(p)
     p.add_argument("--include-reference", action="store_true", help="also put the 200 Hz reference arrays in the JSON")
     p.set_defaults(func=run)
 
@@ -47,6 +48,7 @@ def run(args) -> int:
     except ConfigError as e:
         # one line per error in sim.config; the CLI prints one line in all
         raise UserError("; ".join(line.strip() for line in str(e).splitlines() if line.strip())) from None
+    check_zone(args, mission)
     json_path = Path(args.json) if args.json else None
     if json_path is not None:
         if json_path.is_dir():
@@ -55,6 +57,8 @@ def run(args) -> int:
     out_dir = _writable_dir(args.out) if args.out else None
 
     result = plan_mission(mission, cfg)
+    for ref in result.references().values():
+        check_zone(args, mission, path=ref.position, what="the plan of")
     r = result.report
     if json_path is not None:
         try:

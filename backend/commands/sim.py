@@ -5,7 +5,7 @@ import json
 from pathlib import Path
 
 from backend.cli import UserError
-from backend.commands.common import add_vehicle_options, load_sim
+from backend.commands.common import add_vehicle_options, add_zone_option, check_zone, load_sim
 
 
 def register(sub) -> None:
@@ -18,6 +18,7 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of every random generator (default 0)")
     p.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the mission's)")
     add_vehicle_options(p)
+    add_zone_option(p)
     p.add_argument("--controller", choices=["quanser", "pid"], default=None, help="override the gains file's controller")
     p.add_argument("--follower", choices=["pid", "so3"], default="pid", help="trajectory follower (IDVD missions)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -40,14 +41,17 @@ def run(args) -> int:
     kind = read_yaml(path).get("kind", "waypoints")
     if kind == "idvd":
         try:
+            from sim.planning import load_mission
             from sim.planning.fly import run_idvd_scenario
         except ImportError:
             raise UserError("IDVD missions need the planner (sim/planning), not installed in this build") from None
+        check_zone(args, load_mission(path))
         metrics = run_idvd_scenario(path, args.out, seed=args.seed, sim=sim, gains=gains,
                                     follower=args.follower, figures=not args.no_figures)
     else:
         from sim.scenario import run_scenario
         mission = load_waypoint_mission(str(path))
+        check_zone(args, mission)
         metrics = run_scenario(mission, args.out, seed=args.seed, sim=sim, gains=gains,
                                duration_s=args.duration, figures=not args.no_figures)
     summary = {k: metrics[k] for k in ("max_cross_track_error_m", "all_steps_settled", "realtime_factor",

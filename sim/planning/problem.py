@@ -206,6 +206,7 @@ class IdvdMission(_Strict):
     min_separation_m: float | None = Field(None, gt=0,
                                            description="centre-to-centre distance between vehicles at every time")
     planner: PlannerSettings
+    land_at_end: bool | None = Field(None, description="land once the plan is flown; null: the station's settings")
 
     @model_validator(mode="after")
     def _checks(self):

@@ -1,0 +1,267 @@
+"""The station's interlocks: what it refuses, and what it does on its own, to keep a real vehicle safe.
+
+One service for every entry point (REST routes, `qball sim`, `qball plan`, the
+server's loop); the routers only call it.
+
+- Flyable zone: one check for every mission kind: waypoints (and hover), an IDVD
+  mission's starts, goals and obstacles, and a planned path.
+- Gains: a change must pass the command-unit rules (backend/gainrules.py) and
+  leave every linearized loop of the flight software stable with the margins of
+  the server settings (sim/control/stability.py); the controller structure
+  (`controller`, `trajectory.follower`) changes only on the ground.
+- Guidance: the trajectory source is refused while no reference is being fed
+  (with zeros as the reference the vehicle flies to the floor).
+- In flight (`FlightMonitor`, on the loop thread between ticks): low battery
+  warns, then lands; a finished IDVD flight lands (waypoint missions land
+  through the state machine's own land_at_end).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import yaml
+from fastapi import HTTPException
+
+from backend.settings import Interlocks, Zone
+from sim.config import CONFIG_DIR
+from sim.control.gains import GainsConfig
+from sim.guidance import waypoints as W
+
+AIRBORNE = (W.ST_TAKEOFF, W.ST_GOTO, W.ST_HOVER, W.ST_CONT_HOVER, W.ST_LANDING)
+ON_GROUND = (W.ST_INIT, W.ST_LANDED, W.ST_ABORTED)
+MAX_ZONE_ERRORS = 20        # enough to fix; a huge bad mission must not make a huge answer
+
+
+def _err(loc, msg: str) -> dict:
+    return {"loc": list(loc), "msg": msg, "type": "value_error"}
+
+
+# ---------------------------------------------------------------- flyable zone
+def _point_errors(loc, x: float, y: float, h: float, zone: Zone, hmax: float, what: str) -> list[dict]:
+    errors = []
+    if not zone.x_m[0] <= x <= zone.x_m[1]:
+        errors.append(_err([*loc, 0] if what != "waypoint" else [*loc, "x_m"],
+                           f"{x} m is outside the flyable zone x {list(zone.x_m)} m"))
+    if not zone.y_m[0] <= y <= zone.y_m[1]:
+        errors.append(_err([*loc, 1] if what != "waypoint" else [*loc, "y_m"],
+                           f"{y} m is outside the flyable zone y {list(zone.y_m)} m"))
+    if not zone.height_m[0] <= h <= hmax:
+        errors.append(_err([*loc, 2] if what != "waypoint" else [*loc, "height_m"],
+                           f"{h} m is outside the allowed height {zone.height_m[0]}..{hmax} m"))
+    return errors
+
+
+def max_height_m(zone: Zone, fsm) -> float:
+    """The highest set-point allowed: the zone's, or the state machine's clamp if lower."""
+    return min(zone.height_m[1], fsm.height_limits_m[1]) if fsm is not None else zone.height_m[1]
+
+
+def mission_zone_errors(m, zone: Zone, fsm=None) -> list[dict]:
+    """Every place a mission (waypoints or IDVD) would send the vehicle outside the flyable zone."""
+    hmax = max_height_m(zone, fsm)
+    errors: list[dict] = []
+    if m.kind == "waypoints":
+        for i, w in enumerate(m.waypoints):
+            errors += _point_errors(["waypoints", i], w.x_m, w.y_m, w.height_m, zone, hmax, "waypoint")
+            if fsm is not None and abs(w.heading_deg) > fsm.heading_limit_deg:
+                errors.append(_err(["waypoints", i, "heading_deg"],
+                                   f"{w.heading_deg} deg exceeds the heading limit +-{fsm.heading_limit_deg} deg"))
+            if len(errors) >= MAX_ZONE_ERRORS:
+                return errors
+        sx, sy, sz = m.start_position_m
+        for k, v, (lo, hi) in ((0, sx, zone.x_m), (1, sy, zone.y_m)):
+            if not lo <= v <= hi:
+                errors.append(_err(["start_position_m", k], f"{v} m is outside the flyable zone "
+                                                            f"{'xy'[k]} {[lo, hi]} m: the vehicle starts there"))
+        if not 0.0 <= sz <= zone.height_m[1]:
+            errors.append(_err(["start_position_m", 2], f"{sz} m: the start height must lie in 0..{zone.height_m[1]} m"))
+        return errors
+    for i, v in enumerate(m.vehicles):
+        for end in ("start", "goal"):
+            x, y, h = getattr(v, end).position_m
+            errors += _point_errors(["vehicles", i, end, "position_m"], x, y, h, zone, hmax, "point")
+    for i, o in enumerate(m.obstacles):
+        # an obstacle wholly outside the zone cannot be in the way: a sign or unit slip, not a lab
+        reach = getattr(o, "radius_m", None) or 0.5 * math.hypot(*o.size_m[:2])
+        x, y = o.center_m[0], o.center_m[1]
+        if not (zone.x_m[0] - reach <= x <= zone.x_m[1] + reach and zone.y_m[0] - reach <= y <= zone.y_m[1] + reach):
+            errors.append(_err(["obstacles", i, "center_m"], f"({x}, {y}) m: the obstacle lies wholly outside the "
+                                                             f"flyable zone x {list(zone.x_m)}, y {list(zone.y_m)} m"))
+    return errors[:MAX_ZONE_ERRORS]
+
+
+def path_zone_errors(position: np.ndarray, zone: Zone, fsm=None, loc=("plan",)) -> list[dict]:
+    """A planned path (n, 3) in W, m: where it first leaves the flyable zone, if it does."""
+    p = np.asarray(position, float).reshape(-1, 3)
+    lo = np.array([zone.x_m[0], zone.y_m[0], zone.height_m[0]])
+    hi = np.array([zone.x_m[1], zone.y_m[1], max_height_m(zone, fsm)])
+    out = (p < lo - 1e-9) | (p > hi + 1e-9)
+    if not out.any():
+        return []
+    i, k = np.argwhere(out)[0]
+    return [_err(list(loc), f"the planned path leaves the flyable zone: {'xyz'[k]} = {p[i, k]:.3f} m at sample {i} "
+                            f"of {len(p)} (zone {'xyz'[k]} {lo[k]:g}..{hi[k]:g} m); narrow the mission's bounds")]
+
+
+# ---------------------------------------------------------------- gains
+LOOP_FIELDS = {       # which gains a loop of sim/control/stability.py is made of (for the refusal's words)
+    "height": ("height.kp", "height.ki", "height.kd", "height.ki_takeoff", "height.ki_landing",
+               "estimator.sonar_filter_rad_s"),
+    "roll": ("inner_lqr.q", "inner_lqr.r", "cascade.inner_kp", "cascade.inner_ki", "cascade.inner_kd"),
+    "pitch": ("inner_lqr.q", "inner_lqr.r", "cascade.inner_kp", "cascade.inner_ki", "cascade.inner_kd"),
+    "heading": ("heading.kp", "heading.kd"),
+    "position": ("position.kp", "position.ki", "position.kd", "cascade.kpos", "cascade.kv_p", "cascade.kv_i",
+                 "estimator.velocity_filter_rad_s"),
+    "trajectory": ("trajectory.pid.kp", "trajectory.pid.kd", "trajectory.pid.ki", "estimator.velocity_filter_rad_s"),
+}
+
+
+def _leaves(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        path = f"{prefix}.{k}" if prefix else k
+        if isinstance(v, dict):
+            out.update(_leaves(v, path))
+        else:
+            out[path] = v
+    return out
+
+
+def stability_errors(new: GainsConfig, vehicle, rules: Interlocks, old: GainsConfig | None = None) -> list[dict]:
+    """Errors of the loops these gains would fly with: unstable, or below the margins of the settings."""
+    from sim.control.stability import flight_loops, margins
+
+    vals = _leaves(new.model_dump())
+    changed = {k for k, v in _leaves(old.model_dump()).items() if vals.get(k) != v} if old is not None else set()
+    errors = []
+    for loop in flight_loops(new, vehicle):
+        m = margins(loop)
+        fields = LOOP_FIELDS[loop.name.split()[0]]
+        named = [f for f in fields if f in changed] or [f for f in fields if vals.get(f) not in (None, [])][:3]
+        with_ = ", ".join(f"{f.rsplit('.', 1)[-1]} = {vals[f]:g}" if isinstance(vals[f], (int, float))
+                          else f"{f.rsplit('.', 1)[-1]} = {vals[f]}" for f in named)
+        loc = named[0].split(".") if named else [loop.name.split()[0]]
+        if not m.stable:
+            errors.append(_err(loc, f"{loop.name} unstable with {with_}: a closed-loop pole at "
+                                    f"{m.max_real_pole:+.3g} 1/s (the old gains stay in force)"))
+        elif m.phase_margin_deg < rules.phase_margin_min_deg:
+            errors.append(_err(loc, f"{loop.name} too close to instability with {with_}: phase margin "
+                                    f"{m.phase_margin_deg:.1f} deg, at least {rules.phase_margin_min_deg:g} deg"))
+        elif m.gain_margin_db < rules.gain_margin_min_db:
+            errors.append(_err(loc, f"{loop.name} too close to instability with {with_}: gain margin "
+                                    f"{m.gain_margin_db:.2f} dB, at least {rules.gain_margin_min_db:g} dB"))
+    return errors
+
+
+def gain_errors(new: GainsConfig, vehicle, rules: Interlocks, old: GainsConfig | None = None) -> list[dict]:
+    """The command-unit rules, then (if they pass) the linearized loops' stability and margins."""
+    from backend.gainrules import command_unit_errors
+
+    return command_unit_errors(new, vehicle) or stability_errors(new, vehicle, rules, old)
+
+
+def flight_state(session) -> int:
+    snap = session.snapshot()
+    return int(snap["fsm_state"]) if snap and snap.get("fsm_state") is not None else W.ST_INIT
+
+
+def check_structure_change(new: GainsConfig, old: GainsConfig, session) -> None:
+    """409 when the controller or the follower would change while the vehicle is off the ground."""
+    for name, a, b in (("controller", old.controller, new.controller),
+                       ("trajectory.follower", old.trajectory.follower, new.trajectory.follower)):
+        if a != b and flight_state(session) not in ON_GROUND:
+            raise HTTPException(409, f"{name} changes only on the ground ({a} -> {b} refused in flight): "
+                                     "land first")
+
+
+# ---------------------------------------------------------------- guidance
+def check_guidance(source: int, session) -> None:
+    """409 for the trajectory source while no trajectory reference is being fed."""
+    if source != 1:
+        return
+    feeder = session.feeder
+    if feeder is None:
+        raise HTTPException(409, "no trajectory to follow: arm an IDVD mission (it switches the guidance itself "
+                                 "once hovering at its start)")
+    if feeder.tau is None:
+        raise HTTPException(409, "the trajectory has not started: the IDVD mission switches to it once the "
+                                 "vehicle hovers at its start")
+
+
+# ---------------------------------------------------------------- battery and mission end, in flight
+def battery_levels(battery) -> dict:
+    """The console's and the monitor's battery thresholds (V) from the vehicle's battery file and health.yaml."""
+    h = yaml.safe_load((CONFIG_DIR / "console" / "health.yaml").read_text())["battery"]
+    span = battery.v_full_v - battery.v_empty_v
+    return {"full_v": battery.v_full_v, "empty_v": battery.v_empty_v,
+            "warn_v": round(battery.v_empty_v + h["warn_fraction"] * span, 3),
+            "critical_v": round(battery.v_empty_v + h["critical_fraction"] * span, 3),
+            "critical_hold_s": float(h["critical_hold_s"])}
+
+
+@dataclass
+class FlightMonitor:
+    """Runs on the loop thread after every tick (VehicleSession.monitors): battery and mission end.
+
+    It acts through the vehicle's own inputs (land), as the operator would, so the
+    state machine records the landing and its reason as usual.
+    """
+
+    levels: dict
+    rules: Interlocks
+    dt: float
+    battery: str = "ok"              # ok | low | critical
+    action: str | None = None        # what the station did on its own, in words
+    _below_s: float = 0.0
+    _landed_for: str | None = None
+
+    def on_arm(self) -> None:
+        self.action, self._below_s, self._landed_for, self.battery = None, 0.0, None, "ok"
+
+    def __call__(self, session, row: np.ndarray) -> None:
+        st = int(row[session.col["fsm_state"]])
+        v = float(row[session.col["battery_v"]])
+        if math.isfinite(v):
+            self.battery = "critical" if v < self.levels["critical_v"] else "low" if v < self.levels["warn_v"] else "ok"
+            self._below_s = self._below_s + self.dt if self.battery == "critical" else 0.0
+        if st not in AIRBORNE or st == W.ST_LANDING:
+            return
+        if self.rules.low_battery_land and self._below_s >= self.levels["critical_hold_s"]:
+            self._land(session, f"battery {v:.2f} V below {self.levels['critical_v']:g} V for "
+                                f"{self.levels['critical_hold_s']:g} s: landing")
+            return
+        feeder = session.feeder
+        if feeder is not None and session.land_at_end and feeder.tau is not None:
+            end = float(feeder.plan.reference.t[-1]) + float(getattr(feeder.plan, "t_offset_s", 0.0))
+            if feeder.tau >= end + self.rules.mission_end_hover_s:
+                self._end_mission(session)
+
+    def _land(self, session, why: str) -> None:
+        session.vehicle.set_input("land", 1)
+        self.action = why
+
+    def _end_mission(self, session) -> None:
+        """Back to the state machine with its land-at-end set: it lands where the vehicle is, reason mission_end."""
+        fp = getattr(session.vehicle, "fp", None)
+        if fp is None:
+            return self._land(session, "the planned trajectory is flown: landing at its goal")
+        fp[W.FP_LAND_AT_END] = 1.0
+        session.vehicle.set_input("guidance", 0)
+        self.action = "the planned trajectory is flown: landing at its goal"
+
+    def telemetry(self) -> dict:
+        return {"battery_level": self.battery, "interlock": self.action}
+
+
+def install(state) -> FlightMonitor:
+    """The flight monitor on this server's session (called once when the state is built)."""
+    mon = FlightMonitor(battery_levels(state.sim.battery), state.settings.interlocks, state.session.dt)
+    state.session.monitors.append(mon)
+    return mon
+
+
+def land_at_end(mission, rules: Interlocks) -> bool:
+    own = getattr(mission, "land_at_end", None)
+    return rules.land_at_mission_end if own is None else bool(own)

@@ -1,0 +1,225 @@
+"""Linearized closed loops of the flight software, their stability and margins, from the vehicle file and the gains.
+
+Every loop is reduced to one single-input loop L(s) = N(s) / D(s), broken at the
+controller output, about hover (small angles, thrust slope at hover):
+
+- height: z'' = b_z a(s) u, b_z = channel_gain[0, 0] / m (m/s^2 per command unit),
+  a(s) = w / (s + w) the motor lag (the airframe's mean bandwidth w, rad/s);
+  u = kp e + ki int e - kd zdot_f with the climb rate through the estimator's
+  sonar filter ws / (s + ws) (sim/control/altitude.py; in flight, take-off and
+  landing integrator gains each).
+- attitude (roll, pitch): theta'' = b a(s) u, b = channel_gain[ch, ch] / J.  The
+  LQR (controller quanser) feeds back [e, rate, actuator model, int e], the loop
+  is K (sI - A)^-1 B on the model of sim/control/lqr.py; the PID (controller pid)
+  is kp e + ki int e - kd rate (sim/control/attitude.py).
+- heading: psi'' = b_yaw a(s) u, u = kp e - kd rate.
+- position (x on pitch; y on roll is the same with the roll loop): x'' = g theta,
+  theta = T(s) theta_cmd the closed inner loop above; the Quanser PID (kp e + ki
+  int e - kd v_f), the proposed cascade ((kv_p + kv_i / s)(kpos e - v_f)) or the
+  trajectory follower (kp e + kd edot + ki int e) / g, with the velocity through
+  the estimator's filter wv / (s + wv).
+
+Not modelled: the 200 Hz sampling and the motion-capture delay (a few degrees of
+phase at these crossovers), saturations (tlimit, climit: a stable linear loop is
+what is asked of a gain change), and the SO(3) follower (nonlinear by design).
+
+A loop passes when its closed-loop characteristic polynomial D + N has every root
+in the open left half plane, its phase margin (at every gain crossover) is at
+least `phase_margin_deg` and its gain margin (every phase crossover, above and
+below: these loops with integrators are conditionally stable, so lowering a
+gain can destabilise them too) at least `gain_margin_db`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.polynomial import polynomial as P
+
+from sim.config import VehicleConfig
+from sim.control.gains import GainsConfig
+from sim.control.lqr import attitude_lqr_gain, attitude_model
+
+GRAVITY_M_S2 = 9.81
+FREQ_GRID_RAD_S = np.logspace(-4, 4, 20000)      # the margins are read off this grid
+
+
+# polynomials in s, coefficients in ascending powers (numpy.polynomial convention)
+def _mul(*ps) -> np.ndarray:
+    out = np.array([1.0])
+    for p in ps:
+        out = P.polymul(out, np.atleast_1d(np.asarray(p, float)))
+    return out
+
+
+def _add(a, b) -> np.ndarray:
+    return P.polyadd(np.atleast_1d(np.asarray(a, float)), np.atleast_1d(np.asarray(b, float)))
+
+
+S = np.array([0.0, 1.0])          # s
+
+
+def _lag(w: float) -> tuple[np.ndarray, np.ndarray]:
+    """w / (s + w) as (num, den)."""
+    return np.array([w]), np.array([w, 1.0])
+
+
+@dataclass
+class Loop:
+    """L(s) = num / den (ascending coefficients), broken at the controller output."""
+
+    name: str
+    num: np.ndarray
+    den: np.ndarray
+
+    def characteristic(self) -> np.ndarray:
+        """The closed loop's characteristic polynomial den + num (ascending coefficients)."""
+        return _add(self.den, self.num)
+
+    def poles(self) -> np.ndarray:
+        c = np.trim_zeros(self.characteristic(), "b")
+        return P.polyroots(c) if len(c) > 1 else np.zeros(0)
+
+    def response(self, w: np.ndarray = FREQ_GRID_RAD_S) -> np.ndarray:
+        s = 1j * w
+        return P.polyval(s, self.num) / P.polyval(s, self.den)
+
+
+@dataclass
+class Margins:
+    name: str
+    stable: bool
+    max_real_pole: float             # 1/s; < 0 stable
+    phase_margin_deg: float          # smallest over the gain crossovers (inf: none)
+    gain_margin_db: float            # smallest |20 log10 |L|| over the phase crossovers (inf: none)
+    crossover_rad_s: float | None
+
+    def to_dict(self) -> dict:
+        return {k: (None if isinstance(v, float) and not np.isfinite(v) else v) for k, v in self.__dict__.items()}
+
+
+def margins(loop: Loop) -> Margins:
+    poles = loop.poles()
+    max_re = float(np.max(poles.real)) if len(poles) else -np.inf
+    w = FREQ_GRID_RAD_S
+    L = loop.response(w)
+    mag_db = 20 * np.log10(np.abs(L))
+    phase = np.degrees(np.unwrap(np.angle(L)))
+    pm, wc = np.inf, None
+    for i in np.nonzero(np.diff(np.sign(mag_db)) != 0)[0]:
+        f = mag_db[i] / (mag_db[i] - mag_db[i + 1])
+        ph = phase[i] + f * (phase[i + 1] - phase[i])
+        m = (ph + 180.0) % 360.0          # distance above -180 deg (mod a turn)
+        m = min(m, 360.0 - m)
+        if m < pm:
+            pm, wc = m, float(w[i] * (w[i + 1] / w[i]) ** f)
+    gm = np.inf
+    rel = (phase + 180.0) / 360.0          # crosses an integer where the phase is -180 deg (mod 360)
+    for i in np.nonzero(np.floor(rel[:-1]) != np.floor(rel[1:]))[0]:
+        f = (np.ceil(min(rel[i], rel[i + 1])) - rel[i]) / (rel[i + 1] - rel[i])
+        gm = min(gm, abs(mag_db[i] + f * (mag_db[i + 1] - mag_db[i])))
+    return Margins(loop.name, bool(max_re < 0), max_re, float(pm), float(gm), wc)
+
+
+# ------------------------------------------------------------------ the loops of the flight software
+def _pid_num(kp: float, ki: float, kd: float) -> np.ndarray:
+    """(kd s^2 + kp s + ki): the PID times s."""
+    return np.array([ki, kp, kd])
+
+
+def _rigid(b: float, w: float) -> tuple[np.ndarray, np.ndarray]:
+    """b w / (s^2 (s + w)): a double integrator behind the motor lag."""
+    return np.array([b * w]), _mul([0, 0, 1.0], [w, 1.0])
+
+
+def pid_filtered_loop(name: str, kp: float, ki: float, kd: float, wf: float | None,
+                      plant: tuple[np.ndarray, np.ndarray]) -> Loop:
+    """kp + ki / s + kd s F(s) (F = wf / (s + wf), or 1 when wf is None) in series with the plant (num, den)."""
+    pn, pd = plant
+    if wf is None:
+        cn, cd = _pid_num(kp, ki, kd), S
+    else:
+        # ((kp s + ki)(s + wf) + kd wf s^2) / (s (s + wf))
+        cn = _add(_mul([ki, kp], [wf, 1.0]), [0, 0, kd * wf])
+        cd = _mul(S, [wf, 1.0])
+    return Loop(name, _mul(cn, pn), _mul(cd, pd))
+
+
+def height_loops(g: GainsConfig, vehicle: VehicleConfig) -> list[Loop]:
+    af = vehicle.airframe
+    plant = _rigid(float(af.channel_gain[0, 0]) / vehicle.mass_kg, af.mean_bandwidth_rad_s)
+    h, ws = g.height, g.estimator.sonar_filter_rad_s
+    return [pid_filtered_loop(f"height loop ({phase})", h.kp, ki, h.kd, ws, plant)
+            for phase, ki in (("in flight", h.ki), ("take-off", h.ki_takeoff), ("landing", h.ki_landing))]
+
+
+def _axis(axis: str) -> tuple[int, str]:
+    return {"roll": (1, "jxx_kgm2"), "pitch": (2, "jyy_kgm2")}[axis]
+
+
+def attitude_loop(g: GainsConfig, vehicle: VehicleConfig, axis: str) -> tuple[Loop, tuple[np.ndarray, np.ndarray]]:
+    """(the inner loop, its closed-loop transfer angle / angle command as (num, den))."""
+    from scipy.signal import ss2tf
+
+    af = vehicle.airframe
+    ch, jname = _axis(axis)
+    w = af.mean_bandwidth_rad_s
+    if g.controller == "quanser":
+        A, B = attitude_model(vehicle, axis)
+        K = attitude_lqr_gain(vehicle, axis, g.inner_lqr.q, g.inner_lqr.r)[None, :]
+        n, d = ss2tf(A, B, K, np.zeros((1, 1)))
+        loop = Loop(f"{axis} loop (LQR)", np.asarray(n[0], float)[::-1], np.asarray(d, float)[::-1])
+        # e = angle - command: the command enters through k_angle (u) and the integral state (s' = -command)
+        Bc = B * K[0, 0] + np.array([[0.0], [0.0], [0.0], [-1.0]])
+        tn, td = ss2tf(A - B @ K, Bc, np.array([[1.0, 0.0, 0.0, 0.0]]), np.zeros((1, 1)))
+        return loop, (np.asarray(tn[0], float)[::-1], np.asarray(td, float)[::-1])
+    c = g.cascade
+    pn, pd = _rigid(float(af.channel_gain[ch, ch]) / getattr(vehicle, jname), w)
+    loop = pid_filtered_loop(f"{axis} loop (PID)", c.inner_kp, c.inner_ki, c.inner_kd, None, (pn, pd))
+    # the derivative acts on the gyro rate, not the error: T = P (kp s + ki) / (s D_P + P_n (kd s^2 + kp s + ki))
+    return loop, (_mul(pn, [c.inner_ki, c.inner_kp]), loop.characteristic())
+
+
+def heading_loop(g: GainsConfig, vehicle: VehicleConfig) -> Loop:
+    af = vehicle.airframe
+    pn, pd = _rigid(float(af.channel_gain[3, 3]) / vehicle.jzz_kgm2, af.mean_bandwidth_rad_s)
+    return Loop("heading loop", _mul([g.heading.kp, g.heading.kd], pn), pd)
+
+
+def position_loops(g: GainsConfig, vehicle: VehicleConfig, axis: str) -> list[Loop]:
+    """The waypoint position loop and the trajectory follower (pid) over this inner axis."""
+    _, (tn, td) = attitude_loop(g, vehicle, axis)
+    wv = g.estimator.velocity_filter_rad_s
+    # x'' = g theta: plant = g T(s) / s^2
+    plant = (_mul([GRAVITY_M_S2], tn), _mul([0, 0, 1.0], td))
+    which = "x" if axis == "pitch" else "y"
+    loops = []
+    if g.controller == "quanser":
+        p = g.position
+        loops.append(pid_filtered_loop(f"position loop {which} (Quanser PID)", p.kp, p.ki, p.kd, wv, plant))
+    else:
+        c = g.cascade
+        # tilt = (kv_p + kv_i / s)(kpos e - s F x): ((kv_p s + kv_i)(kpos (s + wv) + wv s)) / (s (s + wv))
+        cn = _mul([c.kv_i, c.kv_p], _add([c.kpos * wv, c.kpos], [0, wv]))
+        cd = _mul(S, [wv, 1.0])
+        loops.append(Loop(f"position loop {which} (cascade)", _mul(cn, plant[0]), _mul(cd, plant[1])))
+    if g.trajectory.follower == "pid":
+        f = g.trajectory.pid
+        loops.append(pid_filtered_loop(f"trajectory follower {which} (PID)", f.kp / GRAVITY_M_S2,
+                                       f.ki / GRAVITY_M_S2, f.kd / GRAVITY_M_S2, wv, plant))
+    return loops
+
+
+def flight_loops(g: GainsConfig, vehicle: VehicleConfig) -> list[Loop]:
+    """Every loop of the flight software these gains fly with on this vehicle."""
+    loops = height_loops(g, vehicle)
+    for axis in ("roll", "pitch"):
+        loops.append(attitude_loop(g, vehicle, axis)[0])
+    loops.append(heading_loop(g, vehicle))
+    for axis in ("pitch", "roll"):
+        loops += position_loops(g, vehicle, axis)
+    return loops
+
+
+def loop_margins(g: GainsConfig, vehicle: VehicleConfig) -> list[Margins]:
+    return [margins(loop) for loop in flight_loops(g, vehicle)]
