@@ -5,8 +5,10 @@ with the same surface).  Everything else talks to it through `submit`, which
 queues a function to run at the next tick boundary, so a command or a gain
 change is never applied mid-tick.  Readers get `snapshot()` (the latest
 telemetry) and `history()` (a decimated ring of recent rows); neither ever
-blocks the loop.  Each flight (from arm to landed/aborted) streams to its own
-CSV in the recording.md format, flushed every second.
+blocks the loop.  Each flight (from arm to landed/aborted) is recorded to its own
+gzip-compressed CSV (recording.md format): the loop only queues each row, a
+writer thread formats and writes them in batches, with a sync flush every second
+(a killed server loses at most that second; a stop writes everything).
 """
 from __future__ import annotations
 
@@ -31,9 +33,11 @@ from sim.flight import LOG_COLUMNS, Flight
 from sim.guidance import waypoints as W
 from sim.guidance.waypoints import Waypoint
 from sim.guidance.waypoints import ST_ABORTED, ST_LANDED, STATE_NAMES, LAND_REASONS
-from sim.recording import RecordingWriter
+from backend.recorder import BackgroundRecorder
 
 HISTORY_DECIMATION = 4          # one history row every 4 ticks: 50 Hz at a 200 Hz loop
+RECORDING_FLUSH_S = 1.0         # the recording is synced to disk this often
+RECORDING_SUFFIX = ".csv.gz"
 TELEMETRY_FIELDS = ["t", "true_x", "true_y", "true_z", "mocap_x", "mocap_y", "mocap_z", "sonar",
                     "true_roll", "true_pitch", "true_yaw", "est_roll", "est_pitch", "mocap_yaw",
                     "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "cmd_roll", "cmd_pitch", "cmd_z_sigmoid",
@@ -113,10 +117,12 @@ class VehicleSession:
         self.feeder = None      # sim.planning.feed.ReferenceFeeder while an IDVD mission is armed
         self.waypoints: list[Waypoint] = []
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._snapshot: dict | None = None
+        self._row: np.ndarray | None = None            # the latest tick's row (the loop only stores it)
+        self._snapshot: tuple[np.ndarray, dict] | None = None   # (row, its telemetry dict), built on demand
         self._history: collections.deque = collections.deque(maxlen=int(30.0 / (dt * HISTORY_DECIMATION)))
         self.timing = LoopTiming(self.period)
-        self._writer: RecordingWriter | None = None
+        self._writer: BackgroundRecorder | None = None
+        self._closing: list[BackgroundRecorder] = []     # recordings finishing their last batch
         self._tail_ticks = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="vehicle-loop", daemon=True)
@@ -139,6 +145,8 @@ class VehicleSession:
         if self._thread.is_alive():
             self._thread.join(timeout=5)
         self._close_recording()
+        for w in self._closing:
+            w.close()             # everything queued reaches the disk before the server goes
         close = getattr(self.vehicle, "close", None)
         if close:
             close()
@@ -233,7 +241,15 @@ class VehicleSession:
 
     # ------------------------------------------------------------ readers (any thread)
     def snapshot(self) -> dict | None:
-        return self._snapshot
+        """The latest telemetry as a dict; built by the reader (at its rate, not the loop's 200 Hz), once per row."""
+        row, cached = self._row, self._snapshot
+        if row is None:
+            return None
+        if cached is not None and cached[0] is row:
+            return cached[1]
+        snap = self._make_snapshot(row)
+        self._snapshot = (row, snap)
+        return snap
 
     def history(self) -> np.ndarray:
         rows = list(self._history)
@@ -242,6 +258,10 @@ class VehicleSession:
     @property
     def recording_name(self) -> str | None:
         return self._writer.path.name if self._writer else None
+
+    def recordings_being_written(self) -> set[str]:
+        """The flight's recording and any whose writer is still writing its last rows."""
+        return {w.path.name for w in [self._writer, *list(self._closing)] if w is not None and (w is self._writer or w.alive)}
 
     # ------------------------------------------------------------ the loop
     def check_storage(self) -> None:
@@ -274,32 +294,40 @@ class VehicleSession:
                     pass
         return self.storage_error
 
-    def _new_writer(self, mission_name: str, gains: GainsConfig) -> RecordingWriter:
+    def _new_writer(self, mission_name: str, gains: GainsConfig) -> BackgroundRecorder:
         self.check_storage()
         stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-        name = f"{stamp}_{mission_name}.csv"
+        name = f"{stamp}_{mission_name}{RECORDING_SUFFIX}"
         k = 1
         while (self.recordings_dir / name).exists():
-            name = f"{stamp}_{mission_name}_{k}.csv"
+            name = f"{stamp}_{mission_name}_{k}{RECORDING_SUFFIX}"
             k += 1
         sim = getattr(self.vehicle, "sim", None)
         meta = {"vehicle": sim.vehicle.name if sim is not None else "qball_x4", "source": self.kind, "rate_hz": f"{1 / self.dt:g}",
                 "mission": mission_name, "controller": gains.controller,
                 "started": _dt.datetime.now().isoformat(timespec="seconds")}
         try:
-            return RecordingWriter(self.recordings_dir / name, self.columns, meta, flush_every=int(1 / self.dt))
+            return BackgroundRecorder(self.recordings_dir / name, self.columns, meta, flush_s=RECORDING_FLUSH_S)
         except OSError as e:
             (self.recordings_dir / name).unlink(missing_ok=True)
             raise _storage_error(self.recordings_dir, e) from None
 
     def _close_recording(self) -> None:
+        """Hand the recording its end; its thread writes the last batch (never waited for on the loop)."""
         if self._writer:
-            try:
-                self._writer.close()
-            except OSError as e:       # the last flush failed: the flight is over, say so
-                self.storage_error = f"recording {self._writer.path.name} ended short: {e.strerror or e}"
-                self.storage_status = 507 if e.errno in NO_SPACE else 503
+            self._writer.close(timeout_s=0)
+            self._closing.append(self._writer)
             self._writer = None
+
+    def _check_recorders(self) -> None:
+        """A write error of the recording (or of one finishing) becomes the storage error; finished ones go."""
+        for w in [self._writer, *self._closing]:
+            if w is not None and w.error:
+                self.storage_error = f"recording to {self.recordings_dir} stopped: {w.error}"
+                self.storage_status = 507 if w.errno in NO_SPACE else 503
+                if w is self._writer:
+                    self._close_recording()
+        self._closing = [w for w in self._closing if w.alive]
 
     def _drain(self) -> None:
         while True:
@@ -313,20 +341,13 @@ class VehicleSession:
                 fut.set_exception(e)
 
     def _record(self, row: np.ndarray) -> None:
+        if self._closing or (self._writer is not None and self._writer.error):
+            # disk full or gone: keep flying, say so (cleared when storage works again)
+            self._check_recorders()
         w = self._writer
         if w is None:
             return
-        try:
-            w.write_rows(row[None, :])
-        except OSError as e:  # disk full or gone: keep flying, say so (cleared when storage works again)
-            self.storage_error = f"recording to {self.recordings_dir} stopped: {e.strerror or e}"
-            self.storage_status = 507 if e.errno in NO_SPACE else 503
-            try:
-                w.close()
-            except OSError:
-                pass
-            self._writer = None
-            return
+        w.put(row)
         st = int(row[self.col["fsm_state"]])
         if st in (ST_LANDED, ST_ABORTED):
             if self._tail_ticks < 0:
@@ -346,7 +367,7 @@ class VehicleSession:
         self._record(row)
         if self.timing.ticks % HISTORY_DECIMATION == 0:
             self._history.append(row)
-        self._snapshot = self._make_snapshot(row)
+        self._row = row
         return row
 
     def _make_snapshot(self, row: np.ndarray) -> dict:

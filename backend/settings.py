@@ -64,6 +64,9 @@ class ServerSettings(_Strict):
     allowed_origins: list[str] = Field(default_factory=list, max_length=32,
                                        description="extra page origins that may send commands, "
                                                    "e.g. https://console.lab.example")
+    analysis_workers: int = Field(2, ge=1, le=16, description="worker processes for planning, DOP and diagnosis "
+                                                              "(backend/analysis.py)")
+    analysis_nice: int = Field(10, ge=0, le=19, description="their CPU niceness: below the control loop's process")
     min_free_bytes: int = Field(50_000_000, ge=0, description="arm refuses when the recordings folder has "
                                                               "less free space than this")
 

@@ -1,17 +1,23 @@
-"""Server benchmark: control-loop timing with N WebSocket clients, and REST latency under a bounded local load.
+"""Server benchmark: the 200 Hz loop flying an armed mission, recording, under the load of real use.
 
-    python bench/bench_server.py [--clients 20] [--seconds 10] [--requests 2000]
+    python bench/bench_server.py [--seconds 30] [--clients 100] [--stalled 30] [--diagnosis-jobs 2]
+                                 [--soak-s 600] [--embedded]
 
-Starts the real app (embedded simulator, real-time 200 Hz loop) on a free loopback port, measures the
-loop's tick time and lateness with no clients (baseline), then with N telemetry clients (one of them
-never reads: a stalled browser), then REST p50/p99 for GET /api/status and PATCH /api/params while the
-clients are connected.  Prints figures; asserts nothing.  Loopback only, bounded in count and time.
+The station (`qball serve --vehicle qball --link ...`, the layout's own 200 ms watchdog) flies `qball emulate`
+over loopback TCP, as in the lab; --embedded flies the embedded simulator instead.  A long waypoint mission is
+armed and flown with its recording open.  Phase 1 (baseline): nothing else.  Phase 2 (loaded): --diagnosis-jobs
+diagnosis jobs kept running (resubmitted as each finishes), --clients telemetry WebSocket clients of which
+--stalled never read, and REST requests.  Printed per phase: the loop's deadline-miss fraction, tick and
+lateness p99, the reading clients' frame rates, link watchdog trips, and whether the vehicle was still flying.
+--soak-s runs the loaded phase that long (the issue's 10 minute soak: --soak-s 600).  Asserts nothing;
+loopback only, bounded in count and time.
 """
 from __future__ import annotations
 
 import argparse
 import asyncio
 import socket
+import subprocess
 import sys
 import tempfile
 import threading
@@ -24,6 +30,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
+FLYING = (1, 2, 3, 4)        # take-off .. continuous hover
+
 
 def free_port():
     with socket.socket() as s:
@@ -31,19 +39,37 @@ def free_port():
         return s.getsockname()[1]
 
 
-def loop_stats(session, seconds):
-    t0 = session.timing.ticks
-    session.timing.compute.clear()
-    session.timing.late.clear()
-    m0 = session.timing.deadline_misses
-    time.sleep(seconds)
-    st = session.timing.stats()
-    st["ticks_in_window"] = session.timing.ticks - t0
-    st["misses_in_window"] = session.timing.deadline_misses - m0
-    return st
+def square_mission(seconds: float) -> dict:
+    """A 1 m square at 1 m, 5 s at each corner, repeated to last `seconds` (no landing at the end)."""
+    corners = [(0.0, 0.0), (1.0, 0.0), (1.0, -1.0), (0.0, -1.0)]
+    n = max(4, int(seconds / 8.0) + 8)
+    wps = [{"x_m": corners[i % 4][0], "y_m": corners[i % 4][1], "height_m": 1.0, "wait_s": 5.0} for i in range(n)]
+    return {"name": "bench_square", "kind": "waypoints", "duration_s": min(3600.0, seconds + 120), "land_at_end": False,
+            "waypoints": wps}
 
 
-async def ws_clients(url, n, seconds, counts):
+def loop_window(session, seconds, link_events):
+    t = session.timing
+    t0, m0, e0 = t.ticks, t.deadline_misses, link_events()
+    t.compute.clear()
+    t.late.clear()
+    late = []
+    end = time.monotonic() + seconds
+    states = set()
+    while time.monotonic() < end:
+        time.sleep(min(1.0, max(0.0, end - time.monotonic())))
+        late.extend(t.late)                     # the window is 2000 ticks (10 s): sample it every second
+        t.late.clear()
+        snap = session.snapshot() or {}
+        states.add(snap.get("fsm_state_name"))
+    st = t.stats()
+    ticks = t.ticks - t0
+    return {"ticks": ticks, "misses": t.deadline_misses - m0, "miss_fraction": (t.deadline_misses - m0) / max(ticks, 1),
+            "tick_p99_ms": st["tick_p99_ms"], "late_p99_ms": float(np.percentile(late, 99) * 1e3) if late else 0.0,
+            "watchdog_trips": link_events() - e0, "states": sorted(s for s in states if s)}
+
+
+async def ws_clients(url, n, stalled, seconds, counts):
     import websockets
 
     async def reader(i):
@@ -53,77 +79,176 @@ async def ws_clients(url, n, seconds, counts):
                 await asyncio.wait_for(ws.recv(), 5)
                 counts[i] += 1
 
-    async def stalled():
-        async with websockets.connect(url, max_size=None):
-            await asyncio.sleep(seconds)      # never reads
+    async def never_reads():
+        try:
+            async with websockets.connect(url, max_size=None, max_queue=1):
+                await asyncio.sleep(seconds)
+        except Exception:  # noqa: BLE001 - the server drops it; that is the point
+            pass
 
-    await asyncio.gather(*[reader(i) for i in range(n - 1)], stalled())
+    await asyncio.gather(*[reader(i) for i in range(n - stalled)], *[never_reads() for _ in range(stalled)],
+                         return_exceptions=True)
 
 
-def rest_latency(base, n, headers):
-    import httpx
+def keep_diagnosing(client, headers, recording, jobs, stop, done):
+    """Keep `jobs` diagnosis jobs running until stop is set; counts finished ones in done[0]."""
+    active: list[str] = []
+    while not stop.is_set():
+        for j in list(active):
+            st = client.get(f"/api/diagnose/{j}").json()["status"]
+            if st not in ("queued", "running"):
+                active.remove(j)
+                done[0] += 1
+        while len(active) < jobs and not stop.is_set():
+            r = client.post("/api/diagnose", params={"recording": recording}, headers=headers)
+            if r.status_code != 202:
+                break                            # the rate limit: try again in a while
+            active.append(r.json()["job"])
+        stop.wait(1.0)
+    for j in active:
+        client.delete(f"/api/diagnose/{j}", headers=headers)
 
-    out = {}
-    with httpx.Client(base_url=base, timeout=10) as c:
-        for name, call in (("GET /api/status", lambda: c.get("/api/status")),
-                           ("PATCH /api/params", lambda: c.patch("/api/params", json={"limits": {"vlimit": 0.3}},
-                                                                 headers=headers))):
-            lat = []
-            for _ in range(n):
-                t0 = time.perf_counter()
-                r = call()
-                lat.append(time.perf_counter() - t0)
-                assert r.status_code == 200, r.text
-            lat = np.array(lat) * 1e3
-            out[name] = (np.percentile(lat, 50), np.percentile(lat, 99))
-    return out
+
+def write_flight_to_diagnose(rec_dir: Path) -> str:
+    """A 30 s simulated hover in the recordings folder (what the diagnosis jobs chew on)."""
+    from sim.flight import Flight
+    from sim.guidance.waypoints import Waypoint
+    from sim.recording import Recording, write_recording
+
+    f = Flight(waypoints=[Waypoint(0.0, 0.0, 0.8, 0.0, 60.0)], seed=4)
+    f.set_input("throttle", 0.6)
+    log = f.run(30.0)
+    name = "00000000-000000_bench_hover.csv.gz"
+    rec_dir.mkdir(parents=True, exist_ok=True)
+    write_recording(rec_dir / name, Recording.from_array(f.columns, log, {"vehicle": "qball_x4", "source": "sim"}))
+    return name
+
+
+def build_station(a, tmp: Path):
+    from backend.commands.serve import build
+    from server_fixtures import TOKEN
+
+    emu = None
+    if a.embedded:
+        link = None
+    else:
+        link = f"tcpip://127.0.0.1:{free_port()}"
+    args = argparse.Namespace(settings=None, host=None, port=None, viser_port=None, data_dir=tmp / "data",
+                              token=TOKEN, config=None, seed=0, speed=1.0, vehicle="qball" if link else None,
+                              vehicle_file=None, link=link, link_role="server", link_layout=None, link_peer=None)
+    state, app = build(args)
+    state.session.start()
+    if link:
+        emu = subprocess.Popen([sys.executable, "-m", "backend.cli", "emulate", "--connect", link, "--seed", "3",
+                                "--status-every", "0"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return state, app, emu
 
 
 def main():
+    import httpx
     import uvicorn
 
-    from backend.app import create_app
-    from server_fixtures import auth, control, make_state
+    from server_fixtures import auth
 
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--clients", type=int, default=20)
-    ap.add_argument("--seconds", type=float, default=10.0)
-    ap.add_argument("--requests", type=int, default=1000)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=30.0, help="length of each phase, s")
+    ap.add_argument("--soak-s", type=float, default=None, help="length of the loaded phase (a soak), s")
+    ap.add_argument("--clients", type=int, default=100, help="telemetry WebSocket clients in the loaded phase")
+    ap.add_argument("--stalled", type=int, default=30, help="of them, clients that never read")
+    ap.add_argument("--diagnosis-jobs", type=int, default=2, help="diagnosis jobs kept running in the loaded phase")
+    ap.add_argument("--embedded", action="store_true", help="fly the embedded simulator instead of the emulator link")
     a = ap.parse_args()
+    loaded_s = a.soak_s or a.seconds
     tmp = Path(tempfile.mkdtemp(prefix="qball-bench-"))
-    state = make_state(tmp)
+    t_build = time.perf_counter()
+    state, app, emu = build_station(a, tmp)
     port = free_port()
-    srv = uvicorn.Server(uvicorn.Config(create_app(state), host="127.0.0.1", port=port, log_level="warning"))
+    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     threading.Thread(target=srv.run, daemon=True).start()
     while not srv.started:
         time.sleep(0.05)
-    from fastapi.testclient import TestClient
-    with TestClient(create_app(state)) as c:
-        headers = control(c, "bench")
-    base = loop_stats(state.session, a.seconds)
-    counts = [0] * a.clients
-    th = threading.Thread(target=lambda: asyncio.run(ws_clients(f"ws://127.0.0.1:{port}/ws/telemetry", a.clients,
-                                                                 a.seconds + 2, counts)))
-    th.start()
-    time.sleep(1.0)
-    loaded = loop_stats(state.session, a.seconds)
-    rest = rest_latency(f"http://127.0.0.1:{port}", a.requests, headers)
-    th.join()
-    srv.should_exit = True
-    state.session.stop()
+    base_url = f"http://127.0.0.1:{port}"
+    c = httpx.Client(base_url=base_url, timeout=30)
+    print(f"station up in {time.perf_counter() - t_build:.1f} s (compile and start, not measured below); "
+          f"vehicle: {state.session.kind}")
 
-    print(f"{'control loop (200 Hz target)':44s} {'mean ms':>8s} {'p99 ms':>8s} {'worst ms':>9s} {'late p99':>9s} {'misses':>7s}")
-    for name, s in (("no clients (baseline)", base), (f"{a.clients} WebSocket clients (1 stalled)", loaded)):
-        print(f"{name:44s} {s['tick_mean_ms']:8.3f} {s['tick_p99_ms']:8.3f} {s['tick_worst_ms']:9.3f} "
-              f"{s['lateness_p99_ms']:9.3f} {s['misses_in_window']:7d}")
-    rate = loaded["ticks_in_window"] / a.seconds
-    print(f"loop rate with clients: {rate:.1f} Hz (baseline {base['ticks_in_window'] / a.seconds:.1f} Hz)")
-    live = [c for c in counts[:-1]]
-    print(f"telemetry frames per reading client over {a.seconds + 2:.0f} s: min {min(live)}, "
-          f"median {int(np.median(live))} ({np.median(live) / (a.seconds + 2):.1f} Hz)")
-    print(f"{'REST under load':44s} {'p50 ms':>8s} {'p99 ms':>8s}")
-    for k, (p50, p99) in rest.items():
-        print(f"{k:44s} {p50:8.2f} {p99:8.2f}")
+    def link_events():
+        snap = state.session.snapshot() or {}
+        return int((snap.get("link") or {}).get("link_lost_events", 0))
+
+    try:
+        if emu is not None:
+            end = time.monotonic() + 60
+            while not ((state.session.snapshot() or {}).get("link") or {}).get("link_ok") and time.monotonic() < end:
+                time.sleep(0.2)
+        h = auth(c.post("/api/control/acquire", json={"operator": "bench"}, headers=auth()).json()["lease"])
+        mission = square_mission(2 * a.seconds + loaded_s + 60)
+        r = c.post("/api/missions", json=mission, headers=auth())
+        assert r.status_code == 201, r.text
+        r = c.post("/api/vehicle/arm", json={"mission": mission["name"]}, headers=h)
+        assert r.status_code == 200, r.text
+        c.post("/api/vehicle/takeoff", headers=h)
+        end = time.monotonic() + 60
+        while (state.session.snapshot() or {}).get("fsm_state") not in (2, 3) and time.monotonic() < end:
+            time.sleep(0.2)
+        diag_rec = write_flight_to_diagnose(state.recordings_dir)
+        print(f"flying {mission['name']} ({len(mission['waypoints'])} waypoints) with recording "
+              f"{state.session.recording_name}")
+        base = loop_window(state.session, a.seconds, link_events)
+
+        stop, done = threading.Event(), [0]
+        diag = threading.Thread(target=keep_diagnosing, args=(httpx.Client(base_url=base_url, timeout=30), h, diag_rec,
+                                                              a.diagnosis_jobs, stop, done))
+        diag.start()
+        counts = [0] * (a.clients - a.stalled)
+        ws_s = loaded_s + 4
+        ws = threading.Thread(target=lambda: asyncio.run(ws_clients(f"ws://127.0.0.1:{port}/ws/telemetry", a.clients,
+                                                                     a.stalled, ws_s, counts)))
+        ws.start()
+        time.sleep(2.0)
+        lat = []
+        rest_stop = threading.Event()
+
+        def rest():
+            while not rest_stop.is_set():
+                t0 = time.perf_counter()
+                c.get("/api/status")
+                lat.append(time.perf_counter() - t0)
+                rest_stop.wait(0.2)
+        rt = threading.Thread(target=rest)
+        rt.start()
+        loaded = loop_window(state.session, loaded_s, link_events)
+        rest_stop.set()
+        stop.set()
+        ws.join()
+        diag.join()
+        rt.join()
+        flying = (state.session.snapshot() or {}).get("fsm_state") in FLYING
+    finally:
+        srv.should_exit = True
+        state.session.stop()
+        if emu is not None:
+            emu.terminate()
+            emu.wait(10)
+        from backend import analysis
+        analysis.shutdown()
+
+    print(f"\n{'phase':52s} {'ticks':>7s} {'misses':>7s} {'miss %':>7s} {'tick p99':>9s} {'late p99':>9s} {'wd trips':>8s}")
+    for name, s in (("armed mission + recording (baseline)", base),
+                    (f"+ {a.diagnosis_jobs} diagnosis jobs, {a.clients} clients ({a.stalled} never read)", loaded)):
+        print(f"{name:52s} {s['ticks']:7d} {s['misses']:7d} {100 * s['miss_fraction']:7.3f} {s['tick_p99_ms']:7.3f}ms "
+              f"{s['late_p99_ms']:7.2f}ms {s['watchdog_trips']:8d}")
+    print(f"miss fraction loaded / baseline: {loaded['miss_fraction'] / max(base['miss_fraction'], 1e-9):.2f}")
+    rates = np.array(counts) / ws_s
+    print(f"reading clients ({len(counts)}): frames/s min {rates.min():.1f}, median {np.median(rates):.1f}, "
+          f"max {rates.max():.1f} (telemetry_rate_hz {state.settings.telemetry_rate_hz:g})")
+    hubs = list(state.extras.get("telemetry_hubs", {}).values())
+    if hubs:
+        print(f"telemetry frames encoded: {sum(hb.encoded for hb in hubs)} (once per frame for all clients)")
+    print(f"diagnosis jobs finished in the loaded phase: {done[0]}")
+    if lat:
+        print(f"GET /api/status under load: p50 {np.percentile(lat, 50) * 1e3:.1f} ms, p99 {np.percentile(lat, 99) * 1e3:.1f} ms")
+    print(f"states seen: baseline {base['states']}, loaded {loaded['states']}; still flying at the end: {flying}")
 
 
 if __name__ == "__main__":

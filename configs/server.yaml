@@ -6,6 +6,8 @@ data_dir: runs/server       # recordings/, missions/, presets/ live under here
 operator_token: null        # null: a token is generated at start and printed once
 telemetry_rate_hz: 50       # WebSocket telemetry per client
 control_lease_s: 60         # an operator's control lapses after this long without a command or heartbeat
+analysis_workers: 2         # worker processes for planning, DOP, diagnosis, recording plots (never the loop's)
+analysis_nice: 10           # their CPU priority below the loop's process (os.nice)
 record_tail_s: 2.0          # keep recording this long after landing / abort
 flyable_zone:               # the lab's flyable zone (idvd.md lab drawing), W frame
   x_m: [-1.5, 2.0]

@@ -68,15 +68,33 @@ class Recording:
                 for i, (a, b) in enumerate(zip(edges[:-1], edges[1:]))]
 
 
-def _fmt(v: float) -> str:
-    if v != v:  # NaN: blank field
+GZIP_WRITE_LEVEL = 6     # zlib's default: a third of the CSV's size at a fraction of level 9's CPU
+
+
+def _format_rows(rows: np.ndarray) -> str:
+    """CSV lines of a (n, m) block: shortest round-trip decimals, NaN as a blank field.
+
+    pyarrow's C++ writer, about four times faster than repr per value and outside the GIL
+    (a recording's rows are formatted beside the 200 Hz loop)."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    rows = np.ascontiguousarray(rows, dtype=float)
+    if rows.size == 0:
         return ""
-    return repr(float(v)) if abs(v) < 1e15 else f"{v:.17g}"
+    nan = np.isnan(rows)
+    table = pa.Table.from_arrays([pa.array(rows[:, i], mask=nan[:, i]) for i in range(rows.shape[1])],
+                                 names=[str(i) for i in range(rows.shape[1])])
+    buf = io.BytesIO()
+    pacsv.write_csv(table, buf, pacsv.WriteOptions(include_header=False, quoting_style="none"))
+    return buf.getvalue().decode("ascii")
 
 
 def _open_text(path: Path, mode: str):
     if path.suffix == ".gz":
-        return io.TextIOWrapper(gzip.open(path, mode.replace("t", "") + "b"), newline="")
+        binary = mode.replace("t", "") + "b"
+        kw = {"compresslevel": GZIP_WRITE_LEVEL} if "r" not in mode else {}
+        return io.TextIOWrapper(gzip.open(path, binary, **kw), newline="")
     return open(path, mode, newline="")
 
 
@@ -100,7 +118,7 @@ class RecordingWriter:
         rows = np.atleast_2d(rows)
         if rows.shape[1] != len(self.names):
             raise ValueError(f"row has {rows.shape[1]} values, header has {len(self.names)} columns")
-        self._f.write("".join(",".join(_fmt(v) for v in r) + "\n" for r in rows))
+        self._f.write(_format_rows(rows))
         self.rows_written += len(rows)
         self._pending += len(rows)
         if self._pending >= self.flush_every:

@@ -54,17 +54,19 @@ def test_actions_need_the_token(client, method, path, body):
 
 
 def test_commands_need_the_control_lease(client):
-    r = client.post("/api/vehicle/land", headers=auth())
+    r = client.post("/api/vehicle/takeoff", headers=auth())
     assert r.status_code == 409 and "acquire" in r.json()["detail"]
+    # Land and Abort never need it (tests/test_interlocks.py)
+    assert client.post("/api/vehicle/land", headers=auth()).status_code == 200
 
 
 def test_second_operator_is_refused(client):
     h = control(client, "alice")
     r = client.post("/api/control/acquire", json={"operator": "bob"}, headers=auth())
     assert r.status_code == 409 and "alice" in r.json()["detail"]
-    r = client.post("/api/vehicle/land", headers=auth("forged-lease"))
+    r = client.post("/api/vehicle/guidance", json={"source": 0}, headers=auth("forged-lease"))
     assert r.status_code == 409
-    assert client.post("/api/vehicle/land", headers=h).status_code == 200
+    assert client.post("/api/vehicle/guidance", json={"source": 0}, headers=h).status_code == 200
     client.post("/api/control/release", headers=h)
     assert client.post("/api/control/acquire", json={"operator": "bob"}, headers=auth()).status_code == 200
 
@@ -159,16 +161,17 @@ def test_fly_scenario1_over_the_api_and_download_the_recording(tmp_path):
             # the station lands a finished mission itself (interlocks.land_at_mission_end)
             wait_for(lambda: (c.get("/api/status").json()["telemetry"] or {}).get("wp_index") == 2 and
                      c.get("/api/status").json()["telemetry"]["fsm_state"] in (4, 5, 6), timeout=120)
-            # the file reads while it is being written (flushed every simulated second)
-            rec = read_recording(tmp_path / "recordings" / name)
-            assert len(rec) > 100
+            # the file reads while it is being written (synced every second)
+            wait_for(lambda: len(read_recording(tmp_path / "recordings" / name)) > 100)
             assert c.post("/api/vehicle/land", headers=h).status_code == 200
             wait_for(lambda: c.get("/api/status").json()["telemetry"]["fsm_state"] == 6, timeout=120)
             wait_for(lambda: not any(x["recording_now"] for x in c.get("/api/recordings").json()), timeout=60)
             r = c.get(f"/api/recordings/{name}")
-            assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
-            (tmp_path / "dl.csv").write_bytes(r.content)
-            rec = read_recording(tmp_path / "dl.csv")
+            # recorded compressed as it flies (backend/recorder.py)
+            assert name.endswith(".csv.gz")
+            assert r.status_code == 200 and r.headers["content-type"].startswith("application/gzip")
+            (tmp_path / "dl.csv.gz").write_bytes(r.content)
+            rec = read_recording(tmp_path / "dl.csv.gz")
             assert rec.meta["mission"] == "scenario1"
             assert rec["fsm_state"].max() == 6 and abs(rec["true_x"][rec["fsm_state"] == 4][-1] + 1.0) < 0.1
             assert c.post("/api/vehicle/arm", json={"mission": "hover"}, headers=h).status_code == 200
@@ -213,6 +216,8 @@ def test_fly_the_idvd_mission_over_the_api(tmp_path):
             # a finished plan lands by itself (interlocks: mission_end_hover_s at the goal, then land)
             wait_for(lambda: c.get("/api/status").json()["telemetry"]["fsm_state"] == 6, timeout=240)
             assert c.get("/api/status").json()["telemetry"]["land_reason_name"] == "mission_end"
+            # the recording is complete once its writer has written the last rows
+            wait_for(lambda: name not in s.session.recordings_being_written(), timeout=240)
         rec = read_recording(tmp_path / "recordings" / name)
         follow = rec["guidance"] == 1
         assert follow.sum() > 30 / 0.005

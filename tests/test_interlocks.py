@@ -178,7 +178,7 @@ def test_low_battery_warns_then_lands(state):
             row = s.vehicle.tick()
             row[col] = volts          # the pack as a sagging battery would read
             mon(s, row)
-            s._snapshot = s._make_snapshot(row)
+            s._row = row
 
     tick_at(levels["warn_v"] - 0.05, 1.0)
     assert s.snapshot()["battery_level"] == "low" and s.vehicle.state != W.ST_LANDING

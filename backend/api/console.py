@@ -24,9 +24,6 @@ from sim.control.gains import GainsConfig
 from sim.recording import RecordingError, read_recording
 
 router = APIRouter(tags=["console"])
-PLOT_FIELDS = ["t", "mocap_x", "mocap_y", "mocap_z", "true_x", "true_y", "true_z", "cmd_x", "cmd_y", "cmd_z", "sonar",
-               "mocap_roll", "mocap_pitch", "mocap_yaw", "true_roll", "true_pitch", "true_yaw", "est_roll", "est_pitch",
-               "pwm1", "pwm2", "pwm3", "pwm4", "battery_v", "fsm_state", "wp_index"]
 MAX_PLOT_POINTS = 4000
 PLAN_PREVIEW_POINTS = 300
 _plot_cache: dict[tuple, dict] = {}
@@ -113,48 +110,27 @@ def mission_overview(state: ServerState = Depends(get_state)):
 
 
 # ---------------------------------------------------------------- recording browser
-def _decimate(n: int, limit: int) -> np.ndarray:
-    """Evenly spaced sample indices, first and last included."""
-    if n <= limit:
-        return np.arange(n)
-    return np.unique(np.linspace(0, n - 1, limit).astype(int))
-
-
 @router.get("/api/recordings/{name}/plot", responses={404: {"description": "no such recording"},
                                                       409: {"description": "still being written"},
                                                       422: {"description": "not a readable recording"}})
 def recording_plot(name: str, points: int = Query(1500, ge=50, le=MAX_PLOT_POINTS),
                    state: ServerState = Depends(get_state)):
-    """A recording decimated for plotting: the signals of the console's charts, metadata and a summary."""
+    """A recording decimated for plotting: the signals of the console's charts, metadata and a summary.
+
+    Read in a worker process (a long flight is seconds of parsing): never beside the control loop."""
     f = recording_path(state, name)
-    if name == state.session.recording_name:
+    if f.name in state.session.recordings_being_written():
         raise HTTPException(409, f"recording '{name}' is still being written: plot it once the flight has ended")
     st = f.stat()
     key = (str(f), st.st_mtime, st.st_size, points)
     with _plot_lock:
         if key in _plot_cache:
             return _plot_cache[key]
+    from backend import analysis
     try:
-        rec = read_recording(f)
+        out = analysis.submit(state.settings, analysis.plot_job, str(f), points).result()
     except RecordingError as e:
         raise HTTPException(422, str(e).replace(str(f), f.name)) from None
-    n = len(rec)
-    idx = _decimate(n, points)
-    series = {}
-    for k in PLOT_FIELDS:
-        if k in rec:
-            series[k] = [None if math.isnan(v) else round(float(v), 5) for v in rec[k][idx]]
-    t = rec["t"]
-    summary = {"samples": n, "duration_s": float(t[-1] - t[0]) if n else 0.0}
-    for k, label in (("mocap_z", "max_height_m"), ("true_z", "max_height_true_m")):
-        if k in rec and n and np.isfinite(rec[k]).any():
-            summary[label] = float(np.nanmax(rec[k]))
-    if "battery_v" in rec and np.isfinite(rec["battery_v"]).any():
-        b = rec["battery_v"][np.isfinite(rec["battery_v"])]
-        summary["battery_start_v"], summary["battery_end_v"] = float(b[0]), float(b[-1])
-    if "mocap_x" in rec:
-        summary["mocap_lost_fraction"] = float(np.mean(np.isnan(rec["mocap_x"]))) if n else 0.0
-    out = {"name": f.name, "meta": rec.meta, "summary": summary, "series": series}
     with _plot_lock:
         if len(_plot_cache) > 16:
             _plot_cache.clear()

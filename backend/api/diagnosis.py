@@ -1,9 +1,9 @@
 """Mismatch diagnosis over REST: upload a recording (or name a stored one), follow the job, get JSON and report.
 
-A diagnosis takes seconds to tens of seconds, so it runs as a job on one worker
-thread (never the control loop's): POST answers at once with a job id; GET
-the job for its progress, then its result (the JSON of diagnosis.md) and its
-self-contained HTML report.
+A diagnosis takes seconds to tens of seconds, so it runs as a job in a worker
+process (backend/analysis.py; never in the control loop's process): POST answers
+at once with a job id; GET the job for its progress, then its result (the JSON of
+diagnosis.md) and its self-contained HTML report; DELETE cancels it.
 
 It costs the station CPU and memory, so it is guarded like a command: the
 operator token (and the Origin check of backend/guard.py: a foreign page cannot
@@ -15,7 +15,6 @@ reader's budgets (rows, text, gzip ratio) on what the upload expands to.
 from __future__ import annotations
 
 import collections
-import concurrent.futures as cf
 import os
 import re
 import secrets
@@ -29,14 +28,12 @@ from pathlib import Path
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse
 
+from backend import analysis
 from backend.api.deps import get_state
 from backend.guard import STREAMED_BODY_BYTES
-from backend.recording_input import read_for_diagnosis
 from backend.security import AUTH_RESPONSES, require_token
 from backend.state import ServerState
 from backend.store import NAME_RE
-from sim.diagnosis import DiagnosisError, diagnose, render_report
-from sim.recording import RecordingError
 
 router = APIRouter(prefix="/api/diagnose", tags=["diagnosis"])
 MAX_UPLOAD_BYTES = STREAMED_BODY_BYTES[("POST", "/api/diagnose")]
@@ -44,7 +41,6 @@ MAX_JOBS_KEPT = 20
 MAX_PENDING = 2                 # queued + running
 RATE_JOBS, RATE_WINDOW_S = 10, 60.0
 READ_BUDGET = {"max_rows": 360_000, "max_bytes": 1_000_000_000}   # 30 min at 200 Hz
-_POOL = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix="diagnosis")
 
 UPLOAD_DOC = {"requestBody": {"required": False, "content": {
     "text/csv": {"schema": {"type": "string", "minLength": 1}},
@@ -59,7 +55,7 @@ RESPONSES = {**AUTH_RESPONSES, 404: {"description": "no such stored recording"},
 class Job:
     id: str
     recording: str
-    status: str = "queued"          # queued, running, done, failed
+    status: str = "queued"          # queued, running, done, failed, cancelled
     progress: float = 0.0
     message: str = ""
     result: dict | None = None
@@ -67,8 +63,30 @@ class Job:
     error: str | None = None
     source: str = "stored"          # stored (a recording of this server) or upload
     started: float = field(default_factory=time.time)
+    channel: analysis.JobChannel | None = field(default=None, repr=False)
+    future: object = field(default=None, repr=False)
+
+    def finish(self, fut) -> None:
+        """The worker's answer (a future's done callback)."""
+        if fut.cancelled():
+            self.status, self.error = "cancelled", "cancelled by the operator"
+            return
+        try:
+            out = fut.result()
+        except Exception as e:  # noqa: BLE001 - a worker that died is a failed job, not a 500
+            out = {"status": "failed", "error": f"the analysis worker stopped: {type(e).__name__}: {e}"}
+        self.result, self.report_html = out.get("result"), out.get("report_html")
+        self.error = out.get("error")
+        if out["status"] == "done":
+            self.progress, self.message = 1.0, "done"
+        self.status = out["status"]
 
     def public(self) -> dict:
+        if self.status in ("queued", "running") and self.channel is not None:
+            live = self.channel.read()
+            if live.get("running"):
+                self.status = "running"
+                self.progress, self.message = float(live["progress"]), live["message"]
         return {"job": self.id, "recording": self.recording, "source": self.source, "status": self.status,
                 "progress": self.progress, "message": self.message, "error": self.error, "result": self.result,
                 "started": self.started, "report": f"/api/diagnose/{self.id}/report" if self.report_html else None}
@@ -118,31 +136,6 @@ def _upload_name(filename: str | None, gz: bool) -> str:
     base = re.split(r"[\\/]", filename or "")[-1]
     base = re.sub(r"[^A-Za-z0-9_.() -]+", "_", base).strip(" .")[:100]
     return base or ("upload.csv.gz" if gz else "upload.csv")
-
-
-def _run(job: Job, path: Path, sim_cfg, cleanup: bool) -> None:
-    job.status = "running"
-    try:
-        rec, note = read_for_diagnosis(path, sim_cfg.vehicle, job.recording, **READ_BUDGET)
-        job.message = note
-
-        def progress(frac, msg):
-            job.progress, job.message = float(frac), str(msg)
-
-        job.result = diagnose(rec, sim_cfg, progress=progress, name=job.recording)
-        if note:
-            job.result["note"] = note
-        job.report_html = render_report(job.result, rec, sim_cfg)
-        job.progress, job.status, job.message = 1.0, "done", "done"
-    except (DiagnosisError, RecordingError) as e:
-        job.status, job.error = "failed", str(e).replace(str(path), job.recording).splitlines()[0]
-    except MemoryError:
-        job.status, job.error = "failed", f"{job.recording}: too large to diagnose on this station"
-    except Exception as e:  # noqa: BLE001 - a job reports its failure, the server carries on
-        job.status, job.error = "failed", f"{type(e).__name__}: {e}".replace(str(path), job.recording).splitlines()[0]
-    finally:
-        if cleanup:
-            path.unlink(missing_ok=True)
 
 
 async def _receive_upload(request: Request, state: ServerState, filename: str | None) -> tuple[Path, str]:
@@ -197,7 +190,10 @@ async def start(request: Request, recording: str | None = Query(None, descriptio
     for old in sorted(jobs.values(), key=lambda j: j.started)[:-MAX_JOBS_KEPT]:
         if old.status not in ("queued", "running"):
             jobs.pop(old.id, None)
-    _POOL.submit(_run, job, path, state.sim, cleanup)
+    job.channel = analysis.channel()
+    job.future = analysis.submit(state.settings, analysis.diagnosis_job, str(path), state.sim, name, READ_BUDGET,
+                                 job.channel, cleanup)
+    job.future.add_done_callback(job.finish)
     return {"job": job.id, "status": job.status, "recording": name}
 
 
@@ -213,6 +209,21 @@ def status(job_id: str, state: ServerState = Depends(get_state)):
     job = _jobs(state).get(job_id)
     if job is None:
         raise HTTPException(404, f"no diagnosis job '{job_id[:40]}'")
+    return job.public()
+
+
+@router.delete("/{job_id}", dependencies=[Depends(require_token)],
+               responses={**AUTH_RESPONSES, 404: {"description": "no such job"}})
+def cancel(job_id: str, state: ServerState = Depends(get_state)):
+    """Cancel a job: a queued one never starts, a running one stops at its next progress step."""
+    job = _jobs(state).get(job_id)
+    if job is None:
+        raise HTTPException(404, f"no diagnosis job '{job_id[:40]}'")
+    if job.status in ("queued", "running"):
+        if job.future is not None and job.future.cancel():
+            job.status, job.error = "cancelled", "cancelled by the operator"
+        elif job.channel is not None:
+            job.channel.cancel()
     return job.public()
 
 

@@ -1,29 +1,29 @@
 """IDVD planner preview: plan a mission without flying it; the path appears in the 3D view.
 
-A plan takes up to seconds of CPU, so it needs the operator token, runs on a
-worker thread (the event loop keeps serving), and one at a time (429 while busy).
+A plan takes up to seconds of CPU, so it needs the operator token, runs in a
+worker process (backend/analysis.py: never beside the control loop), and one at a
+time (429 while busy).
 """
 from __future__ import annotations
 
+import asyncio
 import threading
 
 import numpy as np
 from fastapi import APIRouter, Depends, HTTPException, Request
-from starlette.concurrency import run_in_threadpool
 
+from backend import analysis
 from backend.api.deps import get_state
 from backend.api.missions import REFUSALS, UPLOAD_DOC, mission_or_422, parse_document
 from backend.security import AUTH_RESPONSES, require_token
 from backend.state import ServerState
-from sim.planning import plan_mission
 
 router = APIRouter(prefix="/api/plan", tags=["planner"])
 PREVIEW_POINTS = 300
 _BUSY = threading.Lock()
 
 
-def _plan(m, state: ServerState) -> dict:
-    result = plan_mission(m, state.sim.vehicle)
+def _show(m, result, state: ServerState) -> dict:
     report = result.to_dict()
     paths = []
     for ref in result.references().values():
@@ -49,6 +49,7 @@ async def preview(request: Request, state: ServerState = Depends(get_state)):
     if not _BUSY.acquire(blocking=False):
         raise HTTPException(429, "a plan is being computed: retry when it is done", headers={"Retry-After": "2"})
     try:
-        return await run_in_threadpool(_plan, m, state)
+        result = await asyncio.wrap_future(analysis.submit(state.settings, analysis.plan_job, m, state.sim.vehicle))
+        return _show(m, result, state)
     finally:
         _BUSY.release()

@@ -28,14 +28,14 @@ def recording_path(state: ServerState, name: str):
 
 @router.get("")
 def list_recordings(state: ServerState = Depends(get_state)):
-    active = state.session.recording_name
+    active = state.session.recordings_being_written()
     out = []
     for p in _files(state.recordings_dir):
         try:
             st = p.stat()
         except FileNotFoundError:
             continue      # archived between the listing and now
-        out.append({"name": p.name, "bytes": st.st_size, "modified": st.st_mtime, "recording_now": p.name == active,
+        out.append({"name": p.name, "bytes": st.st_size, "modified": st.st_mtime, "recording_now": p.name in active,
                     "compressed": p.name.endswith(".gz")})
     return out
 

@@ -1,23 +1,15 @@
-"""Telemetry over a WebSocket: the latest snapshot to every browser at telemetry_rate_hz.
-
-Each client has its own task and only ever receives the newest snapshot, so a
-slow client gets fewer frames (nothing queues up), a vanished one is dropped
-after a send timeout, and neither can reach the control loop, which runs on
-its own thread and never awaits a socket.
-"""
+"""Telemetry over a WebSocket: the latest snapshot to every browser at telemetry_rate_hz (backend/broadcast.py)."""
 from __future__ import annotations
 
 import asyncio
-import json
 import math
 
 import numpy as np
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
-from backend.session import TELEMETRY_FIELDS
+from backend.broadcast import hub_for
 
 router = APIRouter(tags=["telemetry"])
-SEND_TIMEOUT_S = 2.0
 HISTORY_FIELDS = ["t", "true_x", "true_y", "true_z", "cmd_x", "cmd_y", "cmd_z", "sonar", "true_roll", "true_pitch",
                   "true_yaw", "cmd_roll", "cmd_pitch", "cmd_yaw", "pwm1", "pwm2", "pwm3", "pwm4"]
 
@@ -25,20 +17,8 @@ HISTORY_FIELDS = ["t", "true_x", "true_y", "true_z", "cmd_x", "cmd_y", "cmd_z", 
 @router.websocket("/ws/telemetry")
 async def telemetry(ws: WebSocket):
     await ws.accept()
-    state = ws.app.state.qball
-    period = 1.0 / state.settings.telemetry_rate_hz
-    loop = asyncio.get_running_loop()
-    next_t = loop.time()
     try:
-        while True:
-            snap = state.session.snapshot()
-            if snap is not None:
-                await asyncio.wait_for(ws.send_text(json.dumps(snap)), SEND_TIMEOUT_S)
-            next_t += period
-            delay = next_t - loop.time()
-            if delay < -period:
-                next_t = loop.time()      # fell behind (slow client): keep the newest, drop the rest
-            await asyncio.sleep(max(0.0, delay))
+        await hub_for(ws.app.state.qball).serve(ws)
     except (WebSocketDisconnect, asyncio.TimeoutError, RuntimeError):
         pass
 

@@ -88,11 +88,12 @@ def _flight_configs(m, state: ServerState):
 
 def _arm_idvd(m, state: ServerState) -> dict:
     """Plan the IDVD mission; the vehicle takes off to its start, hovers, then follows the plan."""
+    from backend import analysis
     from sim.guidance.waypoints import Waypoint
-    from sim.planning import plan_mission
     from sim.planning.feed import ReferenceFeeder
 
-    result = plan_mission(m, state.sim.vehicle)
+    # planned in a worker process (backend/analysis.py); this request's thread only waits
+    result = analysis.submit(state.settings, analysis.plan_job, m, state.sim.vehicle).result()
     report = result.to_dict()
     if not result.feasible:
         raise HTTPException(422, [{"loc": ["mission"], "msg": f"the plan is infeasible: {report.get('infeasible_reason')}",

@@ -143,7 +143,7 @@ def run(args) -> int:
     clear_uploads(state)
     state.session.start()
     from backend.archive import Archiver
-    archiver = Archiver(state.recordings_dir, lambda: {state.session.recording_name} - {None}).start()
+    archiver = Archiver(state.recordings_dir, state.session.recordings_being_written).start()
     if not args.no_view:
         from backend.view3d import View3D, ViewPortTaken
         try:
@@ -164,4 +164,6 @@ def run(args) -> int:
         if state.view:
             state.view.stop()
         state.session.stop()
+        from backend import analysis
+        analysis.shutdown()
     return 0

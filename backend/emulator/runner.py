@@ -23,7 +23,7 @@ import numpy as np
 from backend.emulator.onboard import EmulatedQball
 from backend.link.layout import LinkConfig
 from backend.link.pacing import PacedLoop
-from backend.link.recorder import BackgroundRecorder
+from backend.recorder import BackgroundRecorder
 from backend.link.stream import StreamEndpoint
 from backend.link.watchdog import Watchdog
 from sim.config import SimConfig, load_sim_config

@@ -57,7 +57,7 @@ from pathlib import Path
 import numpy as np
 
 from backend.link.layout import Codec, LinkConfig, check_vehicle, load_link_config
-from backend.link.recorder import BackgroundRecorder
+from backend.recorder import BackgroundRecorder
 from backend.link.stream import StreamEndpoint
 from backend.link.watchdog import Watchdog
 from sim.config import ConfigError, SimConfig, load_sim_config
@@ -331,7 +331,8 @@ class LinkVehicle:
                  emulated=(bool(self._telemetry[self._i_emulated] > 0.5)
                            if self._i_emulated is not None and self._have_telemetry else None),
                  recording=str(self._recorder.path) if self._recorder else None,
-                 recording_error=self._recorder.error if self._recorder else "",
+                 recording_error=(f"recording to {self._recorder.path} failed: {self._recorder.error}"
+                                  if self._recorder and self._recorder.error else ""),
                  warnings=(["set_gains: the link layout carries no gains; the vehicle keeps its own"]
                            if self._gains_ignored else []), gains_ignored=self._gains_ignored)
         return h

@@ -1,0 +1,209 @@
+"""Analysis off the control loop's process: planning, DOP maps, diagnosis and recording plots in worker processes.
+
+The 200 Hz loop is a thread of the server process; anything heavy there (a
+diagnosis, a plan, parsing a long recording) competes with it for the GIL and
+the cores: while one diagnosis ran on a thread, deadline misses went from 4 to
+21 %.  So every analysis runs in a bounded pool of worker processes
+(`concurrent.futures.ProcessPoolExecutor`, forkserver where the platform has
+it, else spawn: never a fork of the threaded server), each worker at a lower
+CPU priority (`analysis_nice`), so on a loaded machine the loop's process wins.
+
+Progress and cancellation cross the process boundary through a manager dict
+per job (`JobChannel`): the worker writes its progress and reads the cancel
+flag at each progress step.  The functions run in the workers are the
+module-level `*_job` functions below: arguments and results are plain data.
+"""
+from __future__ import annotations
+
+import atexit
+import concurrent.futures as cf
+import functools
+import multiprocessing as mp
+import os
+import threading
+from pathlib import Path
+
+_POOL: cf.ProcessPoolExecutor | None = None
+_MANAGER = None
+_LOCK = threading.Lock()
+
+
+class JobCancelled(Exception):
+    """Raised in a worker at its next progress step once the job is cancelled."""
+
+
+def _context():
+    methods = mp.get_all_start_methods()
+    return mp.get_context("forkserver" if "forkserver" in methods else "spawn")
+
+
+def _init_worker(nice: int) -> None:
+    try:
+        os.nice(nice)
+    except (OSError, AttributeError):      # not permitted / not POSIX: run at the normal priority
+        pass
+
+
+def pool(settings=None) -> cf.ProcessPoolExecutor:
+    """The server's worker pool (one per process, sized by the first settings that ask for it)."""
+    global _POOL
+    with _LOCK:
+        if _POOL is None:
+            workers = getattr(settings, "analysis_workers", 2)
+            nice = getattr(settings, "analysis_nice", 10)
+            _POOL = cf.ProcessPoolExecutor(max_workers=workers, mp_context=_context(),
+                                           initializer=_init_worker, initargs=(nice,))
+            atexit.register(shutdown)
+        return _POOL
+
+
+def submit(settings, fn, *args) -> cf.Future:
+    return pool(settings).submit(fn, *args)
+
+
+def channel() -> "JobChannel":
+    """A progress/cancel channel to hand to a worker job."""
+    global _MANAGER
+    with _LOCK:
+        if _MANAGER is None:
+            _MANAGER = _context().Manager()
+        shared = _MANAGER.dict(progress=0.0, message="", cancel=False, running=False)
+    return JobChannel(shared)
+
+
+class JobChannel:
+    """Progress (0..1, message) from the worker, the cancel flag to it; picklable (a manager proxy)."""
+
+    def __init__(self, shared):
+        self.shared = shared
+
+    def report(self, fraction: float, message: str) -> None:
+        """In the worker: progress; raises JobCancelled once the job is cancelled."""
+        if self.shared.get("cancel"):
+            raise JobCancelled()
+        self.shared.update(progress=float(fraction), message=str(message), running=True)
+
+    def cancel(self) -> None:
+        self.shared["cancel"] = True
+
+    def read(self) -> dict:
+        try:
+            return dict(self.shared)
+        except (OSError, EOFError, BrokenPipeError):       # manager gone (server stopping)
+            return {}
+
+
+def shutdown() -> None:
+    """Stop the workers (and the manager); the next submit starts a fresh pool."""
+    global _POOL, _MANAGER
+    with _LOCK:
+        if _POOL is not None:
+            _POOL.shutdown(wait=False, cancel_futures=True)
+            _POOL = None
+        if _MANAGER is not None:
+            _MANAGER.shutdown()
+            _MANAGER = None
+
+
+# ---------------------------------------------------------------- the jobs (run in the workers)
+def plan_job(mission, vehicle):
+    """plan_mission in a worker: the PlanResult (plans with their references)."""
+    from sim.planning import plan_mission
+    return plan_mission(mission, vehicle)
+
+
+@functools.lru_cache(maxsize=1)
+def _cameras():
+    from sim.dop.cameras import CameraArray
+    from sim.dop.config import load_camera_file
+    cfg = load_camera_file()
+    return cfg, CameraArray.from_config(cfg)
+
+
+def dop_job(height_m: float, ideal: bool, model: str, n: int) -> dict:
+    """The DOP map of the lab's cameras over the flyable zone, as the API answers it."""
+    import numpy as np
+    from sim.dop.maps import dop_map, summarize
+
+    cfg, cams = _cameras()
+    z = cfg.flyable_zone
+    xs, ys = np.linspace(*z.x_m, n), np.linspace(*z.y_m, n)
+    m = dop_map(cams, xs, ys, height_m, model=model, ideal=ideal)
+
+    def grid(a):
+        a = np.asarray(a, float)
+        return [[None if not np.isfinite(v) else round(float(v), 4) for v in row] for row in a]
+    return {"height_m": height_m, "model": model, "ideal": ideal, "x_m": xs.round(4).tolist(), "y_m": ys.round(4).tolist(),
+            "pdop": grid(m.result.pdop), "hdop": grid(m.result.hdop), "vdop": grid(m.result.vdop),
+            "visible_cameras": np.asarray(m.result.count).astype(int).tolist(), "stats": summarize(m.result)}
+
+
+def diagnosis_job(path: str, sim_cfg, recording: str, budget: dict, ch: JobChannel, cleanup: bool) -> dict:
+    """Read, diagnose and render one recording; {status, result, report_html, error, note}."""
+    from backend.recording_input import read_for_diagnosis
+    from sim.diagnosis import DiagnosisError, diagnose, render_report
+    from sim.recording import RecordingError
+
+    p = Path(path)
+    try:
+        ch.report(0.0, "reading the recording")
+        rec, note = read_for_diagnosis(p, sim_cfg.vehicle, recording, **budget)
+        if note:
+            ch.report(0.0, note)
+        result = diagnose(rec, sim_cfg, progress=ch.report, name=recording)
+        if note:
+            result["note"] = note
+        ch.report(0.99, "writing the report")
+        html = render_report(result, rec, sim_cfg)
+        return {"status": "done", "result": result, "report_html": html}
+    except JobCancelled:
+        return {"status": "cancelled", "error": "cancelled by the operator"}
+    except (DiagnosisError, RecordingError) as e:
+        return {"status": "failed", "error": str(e).replace(str(p), recording).splitlines()[0]}
+    except MemoryError:
+        return {"status": "failed", "error": f"{recording}: too large to diagnose on this station"}
+    except Exception as e:  # noqa: BLE001 - a job reports its failure, the server carries on
+        return {"status": "failed", "error": f"{type(e).__name__}: {e}".replace(str(p), recording).splitlines()[0]}
+    finally:
+        if cleanup:
+            p.unlink(missing_ok=True)
+
+
+PLOT_FIELDS = ["t", "mocap_x", "mocap_y", "mocap_z", "true_x", "true_y", "true_z", "cmd_x", "cmd_y", "cmd_z", "sonar",
+               "mocap_roll", "mocap_pitch", "mocap_yaw", "true_roll", "true_pitch", "true_yaw", "est_roll", "est_pitch",
+               "pwm1", "pwm2", "pwm3", "pwm4", "battery_v", "fsm_state", "wp_index"]
+
+
+def _decimate(n: int, limit: int):
+    """Evenly spaced sample indices, first and last included."""
+    import numpy as np
+    if n <= limit:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, limit).astype(int))
+
+
+def plot_job(path: str, points: int) -> dict:
+    """A recording decimated for the console's plots: {name, meta, summary, series}; RecordingError if unreadable."""
+    import math
+
+    import numpy as np
+    from sim.recording import read_recording
+
+    rec = read_recording(path)
+    n = len(rec)
+    idx = _decimate(n, points)
+    series = {}
+    for k in PLOT_FIELDS:
+        if k in rec:
+            series[k] = [None if math.isnan(v) else round(float(v), 5) for v in rec[k][idx]]
+    t = rec["t"]
+    summary = {"samples": n, "duration_s": float(t[-1] - t[0]) if n else 0.0}
+    for k, label in (("mocap_z", "max_height_m"), ("true_z", "max_height_true_m")):
+        if k in rec and n and np.isfinite(rec[k]).any():
+            summary[label] = float(np.nanmax(rec[k]))
+    if "battery_v" in rec and np.isfinite(rec["battery_v"]).any():
+        b = rec["battery_v"][np.isfinite(rec["battery_v"])]
+        summary["battery_start_v"], summary["battery_end_v"] = float(b[0]), float(b[-1])
+    if "mocap_x" in rec:
+        summary["mocap_lost_fraction"] = float(np.mean(np.isnan(rec["mocap_x"]))) if n else 0.0
+    return {"name": Path(path).name, "meta": rec.meta, "summary": summary, "series": series}

@@ -1,0 +1,73 @@
+"""Telemetry to every browser: one JSON encoding per frame, shared by all WebSocket clients.
+
+A producer task (one per server, started with the first client) takes the
+session's newest snapshot at telemetry_rate_hz, encodes it once and wakes the
+clients.  Each client's task sends the newest frame when its previous send has
+gone out, so a slow client skips frames (nothing queues up) and a client that
+never reads is dropped after SEND_TIMEOUT_S; none of them can slow the others,
+and none can reach the control loop, a thread that never awaits a socket.
+"""
+from __future__ import annotations
+
+import asyncio
+import json
+import weakref
+
+SEND_TIMEOUT_S = 2.0
+
+
+class TelemetryHub:
+    def __init__(self, session, rate_hz: float):
+        self.session = session
+        self.period = 1.0 / rate_hz
+        self.frame: str | None = None
+        self.seq = 0
+        self.clients = 0
+        self.encoded = 0                # frames encoded (one per period with a new row, whatever the client count)
+        self._new = asyncio.Event()
+        self._task: asyncio.Task | None = None
+
+    async def _produce(self) -> None:
+        loop = asyncio.get_running_loop()
+        next_t = loop.time()
+        last = None
+        while self.clients:
+            snap = self.session.snapshot()
+            if snap is not None and snap is not last:
+                last = snap
+                self.frame = json.dumps(snap)
+                self.seq += 1
+                self.encoded += 1
+                woken, self._new = self._new, asyncio.Event()
+                woken.set()
+            next_t += self.period
+            delay = next_t - loop.time()
+            if delay < -self.period:
+                next_t = loop.time()      # the event loop was held up: carry on from now
+            await asyncio.sleep(max(0.0, delay))
+        self._task = None
+
+    async def serve(self, ws) -> None:
+        """Send frames to one client until it goes away or stops reading."""
+        self.clients += 1
+        if self._task is None:
+            self._task = asyncio.get_running_loop().create_task(self._produce())
+        seen = 0
+        try:
+            while True:
+                if self.seq == seen:
+                    await self._new.wait()
+                seen = self.seq
+                await asyncio.wait_for(ws.send_text(self.frame), SEND_TIMEOUT_S)
+        finally:
+            self.clients -= 1
+
+
+def hub_for(state) -> TelemetryHub:
+    """The hub of this server's event loop (tests run several apps, each on its own loop, on one state)."""
+    hubs = state.extras.setdefault("telemetry_hubs", weakref.WeakKeyDictionary())
+    loop = asyncio.get_running_loop()
+    hub = hubs.get(loop)
+    if hub is None:
+        hub = hubs[loop] = TelemetryHub(state.session, state.settings.telemetry_rate_hz)
+    return hub
