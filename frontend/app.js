@@ -93,6 +93,7 @@ function connect() {
     }
     lastFrame = s; lastFrameAt = performance.now();
     showState(s);
+    showInterlock(s);
   };
 }
 
@@ -309,7 +310,8 @@ $("acquire").onclick = async () => {
   try {
     const r = await api("POST", "/api/control/acquire", { operator: $("operator").value || "operator" });
     lease = r.lease; sessionStorage.setItem("qball.lease", lease);
-    say("control-status", `control held by ${r.operator} (renewed by every command; lapses after ${r.expires_in_s} s idle)`);
+    say("control-status", `control held by ${r.operator} (kept alive while this page is open)`);
+    leaseBanner(null);
     log(`You have control as ${r.operator}.`);
   } catch (e) { say("control-status", e.message, false); log("Take control refused: " + e.message, "error"); }
 };
@@ -321,9 +323,29 @@ $("arm").onclick = async () => {
   if (r) { await refreshOverview(); refreshRecordings(); }
 };
 $("takeoff").onclick = () => command("takeoff");
-$("land").onclick = () => command("land");
-$("abort").onclick = () => command("abort");
-$("guidance").onchange = () => command("guidance", { source: Number($("guidance").value) });
+// Land and Abort need only the token (never refused for want of the lease); Abort asks first.
+function land() { closeAbort(); return command("land"); }
+function askAbort() { const d = $("abort-confirm"); if (!d.open) { d.showModal(); $("abort-yes").focus(); } }
+function closeAbort() { const d = $("abort-confirm"); if (d.open) d.close(); }
+$("land").onclick = land;
+$("abort").onclick = askAbort;
+$("abort-yes").onclick = () => { closeAbort(); command("abort"); };
+$("abort-land").onclick = land;
+$("abort-no").onclick = closeAbort;
+document.addEventListener("keydown", (ev) => {
+  if (ev.ctrlKey || ev.metaKey || ev.altKey || ev.repeat) return;
+  const dialogOpen = $("abort-confirm").open;
+  const typing = !dialogOpen && ev.target && ev.target.closest && ev.target.closest("input, textarea, select, [contenteditable]");
+  if (typing) return;
+  const k = ev.key.toLowerCase();
+  if (k === "l") { ev.preventDefault(); land(); }
+  else if (k === "a" && !dialogOpen) { ev.preventDefault(); askAbort(); }
+  else if (dialogOpen && ev.key === "Enter") { ev.preventDefault(); $("abort-yes").click(); }
+});
+$("guidance").onchange = async () => {
+  const r = await command("guidance", { source: Number($("guidance").value) });
+  if (!r) $("guidance").value = String((lastFrame && lastFrame.guidance) || 0);    // refused: show what flies
+};
 
 $("upload").onclick = async () => {
   const text = $("mission-text").value;
@@ -679,30 +701,44 @@ async function refreshStatus() {
     pill("loop", s.error ? `loop: ${s.error}` : `loop: ${dm} late in ${Math.round(winMs / 1000)} s, p99 ${l.tick_p99_ms.toFixed(2)} ms`, level);
     $("loop").title = `control loop at ${l.rate_hz.toFixed(0)} Hz: ${dm} of ${dt} ticks late in the last ${Math.round(winMs / 1000)} s, ` +
       `${l.deadline_misses} late since start; worst tick ${l.tick_worst_ms.toFixed(2)} ms`;
-    keepControl(s.control);
     if (overview && overview.plan && s.mission) refreshOverview();
   } catch (e) { pill("loop", "loop: server not answering", "bad"); }
 }
 
-// The lease lapses after control_lease_s without a command: while this tab holds it, renew it
-// (acquire by the same operator keeps the same lease), so watching a long hover does not lose control.
-let renewing = false, lapseTold = false;
-async function keepControl(holder) {
-  const me = $("operator").value || "operator";
+// The lease lapses after control_lease_s without use: while this page holds it, a heartbeat keeps it
+// (a quarter of the lease period apart, so one lost request does not lose control).  A heartbeat never
+// hands out a new lease: when it is refused, control is lost and the banner says so.
+let heartbeatTimer = null;
+function leaseBanner(text) {
+  const b = $("lease-banner");
+  b.hidden = !text;
+  b.textContent = text ? `Control lost: ${text}. Land and Abort still work; Take control again for the rest.` : "";
+}
+async function heartbeat() {
   if (!lease) return;
-  if (holder && holder.operator === me) {
-    lapseTold = false;
-    if (holder.expires_in_s < 30 && !renewing) {
-      renewing = true;
-      try { const r = await api("POST", "/api/control/acquire", { operator: me }); lease = r.lease; sessionStorage.setItem("qball.lease", lease); }
-      catch (e) { /* shown below on the next status */ } finally { renewing = false; }
-    }
-  } else if (!lapseTold) {
-    lapseTold = true;
-    const text = holder ? `control is now held by ${holder.operator}` : "control lapsed: Take control again to send commands";
-    say("control-status", text, false);
-    log(text, "warn");
+  try {
+    await api("POST", "/api/control/heartbeat");
+    leaseBanner(null);
+  } catch (e) {
+    if (e.status === 409 || e.status === 403 || e.status === 401) {
+      lease = ""; sessionStorage.removeItem("qball.lease");
+      leaseBanner(e.message);
+      say("control-status", "control lost: " + e.message, false);
+      log("Control lost: " + e.message, "warn");
+    }   // the server not answering is shown by the health lights; keep the lease and retry
   }
+}
+function startHeartbeat() {
+  if (heartbeatTimer) clearInterval(heartbeatTimer);
+  const every = 1000 * Math.max(0.5, (cfg.lease_s || 60) / 4);
+  heartbeatTimer = setInterval(heartbeat, every);
+}
+
+// What the station did on its own (low battery landing, mission end) and its battery level, in words
+let interlockTold = null;
+function showInterlock(s) {
+  if (s.interlock && s.interlock !== interlockTold) log("Station: " + s.interlock, "warn");
+  interlockTold = s.interlock || null;
 }
 
 function selectTab(name) {
@@ -743,7 +779,8 @@ async function init() {
   const sel = store.get("recording", "");
   if (sel && activeTab() === "recordings" && [...$("recordings").children].some((tr) => tr.dataset.name === sel)) showRecording(sel);
   restoreJobs();
-  if (lease) say("control-status", "control lease restored from this tab; Take control again if it lapsed");
+  if (lease) { say("control-status", "control lease restored from this tab"); heartbeat(); }
+  startHeartbeat();
   connect();
   requestAnimationFrame(drawAll);
   refreshStatus();

@@ -18,6 +18,7 @@ pytestmark = [pytest.mark.e2e,
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
         "--disable-component-update", "--disable-sync"]
 ROOT = Path(__file__).resolve().parent.parent
+ACTION_TIMEOUT_MS = 180_000
 sys.path.insert(0, str(ROOT / "docs"))
 from screenshots import TOKEN, start_server  # noqa: E402  the same in-process server the README's screenshots use
 
@@ -51,6 +52,9 @@ def light_context(browser, server, **kw):
 @pytest.fixture
 def page(browser, server):
     ctx = light_context(browser, server, viewport={"width": 1280, "height": 800})
+    # a click waits for its element to be actionable; on a loaded machine that can take longer than
+    # Playwright's 30 s default, so every action gets a generous bound (each wait is still for a condition)
+    ctx.set_default_timeout(ACTION_TIMEOUT_MS)
     pg = ctx.new_page()
     errors = []
     pg.on("pageerror", lambda e: errors.append(str(e)))
@@ -128,6 +132,7 @@ def test_operator_flies_a_mission_sees_progress_and_the_console_remembers(page, 
     login(page, url)
     mission = yaml.safe_load((MISSION_DIR / "scenario1.yaml").read_text())
     mission["name"] = "e2e_scenario1"
+    mission["land_at_end"] = False            # hover on at the end (the station would land it otherwise)
     page.click("[data-tab=files]")
     page.fill("#mission-text", yaml.safe_dump(mission, sort_keys=False))
     page.click("#upload")
@@ -342,3 +347,57 @@ def test_docs_render_with_no_network(browser, server):
     expect(page.locator(".opblock").first).to_be_visible()
     ctx.close()
     assert not outside, outside
+
+
+def test_interlocks_confirm_abort_shortcuts_heartbeat_and_lease_lost_banner(page, server):
+    """Abort asks first (key A, Esc cancels), L lands, a refused guidance switch says why and shows what flies,
+    the page's heartbeat keeps the lease, and when another operator takes control the banner says so while
+    Land still works (the token alone)."""
+    from playwright.sync_api import expect
+
+    state, url = server
+    auth = state.authority
+    lease_s = auth.lease_s
+    auth.lease_s = 8.0                   # the page reads it at start: a heartbeat every 2 s
+    thief = None
+    try:
+        login(page, url)
+        wait_landed_or_idle(state, page)
+        page.select_option("#mission-list", "hover")
+        page.click("#arm")
+        expect(page.locator("#command-status")).to_contain_text("Armed hover", timeout=60000)
+        page.select_option("#guidance", "1")
+        expect(page.locator("#command-status")).to_contain_text("guidance refused: no trajectory to follow")
+        expect(page.locator("#guidance")).to_have_value("0")
+        # the heartbeat renews the lease with no command sent
+        for _ in range(2):
+            with page.expect_request("**/api/control/heartbeat", timeout=60000):
+                pass
+        assert auth.holder()["operator"] == "e2e"
+        # Abort: key A opens the confirmation, Esc closes it and nothing is sent
+        page.evaluate("document.activeElement && document.activeElement.blur()")     # not typing in a field
+        page.keyboard.press("a")
+        expect(page.locator("#abort-confirm")).to_be_visible()
+        page.keyboard.press("Escape")
+        expect(page.locator("#abort-confirm")).to_be_hidden()
+        expect(page.locator("#messages")).not_to_contain_text("Abort: motors stopped")
+        assert page.locator("#fsm").get_attribute("data-state") != "aborted"
+        page.click("#abort")
+        expect(page.locator("#abort-confirm")).to_be_visible()
+        page.click("#abort-yes")
+        expect(page.locator("#command-status")).to_have_text("Abort: motors stopped.")
+        expect(page.locator("#fsm")).to_have_attribute("data-state", "aborted", timeout=60000)
+        # another operator takes control: the banner says so
+        auth.release(page.evaluate("sessionStorage.getItem('qball.lease')"))
+        thief = auth.acquire("thief")
+        expect(page.locator("#lease-banner")).to_be_visible(timeout=60000)
+        expect(page.locator("#lease-banner")).to_contain_text("Control lost")
+        expect(page.locator("#lease-banner")).to_contain_text("thief")
+        # and Land still goes through, from the keyboard
+        page.evaluate("document.activeElement && document.activeElement.blur()")
+        page.keyboard.press("l")
+        expect(page.locator("#command-status")).to_have_text("Landing at the current position.")
+    finally:
+        if thief is not None:
+            auth.release(thief.id)
+        auth.lease_s = lease_s

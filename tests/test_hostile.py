@@ -154,17 +154,21 @@ def test_a_symlink_in_the_recordings_folder_is_never_served(client, state, tmp_p
 # --------------------------------------------------------------------------- diagnosis jobs
 @pytest.fixture
 def diag_state(tmp_path, monkeypatch):
-    """A station whose diagnosis worker waits on `release` (so jobs pile up deterministically)."""
+    """A station whose diagnosis jobs wait on `release` (so jobs pile up deterministically): the worker
+    pool is replaced by a thread here (the admission is what is tested, not the worker processes)."""
+    import concurrent.futures as cf
     import backend.api.diagnosis as D
     release = threading.Event()
+    pool = cf.ThreadPoolExecutor(max_workers=1)
 
     def slow(*a, **k):
         release.wait(30)
-        raise D.DiagnosisError("stopped by the test")
-    monkeypatch.setattr(D, "diagnose", slow)
+        return {"status": "failed", "error": "stopped by the test"}
+    monkeypatch.setattr(D.analysis, "submit", lambda settings, fn, *args: pool.submit(slow, *args))
     s = make_state(tmp_path, start=False)
     yield s, release
     release.set()
+    pool.shutdown()
 
 
 def test_diagnosis_jobs_are_capped_and_rate_limited(diag_state):
@@ -248,7 +252,7 @@ def test_a_read_only_recordings_folder_is_503_naming_it(tmp_path, monkeypatch):
     try:
         with client_for(s) as c:
             h = control(c)
-            monkeypatch.setattr(S, "RecordingWriter", refuse)
+            monkeypatch.setattr(S, "BackgroundRecorder", refuse)
             r = c.post("/api/vehicle/arm", json={"mission": "hover"}, headers=h)
             assert r.status_code == 503 and "Read-only" in r.json()["detail"]
             assert str(s.recordings_dir) in r.json()["detail"] and s.session.mission_name is None

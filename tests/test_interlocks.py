@@ -209,7 +209,7 @@ def test_mission_end_landing_mission_over_settings(state):
     from backend.interlocks import land_at_end
     from sim.mission import WaypointMission
     rules = state.settings.interlocks
-    m = yaml.safe_load((MISSION_DIR / "hover.yaml").read_text())
+    m = yaml.safe_load((MISSION_DIR / "scenario1.yaml").read_text())      # says nothing: the station decides
     assert land_at_end(WaypointMission.model_validate(m), rules) is rules.land_at_mission_end
     for own in (True, False):
         assert land_at_end(WaypointMission.model_validate({**m, "land_at_end": own}), rules) is own

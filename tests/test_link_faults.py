@@ -4,7 +4,7 @@ Each test: the station (a `LinkVehicle`) survives, reports the fault in its
 counters/flags, and its recording stays readable with every row before the
 fault present.  Waits are event-driven (`wait_for` on the link's state, with
 generous deadlines).  Where a test needs the link to stay up while it works
-(bursts, a pause shorter than the watchdog), it uses a 1 s watchdog instead of
+(bursts, a pause shorter than the watchdog), it uses a 3 s watchdog instead of
 the default 200 ms, so a loaded machine stalling the test process for a while
 cannot fake a link loss; the default is kept wherever the loss is the point.
 """
@@ -33,9 +33,9 @@ def link():
 
 @pytest.fixture(scope="module")
 def patient_link(link):
-    """The default link with a 1 s watchdog (see the module doc); a silent peer is kept 5 s, not 1 s."""
-    return link.model_copy(update={"timing": link.timing.model_copy(update={"watchdog_s": 1.0,
-                                                                             "peer_idle_timeout_s": 5.0})})
+    """The default link with a 3 s watchdog (see the module doc); a silent peer is kept 8 s, not 1 s."""
+    return link.model_copy(update={"timing": link.timing.model_copy(update={"watchdog_s": 3.0,
+                                                                             "peer_idle_timeout_s": 8.0})})
 
 
 @pytest.fixture

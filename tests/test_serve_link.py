@@ -2,7 +2,8 @@
 
 Two flights in a row (the emulator restarts its onboard side when the station arms again), the link's
 health in the status, and both recordings: the session's per flight and the link's both-directions one.
-The layout's watchdog is raised to 2 s here so a loaded CI machine cannot fake a link loss.
+The layout's watchdog is raised to 10 s here so a loaded machine stalling either process cannot fake a
+link loss (that a loss lands the vehicle is tested in test_link_faults.py with the real 200 ms).
 """
 import argparse
 import socket
@@ -29,7 +30,7 @@ def free_port():
 @pytest.fixture
 def station(tmp_path):
     layout = yaml.safe_load((CONFIG_DIR / "link" / "default.yaml").read_text())
-    layout["timing"]["watchdog_s"] = 2.0
+    layout["timing"]["watchdog_s"] = 10.0
     lf = tmp_path / "layout.yaml"
     lf.write_text(yaml.safe_dump(layout))
     uri = f"tcpip://127.0.0.1:{free_port()}"
@@ -68,8 +69,9 @@ def test_server_flies_the_emulator_twice(station):
             assert abs(tel["sonar"] - 0.5) < 0.1 and tel["link"]["emulated"] is True
             c.post("/api/vehicle/land", headers=h)
             wait_for(lambda: c.get("/api/status").json()["telemetry"]["fsm_state"] == 6, timeout=60, period=0.1)
-        # the recording closes record_tail_s after landing; until then its last rows may sit in the buffer
+        # the recording closes record_tail_s after landing, and is complete once its writer has written it all
         wait_for(lambda: c.get("/api/status").json()["recording"] is None, timeout=60, period=0.1)
+        wait_for(lambda: not state.session.recordings_being_written(), timeout=60, period=0.1)
         health = c.get("/api/status").json()["telemetry"]["link"]
     assert health["link_lost_events"] == 0
     for n in names:

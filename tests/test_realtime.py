@@ -1,0 +1,149 @@
+"""Realtime isolation: analysis in worker processes, recordings written off the loop thread, telemetry encoded once."""
+from __future__ import annotations
+
+import asyncio
+import gzip
+import os
+
+import numpy as np
+import pytest
+
+from backend import analysis
+from backend.broadcast import TelemetryHub
+from backend.recorder import BackgroundRecorder
+from backend.settings import load_settings
+from sim.recording import read_recording
+from server_fixtures import auth, client_for, make_state, wait_for
+
+
+def test_analysis_runs_in_another_process_at_a_lower_priority():
+    settings = load_settings()
+    pid, nice = analysis.submit(settings, _pid_and_nice).result(timeout=120)
+    assert pid != os.getpid()
+    assert nice >= os.nice(0) + min(settings.analysis_nice, 19 - os.nice(0))
+
+
+def _pid_and_nice():
+    return os.getpid(), os.nice(0)
+
+
+def test_job_channel_carries_progress_and_cancel():
+    ch = analysis.channel()
+    ch.report(0.25, "fitting")
+    assert ch.read()["progress"] == 0.25 and ch.read()["message"] == "fitting" and ch.read()["running"]
+    ch.cancel()
+    with pytest.raises(analysis.JobCancelled):
+        ch.report(0.5, "more")
+
+
+@pytest.fixture(scope="module")
+def flight_csv(tmp_path_factory):
+    from sim.flight import Flight
+    from sim.guidance.waypoints import Waypoint
+    from sim.recording import Recording, write_recording
+    f = Flight(waypoints=[Waypoint(0.0, 0.0, 0.8, 0.0, 60.0)], seed=2)
+    f.set_input("throttle", 0.6)
+    log = f.run(40.0)
+    path = tmp_path_factory.mktemp("flight") / "hover.csv"
+    write_recording(path, Recording.from_array(f.columns, log, {"vehicle": "qball_x4"}))
+    return path
+
+
+def test_a_diagnosis_job_runs_in_a_worker_and_can_be_cancelled(tmp_path, flight_csv):
+    s = make_state(tmp_path, start=False)
+    with client_for(s) as c:
+        ids = []
+        for _ in range(2):      # the second waits behind the first when the pool is busy, or runs beside it
+            r = c.post("/api/diagnose", content=flight_csv.read_bytes(), headers={**auth(), "Content-Type": "text/csv"})
+            assert r.status_code == 202, r.text
+            ids.append(r.json()["job"])
+        r = c.delete(f"/api/diagnose/{ids[1]}", headers=auth())
+        assert r.status_code == 200
+        assert c.delete(f"/api/diagnose/{ids[1]}").status_code == 401
+        st = wait_for(lambda: (x := c.get(f"/api/diagnose/{ids[1]}").json())["status"] not in ("queued", "running")
+                      and x, timeout=300)
+        # cancelled before it started, or at its next progress step; never left running
+        assert st["status"] in ("cancelled", "done"), st
+        done = wait_for(lambda: (x := c.get(f"/api/diagnose/{ids[0]}").json())["status"] in ("done", "failed") and x,
+                        timeout=600)
+        assert done["status"] == "done", done["error"]
+        assert done["progress"] == 1.0 and done["result"] and done["report"]
+
+
+def test_recorder_writes_gzip_in_batches_and_loses_nothing_on_close(tmp_path):
+    names = ["t", "pwm1", "pwm2", "pwm3", "pwm4", "mocap_x"]
+    rows = np.random.default_rng(3).normal(size=(3000, len(names)))
+    rows[:, 0] = np.arange(3000) * 0.005
+    rows[::7, 5] = np.nan                                  # lost tracking: blank fields
+    w = BackgroundRecorder(tmp_path / "r.csv.gz", names, {"mission": "x"}, flush_s=0.2)
+    for r in rows:
+        w.put(r)
+    w.close()
+    assert not w.alive and w.rows == len(rows) and not w.error
+    with gzip.open(tmp_path / "r.csv.gz", "rt") as f:
+        assert f.readline() == "# mission: x\n"
+    rec = read_recording(tmp_path / "r.csv.gz")
+    got = np.column_stack([rec[n] for n in names])
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(rows))
+    np.testing.assert_array_equal(got[~np.isnan(got)], rows[~np.isnan(rows)])      # exact: shortest round trip
+
+
+def test_recorder_reports_a_write_error_without_raising_on_the_loop(tmp_path):
+    import errno
+    w = BackgroundRecorder(tmp_path / "r.csv.gz", ["t", "pwm1", "pwm2", "pwm3", "pwm4"], flush_s=0.1)
+
+    def full(rows):
+        raise OSError(errno.ENOSPC, "No space left on device")
+    w.write_rows = full
+    w.put(np.zeros(5))                                     # never raises here
+    wait_for(lambda: w.error, timeout=30)
+    assert w.errno == errno.ENOSPC and "No space left" in w.error
+    w.close()
+
+
+class _FakeSession:
+    def __init__(self):
+        self.n = 0
+
+    def snapshot(self):
+        self.n += 1
+        return {"t": self.n * 0.02}
+
+
+class _Client:
+    def __init__(self, stall=False):
+        self.frames, self.stall = [], stall
+
+    async def send_text(self, text):
+        if self.stall:
+            await asyncio.sleep(3600)       # a browser that never reads: the send never completes
+        self.frames.append(text)
+
+
+def test_telemetry_is_encoded_once_per_frame_and_a_stalled_client_slows_nobody(monkeypatch):
+    import backend.broadcast as B
+    monkeypatch.setattr(B, "SEND_TIMEOUT_S", 0.5)
+
+    async def run():
+        hub = TelemetryHub(_FakeSession(), rate_hz=50.0)
+        readers = [_Client() for _ in range(3)]
+        stalled = _Client(stall=True)
+        tasks = [asyncio.create_task(hub.serve(c)) for c in [*readers, stalled]]
+        while min(len(c.frames) for c in readers) < 40:
+            await asyncio.sleep(0.01)
+        # the stalled client is dropped after its send timeout; the others never waited on it
+        await asyncio.wait({tasks[-1]}, timeout=30)
+        assert tasks[-1].done() and isinstance(tasks[-1].exception(), asyncio.TimeoutError)
+        for t in tasks[:-1]:
+            t.cancel()
+        await asyncio.gather(*tasks[:-1], return_exceptions=True)
+        return hub, readers
+
+    hub, readers = asyncio.run(run())
+    # one encoding per frame: every client got the very same string objects, in order
+    common = min(len(c.frames) for c in readers)
+    for k in range(common):
+        assert len({id(c.frames[k]) for c in readers}) == 1
+    assert hub.encoded <= max(len(c.frames) for c in readers) + 1
+    assert hub.clients == 0
+    assert all(len(c.frames) >= 40 for c in readers)
