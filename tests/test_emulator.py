@@ -135,3 +135,27 @@ def test_ctrl_c_stops_cleanly():
     assert p.returncode == 0, err
     stopped = json.loads(out.splitlines()[-1])
     assert stopped["event"] == "stopped" and stopped["ticks"] > 0 and "Traceback" not in err
+
+
+def test_a_set_point_outside_the_flyable_zone_is_not_flown(link):
+    from backend.settings import load_settings
+    zone = load_settings().flyable_zone
+    q = EmulatedQball(link, seed=3, zone=zone)
+    c = q.commands
+    q.apply(command(c, throttle_stick=0.6, fsm_state=W.ST_TAKEOFF, cmd_x=0.5, cmd_y=0.2, cmd_z=0.8))
+    assert list(q.flight.wps[0, :3]) == [0.5, 0.2, 0.8]
+    for bad in ({"cmd_x": 9.0}, {"cmd_y": -3.0}, {"cmd_z": 9.0}):
+        q.apply(command(c, **{"throttle_stick": 0.6, "fsm_state": W.ST_GOTO, "cmd_x": 0.5, "cmd_y": 0.2, "cmd_z": 0.8,
+                              "land": 1.0, **bad}))
+        assert list(q.flight.wps[0, :3]) == [0.5, 0.2, 0.8]          # still the last set-point inside
+        assert q.flight.inp[W.IN_LAND] == 1.0                         # land still gets through
+    assert q.commands_outside_zone == 3
+    # landing commands 0 m, below the zone's floor: that is meant, and flown
+    q.apply(command(c, throttle_stick=0.6, fsm_state=W.ST_LANDING, cmd_x=0.5, cmd_y=0.2, cmd_z=0.0))
+    assert q.flight.wps[0, 2] == 0.0 and q.commands_outside_zone == 3
+
+
+def test_cli_refuses_a_start_outside_the_zone(capsys):
+    from backend.cli import main
+    assert main(["emulate", "--listen", "tcpip://127.0.0.1:0", "--start", "9", "0", "0"]) == 2
+    assert "outside the flyable zone" in capsys.readouterr().err

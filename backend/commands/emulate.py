@@ -16,7 +16,7 @@ import threading
 from pathlib import Path
 
 from backend.cli import UserError
-from backend.commands.common import add_vehicle_options, load_sim
+from backend.commands.common import add_vehicle_options, add_zone_option, load_sim
 
 
 def register(sub) -> None:
@@ -30,6 +30,7 @@ def register(sub) -> None:
                                                       "(port 0: any free port, printed at start)")
     p.add_argument("--seed", type=int, default=0, help="seed of every random generator (default 0)")
     add_vehicle_options(p)
+    add_zone_option(p)
     p.add_argument("--layout", type=Path, default=None, help="link config YAML (default configs/link/default.yaml)")
     p.add_argument("--byte-order", choices=["little", "big"], default=None, help="override the layout's byte order")
     p.add_argument("--rate-factor", type=float, default=1.0, help="run k times faster than real time (default 1)")
@@ -60,8 +61,13 @@ def run(args) -> int:
     if args.byte_order:
         link = link.with_byte_order(args.byte_order)
     sim, gains = load_sim(args)
-    emu = Emulator(role, uri, link, sim, gains, seed=args.seed,
-                   rate_factor=args.rate_factor, record_path=args.record, start_position=tuple(args.start))
+    from backend.settings import load_settings
+    zone = load_settings(args.settings).flyable_zone
+    x, y, _ = args.start
+    if not (zone.x_m[0] <= x <= zone.x_m[1] and zone.y_m[0] <= y <= zone.y_m[1]):
+        raise UserError(f"--start {x:g} {y:g}: outside the flyable zone x {list(zone.x_m)}, y {list(zone.y_m)} m")
+    emu = Emulator(role, uri, link, sim, gains, seed=args.seed, rate_factor=args.rate_factor,
+                   record_path=args.record, start_position=tuple(args.start), zone=zone)
     try:
         emu.start()
     except LinkError as e:

@@ -18,6 +18,12 @@ contract of backend/link/vehicle.py):
 - `land`, `abort` as the onboard inputs; the onboard link watchdog feeds
   `link_timeout` (the vehicle lands on its own when the station goes silent).
 
+A set-point outside the lab's flyable zone (x, y outside it, or above its
+ceiling; the landing's 0 m is below its floor and meant) is refused: the onboard
+keeps flying the last set-point inside and counts `commands_outside_zone` (the
+station checks missions against the same zone, backend/interlocks.py; this
+catches a station, or a link, that sends one anyway).
+
 It also plays the Optitrack (there are no cameras): the pose its simulated
 tracker measures is used onboard and sent in the telemetry; the pose the
 station forwards back in its commands is recorded, not flown on (the round
@@ -43,8 +49,11 @@ _FF = ("cmd_vx", "cmd_vy", "cmd_vz", "cmd_ax", "cmd_ay", "cmd_az")
 
 class EmulatedQball:
     def __init__(self, link: LinkConfig, sim: SimConfig | None = None, gains=None, seed: int = 0,
-                 start_position=(0.0, 0.0, 0.0), fsm=None):
+                 start_position=(0.0, 0.0, 0.0), fsm=None, zone=None):
         self.sim = sim or load_sim_config()
+        self.zone = zone                  # backend.settings.Zone, or None: no geofence
+        self.commands_outside_zone = 0
+        self._last_point = None
         check_vehicle(link, self.sim)
         self.link = link
         self.commands = Codec(link.host_to_qball, link.byte_order)     # what it receives
@@ -105,10 +114,23 @@ class EmulatedQball:
         f.set_input("abort", g("abort"))
         pos = (g("cmd_x"), g("cmd_y"), g("cmd_z"))
         yaw = g("cmd_yaw")
+        if not self._in_zone(pos):
+            # the set-point only: throttle, land and abort above still apply
+            self.commands_outside_zone += 1
+            x = f.x
+            pos, yaw = self._last_point or ((float(x[0]), float(x[1]), float(x[2])), yaw)
+        self._last_point = (pos, yaw)
         f.set_reference(pos, (g("cmd_vx"), g("cmd_vy"), g("cmd_vz")), (g("cmd_ax"), g("cmd_ay"), g("cmd_az")), yaw)
         f.wps[0, :4] = (pos[0], pos[1], pos[2], yaw)     # take-off climbs to the commanded height
         self.last_command = values
         self.commands_applied += 1
+
+    def _in_zone(self, pos) -> bool:
+        z = self.zone
+        if z is None:
+            return True
+        x, y, h = pos
+        return z.x_m[0] <= x <= z.x_m[1] and z.y_m[0] <= y <= z.y_m[1] and h <= z.height_m[1]
 
     def set_link_ok(self, ok: bool) -> None:
         self.flight.set_input("link_timeout", 0.0 if ok else 1.0)

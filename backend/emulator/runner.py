@@ -33,12 +33,12 @@ from sim.flight import LOG_COLUMNS
 class Emulator:
     def __init__(self, role: str, uri: str, link: LinkConfig, sim: SimConfig | None = None, gains=None,
                  seed: int = 0, rate_factor: float = 1.0, record_path: str | Path | None = None,
-                 start_position=(0.0, 0.0, 0.0)):
+                 start_position=(0.0, 0.0, 0.0), zone=None):
         if not rate_factor > 0:
             raise ValueError(f"rate_factor must be > 0 (got {rate_factor})")
         self.sim = sim or load_sim_config()
         self.link, self.seed, self.rate_factor = link, seed, float(rate_factor)
-        self.onboard = EmulatedQball(link, self.sim, gains, seed, start_position)
+        self.onboard = EmulatedQball(link, self.sim, gains, seed, start_position, zone=zone)
         # load the compiled tick before the clock starts (the first call of a numba function costs ~0.1 s)
         EmulatedQball(link, self.sim, gains, seed, start_position).step()
         self.dt = self.sim.settings.dt_s
@@ -113,7 +113,8 @@ class Emulator:
         h = self.endpoint.health()
         h.pop("events", None)
         return {"t_s": self.t, "ticks": self.ticks, "state": self.onboard.flight.state,
-                "link_lost_events": self.watchdog.lost_events, "skipped_periods": self.loop.skipped_periods,
+                "link_lost_events": self.watchdog.lost_events,
+                "commands_outside_zone": self.onboard.commands_outside_zone, "skipped_periods": self.loop.skipped_periods,
                 "tick_work": self.loop.work.summary(), "tick_interval": self.loop.interval.summary(),
                 "link": h}
 
