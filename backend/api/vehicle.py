@@ -14,13 +14,13 @@ from fastapi import APIRouter, Depends, HTTPException
 from pydantic import BaseModel, Field
 
 from backend.api.deps import get_state
-from backend import interlocks
+from backend import analysis, interlocks
 from backend.security import AUTH_RESPONSES, CONTROL_RESPONSES, require_control, require_token
 from backend.session import StorageError
 from backend.state import ServerState
 from backend.api.missions import mission_or_422
 from sim.config import merge_patch
-from sim.guidance.waypoints import ST_INIT, ST_LANDED, ST_ABORTED
+from sim.guidance.waypoints import ST_INIT
 
 router = APIRouter(prefix="/api/vehicle", tags=["vehicle"], dependencies=[Depends(require_control)],
                    responses=CONTROL_RESPONSES)
@@ -52,7 +52,7 @@ def arm(req: ArmRequest, state: ServerState = Depends(get_state)):
     except (FileNotFoundError, ValueError):
         raise HTTPException(404, f"mission '{req.mission}' is not stored") from None
     m = mission_or_422(data, state)
-    if interlocks.flight_state(state.session) not in (ST_INIT, ST_LANDED, ST_ABORTED):
+    if interlocks.flight_state(state.session) not in interlocks.ON_GROUND:
         raise HTTPException(409, "the vehicle is flying: land or abort first")
     try:
         if m.kind == "idvd":
@@ -88,7 +88,6 @@ def _flight_configs(m, state: ServerState):
 
 def _arm_idvd(m, state: ServerState) -> dict:
     """Plan the IDVD mission; the vehicle takes off to its start, hovers, then follows the plan."""
-    from backend import analysis
     from sim.guidance.waypoints import Waypoint
     from sim.planning.feed import ReferenceFeeder
 
