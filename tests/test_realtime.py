@@ -49,6 +49,7 @@ def flight_csv(tmp_path_factory):
     return path
 
 
+@pytest.mark.slow
 def test_a_diagnosis_job_runs_in_a_worker_and_can_be_cancelled(tmp_path, flight_csv):
     s = make_state(tmp_path, start=False)
     with client_for(s) as c:

@@ -65,28 +65,31 @@ class Job:
     started: float = field(default_factory=time.time)
     channel: analysis.JobChannel | None = field(default=None, repr=False)
     future: object = field(default=None, repr=False)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     def finish(self, fut) -> None:
         """The worker's answer (a future's done callback)."""
         if fut.cancelled():
-            self.status, self.error = "cancelled", "cancelled by the operator"
-            return
-        try:
-            out = fut.result()
-        except Exception as e:  # noqa: BLE001 - a worker that died is a failed job, not a 500
-            out = {"status": "failed", "error": f"the analysis worker stopped: {type(e).__name__}: {e}"}
-        self.result, self.report_html = out.get("result"), out.get("report_html")
-        self.error = out.get("error")
-        if out["status"] == "done":
-            self.progress, self.message = 1.0, "done"
-        self.status = out["status"]
+            out = {"status": "cancelled", "error": "cancelled by the operator"}
+        else:
+            try:
+                out = fut.result()
+            except Exception as e:  # noqa: BLE001 - a worker that died is a failed job, not a 500
+                out = {"status": "failed", "error": f"the analysis worker stopped: {type(e).__name__}: {e}"}
+        with self._lock:
+            self.result, self.report_html = out.get("result"), out.get("report_html")
+            self.error = out.get("error")
+            if out["status"] == "done":
+                self.progress, self.message = 1.0, "done"
+            self.status = out["status"]
 
     def public(self) -> dict:
         if self.status in ("queued", "running") and self.channel is not None:
-            live = self.channel.read()
-            if live.get("running"):
-                self.status = "running"
-                self.progress, self.message = float(live["progress"]), live["message"]
+            live = self.channel.read()          # from the worker (a manager round trip): outside the lock
+            with self._lock:
+                if live.get("running") and self.status in ("queued", "running"):
+                    self.status = "running"
+                    self.progress, self.message = float(live["progress"]), live["message"]
         return {"job": self.id, "recording": self.recording, "source": self.source, "status": self.status,
                 "progress": self.progress, "message": self.message, "error": self.error, "result": self.result,
                 "started": self.started, "report": f"/api/diagnose/{self.id}/report" if self.report_html else None}
@@ -221,7 +224,7 @@ def cancel(job_id: str, state: ServerState = Depends(get_state)):
         raise HTTPException(404, f"no diagnosis job '{job_id[:40]}'")
     if job.status in ("queued", "running"):
         if job.future is not None and job.future.cancel():
-            job.status, job.error = "cancelled", "cancelled by the operator"
+            pass                                # its done callback marks it cancelled
         elif job.channel is not None:
             job.channel.cancel()
     return job.public()
