@@ -94,6 +94,7 @@ function connect() {
     lastFrame = s; lastFrameAt = performance.now();
     showState(s);
     showInterlock(s);
+    heartbeatIfDue();
   };
 }
 
@@ -708,7 +709,7 @@ async function refreshStatus() {
 // The lease lapses after control_lease_s without use: while this page holds it, a heartbeat keeps it
 // (a quarter of the lease period apart, so one lost request does not lose control).  A heartbeat never
 // hands out a new lease: when it is refused, control is lost and the banner says so.
-let heartbeatTimer = null;
+let heartbeatTimer = null, lastBeat = 0;
 function leaseBanner(text) {
   const b = $("lease-banner");
   b.hidden = !text;
@@ -716,6 +717,7 @@ function leaseBanner(text) {
 }
 async function heartbeat() {
   if (!lease) return;
+  lastBeat = performance.now();
   try {
     await api("POST", "/api/control/heartbeat");
     leaseBanner(null);
@@ -728,11 +730,13 @@ async function heartbeat() {
     }   // the server not answering is shown by the health lights; keep the lease and retry
   }
 }
+const beatEveryMs = () => 1000 * Math.max(0.5, (cfg.lease_s || 60) / 4);
 function startHeartbeat() {
   if (heartbeatTimer) clearInterval(heartbeatTimer);
-  const every = 1000 * Math.max(0.5, (cfg.lease_s || 60) / 4);
-  heartbeatTimer = setInterval(heartbeat, every);
+  heartbeatTimer = setInterval(heartbeat, beatEveryMs());
 }
+// a hidden tab's timers are throttled (to once a minute in Chrome), its WebSocket is not: beat from there too
+function heartbeatIfDue() { if (lease && performance.now() - lastBeat > beatEveryMs()) heartbeat(); }
 
 // What the station did on its own (low battery landing, mission end) and its battery level, in words
 let interlockTold = null;
