@@ -1,4 +1,4 @@
-"""Analysis off the control loop's process: planning, DOP maps, diagnosis and recording plots in worker processes.
+"""Analysis off the control loop's process: planning, DOP maps, diagnosis, recording plots and exports in workers.
 
 The 200 Hz loop is a thread of the server process; anything heavy there (a
 diagnosis, a plan, parsing a long recording) competes with it for the GIL and
@@ -207,3 +207,10 @@ def plot_job(path: str, points: int) -> dict:
     if "mocap_x" in rec:
         summary["mocap_lost_fraction"] = float(np.mean(np.isnan(rec["mocap_x"]))) if n else 0.0
     return {"name": Path(path).name, "meta": rec.meta, "summary": summary, "series": series}
+
+
+def mcap_job(path: str, out: str, rate_hz: float | None) -> None:
+    """A recording as MCAP (backend/formats/mcap_export.py) into `out`; RecordingError if unreadable."""
+    from backend.formats.mcap_export import export_mcap
+    from sim.recording import read_recording
+    export_mcap(read_recording(path), out, rate_hz)

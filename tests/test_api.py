@@ -147,6 +147,7 @@ def test_arm_unknown_mission(client):
     assert r.status_code == 404
 
 
+@pytest.mark.slow
 def test_fly_scenario1_over_the_api_and_download_the_recording(tmp_path):
     # 50 times real time: the flight takes about a second, and the recording stays the size of the flight
     # (a loop running as fast as it can would write millions of hover rows while the test waits)
@@ -199,6 +200,7 @@ def test_planner_preview_and_dop_map(client):
     assert client.get("/api/dop/map", params={"height_m": 9}).status_code == 422
 
 
+@pytest.mark.slow
 def test_fly_the_idvd_mission_over_the_api(tmp_path):
     """Arm the thesis' IDVD mission: planned at arm time, take-off and hover at the start, then the
     reference is fed every tick; the vehicle goes around the obstacle (safe radius 0.8 m) to the goal."""

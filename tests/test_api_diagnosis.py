@@ -13,6 +13,7 @@ def flight_csv(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_upload_diagnose_and_report(tmp_path, flight_csv):
     s = make_state(tmp_path)
     try:
@@ -34,6 +35,7 @@ def test_upload_diagnose_and_report(tmp_path, flight_csv):
         s.session.stop()
 
 
+@pytest.mark.slow
 def test_bad_uploads_are_clear(tmp_path):
     s = make_state(tmp_path, start=False)
     with client_for(s) as c:

@@ -18,6 +18,8 @@ from fastapi.testclient import TestClient  # noqa: E402
 from backend.app import create_app  # noqa: E402
 from server_fixtures import auth, make_state  # noqa: E402
 
+pytestmark = pytest.mark.slow       # schemathesis over the whole OpenAPI
+
 _dir = Path(tempfile.mkdtemp(prefix="qball-fuzz-"))
 STATE = make_state(_dir)
 APP = create_app(STATE)

@@ -42,6 +42,7 @@ def flights(tmp_path_factory):
     return d, paths, bad
 
 
+@pytest.mark.slow
 def test_calibrate_then_diagnose_names_only_what_changed(flights):
     d, paths, bad = flights
     out = d / "my_qball.yaml"

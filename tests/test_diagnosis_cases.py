@@ -11,6 +11,8 @@ from sim.diagnosis import diagnose
 from sim.diagnosis.experiments import HALVING, check
 from sim.diagnosis.generate import generate_cases, load_generator_config
 
+pytestmark = pytest.mark.slow       # each case fits the diagnosis to generated flights: minutes in all
+
 SEED = 0
 GC = load_generator_config()
 EFFECT_CASES = [c.name for c in GC.cases] + [p.name for p in GC.pairs] + \

@@ -15,6 +15,8 @@ from sim.matimport import load_layout
 from sim.mission import WaypointMission, WaypointSpec
 from sim.recording import Recording, read_recording, write_recording
 
+pytestmark = pytest.mark.slow       # the diagnose command on generated flights
+
 
 @pytest.fixture(scope="module")
 def wind_csv(tmp_path_factory):

@@ -7,6 +7,8 @@ from sim.diagnosis.generate import load_generator_config, open_world_cases
 from sim.diagnosis.effects import Vocabulary
 from sim.config import load_sim_config
 
+pytestmark = pytest.mark.slow       # generated flights with unmodelled effects, each diagnosed
+
 NAMES = [c.name for c in load_generator_config().open_world]
 
 

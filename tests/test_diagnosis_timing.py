@@ -15,6 +15,8 @@ from sim.diagnosis import diagnose
 from sim.diagnosis import timing as T
 from sim.diagnosis.generate import fly, load_generator_config
 
+pytestmark = pytest.mark.slow       # real-log timing cases, each a full diagnosis
+
 ROW_S = 0.005
 
 

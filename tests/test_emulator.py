@@ -118,6 +118,7 @@ def test_cli_runs_for_a_duration_and_reports(capsys):
     assert lines[-1]["event"] == "stopped" and lines[-1]["ticks"] == 100
 
 
+@pytest.mark.e2e
 def test_ctrl_c_stops_cleanly():
     p = subprocess.Popen([sys.executable, "-m", "backend.cli", "emulate", "--listen", "tcpip://127.0.0.1:0",
                           "--status-every", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -47,6 +47,8 @@ from sim.mission import load_waypoint_mission
 from sim.recording import read_recording
 from sim.scenario import fly_mission
 
+pytestmark = pytest.mark.e2e       # the station and `qball emulate` as separate processes
+
 RATE_FACTOR = 4.0
 SEED = 1
 WAIT_S = 60.0          # emulator start-up (imports, compiled code) on a loaded machine

@@ -8,6 +8,8 @@ from backend.cli import main
 from sim.flight import LOG_COLUMNS
 from sim.recording import read_recording
 
+pytestmark = pytest.mark.slow       # planned flights flown end to end
+
 METRIC_KEYS = ("tracking_rms_m", "min_clearance_m", "arrival_time_s", "max_tilt_deg", "replans")
 FIGURES = ("ground_track", "position_time", "height", "attitude", "view_3d")
 

@@ -7,6 +7,8 @@ import pytest
 
 from backend.cli import main
 
+pytestmark = pytest.mark.slow       # the thesis' flights end to end with figures
+
 
 def qball(*args):
     return main([str(a) for a in args])

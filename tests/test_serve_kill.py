@@ -7,8 +7,11 @@ import sys
 import time
 
 import httpx
+import pytest
 
 from sim.recording import read_recording
+
+pytestmark = pytest.mark.e2e       # `qball serve` as a process, killed
 
 TOKEN = "kill-test-token"
 

@@ -20,6 +20,8 @@ from sim.recording import read_recording
 
 from server_fixtures import TOKEN, auth, wait_for
 
+pytestmark = pytest.mark.e2e       # the station and `qball emulate` as separate processes
+
 
 def free_port():
     with socket.socket() as s:

@@ -13,6 +13,7 @@ import yaml
 from fastapi import APIRouter, BackgroundTasks, Depends, HTTPException, Query, Request
 from fastapi.responses import FileResponse, JSONResponse
 
+from backend import analysis
 from backend.api.deps import get_state
 from backend.api.missions import mission_or_422
 from backend.api.recordings import recording_path
@@ -21,7 +22,7 @@ from backend.state import ServerState
 from backend.store import check_name
 from sim.config import CONFIG_DIR
 from sim.control.gains import GainsConfig
-from sim.recording import RecordingError, read_recording
+from sim.recording import RecordingError
 
 router = APIRouter(tags=["console"])
 MAX_PLOT_POINTS = 4000
@@ -126,7 +127,6 @@ def recording_plot(name: str, points: int = Query(1500, ge=50, le=MAX_PLOT_POINT
     with _plot_lock:
         if key in _plot_cache:
             return _plot_cache[key]
-    from backend import analysis
     try:
         out = analysis.submit(state.settings, analysis.plot_job, str(f), points).result()
     except RecordingError as e:
@@ -142,17 +142,17 @@ def recording_plot(name: str, points: int = Query(1500, ge=50, le=MAX_PLOT_POINT
             responses={404: {"description": "no such recording"}, 422: {"description": "not a readable recording"}})
 def recording_mcap(name: str, background: BackgroundTasks, rate_hz: float | None = Query(None, gt=0, le=1000),
                    state: ServerState = Depends(get_state)):
-    """The recording as MCAP (Foxglove): pose, transform, commands, PWM and battery as typed messages."""
-    from backend.formats.mcap_export import export_mcap
+    """The recording as MCAP (Foxglove): pose, transform, commands, PWM and battery as typed messages.
 
+    Converted in a worker process (backend/analysis.py)."""
     f = recording_path(state, name)
-    try:
-        rec = read_recording(f)
-    except RecordingError as e:
-        raise HTTPException(422, str(e).replace(str(f), f.name)) from None
     tmp = tempfile.NamedTemporaryFile(delete=False, suffix=".mcap", prefix="export-")
     tmp.close()
-    export_mcap(rec, tmp.name, rate_hz)
+    try:
+        analysis.submit(state.settings, analysis.mcap_job, str(f), tmp.name, rate_hz).result()
+    except RecordingError as e:
+        Path(tmp.name).unlink(missing_ok=True)
+        raise HTTPException(422, str(e).replace(str(f), f.name)) from None
     background.add_task(Path(tmp.name).unlink, missing_ok=True)
     stem = f.name.removesuffix(".gz").removesuffix(".csv")
     return FileResponse(tmp.name, media_type="application/octet-stream", filename=stem + ".mcap")
