@@ -106,18 +106,6 @@ def path_zone_errors(position: np.ndarray, zone: Zone, fsm=None, loc=("plan",)) 
 
 
 # ---------------------------------------------------------------- gains
-LOOP_FIELDS = {       # which gains a loop of sim/control/stability.py is made of (for the refusal's words)
-    "height": ("height.kp", "height.ki", "height.kd", "height.ki_takeoff", "height.ki_landing",
-               "estimator.sonar_filter_rad_s"),
-    "roll": ("inner_lqr.q", "inner_lqr.r", "cascade.inner_kp", "cascade.inner_ki", "cascade.inner_kd"),
-    "pitch": ("inner_lqr.q", "inner_lqr.r", "cascade.inner_kp", "cascade.inner_ki", "cascade.inner_kd"),
-    "heading": ("heading.kp", "heading.kd"),
-    "position": ("position.kp", "position.ki", "position.kd", "cascade.kpos", "cascade.kv_p", "cascade.kv_i",
-                 "estimator.velocity_filter_rad_s"),
-    "trajectory": ("trajectory.pid.kp", "trajectory.pid.kd", "trajectory.pid.ki", "estimator.velocity_filter_rad_s"),
-}
-
-
 def _leaves(d: dict, prefix: str = "") -> dict:
     out = {}
     for k, v in d.items():
@@ -129,6 +117,10 @@ def _leaves(d: dict, prefix: str = "") -> dict:
     return out
 
 
+def _value(v) -> str:
+    return f"{v:g}" if isinstance(v, (int, float)) and not isinstance(v, bool) else str(v)
+
+
 def stability_errors(new: GainsConfig, vehicle, rules: Interlocks, old: GainsConfig | None = None) -> list[dict]:
     """Errors of the loops these gains would fly with: unstable, or below the margins of the settings."""
     from sim.control.stability import flight_loops, margins
@@ -138,11 +130,9 @@ def stability_errors(new: GainsConfig, vehicle, rules: Interlocks, old: GainsCon
     errors = []
     for loop in flight_loops(new, vehicle):
         m = margins(loop)
-        fields = LOOP_FIELDS[loop.name.split()[0]]
-        named = [f for f in fields if f in changed] or [f for f in fields if vals.get(f) not in (None, [])][:3]
-        with_ = ", ".join(f"{f.rsplit('.', 1)[-1]} = {vals[f]:g}" if isinstance(vals[f], (int, float))
-                          else f"{f.rsplit('.', 1)[-1]} = {vals[f]}" for f in named)
-        loc = named[0].split(".") if named else [loop.name.split()[0]]
+        named = [f for f in loop.fields if f in changed] or list(loop.fields[:3])
+        with_ = ", ".join(f"{f.rsplit('.', 1)[-1]} = {_value(vals[f])}" for f in named)
+        loc = named[0].split(".") if named else []
         if not m.stable:
             errors.append(_err(loc, f"{loop.name} unstable with {with_}: a closed-loop pole at "
                                     f"{m.max_real_pole:+.3g} 1/s (the old gains stay in force)"))

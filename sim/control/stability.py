@@ -66,11 +66,14 @@ def _lag(w: float) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass
 class Loop:
-    """L(s) = num / den (ascending coefficients), broken at the controller output."""
+    """L(s) = num / den (ascending coefficients), broken at the controller output.
+
+    fields: the gains (dotted paths of GainsConfig) the loop is made of, to name in a refusal."""
 
     name: str
     num: np.ndarray
     den: np.ndarray
+    fields: tuple[str, ...] = ()
 
     def characteristic(self) -> np.ndarray:
         """The closed loop's characteristic polynomial den + num (ascending coefficients)."""
@@ -133,7 +136,7 @@ def _rigid(b: float, w: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def pid_filtered_loop(name: str, kp: float, ki: float, kd: float, wf: float | None,
-                      plant: tuple[np.ndarray, np.ndarray]) -> Loop:
+                      plant: tuple[np.ndarray, np.ndarray], fields: tuple[str, ...] = ()) -> Loop:
     """kp + ki / s + kd s F(s) (F = wf / (s + wf), or 1 when wf is None) in series with the plant (num, den)."""
     pn, pd = plant
     if wf is None:
@@ -142,15 +145,17 @@ def pid_filtered_loop(name: str, kp: float, ki: float, kd: float, wf: float | No
         # ((kp s + ki)(s + wf) + kd wf s^2) / (s (s + wf))
         cn = _add(_mul([ki, kp], [wf, 1.0]), [0, 0, kd * wf])
         cd = _mul(S, [wf, 1.0])
-    return Loop(name, _mul(cn, pn), _mul(cd, pd))
+    return Loop(name, _mul(cn, pn), _mul(cd, pd), fields)
 
 
 def height_loops(g: GainsConfig, vehicle: VehicleConfig) -> list[Loop]:
     af = vehicle.airframe
     plant = _rigid(float(af.channel_gain[0, 0]) / vehicle.mass_kg, af.mean_bandwidth_rad_s)
     h, ws = g.height, g.estimator.sonar_filter_rad_s
-    return [pid_filtered_loop(f"height loop ({phase})", h.kp, ki, h.kd, ws, plant)
-            for phase, ki in (("in flight", h.ki), ("take-off", h.ki_takeoff), ("landing", h.ki_landing))]
+    return [pid_filtered_loop(f"height loop ({phase})", h.kp, ki, h.kd, ws, plant,
+                              ("height.kp", f"height.{kname}", "height.kd", "estimator.sonar_filter_rad_s"))
+            for phase, ki, kname in (("in flight", h.ki, "ki"), ("take-off", h.ki_takeoff, "ki_takeoff"),
+                                     ("landing", h.ki_landing, "ki_landing"))]
 
 
 def _axis(axis: str) -> tuple[int, str]:
@@ -168,14 +173,16 @@ def attitude_loop(g: GainsConfig, vehicle: VehicleConfig, axis: str) -> tuple[Lo
         A, B = attitude_model(vehicle, axis)
         K = attitude_lqr_gain(vehicle, axis, g.inner_lqr.q, g.inner_lqr.r)[None, :]
         n, d = ss2tf(A, B, K, np.zeros((1, 1)))
-        loop = Loop(f"{axis} loop (LQR)", np.asarray(n[0], float)[::-1], np.asarray(d, float)[::-1])
+        loop = Loop(f"{axis} loop (LQR)", np.asarray(n[0], float)[::-1], np.asarray(d, float)[::-1],
+                    ("inner_lqr.q", "inner_lqr.r"))
         # e = angle - command: the command enters through k_angle (u) and the integral state (s' = -command)
         Bc = B * K[0, 0] + np.array([[0.0], [0.0], [0.0], [-1.0]])
         tn, td = ss2tf(A - B @ K, Bc, np.array([[1.0, 0.0, 0.0, 0.0]]), np.zeros((1, 1)))
         return loop, (np.asarray(tn[0], float)[::-1], np.asarray(td, float)[::-1])
     c = g.cascade
     pn, pd = _rigid(float(af.channel_gain[ch, ch]) / getattr(vehicle, jname), w)
-    loop = pid_filtered_loop(f"{axis} loop (PID)", c.inner_kp, c.inner_ki, c.inner_kd, None, (pn, pd))
+    loop = pid_filtered_loop(f"{axis} loop (PID)", c.inner_kp, c.inner_ki, c.inner_kd, None, (pn, pd),
+                             ("cascade.inner_kp", "cascade.inner_ki", "cascade.inner_kd"))
     # the derivative acts on the gyro rate, not the error: T = P (kp s + ki) / (s D_P + P_n (kd s^2 + kp s + ki))
     return loop, (_mul(pn, [c.inner_ki, c.inner_kp]), loop.characteristic())
 
@@ -183,7 +190,7 @@ def attitude_loop(g: GainsConfig, vehicle: VehicleConfig, axis: str) -> tuple[Lo
 def heading_loop(g: GainsConfig, vehicle: VehicleConfig) -> Loop:
     af = vehicle.airframe
     pn, pd = _rigid(float(af.channel_gain[3, 3]) / vehicle.jzz_kgm2, af.mean_bandwidth_rad_s)
-    return Loop("heading loop", _mul([g.heading.kp, g.heading.kd], pn), pd)
+    return Loop("heading loop", _mul([g.heading.kp, g.heading.kd], pn), pd, ("heading.kp", "heading.kd"))
 
 
 def position_loops(g: GainsConfig, vehicle: VehicleConfig, axis: str) -> list[Loop]:
@@ -193,20 +200,25 @@ def position_loops(g: GainsConfig, vehicle: VehicleConfig, axis: str) -> list[Lo
     # x'' = g theta: plant = g T(s) / s^2
     plant = (_mul([GRAVITY_M_S2], tn), _mul([0, 0, 1.0], td))
     which = "x" if axis == "pitch" else "y"
+    inner = attitude_loop(g, vehicle, axis)[0].fields
+    wv_field = ("estimator.velocity_filter_rad_s",)
     loops = []
     if g.controller == "quanser":
         p = g.position
-        loops.append(pid_filtered_loop(f"position loop {which} (Quanser PID)", p.kp, p.ki, p.kd, wv, plant))
+        loops.append(pid_filtered_loop(f"position loop {which} (Quanser PID)", p.kp, p.ki, p.kd, wv, plant,
+                                       ("position.kp", "position.ki", "position.kd", *wv_field, *inner)))
     else:
         c = g.cascade
         # tilt = (kv_p + kv_i / s)(kpos e - s F x): ((kv_p s + kv_i)(kpos (s + wv) + wv s)) / (s (s + wv))
         cn = _mul([c.kv_i, c.kv_p], _add([c.kpos * wv, c.kpos], [0, wv]))
         cd = _mul(S, [wv, 1.0])
-        loops.append(Loop(f"position loop {which} (cascade)", _mul(cn, plant[0]), _mul(cd, plant[1])))
+        loops.append(Loop(f"position loop {which} (cascade)", _mul(cn, plant[0]), _mul(cd, plant[1]),
+                          ("cascade.kpos", "cascade.kv_p", "cascade.kv_i", *wv_field, *inner)))
     if g.trajectory.follower == "pid":
         f = g.trajectory.pid
         loops.append(pid_filtered_loop(f"trajectory follower {which} (PID)", f.kp / GRAVITY_M_S2,
-                                       f.ki / GRAVITY_M_S2, f.kd / GRAVITY_M_S2, wv, plant))
+                                       f.ki / GRAVITY_M_S2, f.kd / GRAVITY_M_S2, wv, plant,
+                                       ("trajectory.pid.kp", "trajectory.pid.kd", "trajectory.pid.ki", *wv_field, *inner)))
     return loops
 
 
