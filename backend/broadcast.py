@@ -58,9 +58,24 @@ class TelemetryHub:
                 if self.seq == seen:
                     await self._new.wait()
                 seen = self.seq
-                await asyncio.wait_for(ws.send_text(self.frame), SEND_TIMEOUT_S)
+                await _send(ws, self.frame)
         finally:
             self.clients -= 1
+
+
+async def _send(ws, text: str) -> None:
+    """ws.send_text within SEND_TIMEOUT_S (asyncio.TimeoutError beyond).  Not asyncio.wait_for: on Python
+    3.10-3.11 it can swallow a cancellation that arrives as the send completes, leaving the task running."""
+    send = asyncio.ensure_future(ws.send_text(text))
+    try:
+        done, _ = await asyncio.wait({send}, timeout=SEND_TIMEOUT_S)
+    except asyncio.CancelledError:
+        send.cancel()
+        raise
+    if not done:
+        send.cancel()
+        raise asyncio.TimeoutError()
+    send.result()
 
 
 def hub_for(state) -> TelemetryHub:

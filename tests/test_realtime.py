@@ -130,7 +130,11 @@ def test_telemetry_is_encoded_once_per_frame_and_a_stalled_client_slows_nobody(m
         readers = [_Client() for _ in range(3)]
         stalled = _Client(stall=True)
         tasks = [asyncio.create_task(hub.serve(c)) for c in [*readers, stalled]]
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + 120
         while min(len(c.frames) for c in readers) < 40:
+            ended = [t.exception() for t in tasks[:-1] if t.done()]
+            assert not ended and loop.time() < deadline, (ended, [len(c.frames) for c in readers], hub.seq)
             await asyncio.sleep(0.01)
         # the stalled client is dropped after its send timeout; the others never waited on it
         await asyncio.wait({tasks[-1]}, timeout=30)
