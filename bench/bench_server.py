@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import json
 import socket
 import subprocess
 import sys
@@ -61,7 +62,7 @@ def loop_window(session, seconds, link_events):
         late.extend(t.late)                     # the window is 2000 ticks (10 s): sample it every second
         t.late.clear()
         snap = session.snapshot() or {}
-        states.add(snap.get("fsm_state_name"))
+        states.add(snap.get("fsm_state_name") + (f" ({snap['land_reason_name']})" if snap.get("land_reason_name") else ""))
     st = t.stats()
     ticks = t.ticks - t0
     return {"ticks": ticks, "misses": t.deadline_misses - m0, "miss_fraction": (t.deadline_misses - m0) / max(ticks, 1),
@@ -157,7 +158,13 @@ def main():
     ap.add_argument("--stalled", type=int, default=30, help="of them, clients that never read")
     ap.add_argument("--diagnosis-jobs", type=int, default=2, help="diagnosis jobs kept running in the loaded phase")
     ap.add_argument("--embedded", action="store_true", help="fly the embedded simulator instead of the emulator link")
+    ap.add_argument("--clients-of", metavar="URL", help=argparse.SUPPRESS)      # the client process (internal)
     a = ap.parse_args()
+    if a.clients_of:
+        counts = [0] * (a.clients - a.stalled)
+        asyncio.run(ws_clients(a.clients_of, a.clients, a.stalled, a.seconds, counts))
+        print(json.dumps(counts))
+        return
     loaded_s = a.soak_s or a.seconds
     tmp = Path(tempfile.mkdtemp(prefix="qball-bench-"))
     t_build = time.perf_counter()
@@ -200,11 +207,12 @@ def main():
         diag = threading.Thread(target=keep_diagnosing, args=(httpx.Client(base_url=base_url, timeout=30), h, diag_rec,
                                                               a.diagnosis_jobs, stop, done))
         diag.start()
-        counts = [0] * (a.clients - a.stalled)
         ws_s = loaded_s + 4
-        ws = threading.Thread(target=lambda: asyncio.run(ws_clients(f"ws://127.0.0.1:{port}/ws/telemetry", a.clients,
-                                                                     a.stalled, ws_s, counts)))
-        ws.start()
+        # the clients run in their own process, as browsers would: parsing 3500 frames/s here would compete
+        # with the loop for this process's GIL and measure the benchmark, not the station
+        ws = subprocess.Popen([sys.executable, __file__, "--clients-of", f"ws://127.0.0.1:{port}/ws/telemetry",
+                               "--clients", str(a.clients), "--stalled", str(a.stalled), "--seconds", str(ws_s)],
+                              stdout=subprocess.PIPE, text=True)
         time.sleep(2.0)
         lat = []
         rest_stop = threading.Event()
@@ -220,7 +228,8 @@ def main():
         loaded = loop_window(state.session, loaded_s, link_events)
         rest_stop.set()
         stop.set()
-        ws.join()
+        out, _ = ws.communicate(timeout=ws_s + 60)
+        counts = json.loads(out.strip().splitlines()[-1])
         diag.join()
         rt.join()
         flying = (state.session.snapshot() or {}).get("fsm_state") in FLYING
@@ -238,7 +247,8 @@ def main():
                     (f"+ {a.diagnosis_jobs} diagnosis jobs, {a.clients} clients ({a.stalled} never read)", loaded)):
         print(f"{name:52s} {s['ticks']:7d} {s['misses']:7d} {100 * s['miss_fraction']:7.3f} {s['tick_p99_ms']:7.3f}ms "
               f"{s['late_p99_ms']:7.2f}ms {s['watchdog_trips']:8d}")
-    print(f"miss fraction loaded / baseline: {loaded['miss_fraction'] / max(base['miss_fraction'], 1e-9):.2f}")
+    if base["misses"]:
+        print(f"miss fraction loaded / baseline: {loaded['miss_fraction'] / base['miss_fraction']:.2f}")
     rates = np.array(counts) / ws_s
     print(f"reading clients ({len(counts)}): frames/s min {rates.min():.1f}, median {np.median(rates):.1f}, "
           f"max {rates.max():.1f} (telemetry_rate_hz {state.settings.telemetry_rate_hz:g})")
