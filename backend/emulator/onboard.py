@@ -24,19 +24,36 @@ keeps flying the last set-point inside and counts `commands_outside_zone` (the
 station checks missions against the same zone, backend/interlocks.py; this
 catches a station, or a link, that sends one anyway).
 
-It also plays the Optitrack (there are no cameras): the pose its simulated
-tracker measures is used onboard and sent in the telemetry; the pose the
-station forwards back in its commands is recorded, not flown on (the round
-trip would only add latency).  Telemetry says `emulated = 1`.
+Gains: with a layout that carries them (`gain:` command fields and
+`gains_version`, backend/link/layout.py) the vehicle applies the carried
+values whenever the version changes, between two control periods, and reports
+the version in force in its telemetry; values the gains config refuses are not
+applied (the old version stays reported, so the station sees no confirmation).
+They stay in force across flights, as a vehicle's parameters do.
+
+Motion capture, two ways.  With `external_mocap` (`qball emulate
+--natnet-out`: the emulator's Optitrack streams NatNet to the station, as
+Motive does in the lab) the vehicle has no tracker of its own, like the real
+Qball: it flies on the pose the station sends up in `mocap_*` /
+`mocap_valid`; a pose not renewed by a command for the layout's
+`timing.pose_hold_s` counts as not tracked (so a stalled station lands the
+vehicle after its motion-capture timeout rather than when the link watchdog
+trips), and a lost link is a lost pose too.  Without it the emulator
+plays the Optitrack onboard: the pose its simulated tracker measures is used
+and sent in the telemetry, and the pose the station forwards back is recorded,
+not flown on (the round trip would only add latency).  Telemetry says
+`emulated = 1`.
 """
 from __future__ import annotations
 
 import math
 
 import numpy as np
+from pydantic import ValidationError
 
-from backend.link.layout import Codec, LinkConfig, check_vehicle
-from sim.config import ConfigError, SimConfig, load_sim_config
+from backend.link.layout import GAINS_VERSION, Codec, LinkConfig, check_vehicle
+from sim.config import ConfigError, SimConfig, load_sim_config, merge_patch
+from sim.control.gains import GainsConfig, gains_for
 from sim.flight import LOG_COLUMNS, Flight
 from sim.guidance.waypoints import Waypoint
 from sim.guidance import waypoints as W
@@ -45,11 +62,13 @@ EMULATOR_NEEDS = ("throttle_stick", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "fsm_s
 _COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
 _AIRBORNE = (W.ST_TAKEOFF, W.ST_GOTO, W.ST_HOVER, W.ST_CONT_HOVER)
 _FF = ("cmd_vx", "cmd_vy", "cmd_vz", "cmd_ax", "cmd_ay", "cmd_az")
+MOCAP_FIELDS = ("mocap_x", "mocap_y", "mocap_z", "mocap_roll", "mocap_pitch", "mocap_yaw")
+NO_POSE = (math.nan,) * 6
 
 
 class EmulatedQball:
     def __init__(self, link: LinkConfig, sim: SimConfig | None = None, gains=None, seed: int = 0,
-                 start_position=(0.0, 0.0, 0.0), fsm=None, zone=None):
+                 start_position=(0.0, 0.0, 0.0), fsm=None, external_mocap: bool = False, zone=None):
         self.sim = sim or load_sim_config()
         self.zone = zone                  # backend.settings.Zone, or None: no geofence
         self.commands_outside_zone = 0
@@ -62,17 +81,28 @@ class EmulatedQball:
         if missing:
             raise ConfigError(f"link config '{link.name}': host_to_qball lacks {', '.join(missing)}, "
                               f"which the emulated vehicle needs")
-        self._gains, self._seed, self._fsm, self.flights = gains, seed, fsm, 0
+        self.external_mocap = external_mocap
+        if external_mocap:
+            missing = [n for n in MOCAP_FIELDS + ("mocap_valid",) if n not in self.commands.index]
+            if missing:
+                raise ConfigError(f"link config '{link.name}': host_to_qball lacks {', '.join(missing)}: a vehicle "
+                                  f"without its own tracker needs the pose sent up the link")
+        self._gains, self._seed, self._fsm, self.flights = gains or gains_for(self.sim.vehicle), seed, fsm, 0
+        self.gain_fields = [(self.commands.index[n], path) for n, path in link.gain_fields.items()]
+        self._i_gains_version_rx = self.commands.index.get(GAINS_VERSION)
+        self.gains_version = 0                 # the change in force (0: the vehicle's own gains)
+        self._gains_judged = 0                 # the last version looked at (a refused one is not retried)
+        self.gains_refused = 0
         self.flight = self._new_flight(tuple(start_position))
         ci = self.commands.index
         self._c = {n: ci.get(n) for n in ("throttle_stick", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "mode",
-                                          "land", "abort", "fsm_state") + _FF}
+                                          "land", "abort", "fsm_state", "mocap_valid") + _FF + MOCAP_FIELDS}
         # telemetry: each field from the log row, or a value only the emulator knows
         src, nan_fill, unknown = [], [], []
         for f in link.qball_to_host.fields:
             if f.name in _COL:
                 src.append(_COL[f.name])
-            elif f.name in ("emulated", "mocap_valid"):
+            elif f.name in ("emulated", "mocap_valid", GAINS_VERSION):
                 src.append(0)       # filled below
             elif f.nan_ok:
                 src.append(0)
@@ -86,7 +116,9 @@ class EmulatedQball:
         self._nan = np.array(nan_fill, dtype=int)
         ti = self.telemetry_codec.index
         self._i_emulated, self._i_valid = ti.get("emulated"), ti.get("mocap_valid")
+        self._i_gains_version = ti.get(GAINS_VERSION)
         self.last_command: np.ndarray | None = None
+        self._since_command = 0.0
         self.commands_applied = 0
 
     def _new_flight(self, start_position) -> Flight:
@@ -94,6 +126,8 @@ class EmulatedQball:
         f = Flight(self.sim, self._gains, [Waypoint(start_position[0], start_position[1], 0.0)],
                    seed=self._seed + self.flights, land_at_end=False, fsm=self._fsm,
                    start_position=(start_position[0], start_position[1], 0.0))
+        if self.external_mocap:
+            f.set_mocap(NO_POSE, False)      # no pose until the station sends one
         self.flights += 1
         return f
 
@@ -122,6 +156,11 @@ class EmulatedQball:
         self._last_point = (pos, yaw)
         f.set_reference(pos, (g("cmd_vx"), g("cmd_vy"), g("cmd_vz")), (g("cmd_ax"), g("cmd_ay"), g("cmd_az")), yaw)
         f.wps[0, :4] = (pos[0], pos[1], pos[2], yaw)     # take-off climbs to the commanded height
+        if self.external_mocap:
+            pose = [g(n, math.nan) for n in MOCAP_FIELDS]
+            f.set_mocap(pose, g("mocap_valid") > 0.5 and all(math.isfinite(v) for v in pose))
+        self._take_gains(values)
+        self._since_command = 0.0
         self.last_command = values
         self.commands_applied += 1
 
@@ -132,8 +171,39 @@ class EmulatedQball:
         x, y, h = pos
         return z.x_m[0] <= x <= z.x_m[1] and z.y_m[0] <= y <= z.y_m[1] and h <= z.height_m[1]
 
+    def _take_gains(self, values: np.ndarray) -> None:
+        if self._i_gains_version_rx is None:
+            return
+        version = int(values[self._i_gains_version_rx])
+        if version == self._gains_judged or version <= 0:
+            return
+        self._gains_judged = version
+        patch: dict = {}
+        for i, path in self.gain_fields:
+            node = patch
+            *head, leaf = path.split(".")
+            for k in head:
+                node = node.setdefault(k, {})
+            node[leaf] = float(values[i])
+        try:
+            new = GainsConfig.model_validate(merge_patch(self._gains.model_dump(), patch))
+        except ValidationError:
+            self.gains_refused += 1          # not in force, not confirmed: the station times out and says so
+            return
+        self._gains = new
+        self.flight.set_gains(new)
+        self.gains_version = version
+
+    def no_command(self) -> None:
+        """This period brought no new command, so no new pose: held up to `pose_hold_s`, then not tracked."""
+        self._since_command += self.flight.dt
+        if self.external_mocap and self._since_command > self.link.timing.pose_hold_s:
+            self.flight.inp[W.IN_MOCAP + 6] = 0.0
+
     def set_link_ok(self, ok: bool) -> None:
         self.flight.set_input("link_timeout", 0.0 if ok else 1.0)
+        if not ok and self.external_mocap:
+            self.flight.set_mocap(NO_POSE, False)        # the pose came over the link: it is gone with it
 
     def step(self) -> np.ndarray:
         """One control period of the vehicle; its log row (LOG_COLUMNS)."""
@@ -147,4 +217,6 @@ class EmulatedQball:
             v[self._i_emulated] = 1.0
         if self._i_valid is not None:
             v[self._i_valid] = 1.0 - row[_COL["flag_mocap_lost"]]
+        if self._i_gains_version is not None:
+            v[self._i_gains_version] = self.gains_version
         return v

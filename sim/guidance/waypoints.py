@@ -24,6 +24,7 @@ from pydantic import Field, model_validator
 
 from sim.config import CONFIG_DIR, _Strict, load
 from sim.layout import Layout
+from sim.rotation import wrap_angle
 
 
 
@@ -100,6 +101,8 @@ INPUTS = Layout("inputs", [
     ("in_throttle", "stick, 0..1"), ("in_land", "0/1"), ("in_abort", "0/1"), ("in_link_timeout", "0/1"),
     ("in_guidance", "0 waypoints, 1 trajectory reference"),
     ("in_ref", 10, "trajectory reference: x, y, z, vx, vy, vz, ax, ay, az, yaw (W; m, m/s, m/s^2, rad)"),
+    ("in_mocap_ext", "1: the motion-capture sample is in_mocap (sent up the link), not the vehicle's own tracker"),
+    ("in_mocap", 7, "that sample: x, y, z, roll, pitch, yaw (W; m, rad), valid 0/1"),
 ])
 INPUTS.export(globals(), size_name="NIN")
 INPUT_SLOTS = {"throttle": IN_THROTTLE, "land": IN_LAND, "abort": IN_ABORT,           # noqa: F821 (generated)
@@ -287,8 +290,7 @@ def fsm_step(fm, fp, wps, inp, pos_x, pos_y, height, yaw, mocap_age, dt, out):
     out[FO_CMD_H] = ch
     # heading slews at a bounded rate: a 120 deg step would spin the vehicle past the gyro's
     # +-75 deg/s range, where the yaw damper goes blind and the turn overshoots
-    dyaw = math.atan2(math.sin(cyaw - fm[FM_CMD_YAW]), math.cos(cyaw - fm[FM_CMD_YAW]))
+    dyaw = wrap_angle(cyaw - fm[FM_CMD_YAW])
     ystep = fp[FP_HDG_RATE] * dt
-    fm[FM_CMD_YAW] = math.atan2(math.sin(fm[FM_CMD_YAW] + _clip(dyaw, -ystep, ystep)),
-                                math.cos(fm[FM_CMD_YAW] + _clip(dyaw, -ystep, ystep)))
+    fm[FM_CMD_YAW] = wrap_angle(fm[FM_CMD_YAW] + _clip(dyaw, -ystep, ystep))
     out[FO_CMD_YAW] = fm[FM_CMD_YAW]
