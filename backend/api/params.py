@@ -36,7 +36,9 @@ REFUSED = {422: {"description": "a value breaks its rule, or a loop would be uns
 STORAGE = {503: {"description": "the presets folder cannot be written"}, 507: {"description": "it is full"}}
 
 
-def gains_or_422(base: GainsConfig, patch: dict, vehicle, rules) -> GainsConfig:
+def gains_or_422(base: GainsConfig, patch: dict, vehicle, rules, link_errors=None) -> GainsConfig:
+    """base + patch validated whole: Field bounds, then the link layout's limits (link_errors(new), for a
+    vehicle whose layout carries gains) and the station's rules and loop margins, all reported together."""
     if not isinstance(patch, dict):
         raise HTTPException(422, [{"loc": ["body"], "msg": "expected an object of gain fields", "type": "type_error"}])
     try:
@@ -44,7 +46,7 @@ def gains_or_422(base: GainsConfig, patch: dict, vehicle, rules) -> GainsConfig:
     except ValidationError as e:
         raise HTTPException(422, [{"loc": list(x["loc"]), "msg": x["msg"].removeprefix("Value error, "),
                                    "type": x["type"]} for x in e.errors()]) from None
-    errors = interlocks.gain_errors(new, vehicle, rules, base)
+    errors = (link_errors(new) if link_errors else []) + interlocks.gain_errors(new, vehicle, rules, base)
     if errors:
         raise HTTPException(422, errors)
     return new
@@ -82,10 +84,8 @@ def apply_gains_patch(state: ServerState, patch: dict) -> GainsConfig:
     _refuse_onboard(vehicle, patch)
 
     def build(cur: GainsConfig) -> GainsConfig:
-        new = gains_or_422(cur, patch, state.sim.vehicle, state.settings.interlocks)
-        errors = vehicle.gain_errors(new) if onboard_gains(vehicle) else []
-        if errors:
-            raise HTTPException(422, errors)
+        new = gains_or_422(cur, patch, state.sim.vehicle, state.settings.interlocks,
+                           vehicle.gain_errors if onboard_gains(vehicle) else None)
         interlocks.check_structure_change(new, cur, state.session)
         return new
 
