@@ -46,14 +46,19 @@ def arm_idvd(m, state) -> dict:
     of them hover at their starts.  A station of fewer vehicles flies the mission's first plan on the
     named vehicle.
     """
-    from sim.planning import plan_mission
+    from backend import analysis, interlocks
     from sim.planning.feed import ReferenceFeeder, StartTogether
 
-    result = plan_mission(m, state.sim.vehicle)
+    # planned in a worker process (backend/analysis.py): this request's thread only waits
+    result = analysis.submit(state.settings, analysis.plan_job, m, state.sim.vehicle).result()
     report = result.to_dict()
     if not result.feasible:
         raise HTTPException(422, [{"loc": ["mission"], "msg": f"the plan is infeasible: {report.get('infeasible_reason')}",
                                    "type": "value_error"}])
+    for plan in result.plans:
+        outside = interlocks.path_zone_errors(plan.reference.position, state.settings.flyable_zone, state.fsm)
+        if outside:
+            raise HTTPException(422, outside)
     names = list(state.sessions)
     if len(result.plans) > 1 and len(names) >= len(result.plans):
         pairs = list(zip(result.plans, names))
@@ -71,7 +76,7 @@ def arm_idvd(m, state) -> dict:
         wp = [Waypoint(float(start[0]), float(start[1]), float(start[2]), yaw, float(m.hover_before_s))]
         feeder = ReferenceFeeder(plan, s.gains.trajectory.replan, together)
         rec = s.arm(m.name, wp, feeder=feeder, start_position=(float(start[0]), float(start[1]), 0.0),
-                    start_yaw_rad=yaw)
+                    start_yaw_rad=yaw, land_at_end=interlocks.land_at_end(m, state.settings.interlocks))
         armed[name] = {"plan": plan.problem.name, "recording": rec}
     if state.separation is not None:
         state.separation.mission = {"mission": m.name, "vehicles": list(armed),

@@ -43,6 +43,18 @@ class VehicleSlot(_Strict):
     vehicle_file: Path | None = Field(None, description="its vehicle file (default: the station's, --vehicle-file)")
 
 
+class Interlocks(_Strict):
+    """What the station refuses or does on its own to keep a real vehicle safe (backend/interlocks.py)."""
+
+    phase_margin_min_deg: float = Field(ge=0, le=90, description="a gain change is refused when a linearized loop "
+                                                                 "has less phase margin than this, deg")
+    gain_margin_min_db: float = Field(ge=0, le=40, description="... or less gain margin (up or down), dB")
+    land_at_mission_end: bool = Field(description="land once the mission is flown (a mission's own land_at_end wins)")
+    mission_end_hover_s: float = Field(ge=0, le=600, description="hover this long at an IDVD goal before landing, s")
+    low_battery_land: bool = Field(description="land when the battery stays below the critical level "
+                                               "(configs/console/health.yaml battery.critical_fraction)")
+
+
 class ServerSettings(_Strict):
     host: str
     port: int = Field(ge=0, le=65535)
@@ -54,6 +66,7 @@ class ServerSettings(_Strict):
     record_tail_s: float = Field(ge=0)
     flyable_zone: Zone
     view: ViewSettings
+    interlocks: Interlocks
     allowed_hosts: list[str] = Field(default_factory=list, max_length=32,
                                      description="extra names this station answers to (Host header), "
                                                  "besides localhost, its own names and addresses")
@@ -62,6 +75,9 @@ class ServerSettings(_Strict):
                                                    "e.g. https://console.lab.example")
     vehicles: list[VehicleSlot] = Field(default_factory=lambda: [VehicleSlot(name="qb1")], min_length=1,
                                         max_length=8, description="the simulated vehicles, in order")
+    analysis_workers: int = Field(2, ge=1, le=16, description="worker processes for planning, DOP and diagnosis "
+                                                              "(backend/analysis.py)")
+    analysis_nice: int = Field(10, ge=0, le=19, description="their CPU niceness: below the control loop's process")
     min_free_bytes: int = Field(50_000_000, ge=0, description="arm refuses when the recordings folder has "
                                                               "less free space than this")
 

@@ -58,8 +58,8 @@ class ServerState:
         return VehicleScope(self, name, self.sessions[name], self.sims[name])
 
     def active_recordings(self) -> set[str]:
-        """The recordings being written now, of every vehicle."""
-        return {s.recording_name for s in self.sessions.values()} - {None}
+        """The recordings being written now, of every vehicle (with any still writing their last rows)."""
+        return set().union(*(s.recordings_being_written() for s in self.sessions.values()))
 
     def start(self) -> None:
         """Every vehicle's loop (and the separation monitor)."""
@@ -128,7 +128,10 @@ def build_state(settings: ServerSettings, sim: SimConfig | None = None, gains: G
         sessions[slot.name], sims[slot.name] = s, v_sim
     first = next(iter(sessions.values()))
     token = settings.operator_token or secrets.token_urlsafe(18)
-    return ServerState(settings=settings, session=first, authority=ControlAuthority(token, settings.control_lease_s),
-                       missions=Folder(data / "missions", ".yaml"), presets=Folder(data / "presets", ".yaml"),
-                       recordings_dir=rec_dir, sim=sim, fsm=fsm, token_generated=settings.operator_token is None,
-                       sessions=sessions, sims=sims)
+    state = ServerState(settings=settings, session=first, authority=ControlAuthority(token, settings.control_lease_s),
+                        missions=Folder(data / "missions", ".yaml"), presets=Folder(data / "presets", ".yaml"),
+                        recordings_dir=rec_dir, sim=sim, fsm=fsm, token_generated=settings.operator_token is None,
+                        sessions=sessions, sims=sims)
+    from backend import interlocks
+    interlocks.install(state)
+    return state

@@ -54,17 +54,19 @@ def test_actions_need_the_token(client, method, path, body):
 
 
 def test_commands_need_the_control_lease(client):
-    r = client.post("/api/vehicle/land", headers=auth())
+    r = client.post("/api/vehicle/takeoff", headers=auth())
     assert r.status_code == 409 and "acquire" in r.json()["detail"]
+    # Land and Abort never need it (tests/test_interlocks.py)
+    assert client.post("/api/vehicle/land", headers=auth()).status_code == 200
 
 
 def test_second_operator_is_refused(client):
     h = control(client, "alice")
     r = client.post("/api/control/acquire", json={"operator": "bob"}, headers=auth())
     assert r.status_code == 409 and "alice" in r.json()["detail"]
-    r = client.post("/api/vehicle/land", headers=auth("forged-lease"))
+    r = client.post("/api/vehicle/guidance", json={"source": 0}, headers=auth("forged-lease"))
     assert r.status_code == 409
-    assert client.post("/api/vehicle/land", headers=h).status_code == 200
+    assert client.post("/api/vehicle/guidance", json={"source": 0}, headers=h).status_code == 200
     client.post("/api/control/release", headers=h)
     assert client.post("/api/control/acquire", json={"operator": "bob"}, headers=auth()).status_code == 200
 
@@ -145,6 +147,7 @@ def test_arm_unknown_mission(client):
     assert r.status_code == 404
 
 
+@pytest.mark.slow
 def test_fly_scenario1_over_the_api_and_download_the_recording(tmp_path):
     # 50 times real time: the flight takes about a second, and the recording stays the size of the flight
     # (a loop running as fast as it can would write millions of hover rows while the test waits)
@@ -156,18 +159,20 @@ def test_fly_scenario1_over_the_api_and_download_the_recording(tmp_path):
             assert r.status_code == 200
             name = r.json()["recording"]
             assert c.post("/api/vehicle/takeoff", headers=h).status_code == 200
+            # the station lands a finished mission itself (interlocks.land_at_mission_end)
             wait_for(lambda: (c.get("/api/status").json()["telemetry"] or {}).get("wp_index") == 2 and
-                     c.get("/api/status").json()["telemetry"]["fsm_state"] == 4, timeout=120)
-            # the file reads while it is being written (flushed every simulated second)
-            rec = read_recording(tmp_path / "recordings" / name)
-            assert len(rec) > 100
+                     c.get("/api/status").json()["telemetry"]["fsm_state"] in (4, 5, 6), timeout=120)
+            # the file reads while it is being written (synced every second)
+            wait_for(lambda: len(read_recording(tmp_path / "recordings" / name)) > 100)
             assert c.post("/api/vehicle/land", headers=h).status_code == 200
             wait_for(lambda: c.get("/api/status").json()["telemetry"]["fsm_state"] == 6, timeout=120)
             wait_for(lambda: not any(x["recording_now"] for x in c.get("/api/recordings").json()), timeout=60)
             r = c.get(f"/api/recordings/{name}")
-            assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
-            (tmp_path / "dl.csv").write_bytes(r.content)
-            rec = read_recording(tmp_path / "dl.csv")
+            # recorded compressed as it flies (backend/recorder.py)
+            assert name.endswith(".csv.gz")
+            assert r.status_code == 200 and r.headers["content-type"].startswith("application/gzip")
+            (tmp_path / "dl.csv.gz").write_bytes(r.content)
+            rec = read_recording(tmp_path / "dl.csv.gz")
             assert rec.meta["mission"] == "scenario1"
             assert rec["fsm_state"].max() == 6 and abs(rec["true_x"][rec["fsm_state"] == 4][-1] + 1.0) < 0.1
             assert c.post("/api/vehicle/arm", json={"mission": "hover"}, headers=h).status_code == 200
@@ -195,6 +200,7 @@ def test_planner_preview_and_dop_map(client):
     assert client.get("/api/dop/map", params={"height_m": 9}).status_code == 422
 
 
+@pytest.mark.slow
 def test_fly_the_idvd_mission_over_the_api(tmp_path):
     """Arm the thesis' IDVD mission: planned at arm time, take-off and hover at the start, then the
     reference is fed every tick; the vehicle goes around the obstacle (safe radius 0.8 m) to the goal."""
@@ -209,9 +215,11 @@ def test_fly_the_idvd_mission_over_the_api(tmp_path):
             name = r.json()["recording"]
             c.post("/api/vehicle/takeoff", headers=h)
             wait_for(lambda: s.session.feeder.t_start is not None, timeout=120)
-            wait_for(lambda: s.session.feeder.tau > 36.0, timeout=120)
-            c.post("/api/vehicle/land", headers=h)
-            wait_for(lambda: c.get("/api/status").json()["telemetry"]["fsm_state"] == 6, timeout=120)
+            # a finished plan lands by itself (interlocks: mission_end_hover_s at the goal, then land)
+            wait_for(lambda: c.get("/api/status").json()["telemetry"]["fsm_state"] == 6, timeout=240)
+            assert c.get("/api/status").json()["telemetry"]["land_reason_name"] == "mission_end"
+            # the recording is complete once its writer has written the last rows
+            wait_for(lambda: name not in s.session.recordings_being_written(), timeout=240)
         rec = read_recording(tmp_path / "recordings" / name)
         follow = rec["guidance"] == 1
         assert follow.sum() > 30 / 0.005

@@ -13,6 +13,7 @@ import yaml
 from fastapi import APIRouter, BackgroundTasks, Depends, HTTPException, Query, Request
 from fastapi.responses import FileResponse, JSONResponse
 
+from backend import analysis
 from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
 from backend.api.missions import mission_or_422
 from backend.api.recordings import recording_path
@@ -21,12 +22,9 @@ from backend.state import ServerState
 from backend.store import check_name
 from sim.config import CONFIG_DIR
 from sim.control.gains import GainsConfig
-from sim.recording import RecordingError, read_recording
+from sim.recording import RecordingError
 
 router = APIRouter(tags=["console"], dependencies=[VEHICLE], responses=VEHICLE_RESPONSES)
-PLOT_FIELDS = ["t", "mocap_x", "mocap_y", "mocap_z", "true_x", "true_y", "true_z", "cmd_x", "cmd_y", "cmd_z", "sonar",
-               "mocap_roll", "mocap_pitch", "mocap_yaw", "true_roll", "true_pitch", "true_yaw", "est_roll", "est_pitch",
-               "pwm1", "pwm2", "pwm3", "pwm4", "battery_v", "fsm_state", "wp_index"]
 MAX_PLOT_POINTS = 4000
 PLAN_PREVIEW_POINTS = 300
 _plot_cache: dict[tuple, dict] = {}
@@ -122,21 +120,16 @@ def mission_overview(state: ServerState = Depends(get_state)):
 
 
 # ---------------------------------------------------------------- recording browser
-def _decimate(n: int, limit: int) -> np.ndarray:
-    """Evenly spaced sample indices, first and last included."""
-    if n <= limit:
-        return np.arange(n)
-    return np.unique(np.linspace(0, n - 1, limit).astype(int))
-
-
 @router.get("/api/recordings/{name}/plot", responses={404: {"description": "no such recording"},
                                                       409: {"description": "still being written"},
                                                       422: {"description": "not a readable recording"}})
 def recording_plot(name: str, points: int = Query(1500, ge=50, le=MAX_PLOT_POINTS),
                    state: ServerState = Depends(get_state)):
-    """A recording decimated for plotting: the signals of the console's charts, metadata and a summary."""
+    """A recording decimated for plotting: the signals of the console's charts, metadata and a summary.
+
+    Read in a worker process (a long flight is seconds of parsing): never beside the control loop."""
     f = recording_path(state, name)
-    if name in state.active_recordings():
+    if f.name in state.active_recordings():
         raise HTTPException(409, f"recording '{name}' is still being written: plot it once the flight has ended")
     st = f.stat()
     key = (str(f), st.st_mtime, st.st_size, points)
@@ -144,26 +137,9 @@ def recording_plot(name: str, points: int = Query(1500, ge=50, le=MAX_PLOT_POINT
         if key in _plot_cache:
             return _plot_cache[key]
     try:
-        rec = read_recording(f)
+        out = analysis.submit(state.settings, analysis.plot_job, str(f), points).result()
     except RecordingError as e:
         raise HTTPException(422, str(e).replace(str(f), f.name)) from None
-    n = len(rec)
-    idx = _decimate(n, points)
-    series = {}
-    for k in PLOT_FIELDS:
-        if k in rec:
-            series[k] = [None if math.isnan(v) else round(float(v), 5) for v in rec[k][idx]]
-    t = rec["t"]
-    summary = {"samples": n, "duration_s": float(t[-1] - t[0]) if n else 0.0}
-    for k, label in (("mocap_z", "max_height_m"), ("true_z", "max_height_true_m")):
-        if k in rec and n and np.isfinite(rec[k]).any():
-            summary[label] = float(np.nanmax(rec[k]))
-    if "battery_v" in rec and np.isfinite(rec["battery_v"]).any():
-        b = rec["battery_v"][np.isfinite(rec["battery_v"])]
-        summary["battery_start_v"], summary["battery_end_v"] = float(b[0]), float(b[-1])
-    if "mocap_x" in rec:
-        summary["mocap_lost_fraction"] = float(np.mean(np.isnan(rec["mocap_x"]))) if n else 0.0
-    out = {"name": f.name, "meta": rec.meta, "summary": summary, "series": series}
     with _plot_lock:
         if len(_plot_cache) > 16:
             _plot_cache.clear()
@@ -175,17 +151,17 @@ def recording_plot(name: str, points: int = Query(1500, ge=50, le=MAX_PLOT_POINT
             responses={404: {"description": "no such recording"}, 422: {"description": "not a readable recording"}})
 def recording_mcap(name: str, background: BackgroundTasks, rate_hz: float | None = Query(None, gt=0, le=1000),
                    state: ServerState = Depends(get_state)):
-    """The recording as MCAP (Foxglove): pose, transform, commands, PWM and battery as typed messages."""
-    from backend.formats.mcap_export import export_mcap
+    """The recording as MCAP (Foxglove): pose, transform, commands, PWM and battery as typed messages.
 
+    Converted in a worker process (backend/analysis.py)."""
     f = recording_path(state, name)
-    try:
-        rec = read_recording(f)
-    except RecordingError as e:
-        raise HTTPException(422, str(e).replace(str(f), f.name)) from None
     tmp = tempfile.NamedTemporaryFile(delete=False, suffix=".mcap", prefix="export-")
     tmp.close()
-    export_mcap(rec, tmp.name, rate_hz)
+    try:
+        analysis.submit(state.settings, analysis.mcap_job, str(f), tmp.name, rate_hz).result()
+    except RecordingError as e:
+        Path(tmp.name).unlink(missing_ok=True)
+        raise HTTPException(422, str(e).replace(str(f), f.name)) from None
     background.add_task(Path(tmp.name).unlink, missing_ok=True)
     stem = f.name.removesuffix(".gz").removesuffix(".csv")
     return FileResponse(tmp.name, media_type="application/octet-stream", filename=stem + ".mcap")
@@ -237,12 +213,8 @@ async def import_plan(request: Request, name: str = Query(..., min_length=1, max
 @router.get("/api/console/config")
 def console_config(state: ServerState = Depends(get_state)):
     """Thresholds of the console's health lights (configs/console/health.yaml) in the vehicle's units."""
+    from backend.interlocks import battery_levels
     h = yaml.safe_load((CONFIG_DIR / "console" / "health.yaml").read_text())
-    bat = state.sim.battery
-    span = bat.v_full_v - bat.v_empty_v
-    b = h["battery"]
-    return {"battery": {"full_v": bat.v_full_v, "empty_v": bat.v_empty_v,
-                        "warn_v": round(bat.v_empty_v + b["warn_fraction"] * span, 3),
-                        "critical_v": round(bat.v_empty_v + b["critical_fraction"] * span, 3)},
+    return {"battery": battery_levels(state.sim.battery), "lease_s": state.authority.lease_s,
             "loop": {**h["loop"], "period_s": state.session.period}, "telemetry": h["telemetry"],
             "zone": state.settings.flyable_zone.model_dump(), "lab_bounds_m": state.settings.view.lab_bounds_m.model_dump()}

@@ -3,7 +3,9 @@
 A change is merged into the gains in force under the session's gains lock, so two
 changes to different fields at once both take effect (none is lost), and it is
 validated whole: the Field bounds of sim/control/gains.py, then the command-unit
-rules of backend/gainrules.py for the vehicle flying.
+rules of backend/gainrules.py for the vehicle flying, then the stability margins of
+the linearized loops (backend/interlocks.py); the controller structure changes only
+on the ground (409).
 
 A vehicle on a link owns its gains unless the link layout carries them
 (backend/link/layout.py): a change to a gain the layout does not carry is
@@ -18,8 +20,8 @@ from typing import Any
 from fastapi import APIRouter, Body, Depends, HTTPException, Path as PathParam
 from pydantic import ValidationError
 
+from backend import interlocks
 from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
-from backend.gainrules import command_unit_errors
 from backend.security import CONTROL_RESPONSES, require_control
 from backend.state import ServerState
 from backend.store import NAME_RE, StoreFull, check_name
@@ -27,13 +29,16 @@ from sim.control.gains import GainsConfig
 from sim.config import merge_patch
 
 router = APIRouter(prefix="/api/params", tags=["parameters"], dependencies=[VEHICLE], responses=VEHICLE_RESPONSES)
-REFUSED = {422: {"description": "a value breaks its rule; the old gains stay in force"},
-           409: {"description": "the gain is onboard the vehicle: its link layout does not carry it"},
+REFUSED = {422: {"description": "a value breaks its rule, or a loop would be unstable; the old gains stay in force"},
+           409: {"description": "the gain is onboard the vehicle (its link layout does not carry it), or a "
+                                "controller switch in flight"},
            504: {"description": "the vehicle did not report the change in force in time"}}
 STORAGE = {503: {"description": "the presets folder cannot be written"}, 507: {"description": "it is full"}}
 
 
-def gains_or_422(base: GainsConfig, patch: dict, vehicle) -> GainsConfig:
+def gains_or_422(base: GainsConfig, patch: dict, vehicle, rules, link_errors=None) -> GainsConfig:
+    """base + patch validated whole: Field bounds, then the link layout's limits (link_errors(new), for a
+    vehicle whose layout carries gains) and the station's rules and loop margins, all reported together."""
     if not isinstance(patch, dict):
         raise HTTPException(422, [{"loc": ["body"], "msg": "expected an object of gain fields", "type": "type_error"}])
     try:
@@ -41,7 +46,7 @@ def gains_or_422(base: GainsConfig, patch: dict, vehicle) -> GainsConfig:
     except ValidationError as e:
         raise HTTPException(422, [{"loc": list(x["loc"]), "msg": x["msg"].removeprefix("Value error, "),
                                    "type": x["type"]} for x in e.errors()]) from None
-    errors = command_unit_errors(new, vehicle)
+    errors = (link_errors(new) if link_errors else []) + interlocks.gain_errors(new, vehicle, rules, base)
     if errors:
         raise HTTPException(422, errors)
     return new
@@ -79,10 +84,9 @@ def apply_gains_patch(state: ServerState, patch: dict) -> GainsConfig:
     _refuse_onboard(vehicle, patch)
 
     def build(cur: GainsConfig) -> GainsConfig:
-        new = gains_or_422(cur, patch, state.sim.vehicle)
-        errors = vehicle.gain_errors(new) if onboard_gains(vehicle) else []
-        if errors:
-            raise HTTPException(422, errors)
+        new = gains_or_422(cur, patch, state.sim.vehicle, state.settings.interlocks,
+                           vehicle.gain_errors if onboard_gains(vehicle) else None)
+        interlocks.check_structure_change(new, cur, state.session)
         return new
 
     new = state.session.patch_gains(build)

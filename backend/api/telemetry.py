@@ -1,14 +1,7 @@
-"""Telemetry over a WebSocket: the latest snapshot to every browser at telemetry_rate_hz.
-
-Each client has its own task and only ever receives the newest snapshot, so a
-slow client gets fewer frames (nothing queues up), a vanished one is dropped
-after a send timeout, and neither can reach the control loop, which runs on
-its own thread and never awaits a socket.
-"""
+"""Telemetry over a WebSocket: the latest snapshot to every browser at telemetry_rate_hz (backend/broadcast.py)."""
 from __future__ import annotations
 
 import asyncio
-import json
 import math
 
 import numpy as np
@@ -16,10 +9,10 @@ from fastapi import APIRouter, Depends, WebSocket, WebSocketDisconnect
 
 from backend.api.deps import get_state
 
+from backend.broadcast import hub_for
 from backend.session import TRUTH_FIELDS
 
 router = APIRouter(tags=["telemetry"])
-SEND_TIMEOUT_S = 2.0
 # measured (motion capture, sonar, onboard estimates) and commanded; the truth only for a simulated vehicle
 HISTORY_FIELDS = ["t", "mocap_x", "mocap_y", "mocap_z", "cmd_x", "cmd_y", "cmd_z", "sonar", "est_roll", "est_pitch",
                   "mocap_yaw", "cmd_roll", "cmd_pitch", "cmd_yaw", "pwm1", "pwm2", "pwm3", "pwm4"]
@@ -29,19 +22,8 @@ HISTORY_FIELDS = ["t", "mocap_x", "mocap_y", "mocap_z", "cmd_x", "cmd_y", "cmd_z
 async def telemetry(ws: WebSocket, state=Depends(get_state)):
     """`?vehicle=NAME` streams that vehicle's telemetry (default the first)."""
     await ws.accept()
-    period = 1.0 / state.settings.telemetry_rate_hz
-    loop = asyncio.get_running_loop()
-    next_t = loop.time()
     try:
-        while True:
-            snap = state.session.snapshot()
-            if snap is not None:
-                await asyncio.wait_for(ws.send_text(json.dumps(snap)), SEND_TIMEOUT_S)
-            next_t += period
-            delay = next_t - loop.time()
-            if delay < -period:
-                next_t = loop.time()      # fell behind (slow client): keep the newest, drop the rest
-            await asyncio.sleep(max(0.0, delay))
+        await hub_for(state).serve(ws)
     except (WebSocketDisconnect, asyncio.TimeoutError, RuntimeError):
         pass
 

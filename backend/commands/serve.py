@@ -213,4 +213,6 @@ def run(args) -> int:
         if state.view:
             state.view.stop()
         state.stop()
+        from backend import analysis
+        analysis.shutdown()
     return 0

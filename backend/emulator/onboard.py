@@ -18,6 +18,12 @@ contract of backend/link/vehicle.py):
 - `land`, `abort` as the onboard inputs; the onboard link watchdog feeds
   `link_timeout` (the vehicle lands on its own when the station goes silent).
 
+A set-point outside the lab's flyable zone (x, y outside it, or above its
+ceiling; the landing's 0 m is below its floor and meant) is refused: the onboard
+keeps flying the last set-point inside and counts `commands_outside_zone` (the
+station checks missions against the same zone, backend/interlocks.py; this
+catches a station, or a link, that sends one anyway).
+
 Gains: with a layout that carries them (`gain:` command fields and
 `gains_version`, backend/link/layout.py) the vehicle applies the carried
 values whenever the version changes, between two control periods, and reports
@@ -62,8 +68,11 @@ NO_POSE = (math.nan,) * 6
 
 class EmulatedQball:
     def __init__(self, link: LinkConfig, sim: SimConfig | None = None, gains=None, seed: int = 0,
-                 start_position=(0.0, 0.0, 0.0), fsm=None, external_mocap: bool = False):
+                 start_position=(0.0, 0.0, 0.0), fsm=None, external_mocap: bool = False, zone=None):
         self.sim = sim or load_sim_config()
+        self.zone = zone                  # backend.settings.Zone, or None: no geofence
+        self.commands_outside_zone = 0
+        self._last_point = None
         check_vehicle(link, self.sim)
         self.link = link
         self.commands = Codec(link.host_to_qball, link.byte_order)     # what it receives
@@ -139,6 +148,12 @@ class EmulatedQball:
         f.set_input("abort", g("abort"))
         pos = (g("cmd_x"), g("cmd_y"), g("cmd_z"))
         yaw = g("cmd_yaw")
+        if not self._in_zone(pos):
+            # the set-point only: throttle, land and abort above still apply
+            self.commands_outside_zone += 1
+            x = f.x
+            pos, yaw = self._last_point or ((float(x[0]), float(x[1]), float(x[2])), yaw)
+        self._last_point = (pos, yaw)
         f.set_reference(pos, (g("cmd_vx"), g("cmd_vy"), g("cmd_vz")), (g("cmd_ax"), g("cmd_ay"), g("cmd_az")), yaw)
         f.wps[0, :4] = (pos[0], pos[1], pos[2], yaw)     # take-off climbs to the commanded height
         if self.external_mocap:
@@ -148,6 +163,13 @@ class EmulatedQball:
         self._since_command = 0.0
         self.last_command = values
         self.commands_applied += 1
+
+    def _in_zone(self, pos) -> bool:
+        z = self.zone
+        if z is None:
+            return True
+        x, y, h = pos
+        return z.x_m[0] <= x <= z.x_m[1] and z.y_m[0] <= y <= z.y_m[1] and h <= z.height_m[1]
 
     def _take_gains(self, values: np.ndarray) -> None:
         if self._i_gains_version_rx is None:

@@ -23,7 +23,7 @@ import numpy as np
 from backend.emulator.onboard import EmulatedQball
 from backend.link.layout import LinkConfig
 from backend.link.pacing import PacedLoop
-from backend.link.recorder import BackgroundRecorder
+from backend.recorder import BackgroundRecorder
 from backend.link.stream import StreamEndpoint
 from backend.link.watchdog import Watchdog
 from sim.config import SimConfig, load_sim_config
@@ -33,7 +33,7 @@ from sim.flight import LOG_COLUMNS
 class Emulator:
     def __init__(self, role: str, uri: str, link: LinkConfig, sim: SimConfig | None = None, gains=None,
                  seed: int = 0, rate_factor: float = 1.0, record_path: str | Path | None = None,
-                 start_position=(0.0, 0.0, 0.0), mocap_out=None):
+                 start_position=(0.0, 0.0, 0.0), mocap_out=None, zone=None):
         if not rate_factor > 0:
             raise ValueError(f"rate_factor must be > 0 (got {rate_factor})")
         self.sim = sim or load_sim_config()
@@ -41,7 +41,8 @@ class Emulator:
         # with an Optitrack of its own (mocap_out, a backend.emulator.natnet_out.MocapOut) streaming to the
         # station, the vehicle flies on the pose the station sends back up, as the real Qball does
         self.mocap_out = mocap_out
-        self.onboard = EmulatedQball(link, self.sim, gains, seed, start_position, external_mocap=mocap_out is not None)
+        self.onboard = EmulatedQball(link, self.sim, gains, seed, start_position, external_mocap=mocap_out is not None,
+                                     zone=zone)
         # load the compiled tick before the clock starts (the first call of a numba function costs ~0.1 s)
         EmulatedQball(link, self.sim, gains, seed, start_position).step()
         self.dt = self.sim.settings.dt_s
@@ -120,7 +121,8 @@ class Emulator:
         h = self.endpoint.health()
         h.pop("events", None)
         return {"t_s": self.t, "ticks": self.ticks, "state": self.onboard.flight.state,
-                "link_lost_events": self.watchdog.lost_events, "skipped_periods": self.loop.skipped_periods,
+                "link_lost_events": self.watchdog.lost_events,
+                "commands_outside_zone": self.onboard.commands_outside_zone, "skipped_periods": self.loop.skipped_periods,
                 "tick_work": self.loop.work.summary(), "tick_interval": self.loop.interval.summary(),
                 "link": h, "natnet": self.mocap_out.server.health() if self.mocap_out else None}
 
