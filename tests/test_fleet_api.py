@@ -49,7 +49,7 @@ def test_each_vehicle_its_own_session_telemetry_and_recording(fleet2, tmp_path):
         h = control(c)
         r = c.post("/api/vehicle/arm", params={"vehicle": "qb2"}, json={"mission": "hover"}, headers=h)
         assert r.status_code == 200, r.text
-        assert r.json()["recording"].endswith("_hover_qb2.csv")
+        assert r.json()["recording"].endswith("_hover_qb2.csv.gz")
         assert c.get("/api/status", params={"vehicle": "qb2"}).json()["mission"] == "hover"
         assert c.get("/api/status").json()["mission"] is None           # qb1 untouched
         with c.websocket_connect("/ws/telemetry?vehicle=qb2") as ws:
@@ -63,7 +63,7 @@ def test_each_vehicle_its_own_session_telemetry_and_recording(fleet2, tmp_path):
         name = r.json()["recording"]
         assert next(x for x in c.get("/api/recordings").json() if x["name"] == name)["recording_now"]
         assert c.post("/api/vehicle/abort", params={"vehicle": "qb2"}, headers=h).status_code == 200
-        wait_for(lambda: fleet2.sessions["qb2"].recording_name is None)
+        wait_for(lambda: not fleet2.sessions["qb2"].recordings_being_written())    # its writer has finished
     rec = read_recording(tmp_path / "recordings" / name)
     assert rec.meta["vehicle_name"] == "qb2" and np.nanmax(rec["true_z"]) > 0.3
 
