@@ -21,7 +21,7 @@ from sim.config import ConfigError  # noqa: E402
 
 # Order is the order shown by `qball --help`.
 COMMAND_MODULES = ["sim", "plan", "dop", "diagnose", "calibrate", "convert", "serve", "emulate", "mission",
-                   "export"]
+                   "export", "campaign"]
 
 
 class UserError(Exception):
