@@ -177,7 +177,11 @@ def detection_figure(det: dict, path: Path) -> Path:
             ax.fill_between(x, lo_hi[:, 0], lo_hi[:, 1], color=colours[L], alpha=0.15, lw=0)
         ax.set_title(e, fontsize=8)
         ax.set_ylim(-0.03, 1.03)
-        ax.set_xlim(left=0)
+        sizes = sorted({s for (_, s) in cells})
+        if sizes[0] > 0 and sizes[-1] / sizes[0] >= 4:      # sizes halving step by step
+            ax.set_xscale("log", base=2)
+        else:
+            ax.set_xlim(left=0)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
     axes.flat[0].legend(fontsize=6, title="flight", title_fontsize=6)

@@ -34,6 +34,7 @@ class FlightSpec:
     gains: GainsConfig
     seed: int
     battery_start_v: float | None = None
+    hidden_effects: dict | None = None      # {effect: {param: value}} switched on in `sim` (for the table)
 
 
 @lru_cache(maxsize=16)
@@ -120,7 +121,7 @@ def flight_spec(inputs: dict) -> FlightSpec:
     if battery is not None and not sim.battery.v_empty_v <= battery <= sim.battery.v_full_v:
         raise ConfigError(f"group '{group}': battery_start_v: {battery} V outside the pack's "
                           f"{sim.battery.v_empty_v:g}..{sim.battery.v_full_v:g} V")
-    return FlightSpec(mission, sim, gains, int(inputs["seed"]), battery)
+    return FlightSpec(mission, sim, gains, int(inputs["seed"]), battery, effects)
 
 
 def fly(spec: FlightSpec):
@@ -152,12 +153,15 @@ def _one_line(e: BaseException) -> str:
     return f"{type(e).__name__}: {text}"
 
 
+FINDING_KEYS = ("effect", "parameters", "uncertainty", "indistinguishable_from", "held_out_z", "summary")
+
+
 def diagnosis_columns(result: dict) -> dict:
     """The table's view of a diagnosis: verdict, the effects named, their parameters, what is left."""
     findings = result.get("findings") or []
     return {"diag_verdict": result.get("verdict"),
             "diag_findings": [f["effect"] for f in findings],
-            "diag_parameters_json": json.dumps({f["effect"]: f["parameters"] for f in findings}, sort_keys=True),
+            "diag_findings_json": json.dumps([{k: f.get(k) for k in FINDING_KEYS} for f in findings]),
             "diag_outside_vocabulary": [x["effect"] for x in result.get("outside_vocabulary") or []],
             "diag_unexplained_mismatches": len(result.get("unexplained_mismatches") or []),
             "diag_untestable": sorted((result.get("selection") or {}).get("untestable") or {})}
@@ -174,6 +178,7 @@ def run_flights(flights: list[dict], action: str) -> list[dict]:
             rec = fly(spec)
             row["fly_wall_s"] = time.perf_counter() - t0
             row.update(flight_metrics(spec, rec))
+            row["true_effects_json"] = json.dumps(spec.hidden_effects or {}, sort_keys=True)
         except Exception as e:  # noqa: BLE001 - one flight's failure is its row, not the batch's end
             row["error"] = _one_line(e)
             rows.append(row)
