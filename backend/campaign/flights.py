@@ -80,6 +80,15 @@ def _nested(path: str, value) -> dict:
     return out
 
 
+def _patched(model, patch: dict, group: str, prefix: str):
+    """apply_overrides, its error said as the campaign's parameter: "group 'g': field 'sim.sensors...': ..."."""
+    try:
+        return apply_overrides(model, patch, "@")
+    except ConfigError as e:
+        first = str(e).splitlines()[0]
+        raise ConfigError(first.replace("@: field '", f"group '{group}': field '{prefix}.", 1)) from None
+
+
 def flight_spec(inputs: dict) -> FlightSpec:
     """The flight the inputs describe; ConfigError names the parameter and the reason."""
     group = inputs.get("group", "?")
@@ -113,11 +122,11 @@ def flight_spec(inputs: dict) -> FlightSpec:
         elif head == "gains":
             gains_patch = merge_patch(gains_patch, _nested(rest, v))
     if effects:
-        from sim.diagnosis.canonical import apply_effects
+        from sim.diagnosis.canonical import config_patch
 
-        sim = apply_effects(sim, effects, f"group '{group}' effects")
-    sim = apply_overrides(sim, sim_patch, f"group '{group}' sim")
-    gains = apply_overrides(gains, gains_patch, f"group '{group}' gains")
+        sim = _patched(sim, config_patch(effects, sim), group, "sim")
+    sim = _patched(sim, sim_patch, group, "sim")
+    gains = _patched(gains, gains_patch, group, "gains")
     if battery is not None and not sim.battery.v_empty_v <= battery <= sim.battery.v_full_v:
         raise ConfigError(f"group '{group}': battery_start_v: {battery} V outside the pack's "
                           f"{sim.battery.v_empty_v:g}..{sim.battery.v_full_v:g} V")

@@ -15,13 +15,13 @@ from sim.config import ConfigError
 TASKS_PER_WORKER = 4       # fly-only chunks: enough tasks that every worker stays busy to the end
 
 
-def check_flights(flights: list[dict]) -> None:
+def check_flights(flights: list[dict], source: str | Path) -> None:
     """Build every flight's configs before anything flies: a bad value is refused with its field named."""
     for f in flights:
         try:
             flight_spec(f)
         except ConfigError as e:
-            raise ConfigError(str(e).splitlines()[0]) from None
+            raise ConfigError(f"{source}: {str(e).splitlines()[0]}") from None
 
 
 def batches(flights: list[dict], action: str, chunk: int, workers: int) -> list[list[dict]]:
@@ -41,7 +41,7 @@ def run_campaign(path: str | Path, out: str | Path, scheduler: str | None = None
     t0 = time.perf_counter()
     campaign = load_campaign(path)
     flights = expand(campaign)
-    check_flights(flights)
+    check_flights(flights, path)
     store = ResultStore(out)
     done = store.done_ids()
     todo = [f for f in flights if f["flight_id"] not in done]
@@ -51,11 +51,14 @@ def run_campaign(path: str | Path, out: str | Path, scheduler: str | None = None
             n_workers = len(client.scheduler_info().get("workers", {})) or 1
             if not quiet:
                 where = scheduler or f"a local cluster of {n_workers} worker(s)"
+                if client.dashboard_link:
+                    where += f" (dashboard {client.dashboard_link})"
                 print(f"campaign {campaign.name}: {len(flights)} flights, {len(flights) - len(todo)} done before, "
                       f"flying {len(todo)} on {where}", file=sys.stderr, flush=True)
             failed = run_tasks(client, run_flights, batches(todo, campaign.action, campaign.chunk_flights, n_workers),
                                (campaign.action,), store.write, len(todo), campaign.name, quiet)
     table, others = store.gather([f["flight_id"] for f in flights])
+    store.save(table)
     written = []
     if figures and table.num_rows:
         from backend.campaign.figures import summary_figures

@@ -2,13 +2,14 @@
 
 Every finished task's rows go to `DIR/parts/<hash>.parquet` at once (written to a temporary name, then
 renamed: a killed run leaves whole parts only), so a killed campaign loses at most the flights in
-progress.  `done_ids` reads the ids back; a re-run flies only the others.  `gather` writes the table of
-the current campaign's flights in campaign order (parts of flights no longer in the campaign stay in
+progress.  `done_ids` reads the ids back; a re-run flies only the others.  `gather` gives the table of
+the current campaign's flights in campaign order (`save` writes it) (parts of flights no longer in the campaign stay in
 `parts/` and are left out of the table).
 """
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 from pathlib import Path
 
@@ -19,14 +20,18 @@ ID = "flight_id"
 LIST_COLUMNS = ("diag_findings", "diag_outside_vocabulary", "diag_untestable")
 
 
+def _finite(v):
+    return None if isinstance(v, float) and not math.isfinite(v) else v
+
+
 def to_table(rows: list[dict]) -> pa.Table:
-    """Rows (dicts with possibly different keys) as one table; a missing value is null."""
+    """Rows (dicts with possibly different keys) as one table; a missing or non-finite value is null."""
     names: dict[str, None] = {}
     for r in rows:
         names.update(dict.fromkeys(r))
     cols = {}
     for k in names:
-        vals = [r.get(k) for r in rows]
+        vals = [_finite(r.get(k)) for r in rows]
         cols[k] = pa.array(vals, type=pa.list_(pa.string())) if k in LIST_COLUMNS else pa.array(vals)
     return pa.table(cols)
 
@@ -79,6 +84,8 @@ class ResultStore:
             first.setdefault(fid, i)        # a flight in two parts (a re-run raced a kill): its first row
         rank = {fid: k for k, fid in enumerate(order)}
         keep = sorted((i for fid, i in first.items() if fid in rank), key=lambda i: rank[ids[i]])
-        out = table.take(pa.array(keep, pa.int64()))
-        write_atomic(out, self.table_path)
-        return out, len(first) - len(keep)
+        return table.take(pa.array(keep, pa.int64())), len(first) - len(keep)
+
+    def save(self, table: pa.Table) -> Path:
+        write_atomic(table, self.table_path)
+        return self.table_path

@@ -2,6 +2,7 @@
 
     qball diagnose RECORDING [--vehicle CONFIG] [--json OUT.json] [--report OUT.html]
     qball diagnose generate --out DIR [--seed N] [--cases NAME,...]
+    qball diagnose --batch DIR_OR_GLOB --out DIR [--vehicle CONFIG] [--scheduler tcp://HOST:8786 | --workers N]
 
 RECORDING is a flight recording (CSV, CSV.gz or a thesis .mat).  The recorded
 PWM is the input and the measured motion the output; the controller that flew
@@ -12,6 +13,10 @@ on a file that cannot be used.
 `generate` writes the proof set: closed-loop flights in the simulator with a
 hidden effect the closed loop conceals (one CSV each, no `true_` columns) and
 manifest.json with the true effects.
+
+`--batch` diagnoses a whole archive (every file of a folder, recursively, or of a glob; any format
+RECORDING may be) on a Dask cluster (backend/campaign/archive.py): one JSON and report each, a summary
+table across them in time order, a bad file a row with its error; re-running resumes.
 """
 from __future__ import annotations
 
@@ -25,7 +30,11 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "diagnose", help="locate and explain sim-vs-real mismatches in a recording",
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("recording", metavar="RECORDING", help="recording file, or 'generate' to write the proof set")
+    p.add_argument("recording", metavar="RECORDING", nargs="?", default=None,
+                   help="recording file, or 'generate' to write the proof set")
+    p.add_argument("--batch", default=None, metavar="DIR_OR_GLOB",
+                   help="diagnose every recording in a folder (recursively) or matching a glob, on a Dask cluster: "
+                        "DIR/reports/NAME.json and .html each, DIR/summary.parquet across them (resumable)")
     p.add_argument("--vehicle", default=None, metavar="CONFIG",
                    help="nominal vehicle: a sim config or a vehicle YAML (default configs/sim/default.yaml)")
     p.add_argument("--baseline", nargs="+", default=[], metavar="GOOD",
@@ -33,11 +42,21 @@ def register(subparsers) -> None:
                         "commands of steady hover) with theirs (sim/diagnosis/trim.py; needs no IMU)")
     p.add_argument("--json", default=None, metavar="OUT.json", help="write the diagnosis JSON here")
     p.add_argument("--report", default=None, metavar="OUT.html", help="write the HTML report here")
-    p.add_argument("--out", default=None, metavar="DIR", help="generate: folder for the proof set")
+    p.add_argument("--out", default=None, metavar="DIR", help="generate: folder for the proof set; --batch: output folder")
     p.add_argument("--seed", default="0", metavar="N", help="generate: base seed (default 0)")
     p.add_argument("--cases", default=None, metavar="LIST", help="generate: only these case names (comma separated)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    from backend.commands.campaign import add_cluster_options
+
+    add_cluster_options(p)
     p.set_defaults(func=run)
+
+
+def check_not_batch(args) -> None:
+    from backend.cli import UserError
+
+    if args.scheduler is not None or args.workers is not None:
+        raise UserError("--scheduler and --workers belong to --batch")
 
 
 class _Progress:
@@ -93,41 +112,40 @@ def _generate(args) -> int:
     return 0
 
 
-def run(args) -> int:
+def diagnose_file(path: Path, vehicle: str | None = None, baseline: list[str] = (), report: bool = False,
+                  progress=None, on_note=None) -> tuple[dict, str | None, dict]:
+    """Diagnose one recording file as `qball diagnose` does: (result JSON, HTML report or None, its meta).
+
+    Any problem with the file, the vehicle or the fit is a UserError of one line naming the file
+    (also what `qball diagnose --batch` records in its table for a bad file).
+    """
     from backend.cli import UserError
-    from sim.config import ConfigError
     from backend.recording_input import read_for_diagnosis
+    from sim.config import ConfigError
     from sim.recording import RecordingError
 
-    if args.recording == "generate" and not Path("generate").exists():
-        return _generate(args)
-    if args.out is not None or args.seed != "0" or args.cases is not None:
-        raise UserError("--out, --seed and --cases belong to 'qball diagnose generate'")
-    path = Path(args.recording)
-    show = _Progress(args.quiet, "diagnose")
+    path = Path(path)
     try:
         from sim.diagnosis import DiagnosisError, diagnose, render_report
         from sim.diagnosis.pipeline import load_vehicle_config
 
-        cfg = load_vehicle_config(args.vehicle)
+        cfg = load_vehicle_config(vehicle)
         rec, note = read_for_diagnosis(path, cfg.vehicle, str(path))
-        if note and not args.quiet:
-            print(f"{path}: {note}", file=sys.stderr, flush=True)
-        trim = _trim(rec, path, cfg, args.baseline) if args.baseline else None
+        if note and on_note:
+            on_note(f"{path}: {note}")
+        trim = _trim(rec, path, cfg, list(baseline)) if baseline else None
         try:
-            try:
-                result = diagnose(rec.without_truth(), cfg, progress=show, name=path.name)
-            except DiagnosisError as e:
-                if trim is None:
-                    raise
-                # no motion data to fit the model to (e.g. no IMU, no pitch): the trim is what can be said
-                result = {"recording": path.name, "findings": [], "verdict": "trim only",
-                          "selection": {"untestable": {"model fit": str(e).splitlines()[0]}}}
-            if trim is not None:
-                result["hover_trim"] = trim
-            html = render_report(result, rec.without_truth(), cfg) if args.report and "data" in result else None
-        finally:
-            show.close()
+            result = diagnose(rec.without_truth(), cfg, progress=progress, name=path.name)
+        except DiagnosisError as e:
+            if trim is None:
+                raise
+            # no motion data to fit the model to (e.g. no IMU, no pitch): the trim is what can be said
+            result = {"recording": path.name, "findings": [], "verdict": "trim only",
+                      "selection": {"untestable": {"model fit": str(e).splitlines()[0]}}}
+        if trim is not None:
+            result["hover_trim"] = trim
+        html = render_report(result, rec.without_truth(), cfg) if report and "data" in result else None
+        return result, html, dict(rec.meta)
     except ConfigError as e:      # names its own file
         lines = str(e).splitlines() or [type(e).__name__]
         raise UserError(lines[0] + (f" (and {len(lines) - 1} more)" if len(lines) > 1 else "")) from None
@@ -136,8 +154,35 @@ def run(args) -> int:
         raise UserError(msg if str(path) in msg else f"{path}: {msg}") from None
     except (OSError, MemoryError) as e:
         raise UserError(f"{path}: {e}") from None
+    except UserError:
+        raise
     except Exception as e:  # noqa: BLE001 - a file must never end in a traceback (diagnosis.md)
         raise UserError(f"{path}: cannot diagnose this recording ({type(e).__name__}: {e})".splitlines()[0]) from None
+
+
+def run(args) -> int:
+    from backend.cli import UserError
+
+    if args.batch is not None:
+        if args.recording is not None:
+            raise UserError("give either RECORDING or --batch DIR_OR_GLOB, not both")
+        from backend.campaign.archive import run_batch
+
+        return run_batch(args)
+    if args.recording is None:
+        raise UserError("give a RECORDING, 'generate', or --batch DIR_OR_GLOB")
+    check_not_batch(args)
+    if args.recording == "generate" and not Path("generate").exists():
+        return _generate(args)
+    if args.out is not None or args.seed != "0" or args.cases is not None:
+        raise UserError("--out, --seed and --cases belong to 'qball diagnose generate' and --batch")
+    path = Path(args.recording)
+    show = _Progress(args.quiet, "diagnose")
+    note = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    try:
+        result, html, _ = diagnose_file(path, args.vehicle, args.baseline, bool(args.report), show, note)
+    finally:
+        show.close()
     text = json.dumps(result, indent=2)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
