@@ -109,10 +109,15 @@ def test_effect_size_scales_the_proof_case():
                         "effect_size.motor_gain_mismatch": 0.5, "effect_size.battery_sag": 1.0})
     env = spec.sim.environment
     assert env.motor_gain_mismatch.enabled and env.motor_gain_mismatch.d == [0.0, 0.0, -0.035, 0.0]
-    assert env.battery_sag.enabled and spec.battery_start_v == 11.6      # the proof case's half-used pack
+    # the proof case's half-used pack: 11.6 V of 10.6..12.6 V (configs/vehicle/battery.yaml)
+    assert env.battery_sag.enabled and spec.battery_soc == pytest.approx(0.5)
     clean = flight_spec({"group": "g", "mission": "hover", "vehicle": "", "seed": 0,
                          "effect_size.motor_gain_mismatch": 0.0})
-    assert not clean.sim.environment.motor_gain_mismatch.enabled and clean.hidden_effects == {}
+    assert not clean.sim.environment.motor_gain_mismatch.enabled and clean.battery_soc == 1.0
+    latency = flight_spec({"group": "g", "mission": "hover", "vehicle": "", "seed": 0,
+                           "effect_size.mocap_latency": 0.5}).sim.sensors.mocap.latency_s
+    nominal = flight_spec({"group": "g", "mission": "hover", "vehicle": "", "seed": 0}).sim.sensors.mocap.latency_s
+    assert latency == pytest.approx(nominal + 0.5 * (0.035 - nominal))      # a sensor effect, proof 35 ms
 
 
 # ------------------------------------------------------------------------------------------ bad files
@@ -220,7 +225,7 @@ def test_local_cluster_and_loopback_scheduler_give_identical_tables(tmp_path, ca
     a, b = table(tmp_path / "local"), table(tmp_path / "remote")
     assert a == b
     assert a["flight_id"] == [f["flight_id"] for f in expand(load_campaign(path))]     # campaign order
-    assert all(a["completed"])
+    assert all(a["all_waypoints_reached"]) and a["airframe"] == ["qball_x4"] * 6
     if action == "fly_and_diagnose":
         named = {s: f for s, f in zip(a["effect_size.motor_gain_mismatch"], a["diag_findings"]) if s}
         assert named == {0.5: ["motor_gain_mismatch"], 1.0: ["motor_gain_mismatch"]}

@@ -16,7 +16,7 @@ import numpy as np
 
 from backend.campaign.spec import is_number
 
-METRICS = ("tracking_error_m", "max_cross_track_error_m", "max_tilt_deg")
+METRICS = ("max_cross_track_error_m", "max_tilt_deg", "final_speed_m_s", "energy_used_j")   # fly_fleet keys
 WILSON_Z = 1.96
 MAX_INPUT_PANELS = 9
 BOOKKEEPING = {"flight_id", "group", "mission", "vehicle", "seed", "error", "diag_error"}

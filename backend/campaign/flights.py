@@ -1,49 +1,36 @@
-"""What a worker does with a campaign's flights: build each one's configs from its inputs, fly, diagnose.
+"""What a worker does with a campaign's flights: build each one's FlightSpec from its inputs, fly, diagnose.
 
-`flight_spec(inputs)` is the one place that turns a flight's inputs (spec.py) into what flies: the mission
-(its length set), the simulator config with the effects and overrides applied, the gains, the seed and
-the battery at take-off.  The driver calls it once per flight before anything flies, so a bad value is
-refused up front with the field named; the workers call it again to fly.
+`flight_spec(inputs)` is the one place that turns a flight's inputs (spec.py) into what flies: a
+`sim.fleet.FlightSpec` with the mission (its length set), the simulator config with the effects and
+`sim.` overrides applied, the `gains.` overrides, the seed and the battery's state of charge.  The driver
+calls it once per flight before anything flies, so a bad value is refused up front with the field named;
+the workers call it again and fly the specs with `sim.fleet.fly_fleet` (a chunk of fly-only flights is one
+fleet stepped together; a diagnosed flight keeps its full-rate recording).
 
-Results are flat rows (one per flight): the inputs, the flight's metrics (sim/scenario.py
-`mission_metrics`, the generator's tracking error), and for `fly_and_diagnose` the diagnosis' verdict and
-findings (sim/diagnosis/pipeline.py against the vehicle file's nominal model).  A flight that fails
-becomes a row with `error`, never a lost batch.
+Results are flat rows (one per flight): the inputs, the fleet's metrics (`fly_fleet`'s keys; the
+airframe's name as `airframe`), and for `fly_and_diagnose` the diagnosis' verdict and findings
+(sim/diagnosis/pipeline.py against the vehicle file's nominal model).  A flight that fails becomes a row
+with `error`, never a lost batch.
 """
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
 from functools import lru_cache
 
 from sim.config import ConfigError, SimConfig, apply_overrides, merge_patch
-from sim.control.gains import GainsConfig
 from sim.effects import REGISTRY
+from sim.fleet import FlightSpec, fly_fleet
 from sim.mission import WaypointMission
 
-from backend.campaign.spec import TEXT_PATHS
-
-
-@dataclass(frozen=True)
-class FlightSpec:
-    """One closed-loop flight: the mission (its duration_s the flight's length), configs, seed, battery."""
-
-    mission: WaypointMission
-    sim: SimConfig
-    gains: GainsConfig
-    seed: int
-    battery_start_v: float | None = None
-    hidden_effects: dict | None = None      # {effect: {param: value}} switched on in `sim` (for the table)
+FULL_RATE = 1          # record_every of a flight to diagnose: every log row
 
 
 @lru_cache(maxsize=16)
-def _base(vehicle: str) -> tuple[SimConfig, GainsConfig]:
+def _base(vehicle: str) -> SimConfig:
     from sim.config import load_sim_config
-    from sim.control.gains import gains_for
 
-    sim = load_sim_config(vehicle=vehicle or None)
-    return sim, gains_for(sim.vehicle)
+    return load_sim_config(vehicle=vehicle or None)
 
 
 @lru_cache(maxsize=16)
@@ -89,20 +76,11 @@ def _patched(model, patch: dict, group: str, prefix: str):
         raise ConfigError(first.replace("@: field '", f"group '{group}': field '{prefix}.", 1)) from None
 
 
-def flight_spec(inputs: dict) -> FlightSpec:
-    """The flight the inputs describe; ConfigError names the parameter and the reason."""
+def hidden_effects(inputs: dict, sim: SimConfig) -> tuple[dict, float | None]:
+    """({effect: {param: value}} the inputs switch on, the battery at take-off they imply, V, or None)."""
     group = inputs.get("group", "?")
-    sim, gains = _base(inputs["vehicle"])
-    mission = _mission(inputs["mission"])
-    if "duration_s" in inputs:
-        d = inputs["duration_s"]
-        if not 0 < d <= 3600:
-            raise ConfigError(f"group '{group}': duration_s: {d} must be in (0, 3600] s")
-        mission = mission.model_copy(update={"duration_s": float(d)})
     effects: dict[str, dict] = {}
     battery = inputs.get("battery_start_v")
-    sim_patch: dict = {}
-    gains_patch: dict = {}
     for path, v in inputs.items():
         head, _, rest = path.partition(".")
         if head == "effect_size" and v != 0:
@@ -117,44 +95,43 @@ def flight_spec(inputs: dict) -> FlightSpec:
                 raise ConfigError(f"group '{group}': {path}: effect {name} has no parameter '{param}' on this "
                                   f"vehicle; it has {', '.join(known)}")
             effects[name] = {**known, **effects.get(name, {}), param: v}
-        elif head == "sim":
+    return effects, battery
+
+
+def flight_spec(inputs: dict, record: bool = False) -> FlightSpec:
+    """The flight the inputs describe (record: keep its full-rate recording); ConfigError names the parameter."""
+    from sim.diagnosis.canonical import config_patch
+
+    group = inputs.get("group", "?")
+    sim = _base(inputs["vehicle"])
+    mission = _mission(inputs["mission"])
+    if "duration_s" in inputs:
+        d = inputs["duration_s"]
+        if not 0 < d <= 3600:
+            raise ConfigError(f"group '{group}': duration_s: {d} must be in (0, 3600] s")
+        mission = mission.model_copy(update={"duration_s": float(d)})
+    effects, battery = hidden_effects(inputs, sim)
+    sim_patch: dict = config_patch(effects, sim)
+    gains_patch: dict = {}
+    for path, v in inputs.items():
+        head, _, rest = path.partition(".")
+        if head == "sim":
             sim_patch = merge_patch(sim_patch, _nested(rest, v))
         elif head == "gains":
             gains_patch = merge_patch(gains_patch, _nested(rest, v))
-    if effects:
-        from sim.diagnosis.canonical import config_patch
-
-        sim = _patched(sim, config_patch(effects, sim), group, "sim")
     sim = _patched(sim, sim_patch, group, "sim")
-    gains = _patched(gains, gains_patch, group, "gains")
-    if battery is not None and not sim.battery.v_empty_v <= battery <= sim.battery.v_full_v:
-        raise ConfigError(f"group '{group}': battery_start_v: {battery} V outside the pack's "
-                          f"{sim.battery.v_empty_v:g}..{sim.battery.v_full_v:g} V")
-    return FlightSpec(mission, sim, gains, int(inputs["seed"]), battery, effects)
+    from sim.control.gains import gains_for
 
-
-def fly(spec: FlightSpec):
-    """The flight's recording (with true_ columns), flown closed loop on the single-vehicle path."""
-    from sim.diagnosis.generate import fly as fly_closed_loop
-
-    return fly_closed_loop(spec.mission, spec.sim, spec.gains, spec.seed, spec.battery_start_v)
-
-
-def flight_metrics(spec: FlightSpec, rec) -> dict:
-    """Scalar metrics of one flight (SI units, names as in metrics.json)."""
-    import numpy as np
-
-    from sim.diagnosis.generate import completed, tracking_error
-    from sim.scenario import mission_metrics
-
-    m = mission_metrics(spec.mission, rec)
-    out = {k: m.get(k) for k in ("duration_s", "all_steps_settled", "max_cross_track_error_m",
-                                 "rms_cross_track_error_m", "final_fsm_state")}
-    out["tracking_error_m"] = tracking_error(rec)
-    out["completed"] = completed(rec, spec.mission)
-    out["max_tilt_deg"] = float(np.degrees(np.nanmax(np.hypot(rec["true_roll"], rec["true_pitch"]))))
-    out["final_battery_v"] = float(rec["true_battery_v"][-1])
-    return out
+    _patched(gains_for(sim.vehicle), gains_patch, group, "gains")        # checked here, applied by the fleet
+    soc = 1.0
+    if battery is not None:
+        b = sim.battery
+        if not b.v_empty_v < battery <= b.v_full_v:
+            raise ConfigError(f"group '{group}': battery_start_v: {battery} V outside the pack's "
+                              f"({b.v_empty_v:g}, {b.v_full_v:g}] V")
+        soc = (battery - b.v_empty_v) / (b.v_full_v - b.v_empty_v)     # the pack's voltage is linear in energy
+    return FlightSpec(mission=mission, sim=sim, gains_overrides=gains_patch, seed=int(inputs["seed"]),
+                      battery_soc=soc, record_every=FULL_RATE if record else 0)
 
 
 def _one_line(e: BaseException) -> str:
@@ -176,35 +153,50 @@ def diagnosis_columns(result: dict) -> dict:
             "diag_untestable": sorted((result.get("selection") or {}).get("untestable") or {})}
 
 
+def metric_columns(m: dict) -> dict:
+    """fly_fleet's metrics as table columns: the inputs keep their names, the airframe is `airframe`."""
+    out = {k: v for k, v in m.items() if k not in ("mission", "seed", "vehicle", "recording", "duration_s")}
+    out["airframe"] = m.get("vehicle")
+    return out
+
+
 def run_flights(flights: list[dict], action: str) -> list[dict]:
-    """Worker task: fly (and diagnose) each flight; one row per flight, in order."""
-    rows = []
-    for inputs in flights:
-        row = dict(inputs)
+    """Worker task: fly the flights as one fleet (and diagnose each); one row per flight, in order."""
+    diagnose_them = action == "fly_and_diagnose"
+    rows = [dict(f) for f in flights]
+    specs, flying = [], []
+    for row in rows:
         try:
-            spec = flight_spec(inputs)
-            t0 = time.perf_counter()
-            rec = fly(spec)
-            row["fly_wall_s"] = time.perf_counter() - t0
-            row.update(flight_metrics(spec, rec))
-            row["true_effects_json"] = json.dumps(spec.hidden_effects or {}, sort_keys=True)
+            spec = flight_spec(row, record=diagnose_them)
+            effects, _ = hidden_effects(row, _base(row["vehicle"]))
         except Exception as e:  # noqa: BLE001 - one flight's failure is its row, not the batch's end
             row["error"] = _one_line(e)
-            rows.append(row)
             continue
-        if action == "fly_and_diagnose":
+        row["true_effects_json"] = json.dumps(effects, sort_keys=True)
+        specs.append(spec)
+        flying.append(row)
+    if not specs:
+        return rows
+    t0 = time.perf_counter()
+    try:
+        results = fly_fleet(specs)
+    except Exception as e:  # noqa: BLE001
+        for row in flying:
+            row["error"] = _one_line(e)
+        return rows
+    wall = (time.perf_counter() - t0) / len(specs)
+    for row, m in zip(flying, results):
+        row["fly_wall_s"] = wall                # the fleet's time shared out
+        row.update(metric_columns(m))
+        row.setdefault("duration_s", m["duration_s"])
+        if diagnose_them:
             from sim.diagnosis import diagnose
 
             t0 = time.perf_counter()
             try:
-                row.update(diagnosis_columns(diagnose(rec.without_truth(), nominal_config(inputs["vehicle"]))))
+                row.update(diagnosis_columns(diagnose(m["recording"].without_truth(),
+                                                      nominal_config(row["vehicle"]))))
             except Exception as e:  # noqa: BLE001 - e.g. a flight too short to fit: said in the row
                 row["diag_error"] = _one_line(e)
             row["diag_wall_s"] = time.perf_counter() - t0
-        rows.append(row)
     return rows
-
-
-def input_keys(inputs: dict) -> list[str]:
-    """Which of a flight's keys are parameters (not bookkeeping): for figures and summaries."""
-    return [k for k in inputs if k not in ("flight_id", "group") and k not in TEXT_PATHS]

@@ -42,6 +42,10 @@ def run_campaign(path: str | Path, out: str | Path, scheduler: str | None = None
     campaign = load_campaign(path)
     flights = expand(campaign)
     check_flights(flights, path)
+    if not quiet:
+        from backend.firstrun import notice_if_compiling
+
+        notice_if_compiling("qball campaign")      # the workers compile (once, cached next to the sources)
     store = ResultStore(out)
     done = store.done_ids()
     todo = [f for f in flights if f["flight_id"] not in done]

@@ -49,13 +49,11 @@ def run(args) -> int:
     from backend.cli import UserError
     from backend.campaign.engine import ClusterError
     from backend.campaign.run import run_campaign
-    from backend.firstrun import notice_if_compiling
     from sim.config import ConfigError
 
     check_cluster_options(args)
     if not args.config.is_file():
         raise UserError(f"{args.config}: no such campaign file")
-    notice_if_compiling("qball campaign")
     try:
         summary = run_campaign(args.config, args.out, args.scheduler, args.workers, args.quiet,
                                figures=not args.no_figures)
