@@ -175,6 +175,16 @@ def test_detection_table_counts_named_and_false_alarms():
     assert det["clean"] == {15.0: [1, 3]}
 
 
+def test_detection_limit_is_the_smallest_size_named_from_there_on():
+    from backend.campaign.figures import detection_limit
+
+    cells = {(30.0, 0.25): [8, 8], (30.0, 0.5): [6, 8], (30.0, 1.0): [8, 8], (15.0, 1.0): [7, 8]}
+    # 0.25 is named every time, but 0.5 only in 6 of 8 (below 0.8): the limit is 1, not 0.25
+    assert detection_limit(cells, 30.0) == 1.0
+    assert detection_limit(cells, 15.0) == 1.0
+    assert detection_limit({(15.0, 1.0): [6, 8]}, 15.0) is None
+
+
 # ------------------------------------------------------------------------------------------ end to end
 def _free_port() -> int:
     with socket.socket() as s:

@@ -138,6 +138,7 @@ def run_batch(args) -> int:
     from backend.cli import UserError
     from backend.campaign.engine import ClusterError, dask_client, run_tasks
     from backend.commands.campaign import check_cluster_options
+    from backend.commands.common import first_of
 
     check_cluster_options(args)
     if args.out is None:
@@ -156,7 +157,7 @@ def run_batch(args) -> int:
     try:
         load_vehicle_config(args.vehicle)        # a bad vehicle is one error, not one per file
     except ConfigError as e:
-        raise UserError(str(e).splitlines()[0]) from None
+        raise UserError(first_of(e)) from None
     out = Path(args.out)
     reports = out / "reports"
     reports.mkdir(parents=True, exist_ok=True)

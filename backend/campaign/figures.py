@@ -18,6 +18,7 @@ from backend.campaign.spec import is_number
 
 METRICS = ("max_cross_track_error_m", "max_tilt_deg", "final_speed_m_s", "energy_used_j")   # fly_fleet keys
 WILSON_Z = 1.96
+DETECT_SHARE = 0.8         # "named reliably": in at least this share of the flights (7 of 8)
 MAX_INPUT_PANELS = 9
 BOOKKEEPING = {"flight_id", "group", "mission", "vehicle", "seed", "error", "diag_error"}
 
@@ -175,11 +176,13 @@ def detection_figure(det: dict, path: Path) -> Path:
             lo_hi = np.array([wilson(k, n) for _, k, n in pts])
             ax.plot(x, p, "o-", color=colours[L], ms=3, label=f"{L:g} s")
             ax.fill_between(x, lo_hi[:, 0], lo_hi[:, 1], color=colours[L], alpha=0.15, lw=0)
-        ax.set_title(e, fontsize=8)
+        ax.set_title(f"{e}\n1 = {proof_label(e)}", fontsize=7)
         ax.set_ylim(-0.03, 1.03)
         sizes = sorted({s for (_, s) in cells})
         if sizes[0] > 0 and sizes[-1] / sizes[0] >= 4:      # sizes halving step by step
             ax.set_xscale("log", base=2)
+            ax.set_xticks(sizes, [_fraction(x) for x in sizes])
+            ax.minorticks_off()
         else:
             ax.set_xlim(left=0)
         ax.tick_params(labelsize=7)
@@ -194,6 +197,8 @@ def detection_figure(det: dict, path: Path) -> Path:
         ax.bar(range(len(ls)), k / n, color=[colours[L] for L in ls],
                yerr=[k / n - ci[:, 0], ci[:, 1] - k / n], capsize=3)
         ax.set_xticks(range(len(ls)), [f"{L:g} s" for L in ls], fontsize=7)
+        for x, (a, b) in enumerate(zip(k, n)):
+            ax.text(x, ci[x, 1] + 0.03, f"{a}/{b}", ha="center", fontsize=7)
         ax.set_title(f"clean flights: false alarms ({int(n.sum())})", fontsize=8)
     for ax in list(axes.flat)[panels:]:
         ax.axis("off")
@@ -205,16 +210,57 @@ def detection_figure(det: dict, path: Path) -> Path:
     return _save(fig, path)
 
 
+def _fraction(x: float) -> str:
+    """1/16 for 0.0625, 2 for 2.0: the size axis' labels."""
+    if x >= 1 or x <= 0:
+        return f"{x:g}"
+    inv = 1 / x
+    return f"1/{inv:.0f}" if abs(inv - round(inv)) < 1e-9 else f"{x:g}"
+
+
+def proof_label(effect: str) -> str:
+    """What size 1 is: the effect's proof case, the parameters it moves from the default vehicle's nominal."""
+    from sim.config import load_sim_config
+    from sim.effects import REGISTRY
+
+    eff = REGISTRY[effect]
+    nominal = {p.name: p.nominal for p in eff.params(load_sim_config())}
+    moved = [f"{k} {v:g}" for k, v in eff.proof.values.items() if v != nominal.get(k)]
+    return ", ".join(moved) or "its proof case"
+
+
+def detection_limit(cells: dict, length: float) -> float | None:
+    """The smallest size from which on every larger size tested is named in at least DETECT_SHARE of flights."""
+    sizes = sorted(s for (L, s) in cells if L == length)
+    limit = None
+    for s in reversed(sizes):
+        k, n = cells[(length, s)]
+        if n == 0 or k / n < DETECT_SHARE:
+            break
+        limit = s
+    return limit
+
+
 def detection_markdown(det: dict) -> str:
-    """The detection table as Markdown: named / flights per effect, size and flight length."""
+    """The detection limits as Markdown (the smallest reliably named size per effect and flight length),
+    then every cell: named / flights per effect, size and flight length."""
     lengths = sorted({L for cells in det["effects"].values() for (L, _) in cells} | set(det["clean"]))
-    head = "| effect | size (x proof case) | " + " | ".join(f"{L:g} s" for L in lengths) + " |"
+    cols = " | ".join(f"{L:g} s" for L in lengths)
+    out = [f"| effect (size 1 =) | {cols} |", "|" + "---|" * (1 + len(lengths))]
+    for e, cells in det["effects"].items():
+        lim = [detection_limit(cells, L) for L in lengths]
+        out.append(f"| {e} ({proof_label(e)}) | " + " | ".join("not reached" if x is None else _fraction(x)
+                                                             for x in lim) + " |")
+    if det["clean"]:
+        out.append("| clean flights with a finding (false alarms) | " + " | ".join(
+            f"{det['clean'][L][0]}/{det['clean'][L][1]}" if L in det["clean"] else "" for L in lengths) + " |")
+    head = "| effect (size 1 =) | size (x proof case) | " + " | ".join(f"{L:g} s" for L in lengths) + " |"
     lines = [head, "|" + "---|" * (2 + len(lengths))]
     for e, cells in det["effects"].items():
         for s in sorted({s for (_, s) in cells}):
             row = [f"{cells[(L, s)][0]}/{cells[(L, s)][1]}" if (L, s) in cells else "" for L in lengths]
-            lines.append(f"| {e} | {s:g} | " + " | ".join(row) + " |")
+            lines.append(f"| {e} ({proof_label(e)}) | {_fraction(s)} | " + " | ".join(row) + " |")
     if det["clean"]:
         row = [f"{det['clean'][L][0]}/{det['clean'][L][1]}" if L in det["clean"] else "" for L in lengths]
         lines.append("| clean: flights with a finding | 0 | " + " | ".join(row) + " |")
-    return "\n".join(lines) + "\n"
+    return "\n".join(out) + "\n\n" + "\n".join(lines) + "\n"

@@ -62,6 +62,7 @@ def run_campaign(path: str | Path, out: str | Path, scheduler: str | None = None
             failed = run_tasks(client, run_flights, batches(todo, campaign.action, campaign.chunk_flights, n_workers),
                                (campaign.action,), store.write, len(todo), campaign.name, quiet)
     table, others = store.gather([f["flight_id"] for f in flights])
+    table = store.with_inputs(table, flights)
     store.save(table)
     written = []
     if figures and table.num_rows:

@@ -3,8 +3,8 @@
 Every finished task's rows go to `DIR/parts/<hash>.parquet` at once (written to a temporary name, then
 renamed: a killed run leaves whole parts only), so a killed campaign loses at most the flights in
 progress.  `done_ids` reads the ids back; a re-run flies only the others.  `gather` gives the table of
-the current campaign's flights in campaign order (`save` writes it) (parts of flights no longer in the campaign stay in
-`parts/` and are left out of the table).
+the current campaign's flights in campaign order, `save` writes it; parts of flights no longer in the
+campaign stay in `parts/` and are left out of the table.
 """
 from __future__ import annotations
 
@@ -85,6 +85,21 @@ class ResultStore:
         rank = {fid: k for k, fid in enumerate(order)}
         keep = sorted((i for fid, i in first.items() if fid in rank), key=lambda i: rank[ids[i]])
         return table.take(pa.array(keep, pa.int64())), len(first) - len(keep)
+
+    @staticmethod
+    def with_inputs(table: pa.Table, flights: list[dict]) -> pa.Table:
+        """The table with its input columns taken from the campaign's flights (by id): the inputs are what
+        the id was hashed from, so a part's own copy can only differ by a bug of the version that wrote it."""
+        by_id = {f[ID]: f for f in flights}
+        rows = [by_id[i] for i in table.column(ID).to_pylist()]
+        inputs = to_table(rows) if rows else None
+        for name in (inputs.column_names if inputs is not None else []):
+            col = inputs.column(name)
+            if name in table.column_names:
+                table = table.set_column(table.column_names.index(name), name, col)
+            else:
+                table = table.append_column(name, col)
+        return table
 
     def save(self, table: pa.Table) -> Path:
         write_atomic(table, self.table_path)

@@ -49,6 +49,7 @@ def run(args) -> int:
     from backend.cli import UserError
     from backend.campaign.engine import ClusterError
     from backend.campaign.run import run_campaign
+    from backend.commands.common import first_of
     from sim.config import ConfigError
 
     check_cluster_options(args)
@@ -60,7 +61,6 @@ def run(args) -> int:
     except ClusterError as e:
         raise UserError(str(e)) from None
     except ConfigError as e:      # names its file and field; the first of several problems, and how many more
-        lines = str(e).splitlines() or [type(e).__name__]
-        raise UserError(lines[0] + (f" (and {len(lines) - 1} more)" if len(lines) > 1 else "")) from None
+        raise UserError(first_of(e)) from None
     print(json.dumps(summary))
     return 1 if summary["failed_on_cluster"] else 0

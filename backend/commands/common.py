@@ -23,3 +23,9 @@ def load_sim(args):
     sim = load_sim_config(getattr(args, "config", None), vehicle=getattr(args, "vehicle_file", None))
     gains_path = getattr(args, "gains", None)
     return sim, (load_gains(gains_path) if gains_path else gains_for(sim.vehicle))
+
+
+def first_of(e: Exception) -> str:
+    """An error of several lines (one per problem) as its first line and how many more: one line for the user."""
+    lines = str(e).splitlines() or [type(e).__name__]
+    return lines[0] + (f" (and {len(lines) - 1} more)" if len(lines) > 1 else "")

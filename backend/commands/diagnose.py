@@ -120,6 +120,7 @@ def diagnose_file(path: Path, vehicle: str | None = None, baseline: list[str] = 
     (also what `qball diagnose --batch` records in its table for a bad file).
     """
     from backend.cli import UserError
+    from backend.commands.common import first_of
     from backend.recording_input import read_for_diagnosis
     from sim.config import ConfigError
     from sim.recording import RecordingError
@@ -147,8 +148,7 @@ def diagnose_file(path: Path, vehicle: str | None = None, baseline: list[str] = 
         html = render_report(result, rec.without_truth(), cfg) if report and "data" in result else None
         return result, html, dict(rec.meta)
     except ConfigError as e:      # names its own file
-        lines = str(e).splitlines() or [type(e).__name__]
-        raise UserError(lines[0] + (f" (and {len(lines) - 1} more)" if len(lines) > 1 else "")) from None
+        raise UserError(first_of(e)) from None
     except (RecordingError, DiagnosisError) as e:
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise UserError(msg if str(path) in msg else f"{path}: {msg}") from None
