@@ -303,7 +303,7 @@ def test_diagnose_batch_archive_with_a_corrupt_file(tmp_path, capsys):
     write_proof_set(arch, 0, names=["motor_gain_mismatch", "clean_101"])      # + manifest.json, not a log
     (arch / "day2").mkdir()
     (arch / "day2" / "broken.csv").write_bytes(b"t,pwm1,pwm2\n1,2\n\x00\x01garbage")
-    out = tmp_path / "out"
+    out = arch / "diagnosed"                    # inside the archive: its own parts are not recordings
     assert main(["diagnose", "--batch", str(arch), "--out", str(out), "--workers", "1", "--quiet"]) == 0
     printed = capsys.readouterr().out
     t = pq.read_table(out / "summary.parquet").to_pydict()
@@ -333,3 +333,32 @@ def test_diagnose_batch_options(tmp_path, capsys):
     assert "--out" in capsys.readouterr().err
     assert main(["diagnose", "x.csv", "--workers", "2"]) == 2
     assert "--batch" in capsys.readouterr().err
+
+
+def test_shipped_detection_campaign_has_2000_flights_that_build():
+    from backend.campaign.run import check_flights
+
+    path = REPO / "configs/campaigns/detection_limits.yaml"
+    flights = expand(load_campaign(path))
+    assert len(flights) >= 2000
+    check_flights(flights, path)
+    from sim.effects import REGISTRY
+
+    assert {k.split(".", 1)[1] for f in flights for k in f if k.startswith("effect_size.")} == set(REGISTRY)
+
+
+@pytest.mark.slow
+def test_shipped_smoke_campaign(tmp_path, capsys):
+    out = tmp_path / "smoke"
+    assert main(["campaign", str(REPO / "configs/campaigns/smoke.yaml"), "--out", str(out), "--workers", "2",
+                 "--quiet"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["flights"] == summary["flown"] == 20 and summary["flight_errors"] == 0
+    t = table(out)
+    by_group = {}
+    for g, v, f in zip(t["group"], t["diag_verdict"], t["diag_findings"]):
+        by_group.setdefault(g, []).append((v, f))
+    assert all(v == "clean" for v, _ in by_group["clean"])
+    assert all(f == ["motor_gain_mismatch"] for _, f in by_group["weak_rotor"])
+    assert all("mass_error" in f for _, f in by_group["noise_and_battery"])
+    assert {p.name for p in out.glob("*.png")} >= {"metrics_hist.png", "verdicts.png", "detection_limits.png"}

@@ -27,8 +27,8 @@ NOT_LOGS = {".json", ".html", ".htm", ".md", ".txt", ".yaml", ".yml", ".png", ".
 HASH_CHUNK = 1 << 20
 
 
-def find_recordings(spec: str) -> tuple[list[Path], Path]:
-    """(the files to diagnose, sorted; the folder their report names are relative to)."""
+def find_recordings(spec: str, out: Path | None = None) -> tuple[list[Path], Path]:
+    """(the files to diagnose, sorted; the folder their report names are relative to); nothing under `out`."""
     p = Path(spec)
     if p.is_dir():
         files = [f for f in p.rglob("*") if f.is_file() and f.suffix.lower() not in NOT_LOGS
@@ -37,6 +37,8 @@ def find_recordings(spec: str) -> tuple[list[Path], Path]:
     else:
         files = [Path(f) for f in glob.glob(spec, recursive=True) if Path(f).is_file()]
         root = Path(_common_parent(files)) if files else Path(".")
+    if out is not None:       # the batch's own output inside the archive (its parts are Parquet, a log format)
+        files = [f for f in files if not f.resolve().is_relative_to(out.resolve())]
     return sorted(files), root
 
 
@@ -148,7 +150,7 @@ def run_batch(args) -> int:
             raise UserError(f"--{name} belongs to 'qball diagnose RECORDING'; --batch writes DIR/reports/")
     if args.seed != "0" or args.cases is not None:
         raise UserError("--seed and --cases belong to 'qball diagnose generate'")
-    files, root = find_recordings(args.batch)
+    files, root = find_recordings(args.batch, Path(args.out))
     if not files:
         raise UserError(f"--batch {args.batch}: no files")
     from sim.config import ConfigError
