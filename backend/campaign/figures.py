@@ -204,6 +204,8 @@ def detection_figure(det: dict, path: Path) -> Path:
         ax.axis("off")
     for ax in axes[-1]:
         ax.set_xlabel("size (x proof case)", fontsize=7)
+    if det["clean"]:
+        axes.flat[len(effects)].set_xlabel("flight length", fontsize=7)
     for ax in axes[:, 0]:
         ax.set_ylabel("P(named)", fontsize=7)
     fig.tight_layout()
