@@ -150,8 +150,16 @@ def test_cluster_options_are_checked(tmp_path, capsys):
     path = write(tmp_path, SMALL.format(action="fly"))
     assert main(["campaign", str(path), "--out", str(tmp_path), "--workers", "2", "--scheduler", "tcp://h:1"]) == 2
     assert "--workers" in capsys.readouterr().err
-    assert main(["campaign", str(path), "--out", str(tmp_path), "--scheduler", "tcp://127.0.0.1:1"]) == 2
-    assert "cannot connect" in capsys.readouterr().err
+    assert main(["campaign", str(path), "--out", str(tmp_path), "--scheduler", "h:8786"]) == 2
+    assert "tcp://HOST:8786" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_unreachable_scheduler_is_one_line(tmp_path, capsys):
+    path = write(tmp_path, SMALL.format(action="fly"))
+    assert main(["campaign", str(path), "--out", str(tmp_path), "--scheduler", f"tcp://127.0.0.1:{_free_port()}"]) == 2
+    err = capsys.readouterr().err
+    assert "cannot connect" in err and err.count("\n") == 1
 
 
 # ------------------------------------------------------------------------------------------ figures
@@ -335,6 +343,7 @@ def test_diagnose_batch_options(tmp_path, capsys):
     assert "--batch" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_shipped_detection_campaign_has_2000_flights_that_build():
     from backend.campaign.run import check_flights
 
