@@ -157,7 +157,8 @@ def test_cluster_options_are_checked(tmp_path, capsys):
 @pytest.mark.slow
 def test_unreachable_scheduler_is_one_line(tmp_path, capsys):
     path = write(tmp_path, SMALL.format(action="fly"))
-    assert main(["campaign", str(path), "--out", str(tmp_path), "--scheduler", f"tcp://127.0.0.1:{_free_port()}"]) == 2
+    assert main(["campaign", str(path), "--out", str(tmp_path), "--scheduler", f"tcp://127.0.0.1:{_free_port()}",
+                 "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "cannot connect" in err and err.count("\n") == 1
 
