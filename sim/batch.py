@@ -4,7 +4,7 @@ Each vehicle is a `Flight` (its own configs, gains, effects, waypoints, seed);
 the fleet stacks the arrays of all of them into (N, ...) arrays and runs, in
 compiled code, every vehicle's ticks with exactly `sim.flight.tick` on views of
 its rows.  Noise comes from each vehicle's own generator inside the loop
-(`sim.sensors.draw_noise_row`, the stream `Flight` draws), so vehicle i flies
+(`sim.sensors.draw_noise`, the stream `Flight` draws), so vehicle i flies
 the flight it would fly alone.  Instead of keeping every log row the loop
 accumulates on-line metrics per vehicle (`FLEET_METRICS`) from the log row it
 has just written, and keeps a decimated log only for the vehicles asked.  A
@@ -21,17 +21,14 @@ from numba.typed import List
 
 from sim import layout as L
 from sim.dynamics import GROUND_EPS_M, battery_voltage
-from sim.flight import Flight, tick
+from sim import sensors as S
+from sim.flight import TICK_WS, Flight, tick
 from sim.guidance import waypoints as W
 from sim.layout import Layout
-from sim.sensors import NNOISE, draw_noise_row
+from sim.sensors import NNOISE, draw_noise
 
-# the log columns the metrics read (their indices in a vehicle's log row are passed in, in this order)
-METRIC_INPUTS = Layout("metric_inputs", [
-    ("c_t", "t"), ("c_mocap_x", "mocap_x"), ("c_mocap_y", "mocap_y"), ("c_fsm", "fsm_state"),
-    ("c_wp", "wp_index"), ("c_true_z", "true_z"), ("c_roll", "true_roll"), ("c_pitch", "true_pitch"),
-])
-METRIC_INPUTS.export(globals(), prefix="_")
+NOISE_BLOCK = 256    # noise rows drawn at once per vehicle (37 kB: stays in cache with the vehicle's arrays)
+_R22 = TICK_WS["rot"] + 8        # cos of the tilt: R[2, 2] of the tick's body-to-world rotation (row-major)
 
 # per-vehicle on-line metrics (compiled accumulators); cross-track as sim/scenario.py mission_metrics computes it:
 # from the first row with the vehicle hovering at a waypoint (all rows if it never does), while flying (state <= 4)
@@ -41,7 +38,7 @@ FLEET_METRICS = Layout("fleet_metrics", [
     ("ct_max_all", "max cross-track error over every flying row, m"), ("ct_sq_all", "sum of squares, m^2"),
     ("ct_n_all", "rows"),
     ("ct_max", "the same from the first waypoint reached on, m"), ("ct_sq", "m^2"), ("ct_n", "rows"),
-    ("max_tilt", "largest true tilt from vertical with the motors running, rad"),
+    ("min_cos_tilt", "smallest cosine of the true tilt from vertical with the motors running"),
     ("max_height", "largest true height, m"),
     ("e0", "battery energy drawn at the start, J"),
 ])
@@ -62,21 +59,22 @@ def _cross_track(px, py, path, n):
 
 
 @njit(cache=True, error_model="numpy")
-def _accumulate(row, ci, acc, arrival, path, npath):
-    """Fold one log row into the vehicle's metrics (FLEET_METRICS) and waypoint arrival times."""
-    st = row[ci[_C_FSM]]
-    t = row[ci[_C_T]]
+def _accumulate(st, wp, t, cos_tilt, px, py, z0, acc, arrival, path, npath):
+    """Fold the tick just run into the vehicle's metrics (FLEET_METRICS) and waypoint arrival times.
+
+    The values its log row would hold (scalars: cheaper to pass than the arrays): the state machine's
+    state and waypoint after it, its time t, the cosine of the true tilt at its start, the motion-capture
+    x, y it sampled and z0, the true height it started at.
+    """
     if st == W.ST_HOVER:
-        k = int(row[ci[_C_WP]])
+        k = int(wp)
         if math.isnan(arrival[k]):
             arrival[k] = t
     if st >= W.ST_HOVER:
         acc[_REACHED] = 1.0
     if W.ST_TAKEOFF <= st <= W.ST_LANDING:
-        c = math.cos(row[ci[_C_ROLL]]) * math.cos(row[ci[_C_PITCH]])
-        acc[_MAX_TILT] = max(acc[_MAX_TILT], math.acos(min(max(c, -1.0), 1.0)))
-    acc[_MAX_HEIGHT] = max(acc[_MAX_HEIGHT], row[ci[_C_TRUE_Z]])
-    px, py = row[ci[_C_MOCAP_X]], row[ci[_C_MOCAP_Y]]
+        acc[_MIN_COS_TILT] = min(acc[_MIN_COS_TILT], cos_tilt)
+    acc[_MAX_HEIGHT] = max(acc[_MAX_HEIGHT], z0)
     if npath >= 2 and st <= W.ST_CONT_HOVER and not (math.isnan(px) or math.isnan(py)):
         d = _cross_track(px, py, path, npath)
         acc[_CT_MAX_ALL] = max(acc[_CT_MAX_ALL], d)
@@ -89,11 +87,8 @@ def _accumulate(row, ci, acc, arrival, path, npath):
 
 
 @njit(cache=True, error_model="numpy")
-def _resting(x, fm):
-    """Landed or aborted (motors off for good) and at rest on the floor."""
-    st = fm[W.FM_STATE]
-    if st != W.ST_LANDED and st != W.ST_ABORTED:
-        return False
+def _resting(x):
+    """At rest on the floor (asked of a vehicle landed or aborted: its motors are off for good)."""
     if x[L.Z] > GROUND_EPS_M:
         return False
     for k in (L.VX, L.VY, L.VZ, L.P, L.Q, L.R):
@@ -104,7 +99,7 @@ def _resting(x, fm):
 
 @njit(cache=True, error_model="numpy")
 def run_fleet(plant, sensor, world, fsw, nwp, gens, dt, method, n_ticks, events, n_events, next_event,
-              paths, n_path, ci, acc, arrival, log_every, log_slot, logs, log_n, row, noise, n_run):
+              paths, n_path, acc, arrival, log_every, log_slot, logs, log_n, no_row, noise, n_run):
     """Up to n_run more ticks of every vehicle that has not finished (n_ticks) or stopped (resting).
 
     The stacked arrays: plant (X, P, WS, RK), sensor (SP, HIST, SS, Y), world (WIND, GUST),
@@ -112,9 +107,9 @@ def run_fleet(plant, sensor, world, fsw, nwp, gens, dt, method, n_ticks, events,
     waypoints.  gens: each vehicle's noise generator.  events (N, E, 3): operator inputs as rows
     (tick, input slot, value), applied before that tick, n_events[i] of them, next_event[i] the next one.
     paths (N, K, 2) / n_path: the commanded ground path of the cross-track metric (n_path < 2: none).
-    ci: the log-row index of each METRIC_INPUTS column.  acc (N, FLEET_METRICS), arrival (N, max waypoints):
-    the metrics.  log_every[i] > 0 keeps every k-th row of vehicle i in logs[log_slot[i]] (log_n rows so far).
-    row, noise: scratch of one log row and one noise row.
+    acc (N, FLEET_METRICS), arrival (N, max waypoints): the metrics.  log_every[i] > 0 keeps every k-th log
+    row of vehicle i in logs[log_slot[i]] (log_n rows so far); the other ticks write none (no_row, empty).
+    noise (B, NNOISE): scratch for a block of noise rows.
     """
     X, P, WS, RK = plant
     SP, HIST, SS, Y = sensor
@@ -123,28 +118,36 @@ def run_fleet(plant, sensor, world, fsw, nwp, gens, dt, method, n_ticks, events,
     for i in range(X.shape[0]):
         if acc[i, _STOPPED] > 0.0 or acc[i, _TICKS] >= n_ticks[i]:
             continue
-        pl = (X[i], P[i], WS[i], RK[i])
-        se = (SP[i], HIST[i], SS[i], Y[i])
+        x, ws, y, fm, inp, a, arr = X[i], WS[i], Y[i], FM[i], INP[i], acc[i], arrival[i]
+        pl = (x, P[i], ws, RK[i])
+        se = (SP[i], HIST[i], SS[i], y)
         wo = (WIND[i], GUST[i])
-        fs = (G[i], M[i], FP[i], FM[i], WPS[i, :nwp[i]], INP[i], U[i])
-        gen = gens[i]
-        for _ in range(n_run):
-            k = int(acc[i, _TICKS])
-            if k >= n_ticks[i]:
-                break
-            while next_event[i] < n_events[i] and events[i, next_event[i], 0] <= k:
-                INP[i, int(events[i, next_event[i], 1])] = events[i, next_event[i], 2]
-                next_event[i] += 1
-            draw_noise_row(gen, noise)
-            tick(pl, se, wo, fs, noise, row, dt[i], method[i])
-            _accumulate(row, ci, acc[i], arrival[i], paths[i], n_path[i])
-            if log_every[i] > 0 and k % log_every[i] == 0:
-                logs[log_slot[i], log_n[i]] = row
-                log_n[i] += 1
-            acc[i, _TICKS] = k + 1
-            if _resting(X[i], FM[i]):
-                acc[i, _STOPPED] = 1.0
-                break
+        fs = (G[i], M[i], FP[i], fm, WPS[i, :nwp[i]], inp, U[i])
+        gen, path, npath, dti, mi, every = gens[i], paths[i], n_path[i], dt[i], method[i], log_every[i]
+        k = int(a[_TICKS])
+        end = min(n_ticks[i], k + n_run)
+        while k < end and a[_STOPPED] == 0.0:
+            # the noise of the next block of ticks at once (the rows of this vehicle's stream, in order)
+            rows = noise[:min(noise.shape[0], end - k)]
+            draw_noise(gen, rows)
+            for r in range(rows.shape[0]):
+                while next_event[i] < n_events[i] and events[i, next_event[i], 0] <= k:
+                    inp[int(events[i, next_event[i], 1])] = events[i, next_event[i], 2]
+                    next_event[i] += 1
+                z0 = x[L.Z]
+                if every > 0 and k % every == 0:
+                    tick(pl, se, wo, fs, rows[r], logs[log_slot[i], log_n[i]], dti, mi)
+                    log_n[i] += 1
+                else:
+                    tick(pl, se, wo, fs, rows[r], no_row, dti, mi)
+                st = fm[W.FM_STATE]
+                _accumulate(st, fm[W.FM_WP], fm[W.FM_T] - dti, ws[_R22], y[S.MOCAP_X], y[S.MOCAP_Y], z0,
+                            a, arr, path, npath)
+                k += 1
+                a[_TICKS] = k
+                if (st == W.ST_LANDED or st == W.ST_ABORTED) and _resting(x):
+                    a[_STOPPED] = 1.0     # the rows drawn for the rest of the block are never needed
+                    break
 
 
 def _stack(arrays: list[np.ndarray]) -> np.ndarray:
@@ -200,8 +203,9 @@ class Fleet:
         for i, p in enumerate(pts):
             self.paths[i, :len(p)] = p
         self.n_path = np.array([len(p) for p in pts], dtype=np.int64)
-        self.ci = np.array([self.columns.index(s.doc) for s in METRIC_INPUTS.slots.values()], dtype=np.int64)
         self.acc = np.zeros((n, _NMET))
+        self.acc[:, _MIN_COS_TILT] = 1.0
+        self.acc[:, _MAX_HEIGHT] = -np.inf
         self.acc[:, _E0] = self.plant[0][:, L.E]
         self.arrival = np.full((n, max(1, int(self.nwp.max()))), np.nan)
         self.log_every = np.zeros(n, dtype=np.int64) if log_every is None else np.asarray(log_every, np.int64)
@@ -211,8 +215,8 @@ class Fleet:
         rows = max([-(-int(self.n_ticks[i]) // int(self.log_every[i])) for i in logged], default=0)
         self.logs = np.zeros((max(1, len(logged)), rows, len(self.columns)))
         self.log_n = np.zeros(n, dtype=np.int64)
-        self._row = np.empty(len(self.columns))
-        self._noise = np.empty(NNOISE)
+        self._no_row = np.empty(0)
+        self._noise = np.empty((NOISE_BLOCK, NNOISE))
 
     @property
     def done(self) -> bool:
@@ -223,8 +227,8 @@ class Fleet:
         """Fly every vehicle up to n_ticks more ticks (None: to its end)."""
         n_run = int(self.n_ticks.max()) if n_ticks is None else int(n_ticks)
         run_fleet(self.plant, self.sensor, self.world, self.fsw, self.nwp, self.gens, self.dt, self.method,
-                  self.n_ticks, self.events, self.n_events, self.next_event, self.paths, self.n_path, self.ci,
-                  self.acc, self.arrival, self.log_every, self.log_slot, self.logs, self.log_n, self._row,
+                  self.n_ticks, self.events, self.n_events, self.next_event, self.paths, self.n_path,
+                  self.acc, self.arrival, self.log_every, self.log_slot, self.logs, self.log_n, self._no_row,
                   self._noise, n_run)
 
     @property
@@ -255,7 +259,7 @@ class Fleet:
             "final_fsm_state": st, "final_state": W.STATE_NAMES[st],
             "land_reason": W.LAND_REASONS[int(fm[W.FM_LAND_REASON])],
             "waypoint_arrival_s": arr, "all_waypoints_reached": all(v is not None for v in arr),
-            "max_tilt_deg": math.degrees(a[_MAX_TILT]), "max_height_m": float(a[_MAX_HEIGHT]),
+            "max_tilt_deg": math.degrees(math.acos(min(max(a[_MIN_COS_TILT], -1.0), 1.0))), "max_height_m": float(a[_MAX_HEIGHT]),
             "final_position_m": [float(v) for v in x[L.X:L.Z + 1]],
             "final_speed_m_s": float(np.linalg.norm(x[L.VX:L.VZ + 1])),
             "final_battery_v": float(battery_voltage(x[L.E], self.plant[1][i])),

@@ -1,0 +1,146 @@
+"""Closed-loop fleet throughput: vehicle-steps per second at N = 1, 10, 100, 1000 against one Flight.
+
+    NUMBA_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python bench/bench_fleet.py [--seconds 10] [--sizes 1,10,100,1000]
+
+Every vehicle flies the hover mission's take-off and hover with sensors, noise and the full flight software
+(`sim/batch.py` `Fleet`: exactly `sim.flight.tick` per vehicle, in one compiled call); each vehicle has its
+own seed, and every fourth a weak rotor and wind, so the fleet is not N copies of one flight.  The baseline
+is the single-vehicle compiled loop (`Flight.run`, one log row per tick) in the same run; for scale, also
+flights flown one at a time as `qball sim` flies them (`fly_mission`: take-off included, recording and
+`mission_metrics`), what a campaign would do without the fleet.  Compile time is
+measured apart (a fresh process with an empty numba cache).  Rates are best of --repeats; both wall clock
+and this thread's CPU time are printed (the machine is shared: CPU time is what the code costs, wall clock
+what a user waits), with the load average.  Nothing here is asserted.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from sim.fleet import FlightSpec, resolve  # noqa: E402
+from sim.mission import FLY_THROTTLE  # noqa: E402
+from sim.scenario import mission_flight  # noqa: E402
+
+MISSION = "hover"
+TAKEOFF_S = 7.0          # throttle up at 0, airborne and hovering by then: the timed part is steady flight
+
+
+def _configs(n: int):
+    """n (mission, sim, gains, seed): every fourth vehicle with a 5 % weak rotor 3 and a 0.1 N wind."""
+    odd = resolve(FlightSpec(mission=MISSION, effects={"motor_gain_mismatch": {"d3": -0.05}}, wind={"fx_n": 0.1}))
+    plain = resolve(FlightSpec(mission=MISSION))
+    return [(*(odd if i % 4 == 3 else plain), i) for i in range(n)]
+
+
+def _timed(fn) -> tuple[float, float]:
+    w0, c0 = time.perf_counter(), time.thread_time()
+    fn()
+    return time.perf_counter() - w0, time.thread_time() - c0
+
+
+def fleet_rate(n: int, seconds: float, repeats: int) -> tuple[float, float]:
+    """Best (wall, cpu) vehicle-steps/s of a fleet of n flying `seconds` after take-off."""
+    from sim.batch import Fleet
+    configs = _configs(n)
+    best_w = best_c = 0.0
+    for _ in range(repeats):
+        flights = [mission_flight(m, s, g, seed) for m, s, g, seed in configs]
+        dt = flights[0].dt
+        ticks = int(round((TAKEOFF_S + seconds) / dt))
+        fleet = Fleet(flights, [ticks] * n, [[(0, "throttle", FLY_THROTTLE)]] * n)
+        fleet.run(int(round(TAKEOFF_S / dt)))     # take off and settle: not timed
+        before = fleet.steps
+        wall, cpu = _timed(fleet.run)
+        steps = fleet.steps - before
+        best_w, best_c = max(best_w, steps / wall), max(best_c, steps / cpu)
+    return best_w, best_c
+
+
+def single_rate(seconds: float, repeats: int) -> tuple[float, float]:
+    """Best (wall, cpu) steps/s of one Flight's compiled run() (log row per tick), after take-off."""
+    f = mission_flight(*_configs(1)[0])
+    f.set_input("throttle", FLY_THROTTLE)
+    f.run(TAKEOFF_S)
+    n = int(round(seconds / f.dt))
+    best_w = best_c = 0.0
+    for _ in range(repeats):
+        wall, cpu = _timed(lambda: f.run(seconds))
+        best_w, best_c = max(best_w, n / wall), max(best_c, n / cpu)
+    return best_w, best_c
+
+
+def per_flight_rate(n: int, seconds: float) -> tuple[float, float]:
+    """(wall, cpu) vehicle-steps/s of n flights flown one after the other the way `qball sim` does
+    (sim/scenario.py fly_mission: recording kept, then mission_metrics): a campaign's loop without the fleet."""
+    from sim.scenario import fly_mission
+    configs = _configs(n)
+    dt = configs[0][1].settings.dt_s
+    duration = TAKEOFF_S + seconds
+    wall, cpu = _timed(lambda: [fly_mission(m, s, g, seed, duration) for m, s, g, seed in configs])
+    steps = n * int(round(duration / dt))
+    return steps / wall, steps / cpu
+
+
+# A fresh process with an empty numba cache: import, build one vehicle, first call of each loop.
+_COLD_WORKER = r"""
+import json, sys, time
+sys.path.insert(0, sys.argv[1])
+from sim.batch import Fleet
+from sim.fleet import FlightSpec, resolve
+from sim.scenario import mission_flight
+config = resolve(FlightSpec(mission="hover"))
+t0 = time.perf_counter()
+mission_flight(*config).run(0.005)
+t1 = time.perf_counter()
+Fleet([mission_flight(*config)], [1]).run(1)
+t2 = time.perf_counter()
+print(json.dumps({"single": t1 - t0, "fleet": t2 - t1}))
+"""
+
+
+def compile_times() -> dict:
+    """Cold compile seconds of Flight.run (tick and its callees) and then of Fleet.run (on top), in a fresh
+    process with an empty numba cache."""
+    import json
+    import subprocess
+    import tempfile
+    with tempfile.TemporaryDirectory() as cache:
+        out = subprocess.run([sys.executable, "-c", _COLD_WORKER, str(ROOT)], capture_output=True, text=True,
+                             check=True, env={**os.environ, "NUMBA_CACHE_DIR": cache})
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds timed per vehicle")
+    ap.add_argument("--sizes", default="1,10,100,1000")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-compile", action="store_true", help="skip the cold-compile measurement")
+    a = ap.parse_args()
+    sizes = [int(s) for s in a.sizes.split(",")]
+    print(f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', '(unset: all cores)')}  "
+          f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', '(unset)')}  "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    if not a.no_compile:
+        c = compile_times()
+        print(f"cold compile (fresh process, empty numba cache): Flight.run {c['single']:.1f} s, "
+              f"then Fleet.run {c['fleet']:.1f} s more")
+    base_w, base_c = single_rate(a.seconds, a.repeats)
+    print(f"{'case':40s} {'wall steps/s':>14s} {'cpu steps/s':>14s} {'x single (cpu)':>15s}")
+    print(f"{'single Flight.run (baseline)':40s} {base_w:14.0f} {base_c:14.0f} {1.0:15.2f}")
+    w, c = per_flight_rate(10, a.seconds)
+    print(f"{'10 x fly_mission (recording + metrics)':40s} {w:14.0f} {c:14.0f} {c / base_c:15.2f}")
+    for n in sizes:
+        w, c = fleet_rate(n, a.seconds, a.repeats if n < 1000 else max(1, a.repeats - 1))
+        print(f"{f'Fleet, N = {n}':40s} {w:14.0f} {c:14.0f} {c / base_c:15.2f}")
+    print(f"load average at the end {os.getloadavg()[0]:.1f}")
+
+
+if __name__ == "__main__":
+    main()
