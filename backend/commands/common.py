@@ -45,3 +45,9 @@ def check_zone(args, mission, path=None, what: str = "mission") -> None:
         where = lambda loc: ".".join(str(p) for p in loc)  # noqa: E731
         raise UserError(f"{what} '{mission.name}' leaves the flyable zone: "
                         + "; ".join(f"{where(e['loc'])}: {e['msg']}" for e in errors[:5]))
+
+
+def first_of(e: Exception) -> str:
+    """An error of several lines (one per problem) as its first line and how many more: one line for the user."""
+    lines = str(e).splitlines() or [type(e).__name__]
+    return lines[0] + (f" (and {len(lines) - 1} more)" if len(lines) > 1 else "")
