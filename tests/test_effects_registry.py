@@ -99,3 +99,11 @@ def test_per_rotor_effects_follow_the_rotor_count(tmp_path):
     vb = Vocabulary(cf)
     assert [p.name for p in vb["motor_gain_mismatch"].params] == ["d1", "d2", "d3", "d4"]
     assert vb["motor_lag_mismatch"].params[0].nominal == pytest.approx(15.47)
+
+
+def test_a_fitted_value_a_rounding_past_its_bound_is_the_bound():
+    """A fit ending on kxy = 0 can return -1e-18 (start + z * scale): the replay flies the bound, not an error."""
+    from sim.config import load_sim_config
+    from sim.diagnosis.canonical import apply_effects
+    c = apply_effects(load_sim_config(), {"body_drag": {"kxy": -1e-18, "kz": 0.01}})
+    assert c.environment.body_drag.kxy == 0.0 and c.environment.body_drag.kz == 0.01

@@ -18,6 +18,10 @@ def config_patch(effects: dict[str, dict[str, float]], cfg: SimConfig) -> dict:
     for name, p in effects.items():
         if name not in REGISTRY:
             raise KeyError(f"unknown effect '{name}'")
+        # a fit that ends on a search bound can overshoot it by a rounding (z * scale + start): a drag of
+        # -1e-18 N per m/s is the bound, not a config to refuse
+        bounds = {q.name: (q.lo, q.hi) for q in REGISTRY[name].params(cfg)}
+        p = {k: min(max(v, bounds[k][0]), bounds[k][1]) if k in bounds else v for k, v in p.items()}
         out = merge_patch(out, REGISTRY[name].to_patch(p, cfg))
     return out
 
