@@ -252,7 +252,7 @@ def main():
     rates = np.array(counts) / ws_s
     print(f"reading clients ({len(counts)}): frames/s min {rates.min():.1f}, median {np.median(rates):.1f}, "
           f"max {rates.max():.1f} (telemetry_rate_hz {state.settings.telemetry_rate_hz:g})")
-    hubs = list(state.extras.get("telemetry_hubs", {}).values())
+    hubs = [hb for per_loop in state.extras.get("telemetry_hubs", {}).values() for hb in per_loop.values()]
     if hubs:
         print(f"telemetry frames encoded: {sum(hb.encoded for hb in hubs)} (once per frame for all clients)")
     print(f"diagnosis jobs finished in the loaded phase: {done[0]}")
