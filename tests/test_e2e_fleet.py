@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from test_e2e_console import ARGS, CHROMIUM, TOKEN, light_context, release_control, start_server
+from test_e2e_console import CHROMIUM, TOKEN, browser, light_context, release_control, start_server  # noqa: F401  browser: the same fixture
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow,
               pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian chromium not installed")]
@@ -16,15 +16,6 @@ def server(tmp_path_factory):
     state, url, stop = start_server(tmp_path_factory.mktemp("e2e-fleet"), speed=8.0, view=True, vehicles=2)
     yield state, url
     stop()
-
-
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        yield b
-        b.close()
 
 
 def test_operator_flies_the_two_vehicle_exchange(browser, server):
