@@ -4,6 +4,7 @@ mapping by the vehicle file, round trips, and one clear error for a bad file.
 Real files: ../shared/data/real beside the repository (CI clones it there); skipped when absent.
 Expected values come from the bytes (xxd offsets given), the dataset's own files, or hand algebra.
 """
+import json
 import gzip
 import shutil
 import struct
@@ -335,3 +336,20 @@ def test_convert_real_usdlog_reads_back(tmp_path):
     assert len(back) == 2604 and back.meta["vehicle"] == "crazyflie21"
     assert "no pitch in this log" in back.meta["notes"]
     np.testing.assert_array_equal(back["pwm3"], read_any(MOTOR, vehicle=CF)["pwm3"])
+
+
+@real
+def test_a_crazyflie_log_without_vehicle_is_read_as_the_crazyflie_and_says_so(tmp_path, capsys):
+    """No --vehicle: the format names its vehicle (crazyflie21.yaml), and the command says it took it."""
+    from backend.cli import main
+    assert main(["convert", str(MOTOR), "--out", str(tmp_path / "m.csv")]) == 0
+    assert "no --vehicle given, using configs/vehicle/crazyflie21.yaml" in capsys.readouterr().err
+    assert np.nanmax(read_any(tmp_path / "m.csv")["pwm1"]) > 30000
+    # a diagnosis of the same log: no motion data to fit, and the one line says what it can still do
+    assert main(["diagnose", str(MOTOR), "--json", str(tmp_path / "d.json")]) == 2
+    err = capsys.readouterr().err
+    assert "using configs/vehicle/crazyflie21.yaml" in err and "add --baseline GOOD" in err.splitlines()[-1]
+    good = sorted((MOTOR.parent).glob("E8_log0*"))
+    assert main(["diagnose", str(MOTOR), "--baseline", *map(str, good[1:]), "--json", str(tmp_path / "t.json")]) == 0
+    out = json.loads((tmp_path / "t.json").read_text())
+    assert out["vehicle_file"].endswith("crazyflie21.yaml") and out["hover_trim"]["channels"][3] == "weight"

@@ -51,3 +51,13 @@ def first_of(e: Exception) -> str:
     """An error of several lines (one per problem) as its first line and how many more: one line for the user."""
     lines = str(e).splitlines() or [type(e).__name__]
     return lines[0] + (f" (and {len(lines) - 1} more)" if len(lines) > 1 else "")
+
+
+def vehicle_of_format(path):
+    """(vehicle file, sentence) of a log format only one vehicle writes (a Crazyflie's); None otherwise, or when
+    the file cannot be read (the read that follows says why)."""
+    from sim.readers import ReaderError, format_vehicle
+    try:
+        return format_vehicle(path)
+    except ReaderError:
+        return None

@@ -11,7 +11,10 @@ columns present and the notes (what the file lacks, how it was mapped).
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
+
+from backend.commands.common import first_of, vehicle_of_format
 
 
 def register(subparsers) -> None:
@@ -37,13 +40,16 @@ def run(args) -> int:
 
     if args.format is not None and args.format not in FORMATS:
         raise UserError(f"--format {args.format!r}: unknown; known: {', '.join(FORMATS)}")
+    from_format = vehicle_of_format(Path(args.input)) if args.vehicle is None and args.format is None else None
+    vehicle = from_format[0] if from_format else args.vehicle
     try:
-        rec = read_any(args.input, vehicle=args.vehicle, format=args.format)
+        rec = read_any(args.input, vehicle=vehicle, format=args.format)
     except ConfigError as e:
-        lines = str(e).splitlines() or [type(e).__name__]
-        raise UserError(lines[0] + (f" (and {len(lines) - 1} more)" if len(lines) > 1 else "")) from None
+        raise UserError(first_of(e)) from None
     except (RecordingError, OSError) as e:
         raise UserError(str(e).splitlines()[0]) from None
+    if from_format:       # said once the file has read (a bad file's error stays one line)
+        print(f"{args.input}: {from_format[1]}", file=sys.stderr)
     notes = list(rec.meta.get("notes") or [])
     out = Recording(rec.columns, flat_meta(rec.meta))
     try:

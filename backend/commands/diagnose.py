@@ -36,7 +36,8 @@ def register(subparsers) -> None:
                    help="diagnose every recording in a folder (recursively) or matching a glob, on a Dask cluster: "
                         "DIR/reports/NAME.json and .html each, DIR/summary.parquet across them (resumable)")
     p.add_argument("--vehicle", default=None, metavar="CONFIG",
-                   help="nominal vehicle: a sim config or a vehicle YAML (default configs/sim/default.yaml)")
+                   help="nominal vehicle: a sim config or a vehicle YAML (default: the vehicle of a Crazyflie "
+                        "log's format, else configs/sim/default.yaml)")
     p.add_argument("--baseline", nargs="+", default=[], metavar="GOOD",
                    help="the same vehicle's known-good flights: also compare this flight's hover trim (rotor "
                         "commands of steady hover) with theirs (sim/diagnosis/trim.py; needs no IMU)")
@@ -130,8 +131,15 @@ def diagnose_file(path: Path, vehicle: str | None = None, baseline: list[str] = 
         from sim.diagnosis import DiagnosisError, diagnose, render_report
         from sim.diagnosis.pipeline import load_vehicle_config
 
+        from backend.commands.common import vehicle_of_format
+
+        from_format = vehicle_of_format(path) if vehicle is None else None
+        if from_format:
+            vehicle = from_format[0]
         cfg = load_vehicle_config(vehicle)
         rec, note = read_for_diagnosis(path, cfg.vehicle, str(path))
+        if from_format and on_note:       # said once the file has read (a bad file's error stays one line)
+            on_note(f"{path}: {from_format[1]}")
         if note and on_note:
             on_note(f"{path}: {note}")
         trim = _trim(rec, path, cfg, list(baseline)) if baseline else None
@@ -139,12 +147,19 @@ def diagnose_file(path: Path, vehicle: str | None = None, baseline: list[str] = 
             result = diagnose(rec.without_truth(), cfg, progress=progress, name=path.name)
         except DiagnosisError as e:
             if trim is None:
+                import numpy as np
+                has_pwm = "pwm1" in rec and np.isfinite(np.asarray(rec["pwm1"], float)).any()
+                if has_pwm:      # what this log can still show: the commands of steady hover
+                    raise DiagnosisError(f"{str(e).splitlines()[0]}; its motor commands can still be compared with "
+                                         f"the same vehicle's good flights: add --baseline GOOD...") from None
                 raise
             # no motion data to fit the model to (e.g. no IMU, no pitch): the trim is what can be said
             result = {"recording": path.name, "findings": [], "verdict": "trim only",
                       "selection": {"untestable": {"model fit": str(e).splitlines()[0]}}}
         if trim is not None:
             result["hover_trim"] = trim
+        if from_format:
+            result["vehicle_file"] = str(from_format[0])
         html = render_report(result, rec.without_truth(), cfg) if report and "data" in result else None
         return result, html, dict(rec.meta)
     except ConfigError as e:      # names its own file

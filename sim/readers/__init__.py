@@ -22,7 +22,7 @@ FORMATS = {m.FORMAT: m for m in (ours, parquet, thesis_mat, crazyflie_usdlog, na
 _HEAD_BYTES = 4096
 _GZ_HEAD_BYTES = 1 << 16
 
-__all__ = ["FORMATS", "ReaderError", "detect_format", "read_any"]
+__all__ = ["FORMATS", "ReaderError", "detect_format", "format_vehicle", "read_any"]
 
 
 def _header_names(text: str) -> list[str] | None:
@@ -77,6 +77,18 @@ def detect_format(path: str | Path) -> str:
         return "ours"
     raise ReaderError(f"{path}: a CSV whose header ({', '.join(names[:6])}{', ...' if len(names) > 6 else ''}) "
                       f"is neither a recording (t, pwm1..) nor a NanoBench log (t, px.., qx.., motor_motor_..)")
+
+
+def format_vehicle(path: str | Path) -> tuple[Path, str] | None:
+    """(vehicle file, why) when the file's format is written by one vehicle only (a Crazyflie's logs), else None.
+
+    For commands given no --vehicle: the vehicle is then taken from the format, and the command says so.
+    """
+    from sim.config import CONFIG_DIR
+    fmt = FORMATS[detect_format(path)]
+    if fmt.VEHICLE is None:
+        return None
+    return CONFIG_DIR / "vehicle" / fmt.VEHICLE, f"{fmt.WHAT}: no --vehicle given, using configs/vehicle/{fmt.VEHICLE}"
 
 
 def _vehicle(vehicle) -> Vehicle | None:

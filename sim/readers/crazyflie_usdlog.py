@@ -26,6 +26,8 @@ from sim.readers.common import (G0_M_S2, Notes, ReaderError, Vehicle, build, eul
 from sim.readers.usdlog_format import UsdlogError, decode_usdlog, looks_like_usdlog
 
 FORMAT = "crazyflie_usdlog"
+VEHICLE = "crazyflie21.yaml"        # what flies these logs (configs/vehicle/): taken, and said, without --vehicle
+WHAT = "a Crazyflie micro-SD log"
 MAX_BYTES = 1 << 30     # a micro-SD log of an hour at 1 kHz is far smaller; bigger is not a log
 
 

@@ -28,6 +28,8 @@ from sim.readers.common import (G0_M_S2, Notes, ReaderError, Vehicle, build, eul
                                 rotation_from_quaternion, rotor_log_names)
 
 FORMAT = "nanobench_csv"
+VEHICLE = "crazyflie21.yaml"        # what flies these logs (configs/vehicle/): taken, and said, without --vehicle
+WHAT = "a NanoBench log (a Crazyflie 2.1)"
 _SIGNATURE = ("t", "px", "py", "pz", "qx", "qy", "qz", "qw")
 # ratio of the logged gyro to the Vicon body rate (both in rad/s if the gyro is): well inside
 # [0.05, 5] when the log is rad/s, near 57 when it is deg/s

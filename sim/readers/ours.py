@@ -9,6 +9,7 @@ from sim.readers.common import Notes, ReaderError, Vehicle
 from sim.recording import RecordingError, read_recording
 
 FORMAT = "ours"
+VEHICLE = None           # any vehicle: the one --vehicle names
 
 
 def detect_header(names: list[str]) -> bool:

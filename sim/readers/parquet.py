@@ -14,6 +14,7 @@ from sim.readers.ours import notes_from_meta
 from sim.recording import REQUIRED, Recording
 
 FORMAT = "parquet"
+VEHICLE = None           # any vehicle: the one --vehicle names
 MAGIC = b"PAR1"
 
 

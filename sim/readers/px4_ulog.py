@@ -23,6 +23,7 @@ from sim.readers.common import (Notes, ReaderError, Vehicle, build, euler_from_r
                                 rotation_from_quaternion, rotor_log_names, stream_rate_hz)
 
 FORMAT = "px4_ulog"
+VEHICLE = None           # any vehicle: the one --vehicle names
 MAGIC = b"ULog\x01\x12\x35"
 _TOPICS = ["actuator_motors", "actuator_outputs", "sensor_combined", "vehicle_local_position",
            "vehicle_attitude", "battery_status"]

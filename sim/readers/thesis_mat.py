@@ -7,6 +7,7 @@ from sim.readers.common import Notes, ReaderError, Vehicle
 from sim.recording import RecordingError
 
 FORMAT = "thesis_mat"
+VEHICLE = None           # any vehicle: the one --vehicle names
 
 
 def detect(head: bytes) -> bool:
