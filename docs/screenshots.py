@@ -76,15 +76,16 @@ def start_server(data_dir: Path, speed: float = SPEED, view: bool = True, vehicl
     return state, f"http://127.0.0.1:{port}", stop
 
 
-def operator_login(page, url: str) -> None:
+def operator_login(page, url: str, operator: str = "lab") -> None:
+    """Open the console, paste the token, take control as `operator` (the screenshots and the browser tests)."""
     from playwright.sync_api import expect
 
     page.goto(url + "/")
     expect(page.locator("#conn")).to_have_text("telemetry: live", timeout=30000)
     page.fill("#token", TOKEN)
-    page.fill("#operator", "lab")
+    page.fill("#operator", operator)
     page.click("#acquire")
-    expect(page.locator("#control-status")).to_contain_text("control held by lab")
+    expect(page.locator("#control-status")).to_contain_text(f"control held by {operator}")
 
 
 def main(argv=None) -> int:

@@ -20,7 +20,7 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-f
 ROOT = Path(__file__).resolve().parent.parent
 ACTION_TIMEOUT_MS = 180_000
 sys.path.insert(0, str(ROOT / "docs"))
-from screenshots import TOKEN, start_server  # noqa: E402  the same in-process server the README's screenshots use
+from screenshots import TOKEN, operator_login, start_server  # noqa: E402  the same in-process server the README's screenshots use
 
 
 @pytest.fixture(scope="module")
@@ -76,13 +76,7 @@ def release_control(pg, server):
 
 
 def login(page, url):
-    from playwright.sync_api import expect
-    page.goto(url + "/")
-    expect(page.locator("#conn")).to_have_text("telemetry: live", timeout=30000)
-    page.fill("#token", TOKEN)
-    page.fill("#operator", "e2e")
-    page.click("#acquire")
-    expect(page.locator("#control-status")).to_contain_text("control held by e2e")
+    operator_login(page, url, "e2e")
 
 
 def wait_landed_or_idle(state, page):
