@@ -182,6 +182,9 @@ def test_late_bursty_and_fast_messages(station, patient_link):
     assert v.tick()[COL["flag_link_timeout"]] == 0.0
     h = v.health()
     assert h["link_lost_events"] == 1 and h["rx_rejected"] == 0 and not h["layout_mismatch"]
+    # the receiving thread may still hold the last messages sent: wait until it has read them all
+    assert v.wait_for(lambda: v.health()["rx_messages"] == f.k, WAIT_S)
+    h = v.health()
     assert h["rx_accepted"] == h["rx_messages"] == f.k
 
 

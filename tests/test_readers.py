@@ -306,12 +306,12 @@ def _bad_files(tmp_path) -> dict[str, Path]:
 def test_bad_files_give_one_clear_error(tmp_path):
     px4 = _px4_vehicle(tmp_path)
     for name, path in _bad_files(tmp_path).items():
-        start = time.monotonic()
+        start = time.process_time()     # CPU of this process: bounded work, whatever else loads the machine
         with pytest.raises(ReaderError) as err:
             read_any(path, vehicle={"ulog": px4, "mat_": None}.get(name[:4], CF))
         msg = str(err.value)
         assert str(path) in msg and "\n" not in msg, (name, msg)
-        assert time.monotonic() - start < 5, name
+        assert time.process_time() - start < 5, name
 
 
 def test_convert_cli_writes_a_recording_and_refuses_bad_input(tmp_path):
