@@ -24,6 +24,7 @@ import threading
 from pathlib import Path
 
 _POOL: cf.ProcessPoolExecutor | None = None
+_REPLANNER: cf.ProcessPoolExecutor | None = None
 _MANAGER = None
 _LOCK = threading.Lock()
 
@@ -61,6 +62,23 @@ def submit(settings, fn, *args) -> cf.Future:
     return pool(settings).submit(fn, *args)
 
 
+def replanner(settings=None) -> cf.ProcessPoolExecutor:
+    """The IDVD re-planner: one worker process of its own, so a re-plan (a few ms, wanted now) never
+    waits behind a diagnosis in the pool; warmed (planning imported and compiled) when first asked for."""
+    global _REPLANNER
+    with _LOCK:
+        if _REPLANNER is None:
+            _REPLANNER = cf.ProcessPoolExecutor(max_workers=1, mp_context=_context(), initializer=_init_worker,
+                                                initargs=(getattr(settings, "analysis_nice", 10),))
+            _REPLANNER.submit(_warm_planning)
+            atexit.register(shutdown)
+        return _REPLANNER
+
+
+def _warm_planning() -> None:
+    from sim.planning import replan  # noqa: F401 - imports and loads the compiled planner
+
+
 def channel() -> "JobChannel":
     """A progress/cancel channel to hand to a worker job."""
     global _MANAGER
@@ -95,11 +113,12 @@ class JobChannel:
 
 def shutdown() -> None:
     """Stop the workers (and the manager); the next submit starts a fresh pool."""
-    global _POOL, _MANAGER
+    global _POOL, _REPLANNER, _MANAGER
     with _LOCK:
-        if _POOL is not None:
-            _POOL.shutdown(wait=False, cancel_futures=True)
-            _POOL = None
+        for p in (_POOL, _REPLANNER):
+            if p is not None:
+                p.shutdown(wait=False, cancel_futures=True)
+        _POOL = _REPLANNER = None
         if _MANAGER is not None:
             _MANAGER.shutdown()
             _MANAGER = None

@@ -74,7 +74,7 @@ def arm_idvd(m, state) -> dict:
         start = plan.problem.start[0]
         yaw = float(plan.problem.heading_rad)
         wp = [Waypoint(float(start[0]), float(start[1]), float(start[2]), yaw, float(m.hover_before_s))]
-        feeder = ReferenceFeeder(plan, s.gains.trajectory.replan, together)
+        feeder = ReferenceFeeder(plan, s.gains.trajectory.replan, together, analysis.replanner(state.settings))
         rec = s.arm(m.name, wp, feeder=feeder, start_position=(float(start[0]), float(start[1]), 0.0),
                     start_yaw_rad=yaw, land_at_end=interlocks.land_at_end(m, state.settings.interlocks))
         armed[name] = {"plan": plan.problem.name, "recording": rec}

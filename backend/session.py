@@ -33,6 +33,7 @@ from sim.flight import LOG_COLUMNS, Flight
 from sim.guidance import waypoints as W
 from sim.guidance.waypoints import Waypoint
 from sim.guidance.waypoints import ST_ABORTED, ST_LANDED, STATE_NAMES, LAND_REASONS
+from backend import deadlines
 from backend.recorder import BackgroundRecorder
 
 HISTORY_DECIMATION = 4          # one history row every 4 ticks: 50 Hz at a 200 Hz loop
@@ -72,20 +73,29 @@ class LoopTiming:
         self.late = collections.deque(maxlen=window)
         self.ticks = 0
         self.deadline_misses = 0
+        self.skipped = 0              # periods dropped when the loop resynchronised after a stall
         self.worst_compute_s = 0.0
+        self.worst_late_s = 0.0
 
     def add(self, compute_s: float, late_s: float) -> None:
         self.ticks += 1
         self.compute.append(compute_s)
         self.late.append(late_s)
         self.worst_compute_s = max(self.worst_compute_s, compute_s)
+        self.worst_late_s = max(self.worst_late_s, late_s)
         if compute_s > self.dt or late_s > self.dt:
             self.deadline_misses += 1
+
+    def skip(self, periods: int) -> None:
+        """The loop fell so far behind that it dropped `periods` ticks: each is a missed deadline."""
+        self.skipped += periods
+        self.deadline_misses += periods
 
     def stats(self) -> dict:
         c = np.array(self.compute) if self.compute else np.zeros(1)
         lt = np.array(self.late) if self.late else np.zeros(1)
         return {"ticks": self.ticks, "rate_hz": 1.0 / self.dt, "deadline_misses": self.deadline_misses,
+                "skipped_ticks": self.skipped, "lateness_worst_ever_ms": float(self.worst_late_s * 1e3),
                 "tick_mean_ms": float(c.mean() * 1e3), "tick_p99_ms": float(np.percentile(c, 99) * 1e3),
                 "tick_worst_ms": float(c.max() * 1e3), "tick_worst_ever_ms": float(self.worst_compute_s * 1e3),
                 "lateness_mean_ms": float(lt.mean() * 1e3), "lateness_p99_ms": float(np.percentile(lt, 99) * 1e3)}
@@ -105,6 +115,9 @@ class VehicleSession:
         # one lock around read-merge-validate-apply of the gains, so two patches never lose each other
         self.gains_lock = threading.Lock()
         self.min_free_bytes = 0
+        self.full_gc_every_s: float | None = None    # set: full collections paced by this loop (backend/deadlines.py)
+        self.realtime_priority: int | None = None    # set: the loop thread asks for SCHED_FIFO at this priority
+        self.priority = "normal"                     # what the loop thread runs at, in words (/health)
         self.storage_error: str | None = None
         self.storage_status = 503         # the HTTP status of storage_error: 507 no space, 503 otherwise
         self._storage_checked = 0.0
@@ -401,7 +414,13 @@ class VehicleSession:
 
     def _run(self) -> None:
         try:
+            if self.realtime and self.period == self.dt:
+                # at real speed only: a loop asked to run faster than it can never sleeps, and a
+                # real-time thread that never sleeps would take its core from everything else
+                self.priority = deadlines.raise_priority(self.realtime_priority)
             self.tick_once()            # the first tick loads the compiled code: not a timed tick
+            if self.full_gc_every_s:
+                deadlines.install(self.full_gc_every_s)
             self.running.set()
             next_t = time.monotonic()
             while not self._stop.is_set():
@@ -409,11 +428,14 @@ class VehicleSession:
                 late = max(0.0, start - next_t)
                 self.tick_once()
                 self.timing.add(time.monotonic() - start, late)
+                deadlines.after_tick(time.monotonic())
                 next_t += self.period
                 if self.realtime:
                     now = time.monotonic()
                     if now - next_t > 5 * self.period:
-                        next_t = now      # far behind (debugger, suspended machine): resynchronise
+                        # far behind (debugger, suspended machine): resynchronise, counting what was dropped
+                        self.timing.skip(int((now - next_t) / self.period))
+                        next_t = now
                     elif next_t > now:
                         time.sleep(next_t - now)
         except Exception as e:  # noqa: BLE001 - the loop must report, not vanish

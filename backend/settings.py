@@ -78,6 +78,12 @@ class ServerSettings(_Strict):
     analysis_workers: int = Field(2, ge=1, le=16, description="worker processes for planning, DOP and diagnosis "
                                                               "(backend/analysis.py)")
     analysis_nice: int = Field(10, ge=0, le=19, description="their CPU niceness: below the control loop's process")
+    loop_realtime_priority: int | None = Field(10, ge=1, le=99, description="the vehicle loops' threads run "
+                                               "real-time (SCHED_FIFO) at this priority where permitted "
+                                               "(backend/deadlines.py); null: normal priority")
+    full_gc_every_s: float | None = Field(30.0, ge=1, le=3600, description="the loops run Python's full garbage "
+                                          "collection at most this often, between ticks (backend/deadlines.py); "
+                                          "null: Python's own schedule")
     min_free_bytes: int = Field(50_000_000, ge=0, description="arm refuses when the recordings folder has "
                                                               "less free space than this")
 

@@ -7,7 +7,8 @@ Every vehicle flies the hover mission's take-off and hover with sensors, noise a
 own seed, and every fourth a weak rotor and wind, so the fleet is not N copies of one flight.  The baseline
 is the single-vehicle compiled loop (`Flight.run`, one log row per tick) in the same run; for scale, also
 flights flown one at a time as `qball sim` flies them (`fly_mission`: take-off included, recording and
-`mission_metrics`), what a campaign would do without the fleet.  Compile time is
+`mission_metrics`), what a campaign would do without the fleet, and both loops again in a child process
+with numba's atomic reference counts (what sim/__init__.py turns off).  Compile time is
 measured apart (a fresh process with an empty numba cache).  Rates are best of --repeats; both wall clock
 and this thread's CPU time are printed (the machine is shared: CPU time is what the code costs, wall clock
 what a user waits), with the load average.  Nothing here is asserted.
@@ -116,14 +117,30 @@ def compile_times() -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def atomic_rates(seconds: float, repeats: int, n: int) -> dict:
+    """Single and fleet cpu rates in a child process that keeps numba's atomic reference counts."""
+    import json
+    import subprocess
+    out = subprocess.run([sys.executable, __file__, "--rates-only", "--seconds", str(seconds), "--repeats",
+                          str(repeats), "--sizes", str(n)], capture_output=True, text=True, check=True,
+                         env={**os.environ, "QBALL_NUMBA_ATOMIC_REFCOUNTS": "1"})
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=10.0, help="simulated seconds timed per vehicle")
     ap.add_argument("--sizes", default="1,10,100,1000")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-compile", action="store_true", help="skip the cold-compile measurement")
+    ap.add_argument("--rates-only", action="store_true", help=argparse.SUPPRESS)   # the atomic-count child
     a = ap.parse_args()
     sizes = [int(s) for s in a.sizes.split(",")]
+    if a.rates_only:
+        import json
+        print(json.dumps({"single": single_rate(a.seconds, a.repeats)[1],
+                          "fleet": fleet_rate(sizes[-1], a.seconds, max(1, a.repeats - 1))[1]}))
+        return
     print(f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', '(unset: all cores)')}  "
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', '(unset)')}  "
           f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
@@ -139,6 +156,10 @@ def main():
     for n in sizes:
         w, c = fleet_rate(n, a.seconds, a.repeats if n < 1000 else max(1, a.repeats - 1))
         print(f"{f'Fleet, N = {n}':40s} {w:14.0f} {c:14.0f} {c / base_c:15.2f}")
+    atomic = atomic_rates(a.seconds, a.repeats, sizes[-1])
+    print(f"with numba's atomic reference counts (QBALL_NUMBA_ATOMIC_REFCOUNTS=1, sim/__init__.py), cpu steps/s: "
+          f"single {atomic['single']:.0f}, Fleet N = {sizes[-1]} {atomic['fleet']:.0f}; plain counts are "
+          f"x{base_c / atomic['single']:.2f} and x{c / atomic['fleet']:.2f}")
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 

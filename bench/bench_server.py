@@ -32,6 +32,20 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
 FLYING = (1, 2, 3, 4)        # take-off .. continuous hover
+GC_PAUSES: list[float] = []  # the server process's garbage-collection pauses, s
+
+
+def _watch_gc():
+    start = [0.0]
+
+    def cb(phase, info):
+        if phase == "start":
+            start[0] = time.perf_counter()
+        else:
+            GC_PAUSES.append(time.perf_counter() - start[0])
+
+    import gc
+    gc.callbacks.append(cb)
 
 
 def free_port():
@@ -51,7 +65,8 @@ def square_mission(seconds: float) -> dict:
 
 def loop_window(session, seconds, link_events):
     t = session.timing
-    t0, m0, e0 = t.ticks, t.deadline_misses, link_events()
+    t0, m0, s0, e0 = t.ticks, t.deadline_misses, t.skipped, link_events()
+    gc0 = len(GC_PAUSES)
     t.compute.clear()
     t.late.clear()
     late = []
@@ -64,8 +79,13 @@ def loop_window(session, seconds, link_events):
         snap = session.snapshot() or {}
         states.add(snap.get("fsm_state_name") + (f" ({snap['land_reason_name']})" if snap.get("land_reason_name") else ""))
     st = t.stats()
-    ticks = t.ticks - t0
-    return {"ticks": ticks, "misses": t.deadline_misses - m0, "miss_fraction": (t.deadline_misses - m0) / max(ticks, 1),
+    ticks, skipped = t.ticks - t0, t.skipped - s0
+    gcp = np.array(GC_PAUSES[gc0:]) if len(GC_PAUSES) > gc0 else np.zeros(1)
+    # the periods the loop dropped after a stall are deadlines missed too
+    return {"ticks": ticks, "skipped": skipped, "misses": t.deadline_misses - m0,
+            "miss_fraction": (t.deadline_misses - m0) / max(ticks + skipped, 1),
+            "late_max_ms": float(max(late) * 1e3) if late else 0.0, "gc_max_ms": float(gcp.max() * 1e3),
+            "gc_n": len(GC_PAUSES) - gc0,
             "tick_p99_ms": st["tick_p99_ms"], "late_p99_ms": float(np.percentile(late, 99) * 1e3) if late else 0.0,
             "watchdog_trips": link_events() - e0, "states": sorted(s for s in states if s)}
 
@@ -166,6 +186,7 @@ def main():
         print(json.dumps(counts))
         return
     loaded_s = a.soak_s or a.seconds
+    _watch_gc()
     tmp = Path(tempfile.mkdtemp(prefix="qball-bench-"))
     t_build = time.perf_counter()
     state, app, emu = build_station(a, tmp)
@@ -242,11 +263,13 @@ def main():
         from backend import analysis
         analysis.shutdown()
 
-    print(f"\n{'phase':52s} {'ticks':>7s} {'misses':>7s} {'miss %':>7s} {'tick p99':>9s} {'late p99':>9s} {'wd trips':>8s}")
+    print(f"\n{'phase':52s} {'ticks':>7s} {'skipped':>7s} {'misses':>7s} {'miss %':>7s} {'tick p99':>9s} "
+          f"{'late p99':>9s} {'late max':>9s} {'gc max':>8s} {'wd trips':>8s}")
     for name, s in (("armed mission + recording (baseline)", base),
                     (f"+ {a.diagnosis_jobs} diagnosis jobs, {a.clients} clients ({a.stalled} never read)", loaded)):
-        print(f"{name:52s} {s['ticks']:7d} {s['misses']:7d} {100 * s['miss_fraction']:7.3f} {s['tick_p99_ms']:7.3f}ms "
-              f"{s['late_p99_ms']:7.2f}ms {s['watchdog_trips']:8d}")
+        print(f"{name:52s} {s['ticks']:7d} {s['skipped']:7d} {s['misses']:7d} {100 * s['miss_fraction']:7.3f} "
+              f"{s['tick_p99_ms']:7.3f}ms {s['late_p99_ms']:7.2f}ms {s['late_max_ms']:7.1f}ms {s['gc_max_ms']:6.1f}ms "
+              f"{s['watchdog_trips']:8d}")
     if base["misses"]:
         print(f"miss fraction loaded / baseline: {loaded['miss_fraction'] / base['miss_fraction']:.2f}")
     rates = np.array(counts) / ws_s
@@ -255,7 +278,11 @@ def main():
     hubs = [hb for per_loop in state.extras.get("telemetry_hubs", {}).values() for hb in per_loop.values()]
     if hubs:
         print(f"telemetry frames encoded: {sum(hb.encoded for hb in hubs)} (once per frame for all clients)")
+    print(f"loop thread priority: {state.session.priority}")
     print(f"diagnosis jobs finished in the loaded phase: {done[0]}")
+    from backend import deadlines
+    print(f"garbage collections in the server process: {base['gc_n']} baseline, {loaded['gc_n']} loaded; full ones "
+          f"paced between ticks: {deadlines.stats()}")
     if lat:
         print(f"GET /api/status under load: p50 {np.percentile(lat, 50) * 1e3:.1f} ms, p99 {np.percentile(lat, 99) * 1e3:.1f} ms")
     print(f"states seen: baseline {base['states']}, loaded {loaded['states']}; still flying at the end: {flying}")

@@ -33,6 +33,10 @@ from server_fixtures import TOKEN, auth, wait_for
 WAIT_S = 60.0
 
 
+OVERRIDE_MISSION = {"name": "tuned", "kind": "waypoints", "duration_s": 30,
+                    "waypoints": [{"x_m": 0.0, "y_m": 0.0, "height_m": 0.5, "wait_s": 5.0}]}
+
+
 def free_port(kind=socket.SOCK_STREAM) -> int:
     with socket.socket(socket.AF_INET, kind) as s:
         s.bind(("127.0.0.1", 0))
@@ -156,6 +160,20 @@ def test_views_show_the_motion_capture_and_gains_are_confirmed_by_the_vehicle(la
 
 @pytest.mark.e2e
 @pytest.mark.slow
+def test_a_missions_gains_overrides_are_in_force_on_the_vehicle_when_it_arms(lab):
+    state, c, emu = lab
+    _until(c, lambda t: t.get("link", {}).get("connected"), "the link")
+    h = auth(c.post("/api/control/acquire", json={"operator": "t"}, headers=auth()).json()["lease"])
+    m = {**OVERRIDE_MISSION, "gains_overrides": {"position": {"kp": 0.7}}}
+    assert c.post("/api/missions", json=m, headers=auth()).status_code == 201
+    r = c.post("/api/vehicle/arm", json={"mission": m["name"]}, headers=h)
+    assert r.status_code == 200, r.text
+    assert emu.onboard.flight.gains_cfg.position.kp == 0.7          # confirmed before the answer
+    assert state.session.gains.position.kp == 0.7 and _tel(c)["link"]["gains"]["in_force"]
+
+
+@pytest.mark.e2e
+@pytest.mark.slow
 def test_losing_the_optitrack_lands_the_vehicle(lab):
     state, c, emu = lab
     _hover(c)
@@ -185,6 +203,12 @@ def test_a_layout_without_gains_shows_them_onboard_and_refuses_a_change(tmp_path
             r = c.patch("/api/params", json={"position": {"kp": 0.8}}, headers=h)
             assert r.status_code == 409
             assert "link layout 'thesis' carries no gains" in r.json()["detail"] and "onboard" in r.json()["detail"]
+            # a mission's gains_overrides are such a change too: refused at arming, the vehicle untouched
+            m = {**OVERRIDE_MISSION, "gains_overrides": {"position": {"kp": 0.8}}}
+            assert c.post("/api/missions", json=m, headers=auth()).status_code == 201
+            r = c.post("/api/vehicle/arm", json={"mission": m["name"]}, headers=h)
+            assert r.status_code == 409 and "carries no gains" in r.json()["detail"]
+            assert state.session.mission_name is None
             meta = c.get("/api/gains/meta").json()
             assert {f["where"] for f in meta["fields"]} == {"onboard"} and "read-only" in meta["note"]
             assert c.get("/api/params").json()["position"]["kp"] == state.session.gains.position.kp

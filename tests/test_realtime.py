@@ -152,3 +152,67 @@ def test_telemetry_is_encoded_once_per_frame_and_a_stalled_client_slows_nobody(m
     assert hub.encoded <= max(len(c.frames) for c in readers) + 1
     assert hub.clients == 0
     assert all(len(c.frames) >= 40 for c in readers)
+
+
+class _Hovering:
+    """What a ReferenceFeeder needs of a vehicle: hovering at the plan's start, its clock, its inputs."""
+
+    def __init__(self):
+        self.state, self.t, self.inputs, self.reference = 4, 0.0, {}, None     # 4: continuous hover
+
+    def set_input(self, name, value):
+        self.inputs[name] = value
+
+    def set_reference(self, pos, vel, acc, yaw):
+        self.reference = np.asarray(pos)
+
+
+@pytest.mark.slow
+def test_the_station_replans_in_a_worker_process_from_the_measured_state(cfg):
+    """An IDVD re-plan (sim/planning/feed.py) runs in the station's re-planner process, not a thread of the
+    server, and the new plan starts where the vehicle was measured (1.5 x the threshold above its reference)."""
+    from sim.control.gains import load_gains
+    from sim.planning import load_mission, plan_mission
+    from sim.planning.feed import ReferenceFeeder
+
+    settings = load_settings()
+    rp = analysis.replanner(settings)
+    assert rp.submit(os.getpid).result(timeout=120) != os.getpid()
+    p0 = plan_mission(load_mission("idvd_obstacle"), cfg).plans[0]
+    replan = load_gains().trajectory.replan
+    feeder = ReferenceFeeder(p0, replan, executor=rp)
+    v = _Hovering()
+    feeder.step(v)                                   # the manoeuvre starts: guidance to the trajectory
+    assert v.inputs == {"guidance": 1} and feeder.t_start == 0.0
+    v.t = 10.0
+    st = p0.state_at(10.0 - p0.t_offset_s)
+    measured = np.stack([st[0] + [0.0, 0.0, 1.5 * replan.threshold_m], st[1]])
+    feeder.step(v, measured)
+    assert len(feeder.replans) == 1 and feeder._pending is not None
+    wait_for(lambda: feeder._pending.done(), timeout=120)
+    v.t += 0.005
+    feeder.step(v, measured)                         # taken at the next tick once ready
+    assert feeder.replans[0]["feasible"] is True and feeder.plan is not p0
+    assert np.allclose(feeder.plan.reference.state(0)[0], measured[0], atol=1e-9)
+
+
+def test_full_collections_are_paced_between_ticks(monkeypatch):
+    """backend/deadlines.py: once installed, generation 2 never collects by itself; after_tick runs it when due."""
+    import gc
+    from backend import deadlines
+    saved = gc.get_threshold()
+    monkeypatch.setitem(deadlines._state, "installed", False)
+    monkeypatch.setitem(deadlines._state, "runs", 0)
+    try:
+        deadlines.install(5.0)
+        assert gc.get_threshold()[2] >= 2**30 and gc.get_freeze_count() > 0
+        t0 = deadlines._state["last"]
+        deadlines.after_tick(t0 + 1.0)
+        assert deadlines.stats()["full_collections"] == 0          # not due yet
+        deadlines.after_tick(t0 + 5.5)
+        assert deadlines.stats()["full_collections"] == 1 and deadlines._state["last"] == t0 + 5.5
+        deadlines.after_tick(t0 + 6.0)
+        assert deadlines.stats()["full_collections"] == 1
+    finally:
+        gc.unfreeze()
+        gc.set_threshold(*saved)

@@ -5,6 +5,7 @@ from fastapi import APIRouter, Depends, Header
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 
+from backend import deadlines
 from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
 from backend.security import AUTH_RESPONSES, CONTROL_RESPONSES, Lease, require_control, require_token
 from backend.state import ServerState
@@ -21,6 +22,8 @@ class Health(BaseModel):
     storage_error: str | None = None
     vehicles: dict[str, str] = Field(default_factory=dict, description="each vehicle's loop: running, starting, "
                                                                           "or why it stopped")
+    collector: dict = Field(default_factory=dict, description="full garbage collections the loops ran between ticks "
+                                                              "(backend/deadlines.py)")
 
 
 @router.get("/health", response_model=Health, dependencies=[VEHICLE],
@@ -33,8 +36,8 @@ def health(state: ServerState = Depends(get_state)):
     loops = state.sessions.values()
     running, failed = all(v.running.is_set() for v in loops), any(v.error for v in loops)
     body = {"status": "error" if failed or storage else "ok" if running else "starting",
-            "loop_running": s.running.is_set(), "vehicle": s.kind, "loop": s.timing.stats(), "error": s.error,
-            "storage_error": storage,
+            "loop_running": s.running.is_set(), "vehicle": s.kind, "loop": {**s.timing.stats(), "priority": s.priority},
+            "error": s.error, "storage_error": storage, "collector": deadlines.stats(),
             "vehicles": {n: v.error or ("running" if v.running.is_set() else "starting") for n, v in state.sessions.items()}}
     return JSONResponse(body, status_code=200 if running and not failed and not storage else 503)
 

@@ -17,6 +17,7 @@ from backend.security import AUTH_RESPONSES, CONTROL_RESPONSES, require_control,
 from backend.session import StorageError
 from backend.state import ServerState
 from backend.api.missions import mission_or_422
+from backend.api.params import apply_gains_patch, onboard_gains
 from sim.config import merge_patch
 from sim.guidance.waypoints import ST_INIT
 
@@ -39,7 +40,10 @@ class GuidanceRequest(BaseModel):
 
 
 @router.post("/arm", responses={404: {"description": "no such mission"},
-                                422: {"description": "the mission breaks a rule"}, **STORAGE})
+                                409: {"description": "the vehicle is flying, or the mission's gains_overrides "
+                                                     "are onboard gains its link layout does not carry"},
+                                422: {"description": "the mission breaks a rule"},
+                                504: {"description": "the vehicle did not confirm the mission's gains"}, **STORAGE})
 def arm(req: ArmRequest, state: ServerState = Depends(get_state)):
     """Put a fresh vehicle on the floor with this mission loaded; a new recording starts.
 
@@ -76,7 +80,11 @@ def _flight_configs(m, state: ServerState):
             raise HTTPException(422, [{"loc": ["sim_overrides"], "msg": "a mission's sim_overrides apply to the "
                                        "simulator; the station flies the real vehicle", "type": "value_error"}])
         sim = SimConfig.model_validate(merge_patch(state.sim.model_dump(), m.sim_overrides))
-    if m.gains_overrides:
+    if m.gains_overrides and onboard_gains(state.session.vehicle) is not None:
+        # a vehicle flies its own gains: the mission's go up the link like a console change, checked the
+        # same way, and the mission arms only once the vehicle reports them in force (409, 422, 504 otherwise)
+        apply_gains_patch(state, m.gains_overrides)
+    elif m.gains_overrides:
         with state.session.gains_lock:
             gains = GainsConfig.model_validate(merge_patch(state.session.gains.model_dump(), m.gains_overrides))
     return gains, sim

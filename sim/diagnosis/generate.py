@@ -25,6 +25,7 @@ import numpy as np
 from pydantic import Field
 
 from sim import layout as L
+from sim.mission import FLY_THROTTLE
 from sim.config import SimConfig, _Strict, load, load_sim_config
 from sim.control.gains import GainsConfig, gains_for
 from sim.diagnosis.canonical import apply_effects
@@ -36,7 +37,6 @@ from sim.mission import WaypointMission, mission_configs
 from sim.config import apply_overrides
 from sim.recording import Recording, write_recording
 
-THROTTLE_UP = 0.6          # operator's stick after throttle-up (as sim.scenario.fly_mission)
 TRACKING_STATES = (2, 3, 4)  # go to waypoint, hover at waypoint, continuous hover
 RETRIES = 5                # a flight a failsafe cut short (e.g. a long tracker loss) is flown again ...
 RETRY_SEED_STEP = 100      # ... with the seed advanced by this
@@ -131,7 +131,7 @@ def fly(mission: WaypointMission, sim: SimConfig, gains: GainsConfig, seed: int,
         flight.x[L.E] = float(np.clip(frac, 0.0, 1.0)) * b.energy_j
     rows = []
     t_up = min(mission.throttle_up_s, mission.duration_s)
-    for length, throttle in ((t_up, 0.0), (mission.duration_s - t_up, THROTTLE_UP)):
+    for length, throttle in ((t_up, 0.0), (mission.duration_s - t_up, FLY_THROTTLE)):
         if length > 1e-9:
             flight.set_input("throttle", throttle)
             rows.append(flight.run(length) if rotor_fault is None else _run_with_fault(flight, length, rotor_fault))

@@ -5,9 +5,11 @@ while the vehicle takes off and hovers at the start it does nothing; once the
 state machine is in continuous hover it switches the guidance source to the
 trajectory and, every tick, hands the reference at the manoeuvre time to the
 vehicle.  Every `check_period_s` it compares the measured state with the
-reference and, past the threshold, re-plans from the measured state on a
-worker thread (a re-plan takes a few ms, longer than a tick); the new plan is
-taken at the next tick after it is ready, and only if it is feasible.
+reference and, past the threshold, re-plans from the measured state on the
+executor it was given (a re-plan takes a few ms, longer than a tick: the
+station's is a worker process, backend/analysis.py `replanner`; by default a
+thread); the new plan is taken at the next tick after it is ready, and only if
+it is feasible.
 """
 from __future__ import annotations
 
@@ -44,8 +46,10 @@ class StartTogether:
 
 
 class ReferenceFeeder:
-    def __init__(self, plan: Plan, settings: ReplanSettings, together: StartTogether | None = None):
+    def __init__(self, plan: Plan, settings: ReplanSettings, together: StartTogether | None = None,
+                 executor: cf.Executor | None = None):
         self.plan = plan
+        self.executor = executor or _POOL
         self.settings = settings
         self.together = together
         self.t_start: float | None = None      # vehicle time when the manoeuvre began, s
@@ -93,7 +97,7 @@ class ReferenceFeeder:
         meas = np.stack([measured[0], measured[1], ref_state[2], ref_state[3]])
         if needs_replan(ref_state, meas, s.threshold_m):
             self._last_replan = tau
-            self._pending = _POOL.submit(replan, self.plan, t_plan, meas)
+            self._pending = self.executor.submit(replan, self.plan, t_plan, meas)
             self.replans.append({"t_s": tau, "discrepancy_m": float(np.linalg.norm(meas[0] - ref_state[0]))})
 
     def _take_replan(self) -> None:

@@ -36,6 +36,7 @@ from sim.control.gains import GainsConfig, gains_for
 from sim.flight import LOG_COLUMNS, Flight
 from sim.guidance.waypoints import Waypoint
 from sim.guidance import waypoints as W
+from sim.mission import FLY_THROTTLE
 from sim.config import apply_overrides
 from sim.recording import RecordingWriter
 
@@ -47,8 +48,6 @@ from .replan import needs_replan, replan
 
 #: hover at the goal after the reference has ended, s
 HOVER_AFTER_S = 5.0
-#: the operator's throttle stick during the whole flight (above the state machine's 0.1 threshold)
-THROTTLE_STICK = 0.6
 #: the pre-manoeuvre phase (init, take-off, hover) must be done within hover_before_s + this, s
 TAKEOFF_TIMEOUT_S = 60.0
 #: pre-manoeuvre phase stepped in blocks of this many ticks (the manoeuvre starts at a block boundary)
@@ -148,7 +147,7 @@ def _make_flight(plan: Plan, hover_before_s: float, sim: SimConfig, gains: Gains
     wp = Waypoint(float(start[0]), float(start[1]), float(start[2]), heading, hover_before_s)
     f = Flight(sim, gains, [wp], seed=seed, start_position=(float(start[0]), float(start[1]), 0.0),
                start_yaw_rad=heading)
-    f.set_input("throttle", THROTTLE_STICK)
+    f.set_input("throttle", FLY_THROTTLE)
     return f
 
 
