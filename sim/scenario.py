@@ -18,7 +18,7 @@ from sim.analysis.step_metrics import all_steps, cross_track_error, height_mappi
 from sim.config import SimConfig, load_sim_config
 from sim.control.gains import GainsConfig, gains_for
 from sim.figures import flight_figures, ground_track
-from sim.flight import LOG_COLUMNS, Flight
+from sim.flight import Flight
 from sim.mission import WaypointMission, mission_configs
 from sim.config import apply_overrides
 from sim.recording import Recording, RecordingWriter
@@ -54,7 +54,7 @@ def fly_mission(mission: WaypointMission, sim: SimConfig | None = None, gains: G
     flight = mission_flight(mission, sim, gains, seed, battery_soc)
     duration = duration_s if duration_s is not None else mission.duration_s
     meta = recording_meta(mission, sim, gains, seed)
-    writer = RecordingWriter(out_csv, LOG_COLUMNS, meta) if out_csv else None
+    writer = RecordingWriter(out_csv, flight.columns, meta) if out_csv else None
     chunks = []
     t0 = time.perf_counter()
     dt = flight.dt
@@ -79,7 +79,7 @@ def fly_mission(mission: WaypointMission, sim: SimConfig | None = None, gains: G
         if writer:
             writer.close()
     wall = time.perf_counter() - t0
-    rec = Recording.from_array(LOG_COLUMNS, np.vstack(chunks), meta)
+    rec = Recording.from_array(flight.columns, np.vstack(chunks), meta)
     return FlightResult(rec, mission_metrics(mission, rec), wall)
 
 

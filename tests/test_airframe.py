@@ -129,8 +129,8 @@ rotors:
 """
 
 
-def test_a_hexarotor_file_flies_a_hover(tmp_path):
-    """Six rotors at 60 deg, alternating spins, 80 N per unit duty each: no code knows about it."""
+def _hex_file(tmp_path):
+    """Six rotors at 60 deg, alternating spins, 80 N per unit duty each."""
     rotors = []
     for k in range(6):
         a = math.radians(30 + 60 * k)
@@ -139,7 +139,12 @@ def test_a_hexarotor_file_flies_a_hover(tmp_path):
                        "bandwidth_rad_s": 15.0})
     path = tmp_path / "hex.yaml"
     path.write_text(HEX.format(cfg=CONFIG_DIR) + yaml.safe_dump(rotors))
-    sim = load_sim_config(vehicle=path)
+    return path
+
+
+def test_a_hexarotor_file_flies_a_hover(tmp_path):
+    """No code knows about six rotors: the file is enough."""
+    sim = load_sim_config(vehicle=_hex_file(tmp_path))
     assert sim.vehicle.n_rotors == 6
     f, log, C = _hover(sim)
     assert f.columns.count("pwm6") == 1 and "pwm7" not in f.columns
@@ -149,6 +154,19 @@ def test_a_hexarotor_file_flies_a_hover(tmp_path):
     # hover: six rotors share the weight, u - idle = m g / (6 * 80)
     pwm = log[late][:, [C[f"pwm{i}"] for i in range(1, 7)]]
     assert np.mean(pwm) == pytest.approx(0.05 + 1.4 * 9.81 / 480, rel=0.01)
+
+
+def test_a_hexarotor_mission_is_recorded_with_its_six_motor_columns(tmp_path):
+    """`qball sim`'s path (sim/scenario.py fly_mission): the recording has the vehicle's own columns."""
+    from sim.mission import load_waypoint_mission
+    from sim.recording import read_recording
+    from sim.scenario import fly_mission
+    sim = load_sim_config(vehicle=_hex_file(tmp_path))
+    res = fly_mission(load_waypoint_mission("hover"), sim, seed=1, duration_s=12.0, out_csv=tmp_path / "hex.csv")
+    rec = read_recording(tmp_path / "hex.csv")
+    assert [n for n in rec.names if n.startswith("pwm")] == [f"pwm{i}" for i in range(1, 7)]
+    assert len(rec) == len(res.recording) == 12.0 / sim.settings.dt_s
+    assert np.nanmax(rec["true_z"]) > 0.3                           # it took off on six rotors
 
 
 def test_rotors_on_one_line_are_refused(tmp_path):

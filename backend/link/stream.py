@@ -139,6 +139,9 @@ class StreamEndpoint:
         self._latest: np.ndarray | None = None
         self._latest_at: float | None = None
         self._seq = 0
+        # what latest() returns, published in one assignment: the caller's loop may run at real-time
+        # priority and must never wait on a lock this endpoint's I/O thread holds while preempted
+        self._rx: tuple[int, np.ndarray | None, float | None] = (0, None, None)
         self._thread: threading.Thread | None = None
         self.events: deque[tuple[float, str]] = deque(maxlen=EVENT_LOG_LENGTH)
         self.c = Counter()            # counters, see health()
@@ -196,8 +199,7 @@ class StreamEndpoint:
         data = self._encode_checked(values)
         if data is None:
             return False
-        with self._lock:
-            self._tx_latest = data
+        self._tx_latest = data          # one assignment, no lock (see _rx)
         return True
 
     def send(self, values: np.ndarray) -> bool:
@@ -209,8 +211,7 @@ class StreamEndpoint:
 
     def latest(self) -> tuple[int, np.ndarray | None, float | None]:
         """(sequence number, newest accepted message or None, its arrival time)."""
-        with self._lock:
-            return self._seq, self._latest, self._latest_at
+        return self._rx
 
     def wait_for(self, predicate: Callable[[], bool], timeout_s: float, poll_s: float = 0.005) -> bool:
         """Wait until predicate() holds (re-checked on every link event and every poll_s); False at timeout."""
@@ -572,6 +573,7 @@ class StreamEndpoint:
                 self.c["rx_accepted"] += 1
                 self._latest, self._latest_at = values, now
                 self._seq += 1
+                self._rx = (self._seq, values, now)
                 self._conn_accepted += 1
                 if self._conn_accepted == 1:
                     self._backoff = self.timing.backoff_initial_s   # this connection works
