@@ -1,5 +1,5 @@
-"""What the loops' process does so their ticks keep their 5 ms deadlines: the loop thread's CPU priority, and
-garbage collection paced by the loops.
+"""What the loops' process does so their ticks keep their 5 ms deadlines: the
+loop thread's CPU priority, and garbage collection paced by the loops.
 
 **Priority.** On a loaded machine (two diagnosis workers, a hundred telemetry
 clients, the emulator: more runnable work than cores) a woken loop thread
@@ -10,8 +10,9 @@ in ~0.3 ms of 5), and Linux keeps 5 % of every second for the rest anyway.
 Where that is not permitted (no CAP_SYS_NICE, not Linux) the loop runs at
 normal priority and /health says why.
 
-**Garbage collection.** CPython's automatic full (generation 2) collection walks every tracked object
-with the GIL held.  In the station that is 40-120 ms with the start-up heap
+**Garbage collection.** CPython's automatic full (generation 2) collection
+walks every tracked object with the GIL held.  In the station that is
+40-120 ms with the start-up heap
 (numba, scipy, pydantic: ~2e5 objects) and still 6-15 ms with a hundred
 telemetry clients' connections after that heap is frozen: two or three
 missed 5 ms ticks each time, about once a second under load

@@ -81,7 +81,7 @@ class ServerSettings(_Strict):
     loop_realtime_priority: int | None = Field(10, ge=1, le=99, description="the vehicle loops' threads run "
                                                "real-time (SCHED_FIFO) at this priority where permitted "
                                                "(backend/deadlines.py); null: normal priority")
-    full_gc_every_s: float | None = Field(30.0, ge=1, le=3600, description="the loops run Python's full garbage "
+    full_gc_every_s: float | None = Field(120.0, ge=1, le=3600, description="the loops run Python's full garbage "
                                           "collection at most this often, between ticks (backend/deadlines.py); "
                                           "null: Python's own schedule")
     min_free_bytes: int = Field(50_000_000, ge=0, description="arm refuses when the recordings folder has "

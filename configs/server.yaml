@@ -9,7 +9,7 @@ control_lease_s: 60         # an operator's control lapses after this long witho
 analysis_workers: 2         # worker processes for planning, DOP, diagnosis, recording plots (never the loop's)
 analysis_nice: 10           # their CPU priority below the loop's process (os.nice)
 loop_realtime_priority: 10  # the vehicle loops run real-time (SCHED_FIFO) where permitted; null: normal
-full_gc_every_s: 30         # Python's full garbage collection: at most this often, between two ticks
+full_gc_every_s: 120        # Python's full garbage collection: at most this often, between two ticks
 record_tail_s: 2.0          # keep recording this long after landing / abort
 flyable_zone:               # the lab's flyable zone (idvd.md lab drawing), W frame
   x_m: [-1.5, 2.0]

@@ -9,8 +9,8 @@ def plain_refcounts() -> bool:
     """Non-atomic NRT reference counts for this process; True if they are (numba's runtime not built yet).
 
     Every array a compiled function binds, slices or passes on is reference-counted, and numba counts
-    atomically (a locked instruction, ~20 cycles) in case two threads share an array: that was half of
-    a closed-loop tick (1.12 -> 0.59 us, bench/bench_fleet.py).  No compiled function here releases the
+    atomically (a locked instruction, ~20 cycles) in case two threads share an array: that was 43 % of
+    a closed-loop tick (0.97 -> 0.55 us; bench/bench_fleet.py, EXPERIMENTS.md).  No compiled function here releases the
     GIL (no `nogil`, no `parallel`: tests/test_dynamics.py checks), so no two threads ever count
     at once and the atomicity buys nothing.  `_disable_atomicity` is numba's own switch for measuring
     exactly this; on a numba without it, or once its runtime is built, nothing changes.

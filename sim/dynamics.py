@@ -97,12 +97,17 @@ def rotation_into(x, p, R):
 
 
 @njit(cache=True, error_model="numpy")
-def motor_rates(x, u, p, xd):
-    """Write the motor states' rates into xd: a first-order lag on the saturated command above idle (eq. 20-21).
-
-    The only place the commands u enter the model: forces and moments follow the motor states, so dx/dt at
-    one state for two sets of commands differs only here (`step_ws_from` relies on it).
-    """
+def derivatives(x, u, f_ext, p, xd):
+    """Write dx/dt into xd for state x, motor commands u (one per rotor) and external force f_ext (3, N, in W)."""
+    # rotors: first-order lag on the saturated command above idle (eq. 20-21); thrust along body +z at the hub
+    # (x_i, y_i) gives the moments (y_i F, -x_i F); the reaction torque acts against the spin
+    s = thrust_scale(x, p)
+    ge = ground_effect_factor(x[L.Z], p)
+    T = 0.0
+    Lm = 0.0
+    Mm = 0.0
+    Nm = 0.0
+    power = 0.0
     for i in range(int(p[L.NROT])):
         ui = u[i]
         if ui < p[L.PWM_MIN]:
@@ -113,24 +118,6 @@ def motor_rates(x, u, p, xd):
         if c < 0.0:
             c = 0.0
         xd[L.V1 + i] = p[L.ROT_W + i] * (c - x[L.V1 + i])
-    for i in range(int(p[L.NROT]), MAX_ROTORS):
-        xd[L.V1 + i] = 0.0
-
-
-@njit(cache=True, error_model="numpy")
-def derivatives(x, u, f_ext, p, xd):
-    """Write dx/dt into xd for state x, motor commands u (one per rotor) and external force f_ext (3, N, in W)."""
-    # rotors: thrust along body +z at the hub (x_i, y_i) gives the moments (y_i F, -x_i F); the reaction
-    # torque acts against the spin
-    s = thrust_scale(x, p)
-    ge = ground_effect_factor(x[L.Z], p)
-    T = 0.0
-    Lm = 0.0
-    Mm = 0.0
-    Nm = 0.0
-    power = 0.0
-    motor_rates(x, u, p, xd)
-    for i in range(int(p[L.NROT])):
         v = max(x[L.V1 + i], 0.0)
         F = rotor_thrust(i, v, p) * s * ge
         T += F
@@ -139,6 +126,8 @@ def derivatives(x, u, f_ext, p, xd):
         Nm -= p[L.ROT_SPIN + i] * (rotor_torque(i, v, p) * s)
         # battery: electrical power from momentum theory, P = c * F^1.5 per rotor
         power += F * math.sqrt(F)
+    for i in range(int(p[L.NROT]), MAX_ROTORS):
+        xd[L.V1 + i] = 0.0
     xd[L.E] = p[L.P_IDLE] + p[L.P_COEFF] * power
 
     # translation (eq. 3-7): thrust along body z, gravity, drag and external force in W
@@ -229,26 +218,9 @@ def _level(x, p):
 @njit(cache=True, error_model="numpy")
 def step_ws(x, u, f_ext, p, dt, method, ws):
     """step() with a caller-owned workspace ws (5, NX): no allocation, for batches."""
-    derivatives(x, u, f_ext, p, ws[0])
-    _advance(x, u, f_ext, p, dt, method, ws)
-
-
-@njit(cache=True, error_model="numpy")
-def step_ws_from(x, u, f_ext, p, dt, method, ws, xd):
-    """step_ws() from xd, dx/dt at x for other commands (the ones held until now): the RK4 step's first
-    stage is xd with the motor rates of u (`motor_rates`), one evaluation of the model fewer."""
-    k1 = ws[0]
-    for i in range(x.shape[0]):
-        k1[i] = xd[i]
-    motor_rates(x, u, p, k1)
-    _advance(x, u, f_ext, p, dt, method, ws)
-
-
-@njit(cache=True, error_model="numpy")
-def _advance(x, u, f_ext, p, dt, method, ws):
-    """The rest of a step once ws[0] holds dx/dt at x."""
     n = x.shape[0]
     k1, k2, k3, k4, xt = ws[0], ws[1], ws[2], ws[3], ws[4]
+    derivatives(x, u, f_ext, p, k1)
     if method == L.EULER:
         for i in range(n):
             x[i] += dt * k1[i]

@@ -32,7 +32,7 @@ from sim.control.heading import heading_control
 from sim.control.mixer import mix
 from sim.control.position import follower_control, position_control
 from sim.control.so3 import mocap_height_update, motor_lead, so3_control, wrench_to_channels
-from sim.dynamics import derivatives, rotation_into, step_ws_from
+from sim.dynamics import derivatives, rotation_into, step_ws
 from sim.environment import external_force, wind_params
 from sim.guidance import waypoints as W
 from sim.guidance.waypoints import Waypoint
@@ -270,8 +270,8 @@ def tick(plant, sensor, world, fsw, noise, log, dt, method):
         log[j] = f_ext[0]; j += 1
         log[j] = f_ext[1]; j += 1
 
-    # --- plant: one step with the new PWM, from the derivative the sensors took
-    step_ws_from(x, u, f_ext, p, dt, method, rk, xd)
+    # --- plant: one step with the new PWM
+    step_ws(x, u, f_ext, p, dt, method, rk)
     return j
 
 

@@ -176,25 +176,3 @@ def test_no_compiled_function_releases_the_gil_so_plain_refcounts_are_safe():
                 dispatchers += 1
                 assert not obj.targetoptions.get("nogil") and not obj.targetoptions.get("parallel"), obj
     assert dispatchers > 50
-
-
-@pytest.mark.parametrize("method", [L.EULER, L.RK4])
-def test_a_step_from_the_derivative_for_the_old_commands_is_the_same_step(p, airborne, method):
-    """The commands enter the model only through the motor lag (`motor_rates`), so the tick's plant step may
-    start from the derivative its sensors took with the commands held until then (`step_ws_from`): the
-    same state, to the bit, as a step that evaluates everything afresh."""
-    from sim.dynamics import step_ws, step_ws_from
-    x = airborne.copy()
-    x[L.P], x[L.VX], x[L.V1:L.V1 + 4] = 0.3, 0.2, [0.02, 0.03, 0.025, 0.028]     # turning, moving, motors apart
-    f = np.array([0.1, -0.05, 0.0])
-    u_old, u_new = np.full(4, hover_u(p)), np.array([0.09, 0.06, 0.1, 0.07])
-    xd_old = np.empty_like(x)
-    derivatives(x, u_old, f, p, xd_old)
-    a, b = x.copy(), x.copy()
-    step_ws(a, u_new, f, p, DT, method, np.empty((5, x.size)))
-    step_ws_from(b, u_new, f, p, DT, method, np.empty((5, x.size)), xd_old)
-    assert np.array_equal(a, b) and not np.array_equal(a, x)
-    xd_new = np.empty_like(x)
-    derivatives(x, u_new, f, p, xd_new)
-    moved = np.flatnonzero(xd_new != xd_old)
-    assert set(moved) <= set(range(L.V1, L.V1 + 4)) and len(moved) == 4   # only the motor rates differ
