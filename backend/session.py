@@ -414,11 +414,12 @@ class VehicleSession:
 
     def _run(self) -> None:
         try:
-            if self.realtime and self.period == self.dt:
-                # at real speed only: a loop asked to run faster than it can never sleeps, and a
-                # real-time thread that never sleeps would take its core from everything else
-                self.priority = deadlines.raise_priority(self.realtime_priority)
             self.tick_once()            # the first tick loads the compiled code: not a timed tick
+            if self.realtime and self.period == self.dt:
+                # after that first tick (a cold compile is seconds of CPU), and at real speed only: a
+                # loop asked to run faster than it can never sleeps, and a real-time thread that never
+                # sleeps would take its core from everything else
+                self.priority = deadlines.raise_priority(self.realtime_priority)
             if self.full_gc_every_s:
                 deadlines.install(self.full_gc_every_s)
             self.running.set()

@@ -216,3 +216,21 @@ def test_full_collections_are_paced_between_ticks(monkeypatch):
     finally:
         gc.unfreeze()
         gc.set_threshold(*saved)
+
+
+def test_the_loop_thread_runs_real_time_where_permitted_and_only_at_real_speed(tmp_path):
+    """backend/deadlines.py: SCHED_FIFO for a real-speed loop (or normal priority, saying why: no
+    CAP_SYS_NICE); a loop flying faster than real time never sleeps, so it keeps normal priority."""
+    for speed, sub in ((1.0, "real"), (50.0, "fast")):
+        s = make_state(tmp_path / sub, speed=speed)
+        try:
+            with client_for(s) as c:
+                loop = c.get("/health").json()["loop"]
+            policy = os.sched_getscheduler(s.session._thread.native_id)
+            if speed == 1.0:
+                assert loop["priority"].startswith(("real-time (SCHED_FIFO 10)", "normal (real-time priority 10 refused"))
+                assert (policy == os.SCHED_FIFO) == loop["priority"].startswith("real-time")
+            else:
+                assert loop["priority"] == "normal" and policy == os.SCHED_OTHER
+        finally:
+            s.session.stop()
