@@ -40,6 +40,15 @@ _lock = threading.Lock()
 _state = {"installed": False, "every_s": 10.0, "last": 0.0, "runs": 0, "worst_s": 0.0}
 
 
+def apply_settings(state) -> None:
+    """Keep deadlines in this process the server's way (`loop_realtime_priority`, `full_gc_every_s`), before
+    its loops start: for `qball serve` and the benchmark standing in for it, not for a test process (its heap
+    is every test's: a full collection there takes seconds, and it would run on a loop thread)."""
+    for s in state.sessions.values():
+        s.realtime_priority = state.settings.loop_realtime_priority
+        s.full_gc_every_s = state.settings.full_gc_every_s
+
+
 def install(full_every_s: float) -> None:
     """Freeze the heap alive now and hand full collections to the loops (idempotent; the shortest interval wins)."""
     with _lock:

@@ -159,7 +159,9 @@ class VehicleSession:
         # A thread that wants the GIL waits up to the switch interval (5 ms by default: a whole tick)
         # while another thread computes in Python (a request parsing YAML, a diagnosis).  A tenth of a
         # period bounds how late the loop can start a tick because of the rest of the server.
-        sys.setswitchinterval(min(sys.getswitchinterval(), self.period / 10))
+        # (a tenth of the real tick: a loop flown faster than real time must not make every thread switch
+        # every few microseconds)
+        sys.setswitchinterval(min(sys.getswitchinterval(), self.dt / 10))
         self._thread.start()
 
     def stop(self) -> None:

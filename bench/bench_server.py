@@ -158,6 +158,8 @@ def build_station(a, tmp: Path):
                               token=TOKEN, config=None, seed=0, speed=1.0, vehicle="qball" if link else None,
                               vehicle_file=None, link=link, link_role="server", link_layout=None, link_peer=None)
     state, app = build(args)
+    from backend import deadlines
+    deadlines.apply_settings(state)          # as `qball serve` runs: real-time loop, paced collections
     state.session.start()
     if link:
         emu = subprocess.Popen([sys.executable, "-m", "backend.cli", "emulate", "--connect", link, "--seed", "3",

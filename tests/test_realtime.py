@@ -221,8 +221,13 @@ def test_full_collections_are_paced_between_ticks(monkeypatch):
 def test_the_loop_thread_runs_real_time_where_permitted_and_only_at_real_speed(tmp_path):
     """backend/deadlines.py: SCHED_FIFO for a real-speed loop (or normal priority, saying why: no
     CAP_SYS_NICE); a loop flying faster than real time never sleeps, so it keeps normal priority."""
+    from backend import deadlines
     for speed, sub in ((1.0, "real"), (50.0, "fast")):
-        s = make_state(tmp_path / sub, speed=speed)
+        s = make_state(tmp_path / sub, speed=speed, start=False)
+        deadlines.apply_settings(s)
+        s.session.full_gc_every_s = None      # this test process's heap is every test's: no paced collections
+        s.session.start()
+        assert s.session.running.wait(60)
         try:
             with client_for(s) as c:
                 loop = c.get("/health").json()["loop"]

@@ -187,6 +187,8 @@ def run(args) -> int:
         _check_port_free(s.host, s.viser_port, "3D view")
     from backend.api.diagnosis import clear_uploads
     clear_uploads(state)
+    from backend import deadlines
+    deadlines.apply_settings(state)
     state.start()
     from backend.archive import Archiver
     archiver = Archiver(state.recordings_dir, state.active_recordings).start()
