@@ -10,6 +10,7 @@ the page as an operator would, and captures the layouts at 1280 x 800 and at
 from __future__ import annotations
 
 import argparse
+import contextlib
 import socket
 import sys
 import tempfile
@@ -88,6 +89,27 @@ def operator_login(page, url: str, operator: str = "lab") -> None:
     expect(page.locator("#control-status")).to_contain_text(f"control held by {operator}")
 
 
+@contextlib.contextmanager
+def console_page(args, prefix: str, vehicles: int = 1):
+    """A station in a temporary folder and a 1280 x 800 console page with control taken:
+    (state, url, browser, page); the browser and the station stop on leaving."""
+    from playwright.sync_api import sync_playwright
+
+    with tempfile.TemporaryDirectory(prefix=prefix) as tmp:
+        state, url, stop = start_server(Path(tmp), vehicles=vehicles)
+        try:
+            with sync_playwright() as p:
+                browser = p.chromium.launch(executable_path=args.chromium, args=ARGS)
+                try:
+                    page = browser.new_page(viewport={"width": 1280, "height": 800})
+                    operator_login(page, url)
+                    yield state, url, browser, page
+                finally:
+                    browser.close()
+        finally:
+            stop()
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "img")
@@ -95,73 +117,64 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-diagnosis", action="store_true", help="skip the diagnosis screenshot (about a minute)")
     ap.add_argument("--only-fleet", action="store_true", help="only the two-vehicle and 3D view screenshots")
     args = ap.parse_args(argv)
-    from playwright.sync_api import expect, sync_playwright
+    from playwright.sync_api import expect
 
     args.out.mkdir(parents=True, exist_ok=True)
     fleet_shots(args)
     if args.only_fleet:
         return _listed(args.out)
-    with tempfile.TemporaryDirectory(prefix="qball-shots-") as tmp:
-        state, url, stop = start_server(Path(tmp))
-        try:
-            with sync_playwright() as p:
-                browser = p.chromium.launch(executable_path=args.chromium, args=ARGS)
-                page = browser.new_page(viewport={"width": 1280, "height": 800})
-                operator_login(page, url)
-                page.select_option("#mission-list", "scenario1")
-                page.click("#arm")
-                expect(page.locator("#command-status")).to_contain_text("Armed scenario1", timeout=20000)
-                page.click("#takeoff")
-                expect(page.locator("#wp")).to_have_attribute("data-wp", "1", timeout=120000)
-                page.wait_for_timeout(2500)
-                page.screenshot(path=str(args.out / "console.png"))
-                page.click("[data-tab=gains]")
-                page.fill("input[name='limits.vlimit']", "0.4")
-                page.click("#apply-gains")
-                expect(page.locator("#gains-status")).to_contain_text("applied")
-                page.select_option("#response-loop", "position")
-                page.wait_for_timeout(1500)
-                page.locator("#tabs").screenshot(path=str(args.out / "console_gains.png"))
-                phone = browser.new_page(viewport={"width": 390, "height": 844}, device_scale_factor=2)
-                phone.goto(url + "/")
-                expect(phone.locator("#conn")).to_have_text("telemetry: live", timeout=30000)
-                phone.wait_for_timeout(1500)
-                phone.screenshot(path=str(args.out / "console_phone.png"))
-                # a finished flight in the recordings browser
-                expect(page.locator("#wp")).to_have_attribute("data-wp", "2", timeout=120000)
-                page.click("#land")
-                expect(page.locator("#fsm")).to_have_attribute("data-state", "landed", timeout=120000)
-                page.click("[data-tab=recordings]")
-                row = page.locator("#recordings tr", has_text="scenario1").first
-                expect(row.locator(".badge")).to_have_count(0, timeout=30000)
-                row.locator(".name").click()
-                expect(page.locator("#rec-title")).to_contain_text("scenario1", timeout=60000)
-                page.wait_for_timeout(800)
-                page.locator("#tabs").screenshot(path=str(args.out / "console_recordings.png"))
-                if not args.skip_diagnosis:
-                    row.locator("button", has_text="diagnose").click()
-                    job = page.locator(".job").first
-                    expect(job).to_have_attribute("data-status", "done", timeout=300000)
-                    job.locator(".open-report").click()
-                    page.wait_for_timeout(1500)
-                    page.locator("#tabs").screenshot(path=str(args.out / "console_diagnosis.png"))
-                # an IDVD mission: planned at Arm, the map shows the plan around the obstacle
-                page.select_option("#mission-list", "idvd_obstacle")
-                page.click("#arm")
-                expect(page.locator("#command-status")).to_contain_text("Armed idvd_obstacle", timeout=180000)
-                page.click("[data-tab=telemetry]")
-                page.click("#takeoff")
-                expect(page.locator("#progress-text")).to_contain_text("plan time", timeout=180000)
-                page.evaluate("window.scrollTo(0, 0)")
-                page.wait_for_timeout(700)       # mid-manoeuvre: the track is on its way round the obstacle
-                page.screenshot(path=str(args.out / "console_idvd.png"))
-                docs = browser.new_page(viewport={"width": 1280, "height": 800})
-                docs.goto(url + "/docs")
-                expect(docs.locator(".swagger-ui .info .title")).to_be_visible(timeout=30000)
-                docs.screenshot(path=str(args.out / "docs_offline.png"))
-                browser.close()
-        finally:
-            stop()
+    with console_page(args, "qball-shots-") as (state, url, browser, page):
+        page.select_option("#mission-list", "scenario1")
+        page.click("#arm")
+        expect(page.locator("#command-status")).to_contain_text("Armed scenario1", timeout=20000)
+        page.click("#takeoff")
+        expect(page.locator("#wp")).to_have_attribute("data-wp", "1", timeout=120000)
+        page.wait_for_timeout(2500)
+        page.screenshot(path=str(args.out / "console.png"))
+        page.click("[data-tab=gains]")
+        page.fill("input[name='limits.vlimit']", "0.4")
+        page.click("#apply-gains")
+        expect(page.locator("#gains-status")).to_contain_text("applied")
+        page.select_option("#response-loop", "position")
+        page.wait_for_timeout(1500)
+        page.locator("#tabs").screenshot(path=str(args.out / "console_gains.png"))
+        phone = browser.new_page(viewport={"width": 390, "height": 844}, device_scale_factor=2)
+        phone.goto(url + "/")
+        expect(phone.locator("#conn")).to_have_text("telemetry: live", timeout=30000)
+        phone.wait_for_timeout(1500)
+        phone.screenshot(path=str(args.out / "console_phone.png"))
+        # a finished flight in the recordings browser
+        expect(page.locator("#wp")).to_have_attribute("data-wp", "2", timeout=120000)
+        page.click("#land")
+        expect(page.locator("#fsm")).to_have_attribute("data-state", "landed", timeout=120000)
+        page.click("[data-tab=recordings]")
+        row = page.locator("#recordings tr", has_text="scenario1").first
+        expect(row.locator(".badge")).to_have_count(0, timeout=30000)
+        row.locator(".name").click()
+        expect(page.locator("#rec-title")).to_contain_text("scenario1", timeout=60000)
+        page.wait_for_timeout(800)
+        page.locator("#tabs").screenshot(path=str(args.out / "console_recordings.png"))
+        if not args.skip_diagnosis:
+            row.locator("button", has_text="diagnose").click()
+            job = page.locator(".job").first
+            expect(job).to_have_attribute("data-status", "done", timeout=300000)
+            job.locator(".open-report").click()
+            page.wait_for_timeout(1500)
+            page.locator("#tabs").screenshot(path=str(args.out / "console_diagnosis.png"))
+        # an IDVD mission: planned at Arm, the map shows the plan around the obstacle
+        page.select_option("#mission-list", "idvd_obstacle")
+        page.click("#arm")
+        expect(page.locator("#command-status")).to_contain_text("Armed idvd_obstacle", timeout=180000)
+        page.click("[data-tab=telemetry]")
+        page.click("#takeoff")
+        expect(page.locator("#progress-text")).to_contain_text("plan time", timeout=180000)
+        page.evaluate("window.scrollTo(0, 0)")
+        page.wait_for_timeout(700)       # mid-manoeuvre: the track is on its way round the obstacle
+        page.screenshot(path=str(args.out / "console_idvd.png"))
+        docs = browser.new_page(viewport={"width": 1280, "height": 800})
+        docs.goto(url + "/docs")
+        expect(docs.locator(".swagger-ui .info .title")).to_be_visible(timeout=30000)
+        docs.screenshot(path=str(args.out / "docs_offline.png"))
     return _listed(args.out)
 
 
@@ -174,33 +187,24 @@ def _listed(out: Path) -> int:
 
 def fleet_shots(args) -> None:
     """Two vehicles flying the exchange (console_fleet.png) and the 3D view with its DOP layer (view_dop.png)."""
-    from playwright.sync_api import expect, sync_playwright
+    from playwright.sync_api import expect
 
-    with tempfile.TemporaryDirectory(prefix="qball-shots-fleet-") as tmp:
-        state, url, stop = start_server(Path(tmp), vehicles=2)
-        try:
-            with sync_playwright() as p:
-                browser = p.chromium.launch(executable_path=args.chromium, args=ARGS)
-                page = browser.new_page(viewport={"width": 1280, "height": 800})
-                operator_login(page, url)
-                page.select_option("#mission-list", "idvd_exchange")
-                page.click("#arm")
-                expect(page.locator("#command-status")).to_contain_text("Armed idvd_exchange on", timeout=180000)
-                page.click("#takeoff")
-                page.select_option("#vehicle-select", "qb2")
-                expect(page.locator("#vehicle-kind")).to_contain_text("qb2:")
-                page.click("#takeoff")
-                expect(page.locator("#progress-text")).to_contain_text("plan time", timeout=180000)
-                page.wait_for_function("Number(document.querySelector('#separation').dataset.nowM) < 1.6", timeout=120000)
-                page.screenshot(path=str(args.out / "console_fleet.png"))
-                state.view.server.gui.main_panel.expand()     # minimised at start; open here to show the legend
-                view = browser.new_page(viewport={"width": 1280, "height": 800})
-                view.goto(f"http://127.0.0.1:{state.view.port}/")
-                view.wait_for_timeout(25000)         # the scene streams in and fades up (slowly in software WebGL)
-                view.screenshot(path=str(args.out / "view_dop.png"))
-                browser.close()
-        finally:
-            stop()
+    with console_page(args, "qball-shots-fleet-", vehicles=2) as (state, url, browser, page):
+        page.select_option("#mission-list", "idvd_exchange")
+        page.click("#arm")
+        expect(page.locator("#command-status")).to_contain_text("Armed idvd_exchange on", timeout=180000)
+        page.click("#takeoff")
+        page.select_option("#vehicle-select", "qb2")
+        expect(page.locator("#vehicle-kind")).to_contain_text("qb2:")
+        page.click("#takeoff")
+        expect(page.locator("#progress-text")).to_contain_text("plan time", timeout=180000)
+        page.wait_for_function("Number(document.querySelector('#separation').dataset.nowM) < 1.6", timeout=120000)
+        page.screenshot(path=str(args.out / "console_fleet.png"))
+        state.view.server.gui.main_panel.expand()     # minimised at start; open here to show the legend
+        view = browser.new_page(viewport={"width": 1280, "height": 800})
+        view.goto(f"http://127.0.0.1:{state.view.port}/")
+        view.wait_for_timeout(25000)         # the scene streams in and fades up (slowly in software WebGL)
+        view.screenshot(path=str(args.out / "view_dop.png"))
 
 
 if __name__ == "__main__":

@@ -25,3 +25,21 @@ def hover_u(p):
 def airborne(p):
     """At rest 1 m above the floor with the motors spun up to hover."""
     return initial_state(p, position=(0.0, 0.0, 1.0), motors=hover_u(p) - p[L.PWM_MIN])
+
+
+def link_layout_file(path, **timing):
+    """The thesis link layout with some of its timing changed (seconds), written to path (a YAML file)."""
+    import yaml
+    from backend.link.layout import load_link_config
+    d = load_link_config().model_dump()
+    d["timing"].update(timing)
+    path.write_text(yaml.safe_dump(d))
+    return path
+
+
+def command(codec, **fields):
+    """A link message vector (codec: a MessageCodec) with the named fields set, every other field zero."""
+    v = np.zeros(codec.n)
+    for k, x in fields.items():
+        v[codec.index[k]] = x
+    return v

@@ -6,7 +6,6 @@ import subprocess
 import sys
 import threading
 
-import numpy as np
 import pytest
 
 from backend.cli import main
@@ -18,6 +17,8 @@ from sim.config import ConfigError
 from sim.flight import LOG_COLUMNS
 from sim.guidance import waypoints as W
 
+from conftest import command
+
 WAIT_S = 15.0
 COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
 
@@ -25,13 +26,6 @@ COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
 @pytest.fixture(scope="module")
 def link():
     return load_link_config()
-
-
-def command(codec, **fields):
-    v = np.zeros(codec.n)
-    for k, x in fields.items():
-        v[codec.index[k]] = x
-    return v
 
 
 def test_throttle_reaches_the_vehicle_only_when_the_station_flies(link):

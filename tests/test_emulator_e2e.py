@@ -37,15 +37,15 @@ import sys
 
 import numpy as np
 import pytest
-import yaml
 
 from backend.link.compare import by_segment, transitions
-from backend.link.layout import load_link_config
 from backend.link.pacing import PacedLoop
 from backend.link.vehicle import LinkVehicle
 from sim.mission import load_waypoint_mission
 from sim.recording import read_recording
 from sim.scenario import fly_mission
+
+from conftest import link_layout_file
 
 pytestmark = pytest.mark.e2e       # the station and `qball emulate` as separate processes
 
@@ -57,11 +57,7 @@ WAIT_S = 60.0          # emulator start-up (imports, compiled code) on a loaded 
 @pytest.fixture(scope="module")
 def flown(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("e2e")
-    d = load_link_config().model_dump()
-    d["timing"]["watchdog_s"] = 40.0
-    d["timing"]["loop_max_lag_s"] = 2.0
-    layout = tmp / "link.yaml"
-    layout.write_text(yaml.safe_dump(d))
+    layout = link_layout_file(tmp / "link.yaml", watchdog_s=40.0, loop_max_lag_s=2.0)
     mission = load_waypoint_mission("scenario1")
     v = LinkVehicle("server", "tcpip://127.0.0.1:0", link=layout, waypoints=mission.waypoint_list(),
                     rate_factor=RATE_FACTOR, record_path=tmp / "station.csv")

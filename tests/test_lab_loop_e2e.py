@@ -12,23 +12,26 @@ raised to 5 s of flight time and the station's motion-capture timeout to 2 s (0.
 (a starved thread) does not fake a loss; the vehicle keeps its own 0.5 s.
 """
 import json
+import os
 import socket
 import subprocess
 import sys
 
 import numpy as np
 import pytest
-import yaml
 
-from backend.link.layout import load_link_config
+from backend import deadlines
 from backend.link.pacing import PacedLoop
+from backend.settings import load_settings
 from backend.link.vehicle import LinkVehicle
 from backend.natnet.client import NatNetClient
 from backend.natnet.config import load_natnet_config
 from sim.guidance import waypoints as W
-from sim.mission import load_waypoint_mission
+from sim.mission import FLY_THROTTLE, load_waypoint_mission
 from sim.recording import read_recording
 from sim.scenario import mission_metrics
+
+from conftest import link_layout_file
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 RATE_FACTOR = 1.0
@@ -45,11 +48,7 @@ def free_udp_port() -> int:
 @pytest.fixture(scope="module")
 def flown(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("lab")
-    d = load_link_config().model_dump()
-    d["timing"]["watchdog_s"] = 5.0
-    d["timing"]["loop_max_lag_s"] = 2.0
-    layout = tmp / "link.yaml"
-    layout.write_text(yaml.safe_dump(d))
+    layout = link_layout_file(tmp / "link.yaml", watchdog_s=5.0, loop_max_lag_s=2.0)
     mission = load_waypoint_mission("scenario1")
     natnet_port = free_udp_port()
     mocap = NatNetClient("127.0.0.1", load_natnet_config(), natnet_port)
@@ -67,13 +66,19 @@ def flown(tmp_path_factory):
             v.health()
         loop = PacedLoop(v.dt / RATE_FACTOR, v.link.timing.loop_max_lag_s)
         last = len(mission.waypoints) - 1
-        for k in range(int(round((mission.duration_s + EXTRA_S) / v.dt))):
-            loop.begin()
-            v.set_input("throttle", 0.6 if k * v.dt >= mission.throttle_up_s else 0.0)
-            v.tick()
-            loop.end()
-            if v.state == W.ST_CONT_HOVER and v.fm[W.FM_WP] == last:
-                break
+        # this thread is the station's loop: real-time where permitted, as `qball serve` runs it
+        # (backend/deadlines.py), so a loaded machine delays its ticks no more than the station's
+        deadlines.raise_priority(load_settings().loop_realtime_priority)
+        try:
+            for k in range(int(round((mission.duration_s + EXTRA_S) / v.dt))):
+                loop.begin()
+                v.set_input("throttle", FLY_THROTTLE if k * v.dt >= mission.throttle_up_s else 0.0)
+                v.tick()
+                loop.end()
+                if v.state == W.ST_CONT_HOVER and v.fm[W.FM_WP] == last:
+                    break
+        finally:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
         health = v.health()
     finally:
         emu.send_signal(subprocess.signal.SIGINT)

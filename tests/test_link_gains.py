@@ -3,7 +3,6 @@
 station sends up (not its own tracker)."""
 import math
 
-import numpy as np
 import pytest
 import yaml
 
@@ -13,19 +12,14 @@ from sim.config import ConfigError
 from sim.flight import LOG_COLUMNS
 from sim.guidance import waypoints as W
 
+from conftest import command
+
 COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
 
 
 @pytest.fixture(scope="module")
 def gains_link():
     return load_link_config(LINK_DIR / "thesis_gains.yaml")
-
-
-def command(codec, **fields):
-    v = np.zeros(codec.n)
-    for k, x in fields.items():
-        v[codec.index[k]] = x
-    return v
 
 
 def test_the_gains_layout_extends_the_thesis_layout(gains_link):
