@@ -5,7 +5,7 @@ from pathlib import Path
 
 from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
@@ -13,6 +13,7 @@ from starlette.routing import Match
 from backend.api import console, docs, fleet, missions, params, recordings, system, telemetry, vehicle
 from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
 from backend.guard import Guard
+from backend.lanes import ClientGone
 from backend.state import ServerState
 from sim.config import ConfigError
 
@@ -77,6 +78,10 @@ def create_app(state: ServerState) -> FastAPI:
                     e["msg"] = str(why)       # the rule in words, not the regular expression
             errors.append(e)
         return JSONResponse({"detail": errors}, status_code=422)
+
+    @app.exception_handler(ClientGone)
+    async def client_gone(_request, _exc: ClientGone):
+        return Response(status_code=499)      # nobody reads it: the client closed its connection
 
     @app.exception_handler(ConfigError)
     async def config_error(_request, exc: ConfigError):

@@ -102,12 +102,12 @@ AUTH_RESPONSES = {401: {"description": "no operator token"}, 403: {"description"
 CONTROL_RESPONSES = {**AUTH_RESPONSES, 409: {"description": "another operator holds control, or none does"}}
 
 
-def require_token(request: Request, authorization: str | None = Header(None)) -> None:
-    """Dependency: the operator token."""
+async def require_token(request: Request, authorization: str | None = Header(None)) -> None:
+    """Dependency: the operator token (async: on the event loop, no thread needed; see backend/heavy.py)."""
     request.app.state.qball.authority.check_token(authorization)
 
 
-def require_control(request: Request, authorization: str | None = Header(None),
+async def require_control(request: Request, authorization: str | None = Header(None),
                     x_control_lease: str | None = Header(None)) -> Lease:
     """Dependency: the operator token and the control lease."""
     auth: ControlAuthority = request.app.state.qball.authority

@@ -86,6 +86,8 @@ class ServerSettings(_Strict):
                                           "null: Python's own schedule")
     min_free_bytes: int = Field(50_000_000, ge=0, description="arm refuses when the recordings folder has "
                                                               "less free space than this")
+    heavy_requests_max: int = Field(4, ge=1, le=64, description="recording plots, MCAP exports and CSV "
+                                    "downloads served at once; past it a 503 (backend/heavy.py)")
 
 
     @model_validator(mode="after")

@@ -7,6 +7,7 @@ operator_token: null        # null: a token is generated at start and printed on
 telemetry_rate_hz: 50       # WebSocket telemetry per client
 control_lease_s: 60         # an operator's control lapses after this long without a command or heartbeat
 analysis_workers: 2         # worker processes for planning, DOP, diagnosis, recording plots (never the loop's)
+heavy_requests_max: 4       # recording plots, MCAP exports, CSV downloads at once; more: 503 (backend/heavy.py)
 analysis_nice: 10           # their CPU priority below the loop's process (os.nice)
 loop_realtime_priority: 10  # the vehicle loops run real-time (SCHED_FIFO) where permitted; null: normal
 full_gc_every_s: 120        # Python's full garbage collection: at most this often, between two ticks

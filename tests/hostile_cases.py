@@ -200,3 +200,15 @@ def detail_text(r) -> str:
         return json.dumps(r.json()["detail"])
     except (ValueError, KeyError):
         return r.text
+
+
+@functools.lru_cache(maxsize=None)
+def many_errors_yaml(size_bytes: int = 12_000) -> bytes:
+    """A YAML mission of about size_bytes whose every waypoint value is wrong: three errors per 30-byte line
+    (issue 21: 6 KB with 750 errors held the server 41.6 s, 12 KB 141 s, while each error re-parsed the document)."""
+    lines = ["name: many-errors", "waypoints:"]
+    k = 0
+    while sum(len(s) + 1 for s in lines) < size_bytes:
+        lines.append(f"- {{x_m: a{k}, y_m: b, height_m: c}}")
+        k += 1
+    return ("\n".join(lines) + "\n").encode()

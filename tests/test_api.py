@@ -137,8 +137,8 @@ def test_presets_save_and_load(client):
 
 
 def test_unknown_recording_and_traversal_are_404(client):
-    assert client.get("/api/recordings/nosuch.csv").status_code == 404
-    assert client.get("/api/recordings/..%2F..%2Fetc%2Fpasswd").status_code == 404
+    assert client.get("/api/recordings/nosuch.csv", headers=auth()).status_code == 404
+    assert client.get("/api/recordings/..%2F..%2Fetc%2Fpasswd", headers=auth()).status_code == 404
 
 
 def test_arm_unknown_mission(client):
@@ -167,7 +167,7 @@ def test_fly_scenario1_over_the_api_and_download_the_recording(tmp_path):
             assert c.post("/api/vehicle/land", headers=h).status_code == 200
             wait_for(lambda: c.get("/api/status").json()["telemetry"]["fsm_state"] == 6, timeout=120)
             wait_for(lambda: not any(x["recording_now"] for x in c.get("/api/recordings").json()), timeout=60)
-            r = c.get(f"/api/recordings/{name}")
+            r = c.get(f"/api/recordings/{name}", headers=h)
             # recorded compressed as it flies (backend/recorder.py)
             assert name.endswith(".csv.gz")
             assert r.status_code == 200 and r.headers["content-type"].startswith("application/gzip")

@@ -69,7 +69,10 @@ def test_recordings_plot_download_and_mcap_also_once_archived(app):
 
     s, c = app
     write_recording(s.recordings_dir / "20240101-000000_hover.csv", flight())
-    r = c.get("/api/recordings/20240101-000000_hover.csv/plot", params={"points": 100})
+    # heavy requests need the operator token (issue 21: unauthenticated plots starved Land)
+    for heavy in ("", "/plot", "/mcap"):
+        assert c.get(f"/api/recordings/20240101-000000_hover.csv{heavy}").status_code == 401
+    r = c.get("/api/recordings/20240101-000000_hover.csv/plot", params={"points": 100}, headers=auth())
     assert r.status_code == 200
     d = r.json()
     assert len(d["series"]["t"]) == 100 and d["summary"]["samples"] == 600 and d["meta"]["mission"] == "hover"
@@ -80,16 +83,16 @@ def test_recordings_plot_download_and_mcap_also_once_archived(app):
     listed = c.get("/api/recordings").json()
     assert [(x["name"], x["compressed"]) for x in listed] == [("20240101-000000_hover.csv.gz", True)]
     # the name the arm response gave (.csv) still downloads, plots and exports
-    r = c.get("/api/recordings/20240101-000000_hover.csv")
+    r = c.get("/api/recordings/20240101-000000_hover.csv", headers=auth())
     assert r.status_code == 200 and r.content[:2] == b"\x1f\x8b"
-    assert c.get("/api/recordings/20240101-000000_hover.csv/plot").status_code == 200
-    m = c.get("/api/recordings/20240101-000000_hover.csv.gz/mcap")
+    assert c.get("/api/recordings/20240101-000000_hover.csv/plot", headers=auth()).status_code == 200
+    m = c.get("/api/recordings/20240101-000000_hover.csv.gz/mcap", headers=auth())
     assert m.status_code == 200 and m.content[:8] == b"\x89MCAP0\r\n"
     assert 'filename="20240101-000000_hover.mcap"' in m.headers["content-disposition"]
-    assert c.get("/api/recordings/nosuch.csv/plot").status_code == 404
-    assert c.get("/api/recordings/..%2Fx.csv/mcap").status_code == 404
+    assert c.get("/api/recordings/nosuch.csv/plot", headers=auth()).status_code == 404
+    assert c.get("/api/recordings/..%2Fx.csv/mcap", headers=auth()).status_code == 404
     (s.recordings_dir / "bad.csv").write_text("t,pwm1\n0,1\n")
-    r = c.get("/api/recordings/bad.csv/plot")
+    r = c.get("/api/recordings/bad.csv/plot", headers=auth())
     assert r.status_code == 422 and "missing required column" in r.json()["detail"] and str(s.recordings_dir) not in r.text
 
 

@@ -145,7 +145,7 @@ def test_a_symlink_in_the_recordings_folder_is_never_served(client, state, tmp_p
     secret = tmp_path / "secret.csv"
     secret.write_text("t,pwm1\n0,1\n")
     (state.recordings_dir / "leak.csv").symlink_to(secret)
-    assert client.get("/api/recordings/leak.csv").status_code == 404
+    assert client.get("/api/recordings/leak.csv", headers=auth()).status_code == 404
     assert "leak.csv" not in [x["name"] for x in client.get("/api/recordings").json()]
     r = client.post("/api/diagnose", params={"recording": "leak.csv"}, headers=auth())
     assert r.status_code == 404

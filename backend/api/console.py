@@ -10,10 +10,10 @@ from typing import Literal
 
 import numpy as np
 import yaml
-from fastapi import APIRouter, BackgroundTasks, Depends, HTTPException, Query, Request
+from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import FileResponse, JSONResponse
 
-from backend import analysis
+from backend import analysis, lanes
 from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
 from backend.api.missions import mission_or_422
 from backend.api.recordings import recording_path
@@ -120,14 +120,18 @@ def mission_overview(state: ServerState = Depends(get_state)):
 
 
 # ---------------------------------------------------------------- recording browser
-@router.get("/api/recordings/{name}/plot", responses={404: {"description": "no such recording"},
-                                                      409: {"description": "still being written"},
-                                                      422: {"description": "not a readable recording"}})
-def recording_plot(name: str, points: int = Query(1500, ge=50, le=MAX_PLOT_POINTS),
-                   state: ServerState = Depends(get_state)):
+HEAVY = {**AUTH_RESPONSES, 503: {"description": "as many heavy requests as the station serves at once: retry"}}
+
+
+@router.get("/api/recordings/{name}/plot", dependencies=[Depends(require_token)],
+            responses={404: {"description": "no such recording"}, 409: {"description": "still being written"},
+                       422: {"description": "not a readable recording"}, **HEAVY})
+async def recording_plot(request: Request, name: str, points: int = Query(1500, ge=50, le=MAX_PLOT_POINTS),
+                         state: ServerState = Depends(get_state)):
     """A recording decimated for plotting: the signals of the console's charts, metadata and a summary.
 
-    Read in a worker process (a long flight is seconds of parsing): never beside the control loop."""
+    Read in a worker process (a long flight is seconds of parsing): never beside the control loop; a heavy
+    request (backend/lanes.py): operator token, bounded in number, cancelled if the client leaves, cached."""
     f = recording_path(state, name)
     if f.name in state.active_recordings():
         raise HTTPException(409, f"recording '{name}' is still being written: plot it once the flight has ended")
@@ -136,10 +140,14 @@ def recording_plot(name: str, points: int = Query(1500, ge=50, le=MAX_PLOT_POINT
     with _plot_lock:
         if key in _plot_cache:
             return _plot_cache[key]
+    gate = lanes.heavy_gate(state)
+    gate.enter()
     try:
-        out = analysis.submit(state.settings, analysis.plot_job, str(f), points).result()
+        out = await lanes.in_worker(request, analysis.submit(state.settings, analysis.plot_job, str(f), points))
     except RecordingError as e:
         raise HTTPException(422, str(e).replace(str(f), f.name)) from None
+    finally:
+        gate.leave()
     with _plot_lock:
         if len(_plot_cache) > 16:
             _plot_cache.clear()
@@ -147,24 +155,31 @@ def recording_plot(name: str, points: int = Query(1500, ge=50, le=MAX_PLOT_POINT
     return out
 
 
-@router.get("/api/recordings/{name}/mcap", response_class=FileResponse,
-            responses={404: {"description": "no such recording"}, 422: {"description": "not a readable recording"}})
-def recording_mcap(name: str, background: BackgroundTasks, rate_hz: float | None = Query(None, gt=0, le=1000),
-                   state: ServerState = Depends(get_state)):
+@router.get("/api/recordings/{name}/mcap", response_class=FileResponse, dependencies=[Depends(require_token)],
+            responses={404: {"description": "no such recording"}, 422: {"description": "not a readable recording"},
+                       **HEAVY})
+async def recording_mcap(request: Request, name: str, rate_hz: float | None = Query(None, gt=0, le=1000),
+                         state: ServerState = Depends(get_state)):
     """The recording as MCAP (Foxglove): pose, transform, commands, PWM and battery as typed messages.
 
-    Converted in a worker process (backend/analysis.py)."""
+    Converted in a worker process (backend/analysis.py), then streamed from its file; a heavy request
+    (backend/lanes.py) until the last byte is sent."""
     f = recording_path(state, name)
+    gate = lanes.heavy_gate(state)
+    gate.enter()
     tmp = tempfile.NamedTemporaryFile(delete=False, suffix=".mcap", prefix="export-")
     tmp.close()
     try:
-        analysis.submit(state.settings, analysis.mcap_job, str(f), tmp.name, rate_hz).result()
-    except RecordingError as e:
+        await lanes.in_worker(request, analysis.submit(state.settings, analysis.mcap_job, str(f), tmp.name, rate_hz))
+    except BaseException as e:
         Path(tmp.name).unlink(missing_ok=True)
-        raise HTTPException(422, str(e).replace(str(f), f.name)) from None
-    background.add_task(Path(tmp.name).unlink, missing_ok=True)
+        gate.leave()
+        if isinstance(e, RecordingError):
+            raise HTTPException(422, str(e).replace(str(f), f.name)) from None
+        raise
     stem = f.name.removesuffix(".gz").removesuffix(".csv")
-    return FileResponse(tmp.name, media_type="application/octet-stream", filename=stem + ".mcap")
+    return lanes.HeldFileResponse(tmp.name, gate, remove=True, media_type="application/octet-stream",
+                                  filename=stem + ".mcap")
 
 
 # ---------------------------------------------------------------- QGroundControl plans
@@ -196,18 +211,22 @@ async def import_plan(request: Request, name: str = Query(..., min_length=1, max
                       duration_s: float | None = Query(None, gt=0, le=3600),
                       state: ServerState = Depends(get_state)):
     """Store a QGroundControl .plan (local frame) as a waypoint mission, with the lab's rules applied."""
-    from backend.formats.qgc_plan import PlanError, parse_plan_text, plan_to_mission
-
     body = await request.body()
+    m = await lanes.validate(state, _plan_mission, body, name, duration_s, state)     # CPU work: off the event loop
+    state.missions.save(m.name, m.model_dump(mode="json"))
+    return {"stored": m.name, "kind": m.kind, "waypoints": len(m.waypoints)}
+
+
+def _plan_mission(body: bytes, name: str, duration_s: float | None, state: ServerState):
+    """A QGroundControl .plan body as a validated waypoint mission, or a 422 naming the item and field."""
+    from backend.formats.qgc_plan import PlanError, parse_plan_text, plan_to_mission
     try:
         check_name(name, "name")
         plan = parse_plan_text(body.decode("utf-8", errors="replace"), "plan")
         doc = plan_to_mission(plan, name, duration_s)
     except (PlanError, ValueError) as e:
         raise HTTPException(422, [{"loc": ["body"], "msg": str(e), "type": "value_error"}]) from None
-    m = mission_or_422(doc, state)
-    state.missions.save(m.name, m.model_dump(mode="json"))
-    return {"stored": m.name, "kind": m.kind, "waypoints": len(m.waypoints)}
+    return mission_or_422(doc, state)
 
 
 @router.get("/api/console/config")

@@ -13,7 +13,9 @@ VEHICLE_NAME_MAX = 32
 VEHICLE_RESPONSES = {404: {"description": "no such vehicle (GET /api/fleet lists them)"}}
 
 
-def get_state(conn: HTTPConnection) -> ServerState:
+async def get_state(conn: HTTPConnection) -> ServerState:
+    # async (like every dependency here): it runs on the event loop, never waiting for a thread of anyio's
+    # shared pool, so Land and Abort (async routes) need no thread at all (backend/heavy.py)
     state: ServerState = conn.app.state.qball
     name = conn.query_params.get("vehicle")
     try:
@@ -25,7 +27,7 @@ def get_state(conn: HTTPConnection) -> ServerState:
         raise HTTPException(404, why) from None
 
 
-def vehicle_query(vehicle: str | None = Query(None, min_length=1, max_length=VEHICLE_NAME_MAX,
+async def vehicle_query(vehicle: str | None = Query(None, min_length=1, max_length=VEHICLE_NAME_MAX,
                                               description="the vehicle (GET /api/fleet); default the first")) -> None:
     """Documents `?vehicle=`; get_state reads it."""
 

@@ -11,6 +11,7 @@ import json
 
 from fastapi import APIRouter, Depends, HTTPException, Path as PathParam, Request
 
+from backend import lanes
 from backend.api.deps import get_state
 from backend.guard import MAX_BODY_BYTES, too_deep
 from backend.security import AUTH_RESPONSES, require_token
@@ -51,14 +52,24 @@ def _body_error(msg: str) -> HTTPException:
     return HTTPException(422, [{"loc": ["body"], "msg": msg, "type": "value_error"}])
 
 
-async def parse_document(request: Request):
-    """(document, YAML text or None): the body as JSON, or as YAML for a YAML content type."""
+async def read_body(request: Request) -> tuple[bytes, str]:
+    """(body, content type): the request's bytes, bounded; nothing parsed (that is CPU work: parse_body)."""
     body = await request.body()
     if len(body) > MAX_MISSION_BYTES:
         raise HTTPException(413, f"mission larger than {MAX_MISSION_BYTES} bytes")
+    return body, request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
+
+
+async def parse_document(request: Request, state: ServerState):
+    """(document, YAML text or None), parsed on the validation lane (backend/lanes.py)."""
+    body, ctype = await read_body(request)
+    return await lanes.validate(state, parse_body, body, ctype)
+
+
+def parse_body(body: bytes, ctype: str):
+    """(document, YAML text or None): the body as JSON, or as YAML for a YAML content type."""
     if not body.strip():
         raise _body_error("empty body: send a mission as JSON or YAML")
-    ctype = request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
     if ctype in YAML_TYPES:
         try:
             return loads(body, "body", max_bytes=MAX_MISSION_BYTES), body
@@ -77,27 +88,65 @@ async def parse_document(request: Request):
         raise _body_error("JSON nested too deeply") from None
 
 
-def _yaml_line(text: bytes | None, loc: list) -> int | None:
-    """The line of the YAML node at loc (a pydantic error location), or of its nearest existing parent."""
-    if text is None:
-        return None
-    try:
+MAX_REPORTED_ERRORS = 50     # a refusal lists at most this many problems, then says how many more
+
+
+class YamlLines:
+    """Lines of the YAML nodes at pydantic error locations: the document is composed once, on first use,
+    and each location is a walk down its path (linear in the document overall, whatever the error count;
+    issue 21: re-composing it per error took 141 s for 12 KB)."""
+
+    def __init__(self, text: bytes | None):
+        self.text = text
+        self._root = None
+        self._composed = False
+
+    def _tree(self):
+        if not self._composed:
+            self._composed = True
+            try:
+                import yaml
+                self._root = yaml.compose(self.text.decode("utf-8"), Loader=yaml.SafeLoader)   # passed the bounded loader
+            except Exception:  # noqa: BLE001 - a line number is a courtesy; the error stands without it
+                self._root = None
+        return self._root
+
+    def line(self, loc: list) -> int | None:
+        """The line of the node at loc, or of its nearest existing parent; None without YAML text."""
+        if self.text is None:
+            return None
         import yaml
-        node = yaml.compose(text.decode("utf-8"), Loader=yaml.SafeLoader)   # text passed the bounded loader
-    except Exception:  # noqa: BLE001 - a line number is a courtesy; the error stands without it
-        return None
-    line = node.start_mark.line + 1 if node is not None else None
-    for part in loc:
-        if isinstance(node, yaml.MappingNode):
-            node = next((v for k, v in node.value if getattr(k, "value", None) == str(part)), None)
-        elif isinstance(node, yaml.SequenceNode) and isinstance(part, int) and 0 <= part < len(node.value):
-            node = node.value[part]
-        else:
-            node = None
-        if node is None:
-            break
-        line = node.start_mark.line + 1
-    return line
+        node = self._tree()
+        line = node.start_mark.line + 1 if node is not None else None
+        for part in loc:
+            if isinstance(node, yaml.MappingNode):
+                node = next((v for k, v in node.value if getattr(k, "value", None) == str(part)), None)
+            elif isinstance(node, yaml.SequenceNode) and isinstance(part, int) and 0 <= part < len(node.value):
+                node = node.value[part]
+            else:
+                node = None
+            if node is None:
+                break
+            line = node.start_mark.line + 1
+        return line
+
+
+def _yaml_line(text: bytes | None, loc: list) -> int | None:
+    """The line of the YAML node at loc (one lookup; for many, one YamlLines)."""
+    return YamlLines(text).line(loc)
+
+
+def refusal(errors: list[dict], yaml_text: bytes | None = None) -> list[dict]:
+    """A refusal's entries: at most MAX_REPORTED_ERRORS, each with its YAML line, then one saying how many more."""
+    lines = YamlLines(yaml_text)
+    out = []
+    for x in errors[:MAX_REPORTED_ERRORS]:
+        line = lines.line(x["loc"])
+        out.append({**x, "msg": f"line {line}: {x['msg']}" if line else x["msg"]})
+    if len(errors) > MAX_REPORTED_ERRORS:
+        out.append({"loc": ["body"], "msg": f"and {len(errors) - MAX_REPORTED_ERRORS} more problems "
+                    f"(the first {MAX_REPORTED_ERRORS} are listed)", "type": "value_error"})
+    return out
 
 
 def mission_or_422(data, state: ServerState, yaml_text: bytes | None = None):
@@ -106,11 +155,18 @@ def mission_or_422(data, state: ServerState, yaml_text: bytes | None = None):
         return validate_mission(data, state.settings.flyable_zone, state.fsm, gains=state.session.gains,
                                 sim=state.sim, rules=state.settings.interlocks)
     except MissionRejected as e:
-        errors = []
-        for x in e.errors:
-            line = _yaml_line(yaml_text, x["loc"])
-            errors.append({**x, "msg": f"line {line}: {x['msg']}" if line else x["msg"]})
-        raise HTTPException(422, errors) from None
+        raise HTTPException(422, refusal(e.errors, yaml_text)) from None
+
+
+def _parse_and_validate(body: bytes, ctype: str, state: ServerState):
+    data, text = parse_body(body, ctype)
+    return mission_or_422(data, state, text)
+
+
+async def read_mission(request: Request, state: ServerState):
+    """The request's mission, parsed and validated on the validation lane (backend/lanes.py), or a 4xx."""
+    body, ctype = await read_body(request)
+    return await lanes.validate(state, _parse_and_validate, body, ctype, state)
 
 
 def builtin_missions() -> set[str]:
@@ -123,8 +179,7 @@ def builtin_missions() -> set[str]:
                         **REFUSALS, **STORAGE_RESPONSES})
 async def upload(request: Request, state: ServerState = Depends(get_state)):
     """Store a mission (waypoints with height, heading, wait time; or an IDVD goal with obstacles)."""
-    data, text = await parse_document(request)
-    m = mission_or_422(data, state, text)
+    m = await read_mission(request, state)
     if m.name in builtin_missions():
         raise HTTPException(409, f"'{m.name}' is a built-in mission and cannot be overwritten: "
                                  "upload it under another name")

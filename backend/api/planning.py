@@ -14,7 +14,7 @@ from fastapi import APIRouter, Depends, HTTPException, Request
 
 from backend import analysis
 from backend.api.deps import get_state
-from backend.api.missions import REFUSALS, UPLOAD_DOC, mission_or_422, parse_document
+from backend.api.missions import REFUSALS, UPLOAD_DOC, read_mission
 from backend.security import AUTH_RESPONSES, require_token
 from backend.state import ServerState
 
@@ -42,8 +42,7 @@ def _show(m, result, state: ServerState) -> dict:
              responses={**AUTH_RESPONSES, **REFUSALS, 429: {"description": "a plan is being computed; retry"}})
 async def preview(request: Request, state: ServerState = Depends(get_state)):
     """Plan an IDVD mission (JSON or YAML body): the report (cost terms, margins, feasible, why not) and the path."""
-    data, text = await parse_document(request)
-    m = mission_or_422(data, state, text)
+    m = await read_mission(request, state)
     if m.kind != "idvd":
         raise HTTPException(422, [{"loc": ["kind"], "msg": "the planner takes kind: idvd", "type": "value_error"}])
     if not _BUSY.acquire(blocking=False):

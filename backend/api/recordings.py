@@ -8,7 +8,9 @@ from __future__ import annotations
 from fastapi import APIRouter, Depends, HTTPException
 from fastapi.responses import FileResponse
 
+from backend import lanes
 from backend.api.deps import get_state
+from backend.security import AUTH_RESPONSES, require_token
 from backend.archive import is_recording_name, list_recordings as _files, resolve
 from backend.state import ServerState
 from backend.store import NAME_RE
@@ -40,11 +42,16 @@ def list_recordings(state: ServerState = Depends(get_state)):
     return out
 
 
-@router.get("/{name}", response_class=FileResponse, responses={404: {"description": "no such recording"}})
-def download(name: str, state: ServerState = Depends(get_state)):
+@router.get("/{name}", response_class=FileResponse, dependencies=[Depends(require_token)],
+            responses={404: {"description": "no such recording"}, **AUTH_RESPONSES,
+                       503: {"description": "as many heavy requests as the station serves at once: retry"}})
+async def download(name: str, state: ServerState = Depends(get_state)):
+    """The recording's file, streamed; a heavy request (backend/lanes.py: operator token, bounded in number)."""
     f = recording_path(state, name)
     gz = f.name.endswith(".gz")
-    return FileResponse(f, media_type="application/gzip" if gz else "text/csv", filename=f.name)
+    gate = lanes.heavy_gate(state)
+    gate.enter()
+    return lanes.HeldFileResponse(f, gate, media_type="application/gzip" if gz else "text/csv", filename=f.name)
 
 
 stored_recording = recording_path      # the name the diagnosis API uses

@@ -11,7 +11,7 @@ from typing import Literal
 from fastapi import APIRouter, Depends, HTTPException
 from pydantic import BaseModel, Field
 
-from backend import interlocks
+from backend import interlocks, lanes
 from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
 from backend.security import AUTH_RESPONSES, CONTROL_RESPONSES, require_control, require_token
 from backend.session import StorageError
@@ -117,16 +117,19 @@ def start(state: ServerState = Depends(get_state)):
 
 
 @safety_router.post("/land")
-def land(state: ServerState = Depends(get_state)):
-    """Land where the vehicle is (operator token; no lease needed)."""
-    state.session.set_input("land", 1)
+async def land(state: ServerState = Depends(get_state)):
+    """Land where the vehicle is (operator token; no lease needed).
+
+    Async, with async dependencies, on a lane of its own (backend/lanes.py): never queued behind plots,
+    exports, uploads or validations."""
+    await lanes.safety(state.session.set_input, "land", 1)
     return {"land": True}
 
 
 @safety_router.post("/abort")
-def abort(state: ServerState = Depends(get_state)):
-    """Motors off now (operator token; no lease needed)."""
-    state.session.set_input("abort", 1)
+async def abort(state: ServerState = Depends(get_state)):
+    """Motors off now (operator token; no lease needed; on the safety lane, as Land)."""
+    await lanes.safety(state.session.set_input, "abort", 1)
     return {"abort": True}
 
 
