@@ -8,6 +8,13 @@ the cores: while one diagnosis ran on a thread, deadline misses went from 4 to
 it, else spawn: never a fork of the threaded server), each worker at a lower
 CPU priority (`analysis_nice`), so on a loaded machine the loop's process wins.
 
+No worker outlives the server (issue 21: after SIGTERM or kill -9 the forkserver and its workers, up to
+417 MB each, were re-parented to init): every worker, the re-planner and the job manager ask the kernel
+to kill them when their parent dies (`die_with_parent`, PR_SET_PDEATHSIG); their parent is the
+forkserver, which does the same at its start (backend/forkserver_guard.py) and is started from the
+server's main thread (`start`); `shutdown` (at exit, after SIGTERM or SIGINT) kills the workers, busy or
+not, rather than waiting for a diagnosis to finish.
+
 Progress and cancellation cross the process boundary through a manager dict
 per job (`JobChannel`): the worker writes its progress and reads the cancel
 flag at each progress step.  The functions run in the workers are the
@@ -17,9 +24,11 @@ from __future__ import annotations
 
 import atexit
 import concurrent.futures as cf
+import ctypes
 import functools
 import multiprocessing as mp
 import os
+import signal
 import threading
 from pathlib import Path
 
@@ -33,12 +42,48 @@ class JobCancelled(Exception):
     """Raised in a worker at its next progress step once the job is cancelled."""
 
 
+PR_SET_PDEATHSIG = 1               # linux/prctl.h
+
+
+def die_with_parent(sig: int = signal.SIGKILL) -> bool:
+    """Have the kernel send sig to this process when its parent (the thread that started it) ends; True if set.
+
+    Linux only (prctl); elsewhere nothing is set and False is returned.  A parent already gone (this
+    process re-parented before the call) exits now."""
+    parent = os.getppid()
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0) != 0:
+            return False
+    except (OSError, AttributeError):
+        return False
+    if os.getppid() != parent or parent == 1:
+        os._exit(1)
+    return True
+
+
 def _context():
     methods = mp.get_all_start_methods()
-    return mp.get_context("forkserver" if "forkserver" in methods else "spawn")
+    if "forkserver" not in methods:
+        return mp.get_context("spawn")
+    return mp.get_context("forkserver")
+
+
+def start() -> None:
+    """Start the forkserver now, from the calling thread, guarded to die with it (backend/forkserver_guard.py).
+
+    `qball serve` calls it from its main thread, which lives as long as the server (PR_SET_PDEATHSIG follows
+    the thread that started the process).  Not called, the forkserver starts unguarded with the first job
+    (as in tests, from whatever thread submits first: a guard there would die with that thread)."""
+    ctx = _context()
+    if ctx.get_start_method() == "forkserver":
+        from multiprocessing import forkserver
+        ctx.set_forkserver_preload(["__main__", "backend.forkserver_guard"])
+        forkserver.ensure_running()
 
 
 def _init_worker(nice: int) -> None:
+    die_with_parent()
     try:
         os.nice(nice)
     except (OSError, AttributeError):      # not permitted / not POSIX: run at the normal priority
@@ -84,7 +129,9 @@ def channel() -> "JobChannel":
     global _MANAGER
     with _LOCK:
         if _MANAGER is None:
-            _MANAGER = _context().Manager()
+            from multiprocessing.managers import SyncManager
+            _MANAGER = SyncManager(ctx=_context())
+            _MANAGER.start(die_with_parent)
         shared = _MANAGER.dict(progress=0.0, message="", cancel=False, running=False)
     return JobChannel(shared)
 
@@ -117,7 +164,10 @@ def shutdown() -> None:
     with _LOCK:
         for p in (_POOL, _REPLANNER):
             if p is not None:
+                workers = list((getattr(p, "_processes", None) or {}).values())
                 p.shutdown(wait=False, cancel_futures=True)
+                for w in workers:         # busy ones too: a diagnosis is not waited for
+                    w.kill()
         _POOL = _REPLANNER = None
         if _MANAGER is not None:
             _MANAGER.shutdown()

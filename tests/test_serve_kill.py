@@ -51,3 +51,104 @@ def test_kill_9_loses_at_most_one_second(tmp_path):
     rec = read_recording(tmp_path / "recordings" / name)
     assert rec["t"][-1] >= t_flight - 1.0 - 0.2       # at most the last second (+ the status request's age)
     assert rec["throttle_stick"].max() > 0.1          # the take-off is in the file
+
+
+# ---------------------------------------------------------------- no orphans (issue 21, item 5)
+def _descendants(pid: int) -> list[int]:
+    kids: dict[int, list[int]] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+            kids.setdefault(ppid, []).append(int(d))
+    out, todo = [], [pid]
+    while todo:
+        for c in kids.get(todo.pop(), []):
+            out.append(c)
+            todo.append(c)
+    return out
+
+
+def _parent(pid: int) -> int:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return int(f.read().rsplit(")", 1)[1].split()[1])
+    except (OSError, ValueError, IndexError):
+        return -1
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        with open(f"/proc/{pid}/cmdline") as f:
+            return f.read().replace("\0", " ")
+    except OSError:
+        return ""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL], ids=["SIGTERM", "SIGINT", "SIGKILL"])
+def test_no_worker_outlives_the_server(tmp_path, sig):
+    """The forkserver, the analysis workers, the re-planner and the job manager all go with the server."""
+    from test_console_api import flight
+    from sim.recording import write_recording
+
+    (tmp_path / "recordings").mkdir()
+    write_recording(tmp_path / "recordings" / "20240101-000000_hover.csv", flight())
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "backend.cli", "serve", "--no-view", "--port", str(port),
+                             "--data-dir", str(tmp_path), "--token", TOKEN],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    family: list[int] = []
+    try:
+        base = f"http://127.0.0.1:{port}"
+        end = time.monotonic() + 120
+        while time.monotonic() < end:
+            try:
+                if httpx.get(base + "/health", timeout=1).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            time.sleep(0.2)
+        h = {"Authorization": f"Bearer {TOKEN}"}
+        assert httpx.get(base + "/api/dop/map", params={"n": 10}, timeout=120).status_code == 200     # a pool worker
+        h["X-Control-Lease"] = httpx.post(base + "/api/control/acquire", json={"operator": "k"}, headers=h).json()["lease"]
+        # an IDVD mission: planned in the pool, and the re-planner (a process of its own) started
+        assert httpx.post(base + "/api/vehicle/arm", json={"mission": "idvd_obstacle"}, headers=h,
+                          timeout=120).status_code == 200
+        # a diagnosis: the job manager (progress and cancel) and a worker
+        assert httpx.post(base + "/api/diagnose", params={"recording": "20240101-000000_hover.csv"}, headers=h,
+                          timeout=60).status_code == 202
+        end = time.monotonic() + 60
+        while time.monotonic() < end:
+            family = _descendants(proc.pid)
+            # the forkserver is the server's child; what it forks carries its command line too
+            servers = [p for p in _descendants(proc.pid) if "multiprocessing.forkserver" in _cmdline(p)
+                       and _parent(p) == proc.pid]
+            forked = [p for s in servers for p in _descendants(s)]
+            if len(forked) >= 3:         # worker(s), re-planner, manager: forked by the forkserver
+                break
+            time.sleep(0.2)
+        assert servers and len(forked) >= 3, [(p, _cmdline(p)[:80]) for p in family]
+        os.kill(proc.pid, sig)
+        proc.wait(60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+    end = time.monotonic() + 30
+    while time.monotonic() < end and any(_alive(p) for p in family):
+        time.sleep(0.2)
+    left = [(p, _cmdline(p)[:100]) for p in family if _alive(p)]
+    for p, _ in left:
+        os.kill(p, signal.SIGKILL)
+    assert not left

@@ -187,8 +187,9 @@ def run(args) -> int:
         _check_port_free(s.host, s.viser_port, "3D view")
     from backend.api.diagnosis import clear_uploads
     clear_uploads(state)
-    from backend import deadlines
+    from backend import analysis, deadlines
     deadlines.apply_settings(state)
+    analysis.start()           # the workers' forkserver, from this (main) thread: it dies with the server
     state.start()
     from backend.archive import Archiver
     archiver = Archiver(state.recordings_dir, state.active_recordings).start()
