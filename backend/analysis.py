@@ -278,6 +278,13 @@ def plot_job(path: str, points: int) -> dict:
     return {"name": Path(path).name, "meta": rec.meta, "summary": summary, "series": series}
 
 
+def plot_json_job(path: str, points: int) -> bytes:
+    """plot_job's answer as JSON bytes: encoded here, so the server only sends them (encoding ~0.1-0.2 s of
+    a 4000-point plot would hold the server's event loop or its GIL)."""
+    import json
+    return json.dumps(plot_job(path, points), allow_nan=False, separators=(",", ":")).encode()
+
+
 def mcap_job(path: str, out: str, rate_hz: float | None) -> None:
     """A recording as MCAP (backend/formats/mcap_export.py) into `out`; RecordingError if unreadable."""
     from backend.formats.mcap_export import export_mcap

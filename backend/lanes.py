@@ -10,9 +10,11 @@ hostile YAML parsed on the event loop held every request 141 s.  So:
   threads nothing else uses.
 - **Heavy lane.**  Recording plots, MCAP exports and CSV downloads need the operator token and pass
   `HeavyGate` (`heavy_requests_max` at once; past it a 503 that says so, with Retry-After).  Their
-  worker jobs (backend/analysis.py) are awaited (`in_worker`), never waited for on a thread, and a
-  client that leaves cancels its job (a queued one never starts; a running one is finished and dropped,
-  a plot's result kept in its cache).
+  worker jobs (backend/analysis.py) are awaited (`heavy_job`), never waited for on a thread, and
+  their results come encoded (a plot as JSON bytes) or as a file streamed (`HeldFileResponse`).  A
+  client that leaves cancels its job: a queued one never starts; a running one (a worker cannot be
+  interrupted mid-read) ends unread, keeping its slot until then, so the gate bounds the workers'
+  heavy jobs too; a download stops sending.
 - **Validation lane.**  A mission's parse and validation (milliseconds for a station's missions, about
   0.1 s for the 12 KB hostile one; it stays in this process, as the worker pool may be busy with
   diagnoses for minutes) runs on `VALIDATION_THREADS` threads of its own, at most `VALIDATIONS_MAX`
@@ -25,6 +27,8 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures as cf
 import threading
+
+import anyio
 
 from pathlib import Path
 
@@ -87,19 +91,41 @@ async def _client_gone(request: Request) -> None:
             return
 
 
-async def in_worker(request: Request, fut: cf.Future):
-    """The result of a worker job, awaited on the event loop; ClientGone (job cancelled) if the client leaves."""
+async def heavy_job(request: Request, state, fn, *args, keep: bool = False, abandoned=None):
+    """fn(*args) in an analysis worker as a heavy request: through the gate, awaited on the event loop.
+
+    A client that leaves cancels the job (ClientGone): a queued job never starts; a running one keeps
+    its gate slot until it ends, so the gate bounds the workers' heavy jobs, not only the answers.
+    keep: on success the slot stays taken, for the response that streams the result (HeldFileResponse).
+    abandoned: called once a job whose client left is over (e.g. to remove the file it wrote)."""
+    from backend import analysis
+    gate = heavy_gate(state)
+    gate.enter()
+    fut = analysis.submit(state.settings, fn, *args)
     job = asyncio.wrap_future(fut)
     gone = asyncio.ensure_future(_client_gone(request))
+    held = True
     try:
         done, _ = await asyncio.wait({job, gone}, return_when=asyncio.FIRST_COMPLETED)
         if job in done:
-            return job.result()
-        fut.cancel()                    # queued: it never starts; running: it finishes, nobody waits for it
+            result = job.result()
+            held = not keep
+            return result
+        if not fut.cancel():            # running: the slot is freed when it ends, nobody waits for it
+            def over(_f):
+                gate.leave()
+                if abandoned:
+                    abandoned()
+            fut.add_done_callback(over)
+            held = False
+        elif abandoned:
+            abandoned()
         job.cancel()
         raise ClientGone()
     finally:
         gone.cancel()
+        if held:
+            gate.leave()
 
 
 async def validate(state, fn, *args):
@@ -118,8 +144,8 @@ async def safety(fn, *args):
 
 
 class HeldFileResponse(FileResponse):
-    """A streamed file that holds its HeavyGate slot until the last byte is sent (or the client leaves);
-    remove: delete the file afterwards (an export made for this request)."""
+    """A streamed file that holds its HeavyGate slot until the last byte is sent or the client leaves (which
+    stops the sending); remove: delete the file afterwards (an export made for this request)."""
 
     def __init__(self, path, gate: HeavyGate, remove: bool = False, **kw):
         super().__init__(path, **kw)
@@ -127,7 +153,17 @@ class HeldFileResponse(FileResponse):
 
     async def __call__(self, scope, receive, send):
         try:
-            await super().__call__(scope, receive, send)
+            async with anyio.create_task_group() as tg:
+                async def serve():
+                    await super(HeldFileResponse, self).__call__(scope, receive, send)
+                    tg.cancel_scope.cancel()
+
+                async def watch():
+                    while (await receive())["type"] != "http.disconnect":
+                        pass
+                    tg.cancel_scope.cancel()
+                tg.start_soon(serve)
+                tg.start_soon(watch)
         finally:
             self._gate.leave()
             if self._remove:

@@ -11,7 +11,7 @@ from typing import Literal
 import numpy as np
 import yaml
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
-from fastapi.responses import FileResponse, JSONResponse
+from fastapi.responses import FileResponse, JSONResponse, Response
 
 from backend import analysis, lanes
 from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
@@ -139,20 +139,16 @@ async def recording_plot(request: Request, name: str, points: int = Query(1500, 
     key = (str(f), st.st_mtime, st.st_size, points)
     with _plot_lock:
         if key in _plot_cache:
-            return _plot_cache[key]
-    gate = lanes.heavy_gate(state)
-    gate.enter()
+            return Response(_plot_cache[key], media_type="application/json")
     try:
-        out = await lanes.in_worker(request, analysis.submit(state.settings, analysis.plot_job, str(f), points))
+        out = await lanes.heavy_job(request, state, analysis.plot_json_job, str(f), points)
     except RecordingError as e:
         raise HTTPException(422, str(e).replace(str(f), f.name)) from None
-    finally:
-        gate.leave()
     with _plot_lock:
         if len(_plot_cache) > 16:
             _plot_cache.clear()
         _plot_cache[key] = out
-    return out
+    return Response(out, media_type="application/json")
 
 
 @router.get("/api/recordings/{name}/mcap", response_class=FileResponse, dependencies=[Depends(require_token)],
@@ -165,21 +161,19 @@ async def recording_mcap(request: Request, name: str, rate_hz: float | None = Qu
     Converted in a worker process (backend/analysis.py), then streamed from its file; a heavy request
     (backend/lanes.py) until the last byte is sent."""
     f = recording_path(state, name)
-    gate = lanes.heavy_gate(state)
-    gate.enter()
     tmp = tempfile.NamedTemporaryFile(delete=False, suffix=".mcap", prefix="export-")
     tmp.close()
     try:
-        await lanes.in_worker(request, analysis.submit(state.settings, analysis.mcap_job, str(f), tmp.name, rate_hz))
+        await lanes.heavy_job(request, state, analysis.mcap_job, str(f), tmp.name, rate_hz, keep=True,
+                              abandoned=lambda: Path(tmp.name).unlink(missing_ok=True))
     except BaseException as e:
         Path(tmp.name).unlink(missing_ok=True)
-        gate.leave()
         if isinstance(e, RecordingError):
             raise HTTPException(422, str(e).replace(str(f), f.name)) from None
         raise
     stem = f.name.removesuffix(".gz").removesuffix(".csv")
-    return lanes.HeldFileResponse(tmp.name, gate, remove=True, media_type="application/octet-stream",
-                                  filename=stem + ".mcap")
+    return lanes.HeldFileResponse(tmp.name, lanes.heavy_gate(state), remove=True,
+                                  media_type="application/octet-stream", filename=stem + ".mcap")
 
 
 # ---------------------------------------------------------------- QGroundControl plans
