@@ -57,16 +57,14 @@ def die_with_parent(sig: int = signal.SIGKILL) -> bool:
             return False
     except (OSError, AttributeError):
         return False
-    if os.getppid() != parent or parent == 1:
+    if os.getppid() != parent:         # re-parented already (never compare with 1: in a container the server may be pid 1)
         os._exit(1)
     return True
 
 
 def _context():
     methods = mp.get_all_start_methods()
-    if "forkserver" not in methods:
-        return mp.get_context("spawn")
-    return mp.get_context("forkserver")
+    return mp.get_context("forkserver" if "forkserver" in methods else "spawn")
 
 
 def start() -> None:

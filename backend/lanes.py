@@ -27,11 +27,9 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures as cf
 import threading
-
-import anyio
-
 from pathlib import Path
 
+import anyio
 from fastapi import HTTPException, Request
 from fastapi.responses import FileResponse
 

@@ -60,12 +60,6 @@ async def read_body(request: Request) -> tuple[bytes, str]:
     return body, request.headers.get("content-type", "application/json").split(";")[0].strip().lower()
 
 
-async def parse_document(request: Request, state: ServerState):
-    """(document, YAML text or None), parsed on the validation lane (backend/lanes.py)."""
-    body, ctype = await read_body(request)
-    return await lanes.validate(state, parse_body, body, ctype)
-
-
 def parse_body(body: bytes, ctype: str):
     """(document, YAML text or None): the body as JSON, or as YAML for a YAML content type."""
     if not body.strip():
@@ -129,11 +123,6 @@ class YamlLines:
                 break
             line = node.start_mark.line + 1
         return line
-
-
-def _yaml_line(text: bytes | None, loc: list) -> int | None:
-    """The line of the YAML node at loc (one lookup; for many, one YamlLines)."""
-    return YamlLines(text).line(loc)
 
 
 def refusal(errors: list[dict], yaml_text: bytes | None = None) -> list[dict]:
