@@ -27,11 +27,12 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures as cf
 import threading
+import time
 from pathlib import Path
 
 import anyio
 from fastapi import HTTPException, Request
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, Response
 
 SAFETY_THREADS = 4          # Land / Abort of several vehicles at once (`Land all`), each waiting at most a tick
 VALIDATION_THREADS = 2      # missions parsed and validated at once in this process
@@ -136,9 +137,13 @@ async def validate(state, fn, *args):
         gate.leave()
 
 
-async def safety(fn, *args):
-    """fn(*args) (a vehicle command that waits for the loop's next tick) on the safety lane."""
-    return await asyncio.get_running_loop().run_in_executor(SAFETY_LANE, fn, *args)
+async def safety(response: Response, fn, *args):
+    """fn(*args) (a vehicle command that waits for the loop's next tick) on the safety lane; the response's
+    `Server-Timing: safety;dur=MS` says how long that took in the server (bench/bench_hostile.py --land)."""
+    t0 = time.perf_counter()
+    out = await asyncio.get_running_loop().run_in_executor(SAFETY_LANE, fn, *args)
+    response.headers["Server-Timing"] = f"safety;dur={1e3 * (time.perf_counter() - t0):.2f}"
+    return out
 
 
 class HeldFileResponse(FileResponse):

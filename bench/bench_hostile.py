@@ -89,13 +89,16 @@ def land_under_load(c: httpx.Client, base: str, auth: dict, args) -> None:
             hc.close()
 
     kinds = ["plot", "plot", "plot", "mcap", "csv"]
-    idle = []
+    idle, idle_server = [], []
     for _ in range(40):
         s0 = time.perf_counter()
-        c.post("/api/vehicle/land", headers=auth)
+        timing = c.post("/api/vehicle/land", headers=auth).headers.get("server-timing", "")
         idle.append(1e3 * (time.perf_counter() - s0))
+        if "dur=" in timing:
+            idle_server.append(float(timing.split("dur=")[1]))
         time.sleep(0.02)
-    print(f"  Land idle: median {sorted(idle)[20]:.1f} ms, max {max(idle):.1f} ms (40 sent)")
+    print(f"  Land idle: median {sorted(idle)[20]:.1f} ms, max {max(idle):.1f} ms (40 sent)"
+          + (f"; in the server median {sorted(idle_server)[len(idle_server) // 2]:.1f} ms" if idle_server else ""))
     a = loop(c)
     t0 = time.monotonic()
     threads = [threading.Thread(target=heavy, args=(kinds[k % 5], k), daemon=True) for k in range(args.heavy)]
@@ -103,11 +106,15 @@ def land_under_load(c: httpx.Client, base: str, auth: dict, args) -> None:
     for t in threads:
         t.start()
     land = httpx.Client(base_url=base, timeout=args.seconds)
-    times, failed = [], 0
+    times, failed, server_ms = [], 0, []
     while time.monotonic() - t0 < args.seconds and (any(t.is_alive() for t in threads) or len(times) < 20):
         s0 = time.perf_counter()
         try:
-            ok = land.post("/api/vehicle/land", headers=auth).status_code == 200
+            r = land.post("/api/vehicle/land", headers=auth)
+            ok = r.status_code == 200
+            timing = r.headers.get("server-timing", "")
+            if "dur=" in timing:
+                server_ms.append(float(timing.split("dur=")[1]))
         except httpx.HTTPError:
             ok = False
         dt = time.perf_counter() - s0
@@ -123,6 +130,11 @@ def land_under_load(c: httpx.Client, base: str, auth: dict, args) -> None:
           f"{time.monotonic() - t0:.1f} s window:")
     print(f"  Land: {len(ms)} sent, {failed} not answered 200; median {statistics.median(ms):.1f} ms, p99 {p99:.1f} ms, "
           f"max {ms[-1]:.1f} ms; within one tick (5 ms): {sum(t <= 5.0 for t in ms)} of {len(ms)}")
+    if server_ms:
+        sm = sorted(server_ms)
+        print(f"  Land in the server (safety lane + the loop taking it, Server-Timing): median "
+              f"{statistics.median(sm):.1f} ms, p99 {sm[min(len(sm) - 1, int(0.99 * len(sm)))]:.1f} ms, "
+              f"max {sm[-1]:.1f} ms; within one tick: {sum(t <= 5.0 for t in sm)} of {len(sm)}")
     for kind, st in statuses.items():
         counts = {x: st.count(x) for x in sorted(set(st))}
         print(f"  {kind:5s} answered: {counts or 'none yet'}")

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from fastapi import APIRouter, Depends, HTTPException
+from fastapi import APIRouter, Depends, HTTPException, Response
 from pydantic import BaseModel, Field
 
 from backend import interlocks, lanes
@@ -117,19 +117,19 @@ def start(state: ServerState = Depends(get_state)):
 
 
 @safety_router.post("/land")
-async def land(state: ServerState = Depends(get_state)):
+async def land(response: Response, state: ServerState = Depends(get_state)):
     """Land where the vehicle is (operator token; no lease needed).
 
     Async, with async dependencies, on a lane of its own (backend/lanes.py): never queued behind plots,
     exports, uploads or validations."""
-    await lanes.safety(state.session.set_input, "land", 1)
+    await lanes.safety(response, state.session.set_input, "land", 1)
     return {"land": True}
 
 
 @safety_router.post("/abort")
-async def abort(state: ServerState = Depends(get_state)):
+async def abort(response: Response, state: ServerState = Depends(get_state)):
     """Motors off now (operator token; no lease needed; on the safety lane, as Land)."""
-    await lanes.safety(state.session.set_input, "abort", 1)
+    await lanes.safety(response, state.session.set_input, "abort", 1)
     return {"abort": True}
 
 
