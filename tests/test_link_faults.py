@@ -345,7 +345,29 @@ def test_a_layout_mismatch_clears_itself_when_valid_traffic_resumes(station, lin
         assert v.wait_for(lambda: v.health()["rx_messages"] == k + j + 1, WAIT_S)
     h = v.health()
     assert not h["layout_mismatch"] and h["mismatch_cleared"] == 1
-    assert h["rx_accepted"] == 6          # the window that proved it, then every message after
+    # the few plausible messages in a row that proved it (a verdict on values), then every message after
+    assert h["rx_accepted"] == window + 5 - link.timing.mismatch_clear_messages + 1
     assert v.tick()[COL["sonar"]] == 0.3
     assert any("layout mismatch cleared" in e for e in h["events"])
+    p.close()
+
+
+def test_a_short_glitch_in_two_fields_rejects_only_the_messages_it_touched(station, link):
+    """100 ms (20 messages) of two sensors failing at once (NaN sonar, an absurd acceleration): those 20 are
+    rejected, no layout mismatch is declared, and the first good message after is flown on at once, so the
+    watchdog sees 100 ms without valid telemetry, not an outage of its own making (issue 21: it was 295 ms)."""
+    v = station()
+    p = connect_peer(v)
+    for k in range(120):
+        glitch = 40 <= k < 60
+        p.send(v.rx, telemetry(v.rx, t=k * 0.005, sonar=math.nan if glitch else 0.2,
+                               acc_z=1.0e6 if glitch else -9.81))
+        assert v.wait_for(lambda: v.health()["rx_messages"] == k + 1, WAIT_S)
+        if k == 60:
+            seq, values, _ = v._endpoint.latest()
+            assert values[v.rx.index["t"]] == pytest.approx(60 * 0.005)       # the first one after the glitch
+    h = v.health()
+    assert not h["layout_mismatch"] and h["layout_mismatches"] == 0
+    assert h["rx_rejected"] == 20 and h["rx_accepted"] == 100
+    assert h["rejected_fields"] == {"acc_z": 20}            # (the first implausible field of each is named)
     p.close()

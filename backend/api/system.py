@@ -24,6 +24,10 @@ class Health(BaseModel):
                                                                           "or why it stopped")
     collector: dict = Field(default_factory=dict, description="full garbage collections the loops ran between ticks "
                                                               "(backend/deadlines.py)")
+    safety: dict = Field(default_factory=dict, description="per vehicle on a link: which source feeds the pose, the "
+                         "Optitrack frames refused and why, the commands refused or replaced by the land command")
+    problems: list[str] = Field(default_factory=list, description="what makes the status 'error' (red: act now) or "
+                                "'warning' (amber), in words")
 
 
 @router.get("/health", response_model=Health, dependencies=[VEHICLE],
@@ -35,11 +39,43 @@ def health(state: ServerState = Depends(get_state)):
     # every vehicle's loop counts, so a stopped second vehicle is not hidden behind the first's "ok"
     loops = state.sessions.values()
     running, failed = all(v.running.is_set() for v in loops), any(v.error for v in loops)
-    body = {"status": "error" if failed or storage else "ok" if running else "starting",
+    safety, red, amber = _link_safety(state.sessions)
+    failed = failed or bool(red)
+    body = {"status": "error" if failed or storage else "warning" if amber and running else
+            "ok" if running else "starting", "safety": safety, "problems": red + amber,
             "loop_running": s.running.is_set(), "vehicle": s.kind, "loop": {**s.timing.stats(), "priority": s.priority},
             "error": s.error, "storage_error": storage, "collector": deadlines.stats(),
             "vehicles": {n: v.error or ("running" if v.running.is_set() else "starting") for n, v in state.sessions.items()}}
     return JSONResponse(body, status_code=200 if running and not failed and not storage else 503)
+
+
+def _link_safety(sessions) -> tuple[dict, list[str], list[str]]:
+    """Each linked vehicle's pose source, refused frames and refused commands; the red and amber problems."""
+    out, red, amber = {}, [], []
+    for name, s in sessions.items():
+        read = getattr(s.vehicle, "health", None)
+        if read is None:
+            continue
+        h = read()
+        m, c = h.get("mocap") or {}, h.get("commands") or {}
+        gate = m.get("gate") or {}
+        refused = dict(gate.get("rejected") or {})
+        if m.get("rejected_source"):
+            refused["source"] = m["rejected_source"]
+        out[name] = {"pose_source": m.get("feeding"), "mocap_trusted": gate.get("trusted", m.get("valid")),
+                     "mocap_refused": refused, "mocap_last_refused": gate.get("last_reject", ""),
+                     "mocap_untrusted_sender": m.get("last_rejected_source", ""),
+                     "mocap_diverged": gate.get("diverged", ""), "commands": c}
+        if c.get("refusing"):
+            red.append(f"{name}: commands refused: {c.get('last_refusal')}")
+        if gate.get("diverged"):
+            red.append(f"{name}: motion capture not trusted: {gate['diverged']}")
+        if m.get("source_rejected_recently"):
+            amber.append(f"{name}: Optitrack datagrams from {m.get('last_rejected_source')}, not Motive "
+                         f"({m.get('server')}): dropped ({m.get('rejected_source')} so far)")
+        if gate.get("rejected_recently"):
+            amber.append(f"{name}: implausible Optitrack frames refused: {gate.get('last_reject')}")
+    return out, red, amber
 
 
 @router.get("/api/status", dependencies=[VEHICLE], responses=VEHICLE_RESPONSES)

@@ -113,7 +113,8 @@ def _link_session(args, settings, sim, gains):
     mocap = _natnet_client(args)
     try:
         vehicle = LinkVehicle(role=args.link_role, uri=args.link, link=args.link_layout, sim=sim, gains=gains,
-                              record_path=link_rec, peer=getattr(args, "link_peer", None), mocap=mocap)
+                              record_path=link_rec, peer=getattr(args, "link_peer", None), mocap=mocap,
+                              mocap_bounds=settings.view.lab_bounds_m)
     except (ValueError, OSError) as e:
         if mocap is not None:
             mocap.close()

@@ -155,6 +155,19 @@ class LinkTiming(_Strict):
                                                                       "in force after this is an error")
     pose_hold_s: float = Field(0.05, gt=0, le=1.0, description="onboard: the Optitrack pose of the last command "
                                                                 "is held this long, then counts as not tracked")
+    tx_max_age_s: float = Field(0.05, gt=0, le=1.0, description="the station sends a command for at most this "
+                                "long after its loop set it (a stalled loop, or a command it could not encode, "
+                                "goes silent: the vehicle's watchdog lands it); land and abort are kept sent")
+    mismatch_min_bad_fields: float = Field(3.0, ge=1, le=1000, description="rejected messages implausible in at "
+                                           "least this many fields on average mean 'misaligned'; fewer is a "
+                                           "glitch of one or two sensors, and only the messages it touched are "
+                                           "rejected")
+    mismatch_clear_messages: int = Field(5, ge=1, le=1000, description="a mismatch judged on implausible values "
+                                         "clears after this many plausible messages in a row (a glitch of a few "
+                                         "sensors costs only the messages it touched, and these); one judged on "
+                                         "the stream's alignment needs a full mismatch_window")
+    command_refusal_hold_s: float = Field(1.0, gt=0, le=60, description="health stays red this long after the "
+                                          "station last had to refuse or replace a command")
 
     @model_validator(mode="after")
     def _order(self):
@@ -268,6 +281,17 @@ class Codec:
         """Index of the first implausible field, or -1 when every field is plausible."""
         idx = np.flatnonzero(self.bad_mask(values))
         return int(idx[0]) if idx.size else -1
+
+    def safe(self, values: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
+        """values made encodable: each finite value clamped into its field's limits, and each value not allowed
+        (NaN, infinite) replaced by fallback's (when plausible) or by 0 clamped into the limits."""
+        v = np.clip(np.asarray(values, float).copy(), self.lo, self.hi)
+        bad = self.bad_mask(v)
+        if bad.any():
+            fb = np.clip(np.zeros(self.n) if fallback is None else np.asarray(fallback, float), self.lo, self.hi)
+            fb = np.where(self.bad_mask(fb), np.clip(0.0, self.lo, self.hi), fb)
+            v[bad] = fb[bad]
+        return v
 
     def describe_bad(self, values: np.ndarray, i: int) -> str:
         f, x = self.layout.fields[i], float(values[i])

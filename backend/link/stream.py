@@ -7,7 +7,13 @@ thread so the caller (the 200 Hz loop of the server or of the emulator) only
 ever calls non-blocking methods:
 
 - `set_tx(values)`: periodic mode, the latest vector is sent at `tx_rate_hz`
-  by the I/O thread (the ground station's commands);
+  by the I/O thread (the ground station's commands), for at most
+  `tx_max_age_s` after it was set: a caller that stops setting (a stalled or
+  dead loop, a command it could not encode) is never covered by resending
+  its last command, so the vehicle's watchdog sees the silence and lands.
+  A safety command (`safety=True`: land or abort) is the exception: it is
+  sent at once, ahead of every queued message (a partly sent one is
+  finished first, so the stream stays aligned), and kept being sent;
 - `send(values)`: queued mode, one message now (the emulator's telemetry, one
   per control period);
 - `latest()`: the newest accepted message, its sequence number and the
@@ -39,8 +45,10 @@ Faults and what is done (each counted in `health()` and logged in `events`):
   them implausible in several fields at once (one sensor failing, e.g. NaN
   sonar, is a bad message rejected alone, not a mismatch), or the stream
   keeps pausing with part of a message pending.  Then every message is
-  rejected and `layout_mismatch` is reported with the reason, until a full
-  window of plausible, aligned messages arrives: the verdict clears itself.
+  rejected and `layout_mismatch` is reported with the reason, until
+  `mismatch_clear_messages` plausible messages in a row arrive (a verdict on
+  the alignment: a full window of them): the verdict clears itself, and a
+  short glitch of a few sensors costs only the messages it touched and those.
 
 Wall-clock time is `time.monotonic()`; `rate_factor` k (faster-than-real-time
 tests) multiplies the periodic send rate; the owner scales its watchdog.
@@ -68,7 +76,6 @@ LISTEN_BACKLOG = 2          # one client plus one to refuse; more wait in the ke
 RECV_BYTES = 65536          # one recv() reads at most this much (hundreds of messages)
 EVENT_LOG_LENGTH = 200      # the last events kept for the operator
 LOOPBACK = "127.0.0.1"      # a server URI on "localhost" listens here only
-MISMATCH_MIN_BAD_FIELDS = 2.0   # mean implausible fields per rejected message that says "misaligned", not "a sensor"
 _WAKE = b"w"
 
 
@@ -99,7 +106,8 @@ class StreamEndpoint:
 
     def __init__(self, role: str, uri: StreamUri | str, rx: Codec, tx: Codec, timing: LinkTiming,
                  tx_rate_hz: float | None = None, name: str = "link",
-                 clock: Callable[[], float] = time.monotonic, peer: str | None = None):
+                 clock: Callable[[], float] = time.monotonic, peer: str | None = None,
+                 tx_max_age_s: float | None = None):
         if role not in ROLES:
             raise ValueError(f"role must be one of {ROLES}, got '{role}'")
         self.role = role
@@ -108,6 +116,7 @@ class StreamEndpoint:
         self.peer = peer
         self._peer_addrs = _resolve(peer) if peer else None
         self.tx_period = None if tx_rate_hz is None else 1.0 / tx_rate_hz
+        self.tx_max_age_s = tx_max_age_s
         self._lock = threading.RLock()
         self._cond = threading.Condition(self._lock)
         self._stop = threading.Event()
@@ -134,7 +143,9 @@ class StreamEndpoint:
         self._good_run = 0
         self._quiet: deque[bool] = deque(maxlen=timing.mismatch_window)
         self._mismatch: str | None = None
-        self._tx_latest: bytes | None = None
+        self._mismatch_on_values = False     # judged on implausible values (else: on the stream's alignment)
+        # (message, when it was set, a safety command): published in one assignment (see _rx)
+        self._tx: tuple[bytes, float, bool] | None = None
         self._next_send = 0.0
         self._latest: np.ndarray | None = None
         self._latest_at: float | None = None
@@ -194,12 +205,27 @@ class StreamEndpoint:
         return self._conn is not None
 
     # ------------------------------------------------------------------ caller side (non-blocking)
-    def set_tx(self, values: np.ndarray) -> bool:
-        """Periodic mode: the vector sent from now on at tx_rate_hz.  False (and counted) if implausible."""
+    def set_tx(self, values: np.ndarray, safety: bool = False) -> bool:
+        """Periodic mode: the vector sent from now on at tx_rate_hz (at most tx_max_age_s unless safety).
+
+        False (and counted) if implausible: then nothing is sent any more (never the previous vector).
+        A safety vector (land, abort) goes out now, ahead of every queued message."""
         data = self._encode_checked(values)
         if data is None:
+            self._tx = None
             return False
-        self._tx_latest = data          # one assignment, no lock (see _rx)
+        self._tx = (data, self.clock(), bool(safety))     # one assignment, no lock (see _rx)
+        if safety:
+            with self._lock:
+                # whole messages still queued are older commands: the safety command goes before them
+                head = len(self._out) % self.tx.size
+                dropped = (len(self._out) - head) // self.tx.size
+                if dropped:
+                    del self._out[head:]
+                    self.c["tx_superseded_by_safety"] += dropped
+                self.c["tx_safety"] += 1
+            self._next_send = self.clock()
+            self._wake()
         return True
 
     def send(self, values: np.ndarray) -> bool:
@@ -227,7 +253,8 @@ class StreamEndpoint:
     def health(self) -> dict:
         with self._lock:
             h = {k: int(v) for k, v in self.c.items()}
-            for k in ("tx_messages", "tx_bytes", "tx_dropped", "tx_rejected", "rx_bytes", "rx_messages",
+            for k in ("tx_messages", "tx_bytes", "tx_dropped", "tx_rejected", "tx_stale_withheld", "tx_safety",
+                      "tx_superseded_by_safety", "rx_bytes", "rx_messages",
                       "rx_accepted", "rx_rejected", "rx_partial_dropped", "rx_bytes_dropped", "connects",
                       "reconnects", "disconnects", "connect_failures", "refused_clients", "idle_disconnects",
                       "layout_mismatches", "mismatch_cleared", "refused_peers"):
@@ -336,7 +363,7 @@ class StreamEndpoint:
     def _timeout(self, now: float) -> float:
         t = self.timing.poll_interval_s
         if self._conn is not None:
-            if self.tx_period is not None and self._tx_latest is not None:
+            if self.tx_period is not None and self._tx is not None:
                 t = min(t, self._next_send - now)
             t = min(t, self._last_bytes_at + self.timing.peer_idle_timeout_s - now)
         elif self.role == "client":
@@ -499,9 +526,17 @@ class StreamEndpoint:
 
     # --- data
     def _periodic_send(self, now: float) -> None:
-        if self.tx_period is None or self._conn is None or self._tx_latest is None or now < self._next_send:
+        tx = self._tx
+        if self.tx_period is None or self._conn is None or tx is None or now < self._next_send:
             return
-        self._send_bytes(self._tx_latest)
+        data, at, safety = tx
+        if not safety and self.tx_max_age_s is not None and now - at > self.tx_max_age_s:
+            # the caller stopped renewing it: silence, never a stale command that keeps the watchdog fed
+            with self._lock:
+                self.c["tx_stale_withheld"] += 1
+            self._next_send = now + self.tx_period
+            return
+        self._send_bytes(data)
         self._next_send += self.tx_period
         if self._next_send < now:        # fell behind (a stall): resume the rate, do not burst
             self._next_send = now + self.tx_period
@@ -557,7 +592,8 @@ class StreamEndpoint:
             bad = int(np.argmax(mask)) if nbad else -1
             self._good_run = 0 if nbad else self._good_run + 1
             if self._mismatch is not None:
-                if self._good_run >= self.timing.mismatch_window:
+                need = self.timing.mismatch_clear_messages if self._mismatch_on_values else self.timing.mismatch_window
+                if self._good_run >= need:
                     self._clear_mismatch()
                 else:
                     self.c["rx_rejected"] += 1
@@ -592,12 +628,13 @@ class StreamEndpoint:
     def _judge_mismatch(self) -> None:
         if self._mismatch is not None:
             return
-        t, reason = self.timing, None
+        t, reason, on_values = self.timing, None, False
         w, q = self._window, self._quiet
         full = max(t.mismatch_min_messages, t.mismatch_window)
         nrej = sum(w)
         spread = sum(self._bad_fields) / nrej if nrej else 0.0
-        if len(w) >= full and nrej >= t.mismatch_fraction * len(w) and spread >= MISMATCH_MIN_BAD_FIELDS:
+        if len(w) >= full and nrej >= t.mismatch_fraction * len(w) and spread >= t.mismatch_min_bad_fields:
+            on_values = True
             reason = (f"layout mismatch: {sum(w)} of the last {len(w)} messages are implausible "
                       f"(last: {self.last_reject}); the peer's messages are probably not "
                       f"{self.rx.n} float64 = {self.rx.size} bytes in this order and byte order")
@@ -608,5 +645,6 @@ class StreamEndpoint:
         if reason:
             with self._lock:
                 self._mismatch = reason
+                self._mismatch_on_values = on_values
                 self.c["layout_mismatches"] += 1
             self._event(reason, error=True)

@@ -38,6 +38,25 @@ says; land when `land` = 1; stop the
 motors when `abort` = 1; land when no valid command arrived for the watchdog
 time.
 
+Trusted motion capture: every frame of the station's Optitrack passes the
+plausibility gate (backend/natnet/gate.py) before it is flown on, within the
+lab's bounds (`mocap_bounds`, the server settings' view.lab_bounds_m) and the
+range the layout can carry; refused frames are counted by reason in
+`health()['mocap']['gate']`.  A pose that diverges from the prediction (frames
+arrive, none plausible, for the gate's window) is a failsafe: the station
+treats the motion capture as lost from then on (the machine lands, reason
+`mocap_lost`; the vehicle is sent `mocap_valid = 0`) until a new flight.
+
+Commands always encodable; land and abort always sent: a command vector the
+layout cannot carry is never refused silently (the endpoint would go on with
+nothing, or, before, with the last one).  A pose field it cannot carry goes up
+as "not tracked"; any other field that cannot be carried makes it the land
+command (values clamped into their fields, the land flag set) and the
+station's machine lands too; each is counted and `health()['commands']` says
+so (red for `command_refusal_hold_s`).  `set_input('land'|'abort', 1)` also
+sends that command at once on the endpoint's safety path (ahead of queued
+messages, kept sent even if the loop stops), not at the next tick.
+
 Link loss: no valid telemetry for `timing.watchdog_s` (default 200 ms) sets the
 state machine's `link_timeout` input, so an airborne session goes to Landing
 (land reason `link_timeout`).  Before take-off the throttle is held down while
@@ -67,6 +86,7 @@ from backend.link.layout import GAINS_VERSION, Codec, LinkConfig, check_vehicle,
 from backend.recorder import BackgroundRecorder
 from backend.link.stream import StreamEndpoint
 from backend.link.watchdog import Watchdog
+from backend.natnet.gate import PoseGate, attitude_acceleration
 from sim.config import ConfigError, SimConfig, load_sim_config
 from sim.control.gains import gains_for
 from sim.flight import LOG_COLUMNS, NLOG
@@ -93,7 +113,7 @@ class LinkVehicle:
                  sim: SimConfig | None = None, waypoints: list[Waypoint] | None = None, fsm=None,
                  land_at_end: bool = False, record_path: str | Path | None = None, rate_factor: float = 1.0,
                  byte_order: str | None = None, gains=None, meta: dict | None = None, peer: str | None = None,
-                 mocap=None):
+                 mocap=None, mocap_bounds=None):
         if not rate_factor > 0:
             raise ValueError(f"rate_factor must be > 0 (got {rate_factor})")
         cfg = link if isinstance(link, LinkConfig) else load_link_config(link)
@@ -151,6 +171,24 @@ class LinkVehicle:
         self.mocap = mocap
         self._mocap_stale_s = mocap.cfg.stale_s if mocap is not None else math.inf
         self._mocap_pose = np.full(6, math.nan)     # what the station measured (NaN: none fresh)
+        self._trusted = None                         # the newest sample the gate trusted
+        self._gate_t = 0.0                           # the gate's clock (vehicle s): Motive's stamps, else arrival
+        self._gate_last = None                       # (stamp, arrival) of the last sample offered
+        self.gate = None
+        if mocap is not None:
+            self.gate = PoseGate(mocap.cfg.plausibility, _carry_bounds(self.tx, mocap_bounds,
+                                                                      mocap.cfg.plausibility.bounds_margin_m))
+        self._i_est = (self.rx.index.get("est_roll"), self.rx.index.get("est_pitch"))
+        # commands: what had to be refused or replaced (health()['commands'])
+        self._cmd_pose_withheld = 0
+        self._cmd_landed = 0
+        self._cmd_refusal = ""
+        self._cmd_refusal_t = -math.inf
+        self._last_tx = None                          # the last vector handed to the endpoint
+        self._safety_sent = 0
+        self._i_land, self._i_abort = self.tx.index.get("land"), self.tx.index.get("abort")
+        self._i_fsm = self.tx.index.get("fsm_state")
+        self._i_pose_tx = [self.tx.index[n] for n in _MOCAP + ("mocap_valid",) if n in self.tx.index]
         if mocap is not None:
             missing = [n for n in _MOCAP + ("mocap_valid",) if n not in self.tx.index]
             if missing:
@@ -159,7 +197,8 @@ class LinkVehicle:
 
         self._endpoint = StreamEndpoint(role, uri or cfg.host_uri, self.rx, self.tx, cfg.timing,
                                         tx_rate_hz=cfg.host_to_qball.rate_hz * self.rate_factor,
-                                        name=f"link-{role}", peer=peer)
+                                        name=f"link-{role}", peer=peer,
+                                        tx_max_age_s=cfg.timing.tx_max_age_s / self.rate_factor)
         self._watchdog = Watchdog(cfg.timing.watchdog_s / self.rate_factor)
         self._recorder = None
         # with its own Optitrack the station measures the pose columns; the vehicle's report of them is recorded
@@ -202,6 +241,9 @@ class LinkVehicle:
         for k in (W.IN_THROTTLE, W.IN_LAND, W.IN_ABORT, W.IN_GUIDANCE):
             self.inp[k] = 0.0
         self.set_waypoints(waypoints)
+        if self.gate is not None and self.gate.diverged:
+            self.gate.reset()            # a diverged track is acquired afresh, on the floor
+            self._trusted = None
 
     def set_waypoints(self, waypoints: list[Waypoint]) -> None:
         self.wps = np.array([[w.x_m, w.y_m, w.height_m, w.heading_rad, w.wait_s] for w in waypoints],
@@ -251,6 +293,8 @@ class LinkVehicle:
             self._manual_link_timeout = float(value)      # OR-ed with the watchdog
         elif name in INPUTS:
             self.inp[INPUTS[name]] = float(value)
+            if name in ("land", "abort") and float(value) > 0.5:
+                self._send_safety(name)
         elif name in self._extra:
             self._extra[name] = float(value)
         else:
@@ -313,12 +357,26 @@ class LinkVehicle:
         return new, ok
 
     def _take_mocap(self) -> None:
-        """The station's Optitrack: the newest valid pose, its age (vehicle seconds: wall age x rate factor)."""
-        sample = self.mocap.latest()
-        if sample is None:
+        """The station's Optitrack: each new frame judged by the gate; the newest trusted pose and its age
+        (vehicle seconds: wall age x rate factor)."""
+        accel = self._attitude_accel()
+        for sample in self.mocap.drain():
+            if not sample.valid:
+                continue                      # not tracked: nothing to judge, the age grows
+            if not self.gate.offer(sample.position_w, sample.euler[2], self._gate_time(sample), accel):
+                self._trusted = sample
+        now = time.monotonic()
+        if self._gate_last is not None:
+            self.gate.check(self._gate_t + (now - self._gate_last[1]) * self.rate_factor)
+        sample = self._trusted
+        if sample is None or self.gate.diverged:
+            # none trusted yet, or the pose diverged from the prediction: motion capture lost (the machine
+            # lands at once on an infinite age; the vehicle is sent 'not tracked')
             self._mocap_valid = False
+            if self.gate.diverged:
+                self._mocap_age = math.inf
             return
-        age = (time.monotonic() - sample.arrived_s) * self.rate_factor
+        age = (now - sample.arrived_s) * self.rate_factor
         self._mocap_age = age
         self._pos[0], self._pos[1] = sample.position_w[0], sample.position_w[1]
         self._pos[3] = sample.euler[2]
@@ -327,6 +385,22 @@ class LinkVehicle:
         self._mocap_valid = age <= self._mocap_stale_s
         self._mocap_pose[:3] = sample.position_w
         self._mocap_pose[3:] = sample.euler
+
+    def _gate_time(self, sample) -> float:
+        """The sample's time on the gate's clock: Motive's stamps while they advance, else its arrival."""
+        last = self._gate_last
+        if last is not None:
+            d = sample.stamp_s - last[0]
+            self._gate_t += d if 0.0 < d < 1.0 else max(sample.arrived_s - last[1], 0.0) * self.rate_factor
+        self._gate_last = (sample.stamp_s, sample.arrived_s)
+        return self._gate_t
+
+    def _attitude_accel(self) -> tuple[float, float]:
+        """W horizontal acceleration the vehicle's attitude (its telemetry) commands, for the gate's prediction."""
+        ir, ip = self._i_est
+        if ir is None or ip is None or not self._have_telemetry:
+            return 0.0, 0.0
+        return attitude_acceleration(self._telemetry[ir], self._telemetry[ip], self._pos[3])
 
     def tick(self) -> np.ndarray:
         """One station period: read the latest telemetry, step the state machine, queue the commands.
@@ -343,9 +417,11 @@ class LinkVehicle:
                    self._mocap_age, self.dt, self.fo)
         inp[W.IN_THROTTLE] = throttle
         st = self.state
-        txv = self._commands(throttle, st)
-        if not self._endpoint.set_tx(txv):
-            self._tx_rejected += 1
+        txv = self._encodable(self._commands(throttle, st))
+        safety = self._is_safety(txv)
+        if not self._endpoint.set_tx(txv, safety=safety):
+            self._tx_rejected += 1        # cannot happen after _encodable; counted, and nothing is sent
+        self._last_tx = txv
         self._ticks += 1
 
         row = np.full(NLOG, math.nan)
@@ -375,6 +451,59 @@ class LinkVehicle:
             link = [1.0 if self._endpoint.connected else 0.0, 1.0 if link_ok else 0.0, age, float(new)]
             self._recorder.put(np.concatenate([row, extra, txv, link]))
         return row
+
+    def _is_safety(self, v: np.ndarray) -> bool:
+        return any(i is not None and v[i] > 0.5 for i in (self._i_land, self._i_abort))
+
+    def _refused(self, why: str) -> None:
+        self._cmd_refusal = why
+        self._cmd_refusal_t = self.t
+
+    def _encodable(self, v: np.ndarray) -> np.ndarray:
+        """The command as the layout can carry it (see the module doc): pose fields it cannot carry go up as
+        'not tracked'; any other field it cannot carry makes this the land command, and the station lands."""
+        tx = self.tx
+        bad = tx.bad_mask(v)
+        if not bad.any():
+            return v
+        i = int(np.argmax(bad))
+        why = "tx " + tx.describe_bad(v, i)
+        pose_bad = [k for k in self._i_pose_tx if bad[k]]
+        if pose_bad:
+            self._cmd_pose_withheld += 1
+            for k in self._i_pose_tx:
+                f = tx.layout.fields[k]
+                v[k] = 0.0 if f.name == "mocap_valid" else (math.nan if f.nan_ok else v[k])
+            bad = tx.bad_mask(v)
+            if not bad.any():
+                self._refused(f"{why}: the pose went up as not tracked")
+                return v
+            why = "tx " + tx.describe_bad(v, int(np.argmax(bad)))
+        self._cmd_landed += 1
+        self._refused(f"{why}: replaced by the land command")
+        if self.state not in (W.ST_LANDING, W.ST_LANDED, W.ST_ABORTED):
+            self.inp[W.IN_LAND] = 1.0                # the station lands too, at its next step
+        return self._land_vector(v, "land")
+
+    def _land_vector(self, v: np.ndarray, what: str) -> np.ndarray:
+        """v as a land (or abort) command the layout can always carry: every value made plausible (the last
+        sent one where v has none), the flag set, the station's state said as landing (or aborted)."""
+        v = v.copy()
+        if what == "abort" and self._i_abort is not None:
+            v[self._i_abort] = 1.0
+        elif self._i_land is not None:
+            v[self._i_land] = 1.0
+        if self._i_fsm is not None and self.state not in (W.ST_LANDED, W.ST_ABORTED):
+            v[self._i_fsm] = W.ST_ABORTED if what == "abort" else W.ST_LANDING
+        return self.tx.safe(v, self._last_tx)
+
+    def _send_safety(self, what: str) -> None:
+        """Land or abort now, on the endpoint's safety path (not at the next tick, ahead of queued commands)."""
+        base = self._last_tx if self._last_tx is not None else np.zeros(self.tx.n)
+        v = self._land_vector(base, what)
+        if self._endpoint.set_tx(v, safety=True):
+            self._safety_sent += 1
+            self._last_tx = v
 
     def _commands(self, throttle: float, st: int) -> np.ndarray:
         tm = self._telemetry
@@ -432,8 +561,22 @@ class LinkVehicle:
         h["gains"] = {"carried": list(self.gain_paths), "sent_version": self.gains_version,
                       "confirmed_version": self.gains_confirmed, "in_force": self.gains_in_force()}
         valid = bool(self._mocap_valid)
-        h["mocap"] = ({"source": "natnet", "valid": valid, **self.mocap.health()} if self.mocap is not None
-                      else {"source": "vehicle", "valid": valid})
+        if self.mocap is not None:
+            m = self.mocap.health()
+            gate = self.gate.health()
+            feeding = (f"NatNet {m['server']}, rigid body {m['rigid_body']}" if valid else "none")
+            problem = m["problem"] or gate["diverged"] or (
+                "" if valid or gate["trusted"] else "acquiring: waiting for consistent frames" if m["frames"]
+                else "")
+            h["mocap"] = {"source": "natnet", "valid": valid, **m, "gate": gate, "feeding": feeding,
+                          "problem": problem, "tracked": bool(m["tracked"] and gate["trusted"])}
+        else:
+            h["mocap"] = {"source": "vehicle", "valid": valid, "feeding": "the vehicle's own report" if valid
+                          else "none"}
+        refusing = self.t - self._cmd_refusal_t <= self.link.timing.command_refusal_hold_s
+        h["commands"] = {"refusing": bool(refusing), "pose_withheld": self._cmd_pose_withheld,
+                         "replaced_by_land": self._cmd_landed, "last_refusal": self._cmd_refusal,
+                         "safety_sent": self._safety_sent, "stale_withheld": h.get("tx_stale_withheld", 0)}
         return h
 
     def wait_for(self, predicate, timeout_s: float) -> bool:
@@ -455,3 +598,15 @@ class LinkVehicle:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _carry_bounds(tx: Codec, lab_bounds, margin_m: float):
+    """The W box a trusted pose must lie in: the lab's bounds plus a margin (if given), within what the
+    command layout can carry in mocap_x/y/z.  ((lo x, y, z), (hi x, y, z)), m."""
+    lo = [tx.lo[tx.index[n]] if n in tx.index else -math.inf for n in _MOCAP[:3]]
+    hi = [tx.hi[tx.index[n]] if n in tx.index else math.inf for n in _MOCAP[:3]]
+    if lab_bounds is not None:
+        for k, axis in enumerate((lab_bounds.x, lab_bounds.y, lab_bounds.z)):
+            lo[k] = max(lo[k], axis[0] - margin_m)
+            hi[k] = min(hi[k], axis[1] + margin_m)
+    return tuple(lo), tuple(hi)

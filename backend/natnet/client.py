@@ -7,6 +7,15 @@ multicast group's data port.  Each frame's chosen rigid body is converted to W
 (backend/natnet/config.py) and kept as the latest sample with its arrival
 time; the control loop only ever reads that (`latest()`), never a socket.
 
+Only Motive's datagrams are taken: the sockets are bound to the configured
+local address (by default the one that routes to Motive, never every
+interface), and a datagram whose source is not Motive's address (unicast: its
+command or data port; multicast: the group's data port, joined on that
+address, from Motive's address) is dropped and counted (`rejected_source`,
+with the last sender in `last_rejected_source`), whatever it holds.  Frames
+that pass are queued for the station's loop (`drain()`), which judges each
+one's plausibility (backend/natnet/gate.py) before flying on it.
+
 Loss is judged by the reader from `age_s` (time since the last *valid* frame
 arrived): the ground station's state machine lands when it exceeds its
 motion-capture timeout (configs/guidance/waypoint_fsm.yaml).  Latency is
@@ -31,6 +40,7 @@ from backend.natnet.config import FrameConversion, NatNetConfig
 RECV_BYTES = 65536
 SELECT_S = 0.05
 RATE_WINDOW = 50          # frames over which the arrival rate is measured
+QUEUE_FRAMES = 256        # frames kept for the loop between two of its ticks (more: the oldest are dropped)
 
 
 @dataclass(frozen=True)
@@ -42,6 +52,7 @@ class MocapSample:
     valid: bool
     arrived_s: float          # time.monotonic() at arrival
     frame: int
+    stamp_s: float            # Motive's own timestamp of the frame, s
     latency_s: float | None   # Motive's exposure-to-transmit latency, None before NatNet 3.0
     mean_error_m: float
 
@@ -69,10 +80,16 @@ class NatNetClient:
         self.frames_without_body = 0
         self.decode_errors = 0
         self.last_error = ""
+        self.rejected_source = 0
+        self.last_rejected_source = ""
+        self._rejected_source_at = -math.inf
+        self._queue: collections.deque = collections.deque(maxlen=QUEUE_FRAMES)
         self._stop = threading.Event()
         try:
+            self.server_ip = socket.gethostbyname(server_host)
+            self.local_ip = cfg.stream.interface or _route_to(self.server_ip, self.server[1])
             self._cmd = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            self._cmd.bind(("", 0))
+            self._cmd.bind((self.local_ip, 0))
             self._cmd.setblocking(False)
             self._data = self._multicast_socket() if self.multicast else None
         except OSError as e:
@@ -83,9 +100,10 @@ class NatNetClient:
         st = self.cfg.stream
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM, socket.IPPROTO_UDP)
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        s.bind(("", st.data_port))
+        # bound to the group's address: only datagrams sent to the group arrive, not unicast to the port
+        s.bind((st.multicast_group, st.data_port))
         s.setsockopt(socket.IPPROTO_IP, socket.IP_ADD_MEMBERSHIP,
-                     socket.inet_aton(st.multicast_group) + socket.inet_aton(st.interface))
+                     socket.inet_aton(st.multicast_group) + socket.inet_aton(self.local_ip))
         s.setblocking(False)
         return s
 
@@ -106,6 +124,14 @@ class NatNetClient:
     def latest(self) -> MocapSample | None:
         """The newest valid sample of the rigid body, or None before the first."""
         return self._last_valid
+
+    def drain(self) -> list[MocapSample]:
+        """The samples of the rigid body (tracked or not) that arrived since the last call, oldest first."""
+        out = []
+        q = self._queue
+        while q:
+            out.append(q.popleft())
+        return out
 
     def age_s(self, now: float | None = None) -> float:
         """Wall seconds since the last valid sample arrived (inf before the first)."""
@@ -134,6 +160,10 @@ class NatNetClient:
                 "rigid_body": self.body, "rigid_body_id": self.body_id,
                 "frames": self.frames, "frames_without_body": self.frames_without_body,
                 "decode_errors": self.decode_errors, "last_error": self.last_error,
+                "local_address": self.local_ip, "rejected_source": self.rejected_source,
+                "last_rejected_source": self.last_rejected_source,
+                "source_rejected_recently": time.monotonic() - self._rejected_source_at
+                <= self.cfg.plausibility.report_hold_s,
                 "tracked": bool(latest is not None and latest.valid),
                 "age_s": None if math.isinf(age) else age, "rate_hz": rate,
                 "latency_s": valid.latency_s if valid else None,
@@ -169,14 +199,25 @@ class NatNetClient:
             for s in ready:
                 while True:
                     try:
-                        data = s.recv(RECV_BYTES)
+                        data, addr = s.recvfrom(RECV_BYTES)
                     except (BlockingIOError, InterruptedError):
                         break
                     except OSError as e:
                         # e.g. ICMP port unreachable on loopback while nothing listens: keep trying
                         self.last_error = f"receive: {e.strerror or e}"
                         break
+                    if not self._trusted(addr, s is self._data):
+                        self.rejected_source += 1
+                        self.last_rejected_source = f"{addr[0]}:{addr[1]}"
+                        self._rejected_source_at = time.monotonic()
+                        continue
                     self.handle(data, time.monotonic())
+
+    def _trusted(self, addr, multicast: bool) -> bool:
+        """A datagram from Motive: its address, and (unicast) its command or data port."""
+        if addr[0] != self.server_ip:
+            return False
+        return multicast or addr[1] in (self.server[1], self.cfg.stream.data_port)
 
     def handle(self, packet: bytes, arrived_s: float) -> None:
         """One datagram from Motive (the thread calls this; tests may feed packets directly)."""
@@ -219,8 +260,16 @@ class NatNetClient:
                                                                                         (math.nan,) * 3)
         except ValueError:               # a zero quaternion: not a pose
             valid, pos, euler = False, np.full(3, math.nan), (math.nan,) * 3
-        sample = MocapSample(pos, tuple(float(e) for e in euler), valid, arrived_s, frame.frame, latency,
-                             float(rb.mean_error_m))
+        sample = MocapSample(pos, tuple(float(e) for e in euler), valid, arrived_s, frame.frame,
+                             float(frame.timestamp_s), latency, float(rb.mean_error_m))
         self._latest = sample
+        self._queue.append(sample)
         if valid:
             self._last_valid = sample
+
+
+def _route_to(ip: str, port: int) -> str:
+    """The local address this machine sends to ip from (the interface that reaches Motive)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.connect((ip, port or 1))
+        return s.getsockname()[0]

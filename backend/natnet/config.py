@@ -35,7 +35,10 @@ class StreamSettings(_Strict):
     multicast: bool = Field(False, description="frames to the multicast group (Motive 'Multicast'), else unicast "
                                                "to each connected client")
     multicast_group: str = "239.255.42.99"
-    interface: str = Field("0.0.0.0", description="local address to join the multicast group on")
+    interface: str | None = Field(None, description="local address the client binds its sockets to and joins "
+                                                    "the multicast group on; null: the local address that "
+                                                    "routes to Motive (never every interface unless 0.0.0.0 is "
+                                                    "written here)")
     keepalive_s: float = Field(1.0, gt=0, le=10, description="a unicast client re-sends connect/keep-alive this often")
     natnet_version: list[int] = Field([4, 1, 0, 0], min_length=4, max_length=4,
                                       description="version the client asks for (the server's answer decides)")
@@ -47,6 +50,45 @@ class StreamSettings(_Strict):
         if len(parts) != 4 or not all(p.isdigit() and 0 <= int(p) <= 255 for p in parts) or not 224 <= int(parts[0]) <= 239:
             raise ValueError(f"'{v}' is not an IPv4 multicast address (224.0.0.0 .. 239.255.255.255)")
         return v
+
+
+class PlausibilitySettings(_Strict):
+    """What a frame of the vehicle's rigid body must satisfy to be flown on (backend/natnet/gate.py).
+
+    Times are the vehicle's seconds; positions W, m."""
+
+    acquire_frames: int = Field(10, ge=2, le=1000, description="consecutive mutually consistent frames before "
+                                                               "the pose is trusted (at start and after a reset)")
+    max_speed_m_s: float = Field(3.0, gt=0, le=50, description="fastest the vehicle can move: a frame implying "
+                                                               "more is refused ('velocity')")
+    max_step_m: float = Field(0.05, gt=0, le=5, description="a frame further than this (plus max_speed_m_s x the "
+                                                            "time since the last trusted one) from it is refused "
+                                                            "('jump')")
+    max_yaw_rate_rad_s: float = Field(6.0, gt=0, le=100, description="fastest heading change")
+    max_yaw_step_rad: float = Field(0.2, gt=0, le=3.2, description="heading step allowed beyond max_yaw_rate_rad_s "
+                                                                   "x the time since the last trusted frame")
+    prediction_tolerance_m: float = Field(0.05, gt=0, le=5, description="a frame further than this from the "
+                                          "vehicle's prediction (last trusted pose, velocity, the acceleration its "
+                                          "attitude commands) is refused ('prediction')")
+    accel_uncertainty_m_s2: float = Field(4.0, ge=0, le=100, description="how wrong that acceleration may be: the "
+                                          "prediction's tolerance grows by half this x the time since the last "
+                                          "trusted frame squared")
+    velocity_time_constant_s: float = Field(0.05, gt=0, le=5, description="the trusted track's velocity is "
+                                            "smoothed over about this long")
+    divergence_window_s: float = Field(0.25, gt=0, le=5, description="frames keep arriving but none is plausible "
+                                       "for this long: the pose has diverged from the prediction, a failsafe "
+                                       "(the station stops trusting the Optitrack and the vehicle lands)")
+    report_hold_s: float = Field(2.0, gt=0, le=600, description="/health warns this long (wall s) after a frame "
+                                 "was refused or a datagram came from another sender than Motive")
+    divergence_refused_fraction: float = Field(0.3, gt=0, le=1, description="more than this share of the frames "
+                                               "within the window refused: diverged (two streams for one body)")
+    imu_velocity_tolerance_m_s: float = Field(0.5, gt=0, le=10, description="the trusted track's horizontal "
+                                              "velocity may change this much more, over the window, than the "
+                                              "attitude's accelerations integrate to; more: diverged (the IMU "
+                                              "disagrees)")
+    bounds_margin_m: float = Field(0.5, ge=0, le=50, description="a pose further than this outside the lab's "
+                                                                 "bounds (server settings view.lab_bounds_m) is "
+                                                                 "refused ('outside')")
 
 
 class FrameSettings(_Strict):
@@ -92,6 +134,7 @@ class NatNetConfig(_Strict):
     stale_s: float = Field(0.05, gt=0, le=1.0, description="a pose older than this goes up the link as 'not "
                                                             "tracked' (the vehicle holds it meanwhile)")
     frame: FrameSettings
+    plausibility: PlausibilitySettings = PlausibilitySettings()
     emulator: EmulatorSettings = EmulatorSettings()
 
     @field_validator("rigid_body")

@@ -38,8 +38,9 @@ class NatNetServer:
         self._group = (cfg.stream.multicast_group, cfg.stream.data_port) if self.multicast else None
         if self._group:
             self._cmd.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 1)
-            if cfg.stream.interface != "0.0.0.0":
-                self._cmd.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(cfg.stream.interface))
+            ifc = cfg.stream.interface or (host if host not in ("", "0.0.0.0") else None)
+            if ifc and ifc != "0.0.0.0":
+                self._cmd.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(ifc))
         self.clients: dict[tuple, float] = {}      # unicast client address -> last heard (monotonic)
         self.frames_sent = 0
         self.send_errors = 0

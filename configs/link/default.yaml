@@ -100,3 +100,10 @@ timing:                   # wall-clock seconds (a --rate-factor k divides them b
   loop_max_lag_s: 0.1
   gains_ack_timeout_s: 2.0    # a gain change not reported in force by the vehicle after this is an error
   pose_hold_s: 0.05           # onboard: the pose of the last command is held this long, then "not tracked"
+  tx_max_age_s: 0.05          # a command is sent at most this long after the station's loop set it: a stalled
+                              # loop (or a command it cannot encode) goes silent, never a stale command that
+                              # keeps the vehicle's watchdog fed; land and abort are kept sent
+  mismatch_min_bad_fields: 3  # misaligned messages garble several fields; one or two are a sensor glitch
+  mismatch_clear_messages: 5  # a mismatch judged on implausible values clears after 5 plausible messages in a
+                              # row: a short glitch of a few sensors costs the messages it touched, and 25 ms
+  command_refusal_hold_s: 1.0 # /health stays red this long after a command had to be refused or replaced
