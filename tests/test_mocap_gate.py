@@ -86,7 +86,7 @@ def test_forged_frames_among_genuine_ones_are_refused_then_the_gate_stops_trusti
             gate.check(t)
         k += 1
     assert trusted_forged == 0 and flight["t"][k] - t0 <= PL.divergence_window_s
-    assert "implausible" in gate.diverged and "a second stream" in gate.diverged and not gate.trusted
+    assert "implausible" in gate.diverged and "diverged from the prediction" in gate.diverged and not gate.trusted
     assert gate.health()["rejected"]["jump"] >= 5
 
 

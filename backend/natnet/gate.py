@@ -132,8 +132,7 @@ class PoseGate:
         n_bad = self._n_refused
         if not self.diverged and len(w) >= c.acquire_frames and n_bad > c.divergence_refused_fraction * len(w):
             self._diverge(f"{n_bad} of the last {len(w)} Optitrack frames in {c.divergence_window_s:g} s were "
-                          f"implausible (last: {self.last_reject}): the pose diverged from the prediction "
-                          f"(a second stream for this body, or another trackable taken for it)")
+                          f"implausible (last: {self.last_reject}): the pose diverged from the prediction")
 
     def _consistent(self, t: float) -> None:
         """The track's horizontal velocity change over the window against what the attitude commanded."""
