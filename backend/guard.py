@@ -68,6 +68,23 @@ def station_names(settings) -> set[str]:
     return names
 
 
+def refusal(names: set[str], origins: set[str], host: str, origin: str | None, arrived_on: str,
+            websocket: bool, method: str = "GET") -> tuple[int, str] | None:
+    """(status, why) when a request must be refused for its Host or Origin (see the module doc), else None.
+
+    The console's front door and the 3D view's port (backend/view3d.py) judge alike."""
+    name = _host_name(host)
+    if not host or (name not in names and name.strip("[]") != arrived_on):
+        return 400, (f"Host '{host[:100]}' is not this station: use its address, or add the name to "
+                     "allowed_hosts in the server settings")
+    if origin is not None and (websocket or method not in SAFE_METHODS):
+        o = origin.strip().lower().rstrip("/")
+        if o not in origins and urlsplit(o).netloc != host.strip().lower():
+            return 403, (f"cross-origin request from '{origin[:100]}' refused: the console's own page may "
+                         "send commands, other pages may not")
+    return None
+
+
 class Guard:
     def __init__(self, app, settings):
         self.app = app
@@ -82,17 +99,11 @@ class Guard:
         host = headers.get("host", "")
         server = scope.get("server") or ("", None)
         arrived_on = str(server[0] or "").lower()
-        name = _host_name(host)
-        if not host or (name not in self.names and name.strip("[]") != arrived_on):
-            return await self._refuse(scope, receive, send, 400, f"Host '{host[:100]}' is not this station: "
-                                      "use its address, or add the name to allowed_hosts in the server settings")
         method = scope.get("method", "GET")
-        origin = headers.get("origin")
-        if origin is not None and (scope["type"] == "websocket" or method not in SAFE_METHODS):
-            o = origin.strip().lower().rstrip("/")
-            if o not in self.origins and urlsplit(o).netloc != host.strip().lower():
-                return await self._refuse(scope, receive, send, 403, f"cross-origin request from '{origin[:100]}' refused: "
-                                          "the console's own page may send commands, other pages may not")
+        no = refusal(self.names, self.origins, host, headers.get("origin"), arrived_on,
+                     scope["type"] == "websocket", method)
+        if no is not None:
+            return await self._refuse(scope, receive, send, *no)
         if scope["type"] == "websocket" or method in SAFE_METHODS:
             return await self.app(scope, receive, send)
         limit = STREAMED_BODY_BYTES.get((method, scope.get("path", "").rstrip("/")))

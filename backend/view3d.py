@@ -5,10 +5,12 @@ chosen height, with its legend; backend/dop_layer.py computes it in a worker pro
 It reads the sessions' snapshots and history on its own thread at `view.update_hz`
 and never touches the control loops; a vehicle's waypoints and plan are redrawn when
 its session arms another mission or takes a re-plan.  Its panel shows the gains and guidance
-source in force but offers no control: viser's port has no token, no lease and
-no origin check (any client, any web page in the operator's browser, can send
-GUI updates), so a change arriving from a client is undone and the operator is
-pointed to the console, where the token and lease are checked.  The DOP
+source in force but offers no control: viser's port has no token and no lease,
+so a change arriving from a client is undone and the operator is pointed to the
+console, where the token and lease are checked.  Its port checks Host and
+Origin as the console's does (backend/guard.py): a DNS-rebound name is refused
+(400) and a WebSocket from a page of another origin (403), so no web page in the
+operator's browser can read the live vehicle state through it.  The DOP
 layer's controls only change the picture; a height from a client is snapped to the
 slider's steps, so at most a few dozen layers are ever computed (and cached).
 viser's own panel starts minimised so it does not cover the view.
@@ -21,6 +23,8 @@ is an extra overlay (a thin frame and a grey trail) only when the vehicle is
 simulated (`session.source == "sim"`).
 """
 from __future__ import annotations
+
+import contextlib
 
 import math
 import threading
@@ -67,6 +71,36 @@ def _quat_wxyz(roll, pitch, yaw):
     return tuple(float(v) for v in quat_from_euler(roll, pitch, yaw))
 
 
+@contextlib.contextmanager
+def _guarded_serve(view, settings):
+    """While viser starts its server: every request it gets is first judged for Host and Origin as the
+    console's are (backend/guard.py refusal), before viser's own handler (static files, the WebSocket)."""
+    import websockets.asyncio.server as ws
+
+    from backend.guard import refusal, station_names
+
+    names = station_names(settings)
+    origins = {o.lower().rstrip("/") for o in settings.allowed_origins}
+    serve = ws.serve
+
+    def guarded(*args, process_request=None, **kw):
+        def check(connection, request):
+            local = connection.local_address
+            no = refusal(names, origins, request.headers.get("Host", ""), request.headers.get("Origin"),
+                         str(local[0] if local else "").lower(),
+                         (request.headers.get("Upgrade") or "").lower() == "websocket")
+            if no is not None:
+                view.refused += 1
+                return connection.respond(no[0], no[1] + "\n")
+            return process_request(connection, request) if process_request else None
+        return serve(*args, process_request=check, **kw)
+    ws.serve = guarded
+    try:
+        yield
+    finally:
+        ws.serve = serve
+
+
 class View3D:
     def __init__(self, state, host: str = "127.0.0.1", port: int = 8080):
         import viser
@@ -74,7 +108,9 @@ class View3D:
         from backend.dop_layer import DopLayers
 
         self.state = state
-        self.server = viser.ViserServer(host=host, port=port, label="Qball-X4", verbose=False)
+        self.refused = 0                      # requests refused for their Host or Origin
+        with _guarded_serve(self, state.settings):
+            self.server = viser.ViserServer(host=host, port=port, label="Qball-X4", verbose=False)
         self.port = self.server.get_port()
         if port and self.port != port:
             # viser moves to the next free port; the console would then embed a stranger's page on `port`

@@ -137,13 +137,24 @@ function showState(s) {
   showBattery(s.battery_v);
   const link = s.link || {};
   const what = link.kind || (link.emulated ? "emulator" : link.emulated === false ? "Qball" : "");
-  pill("link", "link: " + (link.connected ? "ok" : "LOST") + (what ? ` (${what})` : "") +
+  const cmds = link.commands || {};
+  if (cmds.refusing) pill("link", `link: COMMANDS REFUSED (${cmds.last_refusal})`, "bad blink");
+  else pill("link", "link: " + (link.connected ? "ok" : "LOST") + (what ? ` (${what})` : "") +
     (link.rx_rejected ? `, ${link.rx_rejected} rejected` : ""), link.connected ? (link.rx_rejected ? "warn" : "ok") : "bad blink");
-  const mc = link.mocap || {};
+  const mc = link.mocap || {}, gate = mc.gate || {};
   const via = mc.source === "natnet" ? " (Optitrack" + (mc.latency_s != null ? `, ${(1000 * mc.latency_s).toFixed(0)} ms` : "") + ")" : "";
-  if (s.flag_mocap_lost) pill("mocap", "mocap: LOST" + (mc.problem ? ` (${mc.problem})` : ""), "bad blink");
+  // which source feeds the pose, and what was refused (frames from another sender, implausible frames)
+  const refused = (gate.rejected_total || 0) + (mc.rejected_source || 0);
+  const why = Object.entries({ ...(gate.rejected || {}), ...(mc.rejected_source ? { "not Motive": mc.rejected_source } : {}) })
+    .map(([k, n]) => `${k} ${n}`).join(", ");
+  if (gate.diverged) pill("mocap", `mocap: NOT TRUSTED (${gate.diverged})`, "bad blink");
+  else if (s.flag_mocap_lost) pill("mocap", "mocap: LOST" + (mc.problem ? ` (${mc.problem})` : ""), "bad blink");
   else if (s.mocap_x == null) pill("mocap", "mocap: no sample", "warn");
-  else pill("mocap", "mocap: tracking" + via, "ok");
+  else pill("mocap", "mocap: tracking" + via + (refused ? `, refused: ${why}` : ""),
+    gate.rejected_recently || mc.source_rejected_recently ? "warn" : "ok");
+  $("mocap").title = "motion capture (Optitrack)" + (mc.feeding ? `: ${mc.feeding}` : "") +
+    (mc.last_rejected_source ? `; last foreign sender ${mc.last_rejected_source}` : "") +
+    (gate.last_reject ? `; last refused ${gate.last_reject}` : "");
   showProgress(s);
 }
 
