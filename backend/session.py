@@ -136,6 +136,7 @@ class VehicleSession:
         self.columns = list(getattr(self.vehicle, "columns", LOG_COLUMNS))
         self.col = {n: i for i, n in enumerate(self.columns)}
         self.mission_name: str | None = None
+        self.arm_refused: str | None = None   # why the last arm was refused (take-off refused until one succeeds)
         self.feeder = None      # sim.planning.feed.ReferenceFeeder while an IDVD mission is armed
         self.waypoints: list[Waypoint] = []
         self._queue: queue.SimpleQueue = queue.SimpleQueue()

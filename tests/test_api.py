@@ -147,6 +147,25 @@ def test_arm_unknown_mission(client):
     assert r.status_code == 404
 
 
+def test_takeoff_is_refused_with_words_when_not_armed(client, state):
+    h = control(client)
+    r = client.post("/api/vehicle/takeoff", headers=h)
+    assert r.status_code == 409 and "no mission armed" in r.json()["detail"]
+    assert client.post("/api/vehicle/arm", json={"mission": "hover"}, headers=h).status_code == 200
+    # an arm refused after a good one: the operator meant that mission, so nothing is armed
+    assert client.post("/api/vehicle/arm", json={"mission": "nosuch"}, headers=h).status_code == 404
+    r = client.post("/api/vehicle/takeoff", headers=h)
+    assert r.status_code == 409 and "the last arm was refused (404: mission 'nosuch'" in r.json()["detail"]
+    assert (client.get("/api/status").json()["telemetry"] or {}).get("throttle_stick", 0.0) == 0.0
+    assert client.post("/api/vehicle/arm", json={"mission": "hover"}, headers=h).status_code == 200
+    assert client.post("/api/vehicle/takeoff", headers=h).status_code == 200
+    # a flight that has ended is not armed either
+    assert client.post("/api/vehicle/abort", headers=h).status_code == 200
+    wait_for(lambda: client.get("/api/status").json()["telemetry"]["fsm_state"] == 7)
+    r = client.post("/api/vehicle/takeoff", headers=h)
+    assert r.status_code == 409 and "the last flight has ended (aborted)" in r.json()["detail"]
+
+
 @pytest.mark.slow
 def test_fly_scenario1_over_the_api_and_download_the_recording(tmp_path):
     # 50 times real time: the flight takes about a second, and the recording stays the size of the flight

@@ -19,7 +19,7 @@ from backend.state import ServerState
 from backend.api.missions import mission_or_422
 from backend.api.params import apply_gains_patch, onboard_gains
 from sim.config import merge_patch
-from sim.guidance.waypoints import ST_INIT
+from sim.guidance.waypoints import ST_ABORTED, ST_INIT, ST_LANDED
 
 router = APIRouter(prefix="/api/vehicle", tags=["vehicle"], dependencies=[Depends(require_control), VEHICLE],
                    responses={**CONTROL_RESPONSES, **VEHICLE_RESPONSES})
@@ -48,7 +48,18 @@ def arm(req: ArmRequest, state: ServerState = Depends(get_state)):
     """Put a fresh vehicle on the floor with this mission loaded; a new recording starts.
 
     The recordings folder is checked first: when it cannot take the flight the answer is 507/503 naming
-    it, and the vehicle is left as it was."""
+    it, and the vehicle is left as it was.  A refused arm leaves nothing armed: take-off is refused until
+    an arm succeeds (the operator meant this mission, not the one armed before)."""
+    try:
+        out = _arm(req, state)
+    except HTTPException as e:
+        state.session.arm_refused = f"{e.status_code}: {str(e.detail)[:200]}"
+        raise
+    state.session.arm_refused = None
+    return out
+
+
+def _arm(req: ArmRequest, state: ServerState) -> dict:
     try:
         data = state.missions.load(req.mission)
     except (FileNotFoundError, ValueError):
@@ -96,11 +107,20 @@ def _arm_idvd(m, state: ServerState) -> dict:
     return arm_idvd(m, state)
 
 
-@router.post("/takeoff", responses=STORAGE)
+@router.post("/takeoff", responses={**STORAGE, 409: {"description": "not armed: no mission, the last arm was "
+                                                                   "refused, or the last flight has ended"}})
 def takeoff(state: ServerState = Depends(get_state)):
     """Raise the throttle: the state machine takes off (after its 3 s initialise) and flies the mission."""
-    if state.session.mission_name is None:
+    s = state.session
+    if s.mission_name is None:
         raise HTTPException(409, "no mission armed: POST /api/vehicle/arm first")
+    if getattr(s, "arm_refused", None):
+        raise HTTPException(409, f"not armed: the last arm was refused ({s.arm_refused}); arm again before "
+                                 "taking off")
+    st = int(s.vehicle.state)
+    if st in (ST_LANDED, ST_ABORTED):
+        raise HTTPException(409, f"not armed: the last flight has ended ({'landed' if st == ST_LANDED else 'aborted'}); "
+                                 "arm again before taking off")
     if interlocks.flight_state(state.session) == ST_INIT and state.session.recording_name is None:
         err = state.session.storage_error
         raise HTTPException(state.session.storage_status if err else 409,
