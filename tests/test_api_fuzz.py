@@ -27,7 +27,8 @@ with TestClient(APP) as _c:
     LEASE = _c.post("/api/control/acquire", json={"operator": "fuzz"}, headers=auth()).json()["lease"]
 HEADERS = auth(LEASE)
 RULES_BEYOND_SCHEMA = {("POST", "/api/missions"), ("POST", "/api/plan"), ("POST", "/api/vehicle/arm"),
-                       ("POST", "/api/missions/import-plan")}     # a .plan's items must map to the lab's frame
+                       ("POST", "/api/missions/import-plan"),     # a .plan's items must map to the lab's frame
+                       ("PATCH", "/api/params")}                  # gain limits scale with the vehicle, margins
 
 
 def _cleanup():

@@ -168,6 +168,16 @@ def recording_mcap(name: str, background: BackgroundTasks, rate_hz: float | None
 
 
 # ---------------------------------------------------------------- QGroundControl plans
+# what import-plan reads of a .plan (backend/formats/qgc_plan.py): the file type and at least one mission item
+PLAN_FILE_SCHEMA = {"type": "object", "required": ["fileType", "mission"], "properties": {
+    "fileType": {"type": "string", "enum": ["Plan"]},
+    "mission": {"type": "object", "required": ["items"],
+                "properties": {"items": {"type": "array", "minItems": 1, "items": {
+                    "type": "object", "required": ["type", "command", "frame", "params"], "properties": {
+                        "type": {"type": "string", "enum": ["SimpleItem"]},
+                        "command": {"type": "integer", "enum": [16, 21], "description": "16 NAV_WAYPOINT, 21 NAV_LAND"},
+                        "frame": {"type": "integer", "enum": [1, 4], "description": "1 LOCAL_NED, 4 LOCAL_ENU"},
+                        "params": {"type": "array", "minItems": 7, "maxItems": 7}}}}}}}}
 @router.get("/api/missions/{name}/plan", responses={404: {"description": "no such mission"},
                                                      422: {"description": "the mission does not map to a plan"}})
 def mission_plan(name: str, frame: Literal["ned", "enu"] = "ned", state: ServerState = Depends(get_state)):
@@ -186,7 +196,7 @@ def mission_plan(name: str, frame: Literal["ned", "enu"] = "ned", state: ServerS
 
 
 @router.post("/api/missions/import-plan", status_code=201, dependencies=[Depends(require_token)],
-             openapi_extra={"requestBody": {"required": True, "content": {"application/json": {"schema": {"type": "object"}}}}},
+             openapi_extra={"requestBody": {"required": True, "content": {"application/json": {"schema": PLAN_FILE_SCHEMA}}}},
              responses={**AUTH_RESPONSES, 409: {"description": "a built-in mission has that name"},
                         422: {"description": "the plan does not map: the error names the item and the field"},
                         503: {"description": "the data folder cannot be written"},

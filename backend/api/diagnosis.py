@@ -41,8 +41,9 @@ MAX_PENDING = 2                 # queued + running
 RATE_JOBS, RATE_WINDOW_S = 10, 60.0
 READ_BUDGET = {"max_rows": 360_000, "max_bytes": 1_000_000_000}   # 30 min at 200 Hz
 
-UPLOAD_DOC = {"requestBody": {"required": False, "content": {
-    "text/csv": {"schema": {"type": "string", "minLength": 1}},
+# the body is the recording (a stored one is named by ?recording= instead, and then the body is not read)
+UPLOAD_DOC = {"requestBody": {"required": True, "content": {
+    "text/csv": {"schema": {"type": "string", "minLength": 1, "pattern": "\\S"}},
     "application/gzip": {"schema": {"type": "string", "format": "binary", "minLength": 1}}}}}
 RESPONSES = {**AUTH_RESPONSES, 404: {"description": "no such stored recording"},
              413: {"description": "upload too large"}, 422: {"description": "no recording given"},

@@ -37,7 +37,8 @@ UPLOAD_DOC = {
             "application/json": {"schema": MISSION_SCHEMA,
                                  "example": {"name": "square", "kind": "waypoints", "duration_s": 60,
                                              "waypoints": [{"x_m": 0, "y_m": 0, "height_m": 0.5, "wait_s": 5}]}},
-            "application/yaml": {"schema": {"type": "string"}},
+            # a YAML document, not an empty (or blank) one
+            "application/yaml": {"schema": {"type": "string", "pattern": "\\S"}},
         },
     }
 }

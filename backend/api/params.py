@@ -115,8 +115,29 @@ def get_params(state: ServerState = Depends(get_state)):
     return state.session.gains.model_dump()
 
 
-@router.patch("", dependencies=[Depends(require_control)], responses={**CONTROL_RESPONSES, **REFUSED})
-def patch_params(patch: dict[str, Any] = Body(..., examples=[{"limits": {"vlimit": 0.4}}]),
+def _partial_schema(model) -> dict:
+    """The JSON schema of a patch of `model`: its own, every $ref inlined, nothing required, no extra keys."""
+    full = model.model_json_schema()
+    defs = full.pop("$defs", {})
+
+    def walk(node):
+        if isinstance(node, dict):
+            if "$ref" in node:
+                return walk(defs[node["$ref"].rsplit("/", 1)[-1]])
+            return {k: walk(v) for k, v in node.items() if k not in ("required", "title")}
+        if isinstance(node, list):
+            return [walk(v) for v in node]
+        return node
+    return walk(full)
+
+
+PATCH_DOC = {"requestBody": {"required": True, "content": {"application/json": {
+    "schema": _partial_schema(GainsConfig), "example": {"limits": {"vlimit": 0.4}}}}}}
+
+
+@router.patch("", dependencies=[Depends(require_control)], responses={**CONTROL_RESPONSES, **REFUSED},
+              openapi_extra=PATCH_DOC)
+def patch_params(patch: dict[str, Any] = Body(...),
                  state: ServerState = Depends(get_state)):
     """Change some gains; the whole new set takes effect at the next control tick, or none of it does."""
     return apply_gains_patch(state, patch).model_dump()

@@ -14,11 +14,21 @@ from fastapi import APIRouter, Depends, HTTPException, Request
 
 from backend import analysis
 from backend.api.deps import get_state
-from backend.api.missions import REFUSALS, UPLOAD_DOC, mission_or_422, parse_document
+from sim.config import read_yaml
+from sim.mission import MISSION_DIR
+from backend.api.missions import MISSION_SCHEMA, REFUSALS, mission_or_422, parse_document
 from backend.security import AUTH_RESPONSES, require_token
 from backend.state import ServerState
 
 router = APIRouter(prefix="/api/plan", tags=["planner"])
+# the planner takes IDVD missions only: the schema says so, and its example is one (the thesis' obstacle mission)
+PLAN_EXAMPLE = {**read_yaml(MISSION_DIR / "idvd_obstacle.yaml"), "name": "around_the_box"}
+PLAN_DOC = {"requestBody": {"required": True, "content": {
+    "application/json": {"schema": {**MISSION_SCHEMA, "required": ["name", "kind"],
+                                    "properties": {**MISSION_SCHEMA["properties"],
+                                                   "kind": {"type": "string", "enum": ["idvd"]}}},
+                         "example": PLAN_EXAMPLE},
+    "application/yaml": {"schema": {"type": "string", "pattern": "\\S"}}}}}
 PREVIEW_POINTS = 300
 _BUSY = threading.Lock()
 
@@ -38,7 +48,7 @@ def _show(m, result, state: ServerState) -> dict:
     return state.last_plan
 
 
-@router.post("", openapi_extra=UPLOAD_DOC, dependencies=[Depends(require_token)],
+@router.post("", openapi_extra=PLAN_DOC, dependencies=[Depends(require_token)],
              responses={**AUTH_RESPONSES, **REFUSALS, 429: {"description": "a plan is being computed; retry"}})
 async def preview(request: Request, state: ServerState = Depends(get_state)):
     """Plan an IDVD mission (JSON or YAML body): the report (cost terms, margins, feasible, why not) and the path."""
