@@ -177,7 +177,10 @@ PLAN_FILE_SCHEMA = {"type": "object", "required": ["fileType", "mission"], "prop
                         "type": {"type": "string", "enum": ["SimpleItem"]},
                         "command": {"type": "integer", "enum": [16, 21], "description": "16 NAV_WAYPOINT, 21 NAV_LAND"},
                         "frame": {"type": "integer", "enum": [1, 4], "description": "1 LOCAL_NED, 4 LOCAL_ENU"},
-                        "params": {"type": "array", "minItems": 7, "maxItems": 7}}}}}}}}
+                        "params": {"type": "array", "minItems": 7, "maxItems": 7, "description":
+                                   "[hold s, accept radius, pass radius, yaw deg, x, y, z] (m, the item's frame)",
+                                   "prefixItems": [{}, {}, {}, {}, {"type": "number"}, {"type": "number"},
+                                                   {"type": "number"}]}}}}}}}}
 @router.get("/api/missions/{name}/plan", responses={404: {"description": "no such mission"},
                                                      422: {"description": "the mission does not map to a plan"}})
 def mission_plan(name: str, frame: Literal["ned", "enu"] = "ned", state: ServerState = Depends(get_state)):

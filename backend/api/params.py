@@ -115,16 +115,19 @@ def get_params(state: ServerState = Depends(get_state)):
     return state.session.gains.model_dump()
 
 
-def _partial_schema(model) -> dict:
-    """The JSON schema of a patch of `model`: its own, every $ref inlined, nothing required, no extra keys."""
+def inline_schema(model, partial: bool = False) -> dict:
+    """The JSON schema of `model` with every $ref inlined (an OpenAPI body cannot point into its $defs);
+    partial: of a patch of it (nothing required; still no extra keys)."""
     full = model.model_json_schema()
     defs = full.pop("$defs", {})
+    drop = ("required", "title") if partial else ("title",)
 
     def walk(node):
         if isinstance(node, dict):
             if "$ref" in node:
                 return walk(defs[node["$ref"].rsplit("/", 1)[-1]])
-            return {k: walk(v) for k, v in node.items() if k not in ("required", "title")}
+            return {k: walk(v) if k != "properties" else {n: walk(f) for n, f in v.items()}
+                    for k, v in node.items() if k not in drop}
         if isinstance(node, list):
             return [walk(v) for v in node]
         return node
@@ -132,7 +135,7 @@ def _partial_schema(model) -> dict:
 
 
 PATCH_DOC = {"requestBody": {"required": True, "content": {"application/json": {
-    "schema": _partial_schema(GainsConfig), "example": {"limits": {"vlimit": 0.4}}}}}}
+    "schema": inline_schema(GainsConfig, partial=True), "example": {"limits": {"vlimit": 0.4}}}}}}
 
 
 @router.patch("", dependencies=[Depends(require_control)], responses={**CONTROL_RESPONSES, **REFUSED},

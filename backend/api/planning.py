@@ -16,7 +16,9 @@ from backend import analysis
 from backend.api.deps import get_state
 from sim.config import read_yaml
 from sim.mission import MISSION_DIR
-from backend.api.missions import MISSION_SCHEMA, REFUSALS, mission_or_422, parse_document
+from backend.api.missions import REFUSALS, mission_or_422, parse_document
+from backend.api.params import inline_schema
+from sim.planning import IdvdMission
 from backend.security import AUTH_RESPONSES, require_token
 from backend.state import ServerState
 
@@ -24,10 +26,7 @@ router = APIRouter(prefix="/api/plan", tags=["planner"])
 # the planner takes IDVD missions only: the schema says so, and its example is one (the thesis' obstacle mission)
 PLAN_EXAMPLE = {**read_yaml(MISSION_DIR / "idvd_obstacle.yaml"), "name": "around_the_box"}
 PLAN_DOC = {"requestBody": {"required": True, "content": {
-    "application/json": {"schema": {**MISSION_SCHEMA, "required": ["name", "kind"],
-                                    "properties": {**MISSION_SCHEMA["properties"],
-                                                   "kind": {"type": "string", "enum": ["idvd"]}}},
-                         "example": PLAN_EXAMPLE},
+    "application/json": {"schema": inline_schema(IdvdMission), "example": PLAN_EXAMPLE},
     "application/yaml": {"schema": {"type": "string", "pattern": "\\S"}}}}}
 PREVIEW_POINTS = 300
 _BUSY = threading.Lock()
