@@ -75,7 +75,7 @@ def main() -> int:
             while time.monotonic() < deadline:
                 tel = c.get("/api/status").json()["telemetry"] or {}
                 m = (tel.get("link") or {}).get("mocap") or {}
-                if tel.get("link", {}).get("connected") and m.get("tracked"):
+                if tel.get("link", {}).get("connected") and m.get("trusted", m.get("tracked")):
                     break
                 time.sleep(0.1)
             lease = c.post("/api/control/acquire", json={"operator": "bench"}, headers=auth).json()["lease"]

@@ -106,7 +106,8 @@ def _until(c, pred, what: str, period=0.05):
 
 
 def _hover(c) -> dict:
-    _until(c, lambda t: t.get("link", {}).get("connected") and t["link"]["mocap"]["tracked"], "Optitrack tracking")
+    # tracked, and trusted by the station's plausibility gate (backend/natnet/gate.py)
+    _until(c, lambda t: t.get("link", {}).get("connected") and t["link"]["mocap"]["trusted"], "Optitrack trusted")
     h = auth(c.post("/api/control/acquire", json={"operator": "t"}, headers=auth()).json()["lease"])
     assert c.post("/api/vehicle/arm", json={"mission": "hover"}, headers=h).status_code == 200
     c.post("/api/vehicle/takeoff", headers=h)

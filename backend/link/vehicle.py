@@ -569,7 +569,7 @@ class LinkVehicle:
                 "" if valid or gate["trusted"] else "acquiring: waiting for consistent frames" if m["frames"]
                 else "")
             h["mocap"] = {"source": "natnet", "valid": valid, **m, "gate": gate, "feeding": feeding,
-                          "problem": problem, "tracked": bool(m["tracked"] and gate["trusted"])}
+                          "problem": problem, "trusted": bool(m["tracked"] and gate["trusted"])}
         else:
             h["mocap"] = {"source": "vehicle", "valid": valid, "feeding": "the vehicle's own report" if valid
                           else "none"}
