@@ -224,3 +224,22 @@ def test_frames_from_another_address_than_motives_are_dropped_and_counted():
         forger.close()
         client.close()
         server.close()
+
+
+def test_stamps_that_leap_ahead_of_the_arrivals_do_not_widen_the_gate(tmp_path):
+    """The gate times frames by Motive's stamps (a burst keeps its frame period), but a stream whose stamps
+    run ahead of the arrivals is timed by arrival: a forger cannot buy a 3 m jump allowance with its clock."""
+    from backend.link.vehicle import LinkVehicle
+    from backend.natnet.client import MocapSample
+
+    client = NatNetClient("127.0.0.1", CFG, 1)            # not started: the samples are fed by hand
+    v = LinkVehicle("server", "tcpip://127.0.0.1:0", mocap=client)
+    try:
+        def at(stamp, arrived):
+            return v._gate_time(MocapSample(np.zeros(3), (0.0, 0.0, 0.0), True, arrived, 0, stamp, None, 0.0))
+        t0 = at(100.0, 5.0)
+        assert at(100.01, 5.0001) - t0 == pytest.approx(0.01)       # a burst: the frame period
+        t1 = at(100.9, 5.0101)                                      # 0.89 s of stamp in 10 ms of arrival
+        assert t1 - (t0 + 0.01) == pytest.approx(0.01, abs=1e-6)
+    finally:
+        v.close()

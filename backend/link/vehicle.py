@@ -387,11 +387,15 @@ class LinkVehicle:
         self._mocap_pose[3:] = sample.euler
 
     def _gate_time(self, sample) -> float:
-        """The sample's time on the gate's clock: Motive's stamps while they advance, else its arrival."""
+        """The sample's time on the gate's clock: Motive's stamps while they advance (frames that arrive in a
+        burst are still their frame period apart), else its arrival."""
         last = self._gate_last
         if last is not None:
+            # Motive's stamps while they advance no faster than the frames arrive (plus a lead): stamps that
+            # leap ahead must not widen the gate's allowances
             d = sample.stamp_s - last[0]
-            self._gate_t += d if 0.0 < d < 1.0 else max(sample.arrived_s - last[1], 0.0) * self.rate_factor
+            da = max(sample.arrived_s - last[1], 0.0) * self.rate_factor
+            self._gate_t += d if 0.0 < d <= da + self.gate.cfg.stamp_lead_max_s else da
         self._gate_last = (sample.stamp_s, sample.arrived_s)
         return self._gate_t
 

@@ -78,6 +78,10 @@ class PlausibilitySettings(_Strict):
     divergence_window_s: float = Field(0.25, gt=0, le=5, description="frames keep arriving but none is plausible "
                                        "for this long: the pose has diverged from the prediction, a failsafe "
                                        "(the station stops trusting the Optitrack and the vehicle lands)")
+    stamp_lead_max_s: float = Field(0.05, gt=0, le=1, description="the gate times frames by Motive's stamps "
+                                    "(a burst of frames keeps its frame period) only while they run at most this "
+                                    "far ahead of the arrivals; else by arrival, so stamps that leap ahead cannot "
+                                    "widen its allowances")
     report_hold_s: float = Field(2.0, gt=0, le=600, description="/health warns this long (wall s) after a frame "
                                  "was refused or a datagram came from another sender than Motive")
     divergence_refused_fraction: float = Field(0.3, gt=0, le=1, description="more than this share of the frames "

@@ -34,6 +34,7 @@ plausibility:                 # every frame is judged before it is flown on (bac
   divergence_window_s: 0.25   # frames arrive but none is plausible this long: failsafe, the vehicle lands
   divergence_refused_fraction: 0.3  # more of the window's frames refused: two streams for one body, failsafe
   imu_velocity_tolerance_m_s: 0.5   # track's velocity change beyond the attitude's over the window: failsafe
+  stamp_lead_max_s: 0.05      # frames timed by Motive's stamps while these run no further ahead of arrival
   report_hold_s: 2.0          # /health warns this long after a refused frame or a foreign sender
   bounds_margin_m: 0.5        # outside the lab's bounds (server settings view.lab_bounds_m) by more: refused
 emulator:                     # `qball emulate --natnet-out`: rate, latency and noise are the sensor config's mocap:
