@@ -16,9 +16,7 @@ from backend import analysis
 from backend.api.deps import get_state
 from sim.config import read_yaml
 from sim.mission import MISSION_DIR
-from backend.api.missions import REFUSALS, mission_or_422, parse_document
-from backend.api.params import inline_schema
-from sim.planning import IdvdMission
+from backend.api.missions import MISSION_SCHEMA, REFUSALS, mission_or_422, parse_document
 from backend.security import AUTH_RESPONSES, require_token
 from backend.state import ServerState
 
@@ -26,7 +24,12 @@ router = APIRouter(prefix="/api/plan", tags=["planner"])
 # the planner takes IDVD missions only: the schema says so, and its example is one (the thesis' obstacle mission)
 PLAN_EXAMPLE = {**read_yaml(MISSION_DIR / "idvd_obstacle.yaml"), "name": "around_the_box"}
 PLAN_DOC = {"requestBody": {"required": True, "content": {
-    "application/json": {"schema": inline_schema(IdvdMission), "example": PLAN_EXAMPLE},
+    # the mission's keys as the upload's schema says them, kind idvd only (the model's own schema would claim
+    # less than it accepts: pydantic takes 0 for false)
+    "application/json": {"schema": {**MISSION_SCHEMA, "required": ["name", "kind"],
+                                    "properties": {**MISSION_SCHEMA["properties"],
+                                                   "kind": {"type": "string", "enum": ["idvd"]}}},
+                         "example": PLAN_EXAMPLE},
     "application/yaml": {"schema": {"type": "string", "pattern": "\\S"}}}}}
 PREVIEW_POINTS = 300
 _BUSY = threading.Lock()

@@ -14,7 +14,9 @@ router = APIRouter(tags=["system"])
 
 
 class Health(BaseModel):
-    status: str
+    status: str = Field(description="ok; starting; warning (amber: e.g. Optitrack datagrams from another sender "
+                                    "than Motive, dropped); error (red, 503: a loop stopped, storage, commands "
+                                    "refused, the motion capture not trusted)")
     loop_running: bool
     vehicle: str
     loop: dict
