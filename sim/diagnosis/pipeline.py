@@ -22,7 +22,7 @@ import numpy as np
 
 from sim.airframe import poly_solve
 
-from sim.config import SimConfig, VehicleConfig, load_sim_config, read_yaml, validate
+from sim.config import ConfigError, SimConfig, VehicleConfig, load_sim_config, read_yaml, validate
 from sim.diagnosis.effects import CHANNEL_INFO, CHANNELS, PHYSICS, Vocabulary
 from sim.diagnosis.fitting import Fitter, noise_scales
 from sim.diagnosis.heightmap import height_mapping
@@ -214,6 +214,15 @@ def _clean(x):
     return x
 
 
+def replay_fitted(model: Model, vb: Vocabulary, theta_for_start, names, st) -> dict:
+    """The replays with the fitted effects; a fitted value the simulator's configuration refuses is said in
+    words ({"refused": reason}) instead of ending the diagnosis (the findings stand without their replay)."""
+    try:
+        return run_replays(model, vb, theta_for_start, names, st)
+    except ConfigError as e:
+        return {"refused": f"the fitted model cannot be flown through the simulator: {e}"}
+
+
 # ------------------------------------------------------------------------------------------ entry
 def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: DiagnosisSettings | None = None,
              name: str | None = None) -> dict:
@@ -291,7 +300,7 @@ def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: Di
                            ctx.sigma, regimes, ctx.sig.t, air_t, st.locate)
     say(0.92, "replaying the recorded PWM")
     rep_nom = run_replays(model, vb, lambda t: vb.nominal, [], st.replay)
-    rep_fit = run_replays(model, vb, lambda t: final_cv.fold_thetas[ctx.fold_of_time(t)], names, st.replay) \
+    rep_fit = replay_fitted(model, vb, lambda t: final_cv.fold_thetas[ctx.fold_of_time(t)], names, st.replay) \
         if names else rep_nom
 
     nominal = ctx.group_rms(nominal_cv.heldout)

@@ -18,7 +18,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from sim.diagnosis.pipeline import Context, load_vehicle_config
+from sim.diagnosis.pipeline import Context, load_vehicle_config, replay_fitted
 from sim.diagnosis.effects import CHANNEL_INFO
 from sim.diagnosis.settings import load_settings
 from sim.recording import Recording
@@ -226,13 +226,16 @@ def render_report(result: dict, recording: Recording, vehicle_cfg=None) -> str:
         rep_fit = rep_nom
         if names:
             folds = [ctx.theta_from(p) for p in result["cross_validation"]["fold_parameters"]]
-            rep_fit = run_replays(ctx.model, vb, lambda t: folds[ctx.fold_of_time(t)], names, st.replay)
+            rep_fit = replay_fitted(ctx.model, vb, lambda t: folds[ctx.fold_of_time(t)], names, st.replay)
         parts.append("<h2>Re-simulation: short-horizon replays</h2>")
         parts.append(_table(["model", "replays", "attitude RMSE (deg)", "yaw RMSE (deg)", "velocity RMSE (m/s)"],
                             [["nominal", rep_nom["replays"], rep_nom["attitude_rmse_deg"], rep_nom["yaw_rmse_deg"],
                               rep_nom["velocity_rmse_m_s"]]] +
                             ([["with the findings", rep_fit["replays"], rep_fit["attitude_rmse_deg"],
-                               rep_fit["yaw_rmse_deg"], rep_fit["velocity_rmse_m_s"]]] if names else [])))
+                               rep_fit["yaw_rmse_deg"], rep_fit["velocity_rmse_m_s"]]] if names and "replays" in rep_fit
+                             else [])))
+        if "refused" in rep_fit:
+            parts.append(f"<p>Replay with the findings not flown: {html.escape(rep_fit['refused'])}</p>")
         img = _replay_figure(rep_nom, rep_fit)
         if img:
             parts.append(img)

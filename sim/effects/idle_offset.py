@@ -6,17 +6,23 @@ from sim.effects.text import pm
 from sim.schema import Strict
 
 
+IDLE_MIN = 0.0      # the lowest onset a command unit can have (commands are >= 0: VehicleConfig.pwm_min)
+
+
 class Config(Strict):
     enabled: bool = False
-    idle: float = Field(0.05, ge=0, description="command at which thrust starts, the vehicle's command unit")
+    idle: float = Field(0.05, ge=IDLE_MIN, description="command at which thrust starts, the vehicle's command unit")
 
 
 def params(cfg):
     v = cfg.vehicle
     span = v.pwm_max - v.pwm_min       # the Qball's 0.05 duty: idle within +-0.02, scale 0.001
     i0 = v.idle_command
-    return (Param("idle", i0, i0 - 0.4 * span, i0 + 0.4 * span, 0.02 * span,
-                  plausible=(i0 - 0.2 * span, i0 + 0.2 * span)),)
+    # never below a command of 0 (Config.idle >= 0): a Crazyflie's onset is its lowest command, 0, and a fit
+    # that went below it would give the replay a configuration it refuses
+    lo = max(i0 - 0.4 * span, IDLE_MIN)
+    return (Param("idle", i0, lo, i0 + 0.4 * span, 0.02 * span,
+                  plausible=(max(i0 - 0.2 * span, lo), i0 + 0.2 * span)),)
 
 
 def apply(v, q):
