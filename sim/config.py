@@ -84,6 +84,9 @@ class VehicleConfig(_Strict):
     max_tilt_deg: float = Field(gt=0, lt=90)
     drag_xy_n_per_m_s: float = Field(0.0, ge=0, description="the vehicle's own body drag, horizontal (calibrated)")
     drag_z_n_per_m_s: float = Field(0.0, ge=0, description="... vertical")
+    drag_height_m: float = Field(0.0, ge=0, le=0.5, description=(
+        "height above the CG at which that drag acts, m: a quadrotor's drag is mostly rotor drag, which acts "
+        "at the rotor hubs, so it also gives a moment (0: at the CG, no moment)"))
     sensors: list[Literal[SENSOR_KINDS]] = Field(default_factory=lambda: list(SENSOR_KINDS),
                                                  description="what the vehicle carries")
     battery_file: str | None = Field(None, description="its battery config, relative to the vehicle file")

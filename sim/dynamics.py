@@ -141,6 +141,13 @@ def derivatives(x, u, f_ext, p, xd):
     # rotation (eq. 11, with gyroscopic terms); thrust moments about the CG at (dx, dy, 0)
     Lm -= p[L.CG_DY] * T
     Mm += p[L.CG_DX] * T
+    h = p[L.DRAG_H]
+    if h != 0.0:
+        # the drag acts at (0, 0, h) in B (rotor drag at the rotor hubs): moment r x F_B = (-h F_By, h F_Bx, 0)
+        R = rotation(x, p)
+        fwx, fwy, fwz = -p[L.DRAG_XY] * vx, -p[L.DRAG_XY] * vy, -p[L.DRAG_Z] * vz
+        Lm -= h * (R[0, 1] * fwx + R[1, 1] * fwy + R[2, 1] * fwz)
+        Mm += h * (R[0, 0] * fwx + R[1, 0] * fwy + R[2, 0] * fwz)
     jx, jy, jz = p[L.JXX], p[L.JYY], p[L.JZZ]
     wp, wq, wr = x[L.P], x[L.Q], x[L.R]
     pd = Lm / jx + wq * wr * (jy - jz) / jx

@@ -76,6 +76,7 @@ PARAMS = Layout("params", [
     ("nrot", "number of rotors"),
     ("ge_radius", "ground effect R, m (0 = off)"), ("rotor_h", "rotor plane above the floor at z = 0, m"),
     ("drag_xy", "body drag, N per m/s"), ("drag_z", "N per m/s"),
+    ("drag_h", "height above the CG at which the drag acts, m (its moment: r x F)"),
     ("cg_dx", "CG offset in B, m"), ("cg_dy", "m"),
     ("bat_exp", "thrust ~ (V/V_ref)^n; 0 = independent of voltage"),
     ("v_full", "V"), ("v_empty", "V"), ("v_ref", "V"), ("e_cap", "usable energy, J"),

@@ -51,6 +51,7 @@ def vehicle_params(cfg: SimConfig) -> np.ndarray:
     p[L.GE_RADIUS] = q.ge_radius_m
     p[L.ROTOR_H] = v.rotor_plane_height_m
     p[L.DRAG_XY], p[L.DRAG_Z] = q.drag_xy, q.drag_z
+    p[L.DRAG_H] = v.drag_height_m
     p[L.CG_DX], p[L.CG_DY] = q.cg_xy_m
     p[L.BAT_EXP] = q.battery_exponent
     p[L.V_FULL], p[L.V_EMPTY], p[L.V_REF] = bat.v_full_v, bat.v_empty_v, bat.v_reference_v

@@ -67,7 +67,8 @@ def run(args) -> int:
     _print_table(cal)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps({"fitted": cal.values, "held": cal.held, "at_bound": cal.at_bound,
+        args.json.write_text(json.dumps({"fitted": cal.values, "vehicle": cal.vehicle, "held": cal.held,
+                                         "at_bound": cal.at_bound,
                                          "effects": cal.effects,
                                          "skipped": cal.skipped,
                                          "flights": cal.flights, "validation": cal.validation,
@@ -78,7 +79,8 @@ def run(args) -> int:
 
 def _print_table(cal) -> None:
     print("fitted on all flights: " + "; ".join(
-        f"{e} " + ", ".join(f"{k} = {v:.4g}" for k, v in vals.items()) for e, vals in cal.values.items()))
+        [f"{e} " + ", ".join(f"{k} = {v:.4g}" for k, v in vals.items()) for e, vals in cal.values.items()]
+        + [f"vehicle {k} = {v:.4g}" for k, v in cal.vehicle.items()]))
     for e, why in cal.skipped.items():
         print(f"not fitted: {e} ({why})")
     if cal.at_bound:

@@ -40,3 +40,5 @@ locate:
 replay:
   horizon_s: 0.5              # short-horizon open-loop replays of the recorded PWM
   every_s: 1.0
+calibration:
+  trim_block_s: 2.0           # qball calibrate: inertia, motor lag and drag fitted blind to a moment slower than this

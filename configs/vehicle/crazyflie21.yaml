@@ -27,6 +27,14 @@ pwm_max: 65535.0
 idle: 0.0             # brushed motors: no idle spin, thrust starts at command 0
 command_unit: "PWM counts (0..65535)"
 rotor_plane_height_m: 0.028  # [DS] height 29 mm incl. motor-mount feet; the props sit at the top (estimate)
+# Drag height: a quadrotor's horizontal drag is mostly rotor drag (the blades' induced drag and flapping), which
+# acts at the rotor hubs [MKC], above the CG: it also pitches and rolls the vehicle, M = (0, 0, h) x F_drag,B.
+# Start value from the geometry: the rotor plane 28 mm above the floor, the CG (PCB, battery on top, motors)
+# about 13 mm above it (estimate), h = 0.015 m; `qball calibrate` fits it with the rotation's dynamics.
+#  [MKC] R. Mahony, V. Kumar, P. Corke, "Multirotor Aerial Vehicles: Modeling, Estimation, and Control of
+#        Quadrotor", IEEE Robotics & Automation Magazine 19(3), 2012, doi:10.1109/MRA.2012.2206474 (rotor drag
+#        and blade flapping act at the rotor hub, its offset from the CG gives a moment).
+drag_height_m: 0.015
 radius_m: 0.07        # rotor hub at 0.046 m [FW] + prop radius 0.0231 m (gym-pybullet-drones cf2x.urdf prop_radius)
 max_tilt_deg: 20.0    # [FW] PID_VEL_ROLL_MAX = PID_VEL_PITCH_MAX = 20 deg, the stock position controller's limit
 sensors: [imu, mocap, battery]   # [DS] BMI088 + BMP388 only: no magnetometer (the 2.0's MPU9250 had one), no sonar

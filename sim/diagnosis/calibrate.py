@@ -28,7 +28,7 @@ from sim.diagnosis.fitting import levenberg_marquardt
 from sim.diagnosis.pipeline import GROUPS, Context, load_vehicle_config
 from sim.diagnosis.settings import DiagnosisSettings, load_settings
 from sim.diagnosis.signals import DiagnosisError
-from sim.effects.base import per_rotor
+from sim.effects.base import ROT, per_rotor
 from sim.recording import Recording
 
 # what a vehicle's own calibration fits: its body and actuators, and constant sensor properties; not the
@@ -53,6 +53,7 @@ class Calibration:
     cost: float = 0.0
     held: dict = field(default_factory=dict)                 # held, not fitted: {"mass_kg": .., "why": ..}
     at_bound: list[str] = field(default_factory=list)        # "effect.param" the fit left on a search bound
+    vehicle: dict[str, float] = field(default_factory=dict)  # fitted vehicle-file values outside the vocabulary
 
 
 def _contexts(recs: list[Recording], names: list[str], cfg: SimConfig, st: DiagnosisSettings, say) -> list[Context]:
@@ -90,7 +91,24 @@ def thrust_scale_start(recs: list[Recording], vehicle) -> float | None:
     return num / den if den > 0 else None
 
 
-def _joint_fit(ctxs: list[Context], effects: list[str], theta0: np.ndarray) -> tuple[np.ndarray, float]:
+# what the rotation's dynamics fix (the inertia, the motors' lag, the drag and its moment), as against the static
+# moment balance (the rotors' relative gains hold the vehicle's trim)
+DYNAMICS = ("inertia_error", "motor_lag_mismatch", "body_drag")
+DRAG_HEIGHT_MAX_M = 0.1      # the drag's height above the CG is searched in [0, 0.1] m (a rotor plane above the CG)
+DRAG_HEIGHT_STEP_M = 1e-3    # its residuals are linear in it: the change per metre from a 1 mm step
+DRAG_HEIGHT_ROUNDS = 3       # dynamics fit and height step, alternated
+
+
+def _block_demeaned(x: np.ndarray, t: np.ndarray, block_s: float) -> np.ndarray:
+    """x minus its mean over each block of block_s seconds of t (blind to a constant per block)."""
+    b = np.floor((t - t[0]) / block_s).astype(int)
+    return x - (np.bincount(b, x) / np.maximum(np.bincount(b), 1))[b]
+
+
+def _fit_stage(ctxs: list[Context], effects: list[str], theta0: np.ndarray,
+               trim_block_s: float = 0.0) -> tuple[np.ndarray, float]:
+    """One joint Levenberg-Marquardt fit of `effects` over every flight's residuals; with trim_block_s > 0 the
+    angular-acceleration residuals have their mean over each block of that length removed."""
     vb = ctxs[0].vocab
     free = vb.indices(effects)
     scale = vb.scale[free]
@@ -105,15 +123,92 @@ def _joint_fit(ctxs: list[Context], effects: list[str], theta0: np.ndarray) -> t
         th[free] = theta0[free] + z * scale
         return th
 
+    def vector(c, th, chans, masks):
+        if trim_block_s <= 0.0 or not any(ch in ROT for ch in chans):
+            return c.fitter.vector(th, chans, masks)
+        res = c.model.residuals(th, chans)
+        out = []
+        for ch in chans:
+            if ch not in res:
+                continue
+            m = masks[ch]
+            x = res[ch][m] * c.model.weight[ch][m] / c.sigma[ch]
+            out.append(_block_demeaned(x, c.model.times[ch][m], trim_block_s) if ch in ROT and len(x) else x)
+        return np.concatenate(out or [np.zeros(0)])
+
     def fun(z):
         th = theta_of(z)
-        return np.concatenate([c.fitter.vector(th, chans, masks) for c, chans, masks in per])
+        return np.concatenate([vector(c, th, chans, masks) for c, chans, masks in per])
 
     x0 = np.clip(theta0[free], lo, hi)
     z0 = (x0 - theta0[free]) / scale
     z, r, _, _, _ = levenberg_marquardt(fun, z0, (lo - theta0[free]) / scale, (hi - theta0[free]) / scale,
                                         max_iter=60)
     return theta_of(z), 0.5 * float(r @ r)
+
+
+def set_drag_height(ctxs: list[Context], h: float) -> None:
+    """The height above the CG at which the drag acts (VehicleConfig.drag_height_m), in these flights' models."""
+    for c in ctxs:
+        c.model.drag_height_m = float(h)
+
+
+def _drag_height_step(ctxs: list[Context], theta: np.ndarray, h0: float, trim_block_s: float) -> float:
+    """The drag height (m) that best fits the block-demeaned angular-acceleration residuals, theta held.
+
+    The drag's moment is linear in its height (M = h e_z x F_B), so each residual is r(h) = r(h0) - (h - h0) g
+    with g its change per metre: one linear least-squares step, clipped to [0, DRAG_HEIGHT_MAX_M].
+    """
+    num = den = 0.0
+    for c in ctxs:
+        chans = [ch for ch in ROT if ch in c.sigma]
+        set_drag_height([c], h0)
+        r0 = c.model.residuals(theta, chans)
+        set_drag_height([c], h0 + DRAG_HEIGHT_STEP_M)
+        r1 = c.model.residuals(theta, chans)
+        set_drag_height([c], h0)
+        for ch in chans:
+            m = c.model.valid[ch]
+            t = c.model.times[ch][m]
+            w = c.model.weight[ch][m] / c.sigma[ch]
+            a = _block_demeaned(r0[ch][m] * w, t, trim_block_s)
+            g = _block_demeaned((r0[ch][m] - r1[ch][m]) * w / DRAG_HEIGHT_STEP_M, t, trim_block_s)
+            num += float(g @ a)
+            den += float(g @ g)
+    if den <= 0.0:
+        return h0
+    return float(np.clip(h0 + num / den, 0.0, DRAG_HEIGHT_MAX_M))
+
+
+def _joint_fit(ctxs: list[Context], effects: list[str], theta0: np.ndarray, trim_block_s: float = 0.0,
+               drag_height_m: float | None = None) -> tuple[np.ndarray, float, float | None]:
+    """Fit `effects` jointly over the flights; return the parameters, the full-band cost and the drag height.
+
+    With trim_block_s > 0, in three stages: all effects on the full band (the rotors' relative gains from the
+    static moment balance); then the rotation's dynamics (DYNAMICS) with each block's mean angular-acceleration
+    residual removed, so that a slowly varying moment the model does not have (on NanoBench: below 0.6 Hz the
+    commands' moment is 3-14 times the measured angular acceleration) cannot pass for a larger inertia or a
+    faster motor; then the others again on the full band, the dynamics held.
+    drag_height_m: None keeps the vehicle file's; a start value fits it with the dynamics (needs body_drag).
+    """
+    if drag_height_m is not None:
+        set_drag_height(ctxs, drag_height_m)
+    theta, cost = _fit_stage(ctxs, effects, theta0)
+    dyn = [e for e in effects if e in DYNAMICS]
+    if trim_block_s <= 0.0 or "inertia_error" not in dyn:
+        return theta, cost, drag_height_m
+    h = drag_height_m
+    for _ in range(DRAG_HEIGHT_ROUNDS if (h is not None and "body_drag" in dyn) else 1):
+        theta, _ = _fit_stage(ctxs, dyn, theta, trim_block_s)
+        if h is not None and "body_drag" in dyn:
+            h = _drag_height_step(ctxs, theta, h, trim_block_s)
+            set_drag_height(ctxs, h)
+    rest = [e for e in effects if e not in dyn]
+    if rest:
+        theta, _ = _fit_stage(ctxs, rest, theta)
+    r = np.concatenate([c.fitter.vector(theta, [ch for ch in ctxs[0].vocab.channels(effects) if ch in c.sigma],
+                                        c.model.valid) for c in ctxs])
+    return theta, 0.5 * float(r @ r), h
 
 
 def _at_bound(vb, theta: np.ndarray, effects: list[str]) -> list[str]:
@@ -174,21 +269,33 @@ def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None =
         sl = vb.slices["motor_gain_mismatch"]
         th0[sl] = np.clip(k - 1.0, vb.lo[sl], vb.hi[sl])
     say(0.35, f"fitting {len(chosen)} effects on {len(ctxs)} flights")
-    theta, cost = _joint_fit(ctxs, chosen, th0)
+    tb = st.calibration.trim_block_s
+    # a vehicle whose file puts its drag above the CG (a rotor plane) has that height calibrated with the dynamics
+    h0 = cfg.vehicle.drag_height_m if (cfg.vehicle.drag_height_m > 0 and tb > 0 and "body_drag" in chosen) else None
+    theta, cost, h = _joint_fit(ctxs, chosen, th0, tb, h0)
     out = Calibration(chosen, skipped, {e: vb.get(theta, e) for e in chosen}, names, cost=cost,
                       held={} if "mass_error" in chosen else {"mass_kg": cfg.vehicle.mass_kg, "why": GAUGE},
                       at_bound=_at_bound(vb, theta, chosen))
+    if h is not None:
+        out.vehicle["drag_height_m"] = h
+        if h <= 0.0 or h >= DRAG_HEIGHT_MAX_M:
+            out.at_bound.append("vehicle.drag_height_m")
     if len(ctxs) > 1:
         for k, (name, ctx) in enumerate(zip(names, ctxs)):
             say(0.5 + 0.5 * k / len(ctxs), f"validating on {name} (fitted on the others)")
             others = [c for j, c in enumerate(ctxs) if j != k]
-            th_k, _ = _joint_fit(others, chosen, th0)
-            out.validation.append({"flight": name, "nominal": _group_rms(ctx, vb.nominal),
-                                   "calibrated_on_others": _group_rms(ctx, th_k),
+            th_k, _, h_k = _joint_fit(others, chosen, th0, tb, h0)
+            set_drag_height([ctx], cfg.vehicle.drag_height_m)
+            nom = _group_rms(ctx, vb.nominal)
+            set_drag_height([ctx], h_k if h_k is not None else cfg.vehicle.drag_height_m)
+            out.validation.append({"flight": name, "nominal": nom, "calibrated_on_others": _group_rms(ctx, th_k),
                                    "fitted_on_others": {e: vb.get(th_k, e) for e in chosen}})
     for name, ctx in zip(vnames, vctxs):
-        out.validation.append({"flight": name, "nominal": _group_rms(ctx, vb.nominal),
-                               "calibrated_on_others": _group_rms(ctx, theta), "held_out": True})
+        set_drag_height([ctx], cfg.vehicle.drag_height_m)
+        nom = _group_rms(ctx, vb.nominal)
+        set_drag_height([ctx], h if h is not None else cfg.vehicle.drag_height_m)
+        out.validation.append({"flight": name, "nominal": nom, "calibrated_on_others": _group_rms(ctx, theta),
+                               "held_out": True})
     say(1.0, "done")
     return out
 
@@ -230,6 +337,7 @@ def calibrated_vehicle(cal: Calibration, base_vehicle_file: str | Path, out: str
     if "body_drag" in v:
         data["drag_xy_n_per_m_s"] = float(v["body_drag"]["kxy"])
         data["drag_z_n_per_m_s"] = float(v["body_drag"]["kz"])
+    data.update({k: float(x) for k, x in cal.vehicle.items()})
     written = []
     sensor_keys = {"mocap_latency", "gyro_bias", "accel_bias"} & set(v)
     if sensor_keys and data.get("sensors_file"):

@@ -67,11 +67,12 @@ def ground_effect_factor(z: np.ndarray, radius_m: float, rotor_h: float) -> np.n
 
 
 def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w: np.ndarray, mass: float,
-               J, airframe: Airframe, cg, drag, wind, vz_scale: float = 1.0):
+               J, airframe: Airframe, cg, drag, wind, vz_scale: float = 1.0, drag_height_m: float = 0.0):
     """Body specific force (n, 3), m/s^2, and angular acceleration (n, 3), rad/s^2 (model.md + diagnosis.md).
 
     R: body-to-world (n, 3, 3); vel: velocity in W (n, 3), m/s (vz divided by vz_scale); w: body rates (n, 3);
-    the rotors' moments from the airframe's hub positions and spins (sim/airframe.py, as sim.dynamics).
+    the rotors' moments from the airframe's hub positions and spins (sim/airframe.py, as sim.dynamics);
+    the drag acts drag_height_m above the CG (vehicle file), its moment (-h F_By, h F_Bx, 0).
     """
     T = F.sum(axis=1)
     kxy, kz = drag
@@ -87,6 +88,10 @@ def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w
     _, Mx, My, Mz = np.moveaxis(airframe.wrench(F, tau), -1, 0)
     Mx = Mx - dy * T
     My = My + dx * T
+    if drag_height_m != 0.0 and (kxy != 0.0 or kz != 0.0):
+        FdB = world_to_body(R, np.column_stack([-kxy * vel[:, 0], -kxy * vel[:, 1], -kz * vel[:, 2] / vz_scale]))
+        Mx = Mx - drag_height_m * FdB[:, 1]
+        My = My + drag_height_m * FdB[:, 0]
     wd = np.column_stack([Mx / jx + w[:, 1] * w[:, 2] * (jy - jz) / jx,
                           My / jy + w[:, 0] * w[:, 2] * (jz - jx) / jy,
                           Mz / jz + w[:, 0] * w[:, 1] * (jx - jy) / jz])
@@ -105,6 +110,7 @@ class Model:
         v = cfg.vehicle
         self.airframe = v.airframe
         self.g, self.rotor_h = v.gravity_m_s2, v.rotor_plane_height_m
+        self.drag_height_m = v.drag_height_m
         self.v_ref = cfg.battery.v_reference_v
         self.sonar_mount = cfg.sensors.sonar.mount_offset_m
         self.nominal_delay = cfg.sensors.mocap.latency_s
@@ -292,7 +298,8 @@ class Model:
 
     def _rigid_body(self, q: Quantities, F, tau, R, vel):
         return rigid_body(F, tau, R, vel, self.p_gyro - q.gyro_bias_rad_s, q.mass_kg, q.inertia_kgm2,
-                          self.airframe, q.cg_xy_m, (q.drag_xy, q.drag_z), q.force_xy_n, q.mocap_scale)
+                          self.airframe, q.cg_xy_m, (q.drag_xy, q.drag_z), q.force_xy_n, q.mocap_scale,
+                          self.drag_height_m)
 
     def physics(self, theta: np.ndarray) -> dict[str, np.ndarray]:
         q = self.vocab.quantities(theta)

@@ -64,12 +64,20 @@ class Replay(_Strict):
     every_s: float = Field(gt=0)
 
 
+class Calibration(_Strict):
+    trim_block_s: float = Field(2.0, ge=0, description=(
+        "`qball calibrate` fits the rotation's dynamics (inertia, motor lag, drag) with the mean angular-"
+        "acceleration residual of each block of this length removed, blind to a slowly varying moment the model "
+        "lacks; 0: one fit on the full band"))
+
+
 class DiagnosisSettings(_Strict):
     filters: Filters
     guards: Guards
     selection: Selection
     locate: Locate
     replay: Replay
+    calibration: Calibration = Calibration()
 
 
 @lru_cache(maxsize=4)

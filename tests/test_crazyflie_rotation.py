@@ -1,0 +1,162 @@
+"""Real rotation on the Crazyflie (issue 26 item 7): the drag's moment, and a calibration blind to slow moments.
+
+Two pieces of physics and identification, each checked on synthetic data with a hand-derived or known answer,
+then on the real NanoBench flights (skipped without ../shared/data/real):
+
+* The drag acts at the rotor plane, `drag_height_m` above the CG (rotor drag and blade flapping act at the
+  rotor hubs: Mahony, Kumar & Corke 2012), so it also gives a moment M = (0, 0, h) x F_drag,B.
+* `qball calibrate` fits the rotation's dynamics (inertia, motor lag, drag and its height) with each 2 s
+  block's mean angular-acceleration residual removed.  A moment the commands carry but the motion does not
+  (NanoBench: below 0.6 Hz the commands' moment is 3-14 times the measured angular acceleration) otherwise
+  passes for a larger inertia: the calibration put the inertia on its 5x bound.
+"""
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from sim import layout as L
+from sim.config import CONFIG_DIR, load_sim_config, read_vehicle_yaml
+from sim.diagnosis.model import rigid_body
+from sim.dynamics import derivatives
+from sim.recording import Recording
+from sim.rotation import quat_from_euler, rotmat_from_quat
+from sim.vehicle import vehicle_params
+
+CF = CONFIG_DIR / "vehicle" / "crazyflie21.yaml"
+NANOBENCH = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "nanobench"
+# Foerster's Crazyflie 2.0 inertia, the diagonal of the vehicle file (controller_lee.c's copy of his matrix)
+J_FOERSTER = (1.6571710e-5, 1.6655602e-5, 2.9261652e-5)
+
+
+def _vehicle_file(tmp_path, **changes) -> Path:
+    d = read_vehicle_yaml(CF)
+    d.update(changes)
+    p = tmp_path / "cf.yaml"
+    p.write_text(yaml.safe_dump(d, sort_keys=False))
+    return p
+
+
+def test_the_drag_moment_by_hand():
+    """Level, J = (1, 2, 3)e-5 kg m^2, drag 0.01 N per m/s acting 0.02 m above the CG, no thrust.
+
+    Forward at 1 m/s: F_B = (-0.01, 0, 0) N at (0, 0, 0.02) m, M = r x F = (0, 0.02 * -0.01, 0) = (0, -2e-4, 0) N m:
+    the nose pitches up (model.md: positive pitch is nose down), q_dot = -2e-4 / 2e-5 = -10 rad/s^2.
+    Left at 1 m/s: F_B = (0, -0.01, 0), M = (-0.02 * -0.01, 0, 0) = (2e-4, 0, 0): the left side rises,
+    p_dot = 2e-4 / 1e-5 = +20 rad/s^2.  At the CG (h = 0) no moment.
+    """
+    af = load_sim_config(vehicle=CF).vehicle.airframe
+    F = tau = np.zeros((2, 4))
+    R = np.broadcast_to(np.eye(3), (2, 3, 3))
+    vel = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    J = (1e-5, 2e-5, 3e-5)
+    f, wd = rigid_body(F, tau, R, vel, np.zeros((2, 3)), 0.03, J, af, (0.0, 0.0), (0.01, 0.0), (0.0, 0.0),
+                       drag_height_m=0.02)
+    np.testing.assert_allclose(wd, [[0.0, -10.0, 0.0], [20.0, 0.0, 0.0]], atol=1e-12)
+    np.testing.assert_allclose(f[:, :2], [[-0.01 / 0.03, 0.0], [0.0, -0.01 / 0.03]], atol=1e-12)
+    _, wd0 = rigid_body(F, tau, R, vel, np.zeros((2, 3)), 0.03, J, af, (0.0, 0.0), (0.01, 0.0), (0.0, 0.0))
+    assert np.all(wd0 == 0.0)
+
+
+def test_the_simulator_flies_the_same_drag_moment(tmp_path):
+    """sim.dynamics.derivatives and the diagnosis model agree on the drag's moment, tilted and moving."""
+    cfg = load_sim_config(vehicle=_vehicle_file(tmp_path, drag_height_m=0.03, drag_xy_n_per_m_s=0.012,
+                                                drag_z_n_per_m_s=0.02))
+    p = vehicle_params(cfg)
+    assert p[L.DRAG_H] == 0.03
+    rng = np.random.default_rng(5)
+    v = cfg.vehicle
+    for _ in range(20):
+        x = np.zeros(L.NX)
+        x[L.Z] = 1.0
+        x[L.VX:L.VZ + 1] = rng.normal(0, 0.6, 3)
+        x[L.Q0:L.Q3 + 1] = quat_from_euler(*rng.normal(0, 0.3, 3))
+        x[L.P:L.R + 1] = rng.normal(0, 0.5, 3)
+        xd = np.empty(L.NX)
+        derivatives(x, np.zeros(4), np.zeros(3), p, xd)          # motors off: only the drag acts
+        R = rotmat_from_quat(*x[L.Q0:L.Q3 + 1])[None]
+        _, wd = rigid_body(np.zeros((1, 4)), np.zeros((1, 4)), R, x[None, L.VX:L.VZ + 1], x[None, L.P:L.R + 1],
+                           v.mass_kg, (v.jxx_kgm2, v.jyy_kgm2, v.jzz_kgm2), v.airframe, (0.0, 0.0),
+                           (0.012, 0.02), (0.0, 0.0), drag_height_m=0.03)
+        np.testing.assert_allclose(xd[L.P:L.R + 1], wd[0], rtol=1e-10, atol=1e-12)
+
+
+def test_the_qball_drag_acts_at_its_cg():
+    assert load_sim_config().vehicle.drag_height_m == 0.0
+    assert vehicle_params(load_sim_config())[L.DRAG_H] == 0.0
+
+
+def _settings(trim_block_s):
+    from sim.diagnosis.settings import load_settings
+    st = load_settings()
+    return st.model_copy(update={"calibration": st.calibration.model_copy(update={"trim_block_s": trim_block_s})})
+
+
+def _fly_crazyflie(vehicle_file, seeds):
+    from sim.control.gains import gains_for
+    from sim.diagnosis.generate import fly, load_generator_config
+    cfg = load_sim_config(vehicle=vehicle_file)
+    mission = load_generator_config().mission
+    return [fly(mission, cfg, gains_for(cfg.vehicle), seed=s) for s in seeds]
+
+
+@pytest.mark.slow
+def test_calibration_finds_the_drag_height(tmp_path):
+    """A simulated Crazyflie whose drag (0.01 N per m/s) acts 0.03 m above its CG, calibrated from the file's
+    start of 0.015 m: the height and the drag within 20 %, the inertia within 5 % (the file's is the truth)."""
+    from sim.diagnosis.calibrate import calibrate
+    true = _vehicle_file(tmp_path, drag_height_m=0.03, drag_xy_n_per_m_s=0.01)
+    recs = _fly_crazyflie(true, (1, 2))
+    cal = calibrate(recs[:1], CF, validate=recs[1:], settings=_settings(2.0),
+                    effects=("motor_gain_mismatch", "inertia_error", "body_drag"))
+    assert cal.vehicle["drag_height_m"] == pytest.approx(0.03, rel=0.2)
+    assert cal.values["body_drag"]["kxy"] == pytest.approx(0.01, rel=0.2)
+    for a, j in zip(("jxx", "jyy", "jzz"), J_FOERSTER):
+        assert cal.values["inertia_error"][a] == pytest.approx(j, rel=0.05)
+
+
+def _with_slow_moment(rec: Recording, amplitude: float = 300.0, freq_hz: float = 0.05) -> Recording:
+    """The recorded commands carry a slow roll moment the vehicle did not fly: +a sin(2 pi f t) on the left
+    rotors (M3, M4), -a on the right (M1, M2); about 6 rad/s^2 at the file's inertia (300 counts at hover
+    change each rotor's thrust by 7.8e-4 N: 4 * 7.8e-4 * 0.0325 / 1.66e-5)."""
+    cols = {k: np.asarray(v, float).copy() for k, v in rec.columns.items()}
+    s = amplitude * np.sin(2 * np.pi * freq_hz * cols["t"])
+    for i, sign in zip((1, 2, 3, 4), (-1.0, -1.0, 1.0, 1.0)):
+        cols[f"pwm{i}"] = cols[f"pwm{i}"] + sign * s
+    return Recording(cols, dict(rec.meta))
+
+
+@pytest.mark.slow
+def test_a_slow_moment_in_the_commands_does_not_pass_for_inertia():
+    """Fitted on the full band the roll inertia comes out about three times too large (NanoBench's pathology);
+    with the 2 s trim blocks within 25 % of the truth, and never worse than the full-band fit."""
+    from sim.diagnosis.calibrate import calibrate
+    recs = [_with_slow_moment(r) for r in _fly_crazyflie(CF, (1, 2))]
+    eff = ("motor_gain_mismatch", "inertia_error", "motor_lag_mismatch")
+    full = calibrate(recs[:1], CF, validate=recs[1:], settings=_settings(0.0), effects=eff)
+    blocked = calibrate(recs[:1], CF, validate=recs[1:], settings=_settings(2.0), effects=eff)
+    jf, jb = full.values["inertia_error"]["jxx"], blocked.values["inertia_error"]["jxx"]
+    assert jf > 2.0 * J_FOERSTER[0]
+    assert jb == pytest.approx(J_FOERSTER[0], rel=0.25)
+    for a, j in zip(("jyy", "jzz"), J_FOERSTER[1:]):
+        assert blocked.values["inertia_error"][a] == pytest.approx(j, rel=0.1)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not NANOBENCH.is_dir(), reason=f"real flights not found at {NANOBENCH}")
+def test_nanobench_inertia_is_foersters_and_on_no_bound(tmp_path):
+    """Calibrated on B2 rep 1 (validated on rep 2): the inertia within 0.5-2x Foerster's, on no search bound,
+    the drag 1-6 cm above the CG; the held-out angular-acceleration residual below the full-band fit's."""
+    from sim.config import load_vehicle
+    from sim.diagnosis.calibrate import calibrate
+    from sim.readers import read_any
+    r1, r2 = (read_any(NANOBENCH / f"B2_circle_slow_rep{k}.csv.gz", load_vehicle(CF)) for k in (1, 2))
+    cal = calibrate([r1], CF, validate=[r2])
+    for a, j in zip(("jxx", "jyy", "jzz"), J_FOERSTER):
+        assert 0.5 * j <= cal.values["inertia_error"][a] <= 2.0 * j, a
+    assert not [b for b in cal.at_bound if b.startswith(("inertia_error", "vehicle."))], cal.at_bound
+    assert 0.01 <= cal.vehicle["drag_height_m"] <= 0.06
+    old = calibrate([r1], _vehicle_file(tmp_path, drag_height_m=0.0), validate=[r2], settings=_settings(0.0))
+    assert cal.validation[0]["calibrated_on_others"]["ang_acc_rmse"] < old.validation[0]["calibrated_on_others"][
+        "ang_acc_rmse"]
