@@ -20,6 +20,7 @@ guards:
   sonar_margin_m: 0.03        # sonar within this of its minimum range is clamped, not a reading
 selection:
   blocks: 10                  # contiguous time blocks of the blocked cross-validation ...
+  max_block_s: 3.0            # ... or more, none longer than 3 s (a transient must not fill one fold alone) ...
   folds: 5                    # ... assigned to folds round-robin, so every fold spans the flight
   guard_s: 0.5                # training rows this close to a held-out block are dropped (autocorrelation)
   prescreen: 4                # candidates ranked by an in-sample fit; the best ones are cross-validated

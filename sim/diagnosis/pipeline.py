@@ -134,7 +134,7 @@ class Context:
         return out
 
     def fold_of_time(self, t: float) -> int:
-        b = int(np.clip(np.searchsorted(self.cv.edges, t, side="right") - 1, 0, self.st.selection.blocks - 1))
+        b = int(np.clip(np.searchsorted(self.cv.edges, t, side="right") - 1, 0, self.cv.n_blocks - 1))
         return b % self.st.selection.folds
 
 
@@ -330,7 +330,7 @@ def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: Di
                  "mocap_samples": int(len(sig.mocap)) if sig.mocap is not None else 0,
                  "floor_level_m": sig.floor_level, "notes": sig.notes, "anomalies": sig.anomalies,
                  "vehicle": cfg.vehicle.name},
-        "cross_validation": {"blocks": st.selection.blocks, "folds": st.selection.folds,
+        "cross_validation": {"blocks": ctx.cv.n_blocks, "folds": st.selection.folds,
                              "fold_parameters": [ctx.effects_of(th, names) for th in final_cv.fold_thetas]},
     }
     result["wall_time_s"] = time.perf_counter() - t_start

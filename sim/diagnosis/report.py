@@ -242,7 +242,7 @@ def render_report(result: dict, recording: Recording, vehicle_cfg=None) -> str:
 
     # ------------------------------------------------------------ how it was decided
     parts.append("<h2>How the findings were chosen</h2><p class='small'>Blocked cross-validation: "
-                 f"{st.selection.blocks} time blocks in {st.selection.folds} folds; an effect is kept when its "
+                 f"{ctx.cv.n_blocks} time blocks in {st.selection.folds} folds; an effect is kept when its "
                  f"signals' held-out squared error falls by {100 * st.selection.min_relative_gain:.0f} % or more, "
                  "consistently over the blocks, with a parameter "
                  f"{st.selection.min_parameter_z:g} standard deviations from nominal.</p>")

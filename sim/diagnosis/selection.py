@@ -67,6 +67,18 @@ class Candidate:
         return self.gain - penalty * self.n_params
 
 
+def n_blocks(sel: Selection, span_s: float) -> int:
+    """The number of cross-validation blocks of a flight whose compared rows span span_s seconds.
+
+    `sel.blocks`, or more so that no block is longer than `sel.max_block_s`: with a fixed count, a long flight's
+    blocks are long, and a short transient that alone shows an effect (a hover's climb for a height scale or
+    drag) falls in one block and one fold; that fold's fit, trained without it, leaves the parameter free, and
+    the spread over the folds called it unidentifiable (60 s hovers named the height scale in about 25 % of
+    flights, 15 and 30 s ones in all).
+    """
+    return max(sel.blocks, int(np.ceil(span_s / sel.max_block_s))) if sel.max_block_s > 0 else sel.blocks
+
+
 class CrossValidation:
     """Blocks, folds and held-out evaluation for one Model."""
 
@@ -75,15 +87,16 @@ class CrossValidation:
         self.channels = list(fitter.sigma)
         times = np.concatenate([model.times[c][model.valid[c]] for c in self.channels])
         times = np.sort(times)
-        q = np.linspace(0, 1, sel.blocks + 1)
+        self.n_blocks = n_blocks(sel, float(times[-1] - times[0]) if len(times) else 0.0)
+        q = np.linspace(0, 1, self.n_blocks + 1)
         self.edges = np.quantile(times, q)
         self.edges[0], self.edges[-1] = -np.inf, np.inf
-        self.block = {c: np.clip(np.searchsorted(self.edges, model.times[c], side="right") - 1, 0, sel.blocks - 1)
+        self.block = {c: np.clip(np.searchsorted(self.edges, model.times[c], side="right") - 1, 0, self.n_blocks - 1)
                       for c in self.channels}
         self.train = []
         self.test = []
         for f in range(sel.folds):
-            held = [b for b in range(sel.blocks) if b % sel.folds == f]
+            held = [b for b in range(self.n_blocks) if b % sel.folds == f]
             tr, te = {}, {}
             for c in self.channels:
                 t = model.times[c]
@@ -98,7 +111,7 @@ class CrossValidation:
             self.test.append(te)
 
     def block_sse(self, res: dict[str, np.ndarray]) -> np.ndarray:
-        out = np.zeros((self.sel.blocks, len(self.channels)))
+        out = np.zeros((self.n_blocks, len(self.channels)))
         for j, c in enumerate(self.channels):
             v = self.model.valid[c]
             r = res[c][v] * self.model.weight[c][v] / self.fitter.sigma[c]

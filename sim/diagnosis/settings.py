@@ -36,6 +36,8 @@ class Guards(_Strict):
 
 class Selection(_Strict):
     blocks: int = Field(ge=4)
+    max_block_s: float = Field(3.0, ge=0, description="a longer flight gets more blocks, none longer than this (s); "
+                                                       "0: always `blocks`")
     folds: int = Field(ge=2)
     guard_s: float = Field(ge=0)
     prescreen: int = Field(ge=1)
