@@ -18,6 +18,7 @@ from pydantic import BaseModel, Field, ValidationError, create_model, model_vali
 
 from sim.airframe import MAX_ROTORS, POLY_TERMS, SPIN_SIGN, Airframe, poly_eval
 from sim.effects import REGISTRY, Quantities
+from sim.effects.discovered import DiscoveredTerm
 from sim.schema import Strict
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
@@ -90,6 +91,8 @@ class VehicleConfig(_Strict):
     sensors_file: str | None = Field(None, description="its sensor models, relative to the vehicle file")
     gains_file: str | None = Field(None, description="gains that fly it, relative to the vehicle file")
     log_mixer: LogMixer | None = Field(None, description="the firmware's mixer, to read logs without motor commands")
+    discovered: list[DiscoveredTerm] = Field(default_factory=list, description="physics the vocabulary lacks, named "
+                                             "by `qball calibrate`'s discovery stage (sim/effects/discovered.py)")
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -170,8 +173,26 @@ class BatteryConfig(_Strict):
 # --------------------------------------------------------------------------- environment
 # Hidden physics the thesis model leaves out: one entry per physics effect of the registry (sim/effects/),
 # each the canonical model of diagnosis.md; all off by default.
+class AeroConfig(_Strict):
+    """Aerodynamics the diagnosis vocabulary has no word for (the open-world proof, configs/diagnosis/generator.yaml).
+
+    flap_damping: rotor flapping, a moment -k_i T omega_i on each body axis (N m s/rad per N of total thrust);
+    hub_drag: each rotor's in-plane H-force -k F_i v_hub, v_hub the hub's velocity in B (v_B + omega x r_i).
+    """
+
+    flap_damping_nms_per_rad_per_n: list[float] = Field(default_factory=lambda: [0.0] * 3, min_length=3,
+                                                          max_length=3)
+    hub_drag_per_m_s: float = Field(0.0, ge=0)
+
+    @model_validator(mode="after")
+    def _damping(self):
+        if any(k < 0 for k in self.flap_damping_nms_per_rad_per_n):
+            raise ValueError("flap_damping_nms_per_rad_per_n: must be >= 0 (a damping moment)")
+        return self
+
+
 EnvironmentConfig = create_model(
-    "EnvironmentConfig", __base__=_Strict,
+    "EnvironmentConfig", __base__=_Strict, aero=(AeroConfig, AeroConfig()),
     **{e.name: (e.config, e.config()) for e in REGISTRY.values() if e.config is not None})
 
 
@@ -184,6 +205,9 @@ class ImuConfig(_Strict):
     gyro_range_rad_s: float = Field(gt=0, description="gyro full scale (+-75 deg/s)")
     gyro_noise_std_rad_s: float = Field(ge=0)
     gyro_bias_rad_s: list[float] = Field(default_factory=lambda: [0.0] * 3, min_length=3, max_length=3)
+    gyro_lowpass_s: float = Field(0.0, ge=0, le=0.2, description="first-order low-pass time constant of the gyro "
+                                  "(its onboard filter), s; 0: none")
+    accel_lowpass_s: float = Field(0.0, ge=0, le=0.2, description="... of the accelerometer, s")
 
 
 class MagConfig(_Strict):

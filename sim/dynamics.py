@@ -108,6 +108,8 @@ def derivatives(x, u, f_ext, p, xd):
     Mm = 0.0
     Nm = 0.0
     power = 0.0
+    fx_arm = 0.0      # sum of F_i x_i and F_i y_i (the rotors' in-plane drag at their hubs)
+    fy_arm = 0.0
     for i in range(int(p[L.NROT])):
         ui = u[i]
         if ui < p[L.PWM_MIN]:
@@ -124,6 +126,8 @@ def derivatives(x, u, f_ext, p, xd):
         Lm += p[L.ROT_Y + i] * F
         Mm -= p[L.ROT_X + i] * F
         Nm -= p[L.ROT_SPIN + i] * (rotor_torque(i, v, p) * s)
+        fx_arm += p[L.ROT_X + i] * F
+        fy_arm += p[L.ROT_Y + i] * F
         # battery: electrical power from momentum theory, P = c * F^1.5 per rotor
         power += F * math.sqrt(F)
     for i in range(int(p[L.NROT]), MAX_ROTORS):
@@ -143,6 +147,23 @@ def derivatives(x, u, f_ext, p, xd):
     Mm += p[L.CG_DX] * T
     jx, jy, jz = p[L.JXX], p[L.JYY], p[L.JZZ]
     wp, wq, wr = x[L.P], x[L.Q], x[L.R]
+    # aerodynamics outside the thesis model (layout: rate_damp .. hub_drag; all 0 in the thesis' vehicle)
+    Lm += (p[L.RATE_DAMP] + p[L.FLAP_DAMP] * T) * wp
+    Mm += (p[L.RATE_DAMP + 1] + p[L.FLAP_DAMP + 1] * T) * wq
+    Nm += (p[L.RATE_DAMP + 2] + p[L.FLAP_DAMP + 2] * T) * wr
+    k_hub = p[L.HUB_DRAG]
+    if (k_hub != 0.0 or p[L.TV_DRAG] != 0.0 or p[L.TV_DRAG + 1] != 0.0 or p[L.TV_DRAG + 2] != 0.0
+            or p[L.VEL_DRAG_B] != 0.0 or p[L.VEL_DRAG_B + 1] != 0.0 or p[L.VEL_DRAG_B + 2] != 0.0):
+        Rb = rotation(x, p)
+        vb0 = Rb[0, 0] * vx + Rb[1, 0] * vy + Rb[2, 0] * vz
+        vb1 = Rb[0, 1] * vx + Rb[1, 1] * vy + Rb[2, 1] * vz
+        vb2 = Rb[0, 2] * vx + Rb[1, 2] * vy + Rb[2, 2] * vz
+        fb0 = (p[L.TV_DRAG] * T + p[L.VEL_DRAG_B]) * vb0 - k_hub * (T * vb0 - wr * fy_arm)
+        fb1 = (p[L.TV_DRAG + 1] * T + p[L.VEL_DRAG_B + 1]) * vb1 - k_hub * (T * vb1 + wr * fx_arm)
+        fb2 = (p[L.TV_DRAG + 2] * T + p[L.VEL_DRAG_B + 2]) * vb2
+        ax += (Rb[0, 0] * fb0 + Rb[0, 1] * fb1 + Rb[0, 2] * fb2) / m
+        ay += (Rb[1, 0] * fb0 + Rb[1, 1] * fb1 + Rb[1, 2] * fb2) / m
+        az += (Rb[2, 0] * fb0 + Rb[2, 1] * fb1 + Rb[2, 2] * fb2) / m
     pd = Lm / jx + wq * wr * (jy - jz) / jx
     qd = Mm / jy + wp * wr * (jz - jx) / jy
     rd = Nm / jz + wp * wq * (jx - jy) / jz

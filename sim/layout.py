@@ -85,6 +85,13 @@ PARAMS = Layout("params", [
     ("rot_spin", MAX_ROTORS, "+1 counter-clockwise seen from above, -1 clockwise"),
     ("rot_w", MAX_ROTORS, "motor bandwidth, rad/s"),
     ("rot_gain", MAX_ROTORS, "thrust and torque multiplier (1 + d_i, motor_gain_mismatch)"),
+    # aerodynamics outside the thesis model (all 0 = off): discovered terms of the vehicle file
+    # (sim/effects/discovered.py) and the open-world proof's physics (environment.aero)
+    ("rate_damp", 3, "moment per body rate, N m s/rad (signed: < 0 damps)"),
+    ("flap_damp", 3, "moment per (body rate x total thrust), N m s/rad per N (signed)"),
+    ("tv_drag", 3, "body force per (total thrust x body velocity), 1/(m/s) (signed)"),
+    ("vel_drag_b", 3, "body force per body velocity, N s/m (signed)"),
+    ("hub_drag", "each rotor's in-plane force -k F_i v_hub (hub velocity in B), 1/(m/s)"),
     ("thrust_c", MAX_ROTORS * POLY_TERMS, "thrust polynomial of rotor i at THRUST_C + POLY_TERMS i, N"),
     ("torque_c", MAX_ROTORS * POLY_TERMS, "torque polynomial, N m"),
 ])

@@ -47,6 +47,8 @@ SENSOR_PARAMS = Layout("sensor_params", [
     ("s_mc_p_lose", "per-sample probabilities of the dropout Markov chain"), ("s_mc_p_regain", ""),
     ("s_bat_std", "V"),
     ("s_noise_on", "0/1"),
+    ("s_acc_alpha", "accelerometer low-pass: 1 - exp(-dt / tau) per step (1: none)"),
+    ("s_gyro_alpha", "gyro low-pass, the same"),
     ("s_has_sonar", "0/1: the vehicle file lists a sonar"), ("s_has_mag", "0/1: ... a magnetometer"),
 ])
 SENSOR_PARAMS.export(globals(), size_name="NS")
@@ -62,6 +64,7 @@ NOISE.export(globals(), size_name="NNOISE")
 SENSOR_STATE = Layout("sensor_state", [
     ("ss_step", "tick counter"), ("ss_lost", "1 while the tracker has lost the vehicle"),
     ("ss_held", 6, "held motion-capture output"),
+    ("ss_imu", 6, "low-passed specific force and body rates (the IMU's onboard filter state)"),
 ])
 SENSOR_STATE.export(globals(), size_name="NSS")
 
@@ -87,6 +90,8 @@ def sensor_params(cfg: SimConfig) -> np.ndarray:
     sp[S_MC_P_REGAIN] = 1.0 if mc.dropout_duration_s <= 0 else 1.0 - math.exp(-sample_dt / mc.dropout_duration_s)
     sp[S_BAT_STD] = s.battery.noise_std_v
     sp[S_NOISE_ON] = 1.0 if s.noise else 0.0
+    sp[S_ACC_ALPHA] = 1.0 - math.exp(-dt / s.imu.accel_lowpass_s) if s.imu.accel_lowpass_s > 0 else 1.0
+    sp[S_GYRO_ALPHA] = 1.0 - math.exp(-dt / s.imu.gyro_lowpass_s) if s.imu.gyro_lowpass_s > 0 else 1.0
     sp[S_HAS_SONAR] = 1.0 if "sonar" in cfg.vehicle.sensors else 0.0
     sp[S_HAS_MAG] = 1.0 if "magnetometer" in cfg.vehicle.sensors else 0.0
     return sp
@@ -159,17 +164,21 @@ def measure(x, xd, R, phi, theta, psi, p, sp, hist, ss, noise, y):
     held sample).
     """
     on = sp[S_NOISE_ON]
+    first = ss[SS_STEP] == 0.0
 
-    # accelerometer: specific force in B = R^T (a_W + g e_z)
+    # accelerometer: specific force in B = R^T (a_W + g e_z), through the IMU's first-order low-pass
     aw0, aw1, aw2 = xd[L.VX], xd[L.VY], xd[L.VZ] + p[L.G]
     for i in range(3):
         f = R[0, i] * aw0 + R[1, i] * aw1 + R[2, i] * aw2
-        f += sp[S_ACC_B + i] + on * sp[S_ACC_STD] * noise[N_ACC + i]
+        ss[SS_IMU + i] = f if first else ss[SS_IMU + i] + sp[S_ACC_ALPHA] * (f - ss[SS_IMU + i])
+        f = ss[SS_IMU + i] + sp[S_ACC_B + i] + on * sp[S_ACC_STD] * noise[N_ACC + i]
         y[ACC_X + i] = _quantize(f, sp[S_ACC_LSB])
-    # gyroscope: body rates, saturated at the range
+    # gyroscope: body rates (low-passed the same way), saturated at the range
     rng = sp[S_GYRO_RANGE]
     for i in range(3):
-        w = x[L.P + i] + sp[S_GYRO_B + i] + on * sp[S_GYRO_STD] * noise[N_GYRO + i]
+        wt = x[L.P + i]
+        ss[SS_IMU + 3 + i] = wt if first else ss[SS_IMU + 3 + i] + sp[S_GYRO_ALPHA] * (wt - ss[SS_IMU + 3 + i])
+        w = ss[SS_IMU + 3 + i] + sp[S_GYRO_B + i] + on * sp[S_GYRO_STD] * noise[N_GYRO + i]
         w = min(max(w, -rng), rng)
         y[GYRO_X + i] = _quantize(w, sp[S_GYRO_LSB])
     # magnetometer heading

@@ -53,6 +53,12 @@ def vehicle_params(cfg: SimConfig) -> np.ndarray:
     p[L.DRAG_XY], p[L.DRAG_Z] = q.drag_xy, q.drag_z
     p[L.CG_DX], p[L.CG_DY] = q.cg_xy_m
     p[L.BAT_EXP] = q.battery_exponent
+    aero = cfg.environment.aero
+    p[L.RATE_DAMP:L.RATE_DAMP + 3] = q.rate_damp
+    p[L.FLAP_DAMP:L.FLAP_DAMP + 3] = q.flap_damp - np.asarray(aero.flap_damping_nms_per_rad_per_n)
+    p[L.TV_DRAG:L.TV_DRAG + 3] = q.tv_drag
+    p[L.VEL_DRAG_B:L.VEL_DRAG_B + 3] = q.vel_drag_b
+    p[L.HUB_DRAG] = aero.hub_drag_per_m_s
     p[L.V_FULL], p[L.V_EMPTY], p[L.V_REF] = bat.v_full_v, bat.v_empty_v, bat.v_reference_v
     p[L.E_CAP] = bat.energy_j
     p[L.P_COEFF], p[L.P_IDLE] = bat.power_coeff_w_per_n15, bat.power_idle_w

@@ -31,7 +31,7 @@ def _same(a: Quantities, b: Quantities) -> bool:
 
 
 def test_one_module_per_effect():
-    files = {p.stem for p in Path(effects_pkg.__file__).parent.glob("*.py")} - {"__init__", "base", "text"}
+    files = {p.stem for p in Path(effects_pkg.__file__).parent.glob("*.py")} - {"__init__", "base", "text", "discovered"}
     assert set(REGISTRY) == files
     assert len({e.order for e in REGISTRY.values()}) == len(REGISTRY)
     # diagnosis.md's vocabulary, in the order of the joint parameter vector

@@ -40,3 +40,21 @@ locate:
 replay:
   horizon_s: 0.5              # short-horizon open-loop replays of the recorded PWM
   every_s: 1.0
+discovery:                    # physics the vocabulary lacks (sim/diagnosis/discovery.py, features.py)
+  enabled: true               # false: the stage is skipped (qball diagnose --no-discovery)
+  max_terms: 3                # per signal, chosen by orthogonal matching pursuit cross-validated over the folds
+  min_relative_gain: 0.10     # as the vocabulary's rules: held-out SSE of the signal falls by 10 % or more ...
+  min_block_z: 3.0            # ... consistently over the held-out blocks ...
+  min_parameter_z: 4.0        # ... each coefficient 4 std from zero ...
+  parameter_penalty: 10.0     # ... and each term pays 10 squared noise units of held-out gain
+  precedence_z: 2.5           # a term beats a plausible vocabulary finding only when better by 2.5 std errors
+  plot_points: 300
+  transients:                 # recurring residual windows -> a rotor's thrust loss per window
+    smooth_s: 0.1             # the loss estimate is averaged over 0.1 s (4 physics rows)
+    threshold_z: 6.0          # a window: the estimate above 6 of its robust noise stds ...
+    min_length_s: 0.1         # ... for 0.1 s or longer
+    merge_s: 0.15
+    min_windows: 3            # recurring: 3 windows or more ...
+    max_size_spread: 0.5      # ... of consistent size (std / mean <= 0.5)
+    min_loss: 0.05            # and a mean loss of 5 % or more
+    exclude_s: 1.0            # the closed loop's recovery after each window: no evidence for the term regression

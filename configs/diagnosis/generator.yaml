@@ -68,3 +68,27 @@ open_world:                               # physics and faults the vocabulary ha
   - name: stale_imu_rows
     description: 10 % of the log rows repeat the IMU values of the row before (a link that drops IMU packets)
     stale_imu_fraction: 0.10
+  # physics the vocabulary lacks, flown by the simulator's own models (sim/dynamics.py, sim/sensors.py), which are
+  # not the discovery stage's linear features: flapping damping ~ thrust x rate, each rotor's H-force at its hub,
+  # a discrete IIR filter on the IMU.  `truth` is what the discovery must name (tests/test_discovery.py).
+  - name: rate_damping
+    description: rotor flapping damps every body rate, a moment -k T omega (0.08 N m s/rad on roll and pitch, 0.04 on yaw at hover)
+    aero: {flap_damping_nms_per_rad_per_n: [0.00583, 0.00583, 0.00291]}
+    truth: {rate_damping_nms_per_rad: [0.08, 0.08, 0.04]}
+  - name: imu_lowpass
+    description: the gyro and the accelerometer behind a 12 ms first-order low-pass (the IMU's onboard filter)
+    sensors: {imu: {gyro_lowpass_s: 0.012, accel_lowpass_s: 0.012}}
+    truth: {gyro_lag_s: 0.012, accel_lag_s: 0.012}
+  - name: intermittent_rotor3
+    description: rotor 3 loses 30 % of its thrust for 0.4 s every 7 s (a motor that cuts out)
+    rotor_fault: {rotor: 3, gain: 0.70, every_s: 7.0, length_s: 0.4}
+    truth: {rotor: 3, loss: 0.30, length_s: 0.4, every_s: 7.0}
+  - name: rotor_drag
+    description: each rotor's H-force against its hub's in-plane velocity, -k F_i v_hub (0.3 N per m/s at hover)
+    aero: {hub_drag_per_m_s: 0.0219}
+    truth: {rotor_drag_per_m_s: 0.0219}
+  - name: rate_damping_and_gain
+    description: the rate damping beside a vocabulary effect, rotor 3 giving 7 % less thrust
+    aero: {flap_damping_nms_per_rad_per_n: [0.00583, 0.00583, 0.00291]}
+    effects: {motor_gain_mismatch: {d1: 0.0, d2: 0.0, d3: -0.07, d4: 0.0}}
+    truth: {rate_damping_nms_per_rad: [0.08, 0.08, 0.04], d3: -0.07}

@@ -72,6 +72,10 @@ class OpenWorldSpec(_Strict):
     torque_scale: dict[int, float] = Field(default_factory=dict, description="rotor (1-based) -> reaction torque factor")
     rotor_fault: dict[str, float] | None = Field(None, description="intermittent fault: rotor, gain, every_s, length_s")
     stale_imu_fraction: float = Field(0.0, ge=0, lt=1, description="share of rows whose IMU values repeat the last")
+    aero: dict[str, Any] = Field(default_factory=dict, description="environment.aero: flap damping, hub drag")
+    sensors: dict[str, Any] = Field(default_factory=dict, description="sensor overrides (e.g. the IMU's low-pass)")
+    effects: dict[str, dict[str, float]] = Field(default_factory=dict, description="vocabulary effects beside it")
+    truth: dict[str, Any] = Field(default_factory=dict, description="what the discovery should name (the tests)")
 
 
 class GeneratorConfig(_Strict):
@@ -156,7 +160,7 @@ def _run_with_fault(flight: Flight, length: float, fault: dict) -> np.ndarray:
     return np.vstack(out)
 
 
-def open_world_cases(seed: int = 0) -> list[GeneratedCase]:
+def open_world_cases(seed: int = 0, names=None) -> list[GeneratedCase]:
     """Flights with physics or faults outside the vocabulary (configs/diagnosis/generator.yaml `open_world`).
 
     The diagnosis must not call them clean and must not explain them by an implausible effect.
@@ -166,19 +170,25 @@ def open_world_cases(seed: int = 0) -> list[GeneratedCase]:
     gains = gains_for(base.vehicle)
     out = []
     for k, spec in enumerate(gc.open_world):
-        sim = base
+        if names is not None and spec.name not in names:
+            continue
+        sim = apply_effects(base, spec.effects, f"case {spec.name}") if spec.effects else base
+        if spec.aero:
+            sim = apply_overrides(sim, {"environment": {"aero": spec.aero}}, f"case {spec.name} aero")
+        if spec.sensors:
+            sim = apply_overrides(sim, {"sensors": spec.sensors}, f"case {spec.name} sensors")
         if spec.torque_scale:
-            rotors = [r.model_dump() for r in base.vehicle.rotors]
+            rotors = [r.model_dump() for r in sim.vehicle.rotors]
             for i, f in spec.torque_scale.items():
                 rotors[int(i) - 1]["torque_nm"] = [f * c for c in rotors[int(i) - 1]["torque_nm"]]
-            sim = apply_overrides(base, {"vehicle": {"rotors": rotors}}, f"case {spec.name}")
+            sim = apply_overrides(sim, {"vehicle": {"rotors": rotors}}, f"case {spec.name}")
         s = seed * 1000 + 500 + k
         rec = fly(gc.mission, sim, gains, s, rotor_fault=spec.rotor_fault)
         if spec.stale_imu_fraction:
             from sim.diagnosis.timing import hold_imu_rows
             rec = hold_imu_rows(rec, spec.stale_imu_fraction, np.random.default_rng(s))
-        out.append(GeneratedCase(spec.name, "open_world", {}, {}, s, rec, tracking_error(rec), None,
-                                 {"name": spec.name, "description": spec.description}))
+        out.append(GeneratedCase(spec.name, "open_world", dict(spec.effects), {}, s, rec, tracking_error(rec), None,
+                                 {"name": spec.name, "description": spec.description, "truth": spec.truth}))
     return out
 
 

@@ -67,11 +67,12 @@ def ground_effect_factor(z: np.ndarray, radius_m: float, rotor_h: float) -> np.n
 
 
 def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w: np.ndarray, mass: float,
-               J, airframe: Airframe, cg, drag, wind, vz_scale: float = 1.0):
+               J, airframe: Airframe, cg, drag, wind, vz_scale: float = 1.0, aero=None):
     """Body specific force (n, 3), m/s^2, and angular acceleration (n, 3), rad/s^2 (model.md + diagnosis.md).
 
     R: body-to-world (n, 3, 3); vel: velocity in W (n, 3), m/s (vz divided by vz_scale); w: body rates (n, 3);
-    the rotors' moments from the airframe's hub positions and spins (sim/airframe.py, as sim.dynamics).
+    the rotors' moments from the airframe's hub positions and spins (sim/airframe.py, as sim.dynamics);
+    aero: (rate_damp, flap_damp, tv_drag, vel_drag_b) of the vehicle's discovered terms (sim/effects/discovered.py).
     """
     T = F.sum(axis=1)
     kxy, kz = drag
@@ -87,6 +88,14 @@ def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w
     _, Mx, My, Mz = np.moveaxis(airframe.wrench(F, tau), -1, 0)
     Mx = Mx - dy * T
     My = My + dx * T
+    if aero is not None and any(np.any(a != 0.0) for a in aero):
+        rate_damp, flap_damp, tv_drag, vel_drag_b = aero
+        M = (rate_damp[None, :] + flap_damp[None, :] * T[:, None]) * w
+        Mx, My, Mz = Mx + M[:, 0], My + M[:, 1], Mz + M[:, 2]
+        vW = vel.copy()
+        vW[:, 2] = vW[:, 2] / vz_scale
+        vb = world_to_body(R, vW)
+        f = f + (tv_drag[None, :] * T[:, None] + vel_drag_b[None, :]) * vb / mass
     wd = np.column_stack([Mx / jx + w[:, 1] * w[:, 2] * (jy - jz) / jx,
                           My / jy + w[:, 0] * w[:, 2] * (jz - jx) / jy,
                           Mz / jz + w[:, 0] * w[:, 1] * (jx - jy) / jz])
@@ -292,7 +301,8 @@ class Model:
 
     def _rigid_body(self, q: Quantities, F, tau, R, vel):
         return rigid_body(F, tau, R, vel, self.p_gyro - q.gyro_bias_rad_s, q.mass_kg, q.inertia_kgm2,
-                          self.airframe, q.cg_xy_m, (q.drag_xy, q.drag_z), q.force_xy_n, q.mocap_scale)
+                          self.airframe, q.cg_xy_m, (q.drag_xy, q.drag_z), q.force_xy_n, q.mocap_scale,
+                          (q.rate_damp, q.flap_damp, q.tv_drag, q.vel_drag_b))
 
     def physics(self, theta: np.ndarray) -> dict[str, np.ndarray]:
         q = self.vocab.quantities(theta)

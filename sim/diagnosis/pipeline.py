@@ -23,6 +23,7 @@ import numpy as np
 from sim.airframe import poly_solve
 
 from sim.config import SimConfig, VehicleConfig, load_sim_config, read_yaml, validate
+from sim.diagnosis.discovery import discover
 from sim.diagnosis.effects import CHANNEL_INFO, CHANNELS, PHYSICS, Vocabulary
 from sim.diagnosis.fitting import Fitter, noise_scales
 from sim.diagnosis.heightmap import height_mapping
@@ -196,6 +197,24 @@ def _summary_context(ctx: Context, mapping: dict) -> dict:
     return out
 
 
+def _verdict(outside, left, anomalies, findings, disc) -> str:
+    """clean | explained | unexplained.  Discovered entries explain the residual windows on their signals and the
+    implausible fits of effects acting on them."""
+    covered = {e["signal"] for e in disc["discovered"]}
+    for e in disc["discovered"]:
+        if e["kind"] == "transient":
+            covered |= {"ang_acc_x", "ang_acc_y", "ang_acc_z", "acc_z"}
+        if e["kind"] == "sensor_lag":
+            covered |= set(PHYSICS) if e["sensor"] == "gyro" else {"acc_x", "acc_y", "acc_z"}
+    if covered:
+        from sim.effects import REGISTRY
+        outside = [o for o in outside if not set(REGISTRY[o["effect"]].channels) & covered]
+        left = [m for m in left if m["signal"] not in covered]
+    if outside or left or anomalies or disc["unnamed"]:
+        return "unexplained"
+    return "explained" if findings or disc["discovered"] else "clean"
+
+
 def _clean(x):
     """JSON-safe: floats rounded sensibly, NaN/inf as None, numpy types unwrapped."""
     if isinstance(x, dict):
@@ -274,6 +293,14 @@ def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: Di
             "cv_fold_parameters": [ctx.effects_of(th, names[:k + 1]) for th in after.fold_thetas],
         })
 
+    # ---------------------------------------------------------------- discovery: physics the vocabulary lacks
+    disc = {"discovered": [], "unnamed": [], "superseded": [], "removed": [], "vocabulary_like": []}
+    if st.discovery.enabled:
+        say(0.87, "discovering terms outside the vocabulary")
+        disc = discover(ctx, names, final_cv, st.discovery, st.selection.tie_fraction)
+        if disc["removed"]:
+            findings = [f for f in findings if f["effect"] not in disc["removed"]]
+
     # ---------------------------------------------------------------- locate, replay
     delay = float(final_cv.theta[vb.slices["mocap_latency"]][0])
     sc, off = final_cv.theta[vb.slices["mocap_height_scale"]]
@@ -312,8 +339,10 @@ def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: Di
         # open world: fits that would need implausible parameters, or hurt another signal, and residuals left
         "outside_vocabulary": fs.outside,
         "unexplained_mismatches": left,
-        "verdict": ("unexplained" if (fs.outside or left or ctx.sig.anomalies) else "explained" if findings
-                    else "clean"),
+        "discovered": disc["discovered"],
+        "discovery": {"enabled": st.discovery.enabled, "unnamed": disc["unnamed"], "superseded": disc["superseded"],
+                      "vocabulary_like": disc.get("vocabulary_like", [])},
+        "verdict": _verdict(fs.outside, left, ctx.sig.anomalies, findings, disc),
         "data": {"duration_s": float(sum(sig.t[b - 1] - sig.t[a] for a, b in sig.grid.segments)),
                  "segments": len(sig.grid.segments), "rate_hz": 1.0 / sig.dt,
                  "airborne_s": float((~sig.on_floor).sum() * sig.dt),

@@ -64,12 +64,37 @@ class Replay(_Strict):
     every_s: float = Field(gt=0)
 
 
+class Transients(_Strict):
+    smooth_s: float = Field(gt=0, description="window of the per-rotor thrust-loss estimate, s")
+    threshold_z: float = Field(gt=0, description="a window: the loss estimate above this many of its noise stds")
+    min_length_s: float = Field(ge=0)
+    merge_s: float = Field(ge=0, description="windows closer than this are one")
+    min_windows: int = Field(ge=2, description="recurring: at least this many windows")
+    max_size_spread: float = Field(gt=0, description="the windows' sizes agree: std / mean at most this")
+    min_loss: float = Field(gt=0, lt=1, description="a smaller mean loss is not a transient fault")
+    exclude_s: float = Field(ge=0, description="rows this close to a window are left out of the term regression")
+
+
+class Discovery(_Strict):
+    enabled: bool = True
+    max_terms: int = Field(ge=1, description="terms per signal the sparse regression may choose")
+    min_relative_gain: float = Field(gt=0, lt=1)
+    min_block_z: float = Field(gt=0)
+    min_parameter_z: float = Field(gt=0)
+    parameter_penalty: float = Field(ge=0)
+    precedence_z: float = Field(ge=0, description="a discovered term beats a plausible vocabulary finding with "
+                                                  "fewer parameters only when better by this many standard errors")
+    plot_points: int = Field(ge=10, description="points of each entry's before/after series in the JSON")
+    transients: Transients
+
+
 class DiagnosisSettings(_Strict):
     filters: Filters
     guards: Guards
     selection: Selection
     locate: Locate
     replay: Replay
+    discovery: Discovery
 
 
 @lru_cache(maxsize=4)

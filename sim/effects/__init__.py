@@ -15,7 +15,7 @@ import pkgutil
 
 from sim.effects.base import Effect, Param, ProofCase, Quantities
 
-_SKIP = {"base", "text"}
+_SKIP = {"base", "text", "discovered"}   # discovered.py: the vehicle's own discovered terms, not a vocabulary effect
 
 
 def _discover() -> dict[str, Effect]:

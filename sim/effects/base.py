@@ -65,7 +65,8 @@ class Quantities:
 
     __slots__ = ("mass_kg", "inertia_kgm2", "rotor_gain", "rotor_bandwidth_rad_s", "idle", "ge_radius_m",
                  "drag_xy", "drag_z", "force_xy_n", "cg_xy_m", "battery_exponent", "mocap_delay_s",
-                 "mocap_scale", "mocap_offset_m", "gyro_bias_rad_s", "accel_bias_m_s2")
+                 "mocap_scale", "mocap_offset_m", "gyro_bias_rad_s", "accel_bias_m_s2",
+                 "rate_damp", "flap_damp", "tv_drag", "vel_drag_b")
 
     @classmethod
     def nominal(cls, cfg: "SimConfig") -> "Quantities":
@@ -86,6 +87,10 @@ class Quantities:
         q.mocap_scale, q.mocap_offset_m = s.mocap.height_scale, s.mocap.height_offset_m
         q.gyro_bias_rad_s = np.array(s.imu.gyro_bias_rad_s, float)
         q.accel_bias_m_s2 = np.array(s.imu.accel_bias_m_s2, float)
+        # aerodynamic terms the thesis model lacks: the vehicle file's discovered ones (sim/effects/discovered.py)
+        q.rate_damp, q.flap_damp, q.tv_drag, q.vel_drag_b = (np.zeros(3) for _ in range(4))
+        from sim.effects.discovered import apply_vehicle
+        apply_vehicle(v.discovered, q, v.mass_kg)
         return q
 
     def copy(self) -> "Quantities":

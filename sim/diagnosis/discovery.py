@@ -1,0 +1,496 @@
+"""Discovery: name the physics the vocabulary lacks (diagnosis.md "Discovered physics").
+
+After the vocabulary's forward selection, the held-out residual of every
+physics signal (acc_x..z, ang_acc_x..z) is regressed on the feature library
+(sim/diagnosis/features.py) by orthogonal matching pursuit (scikit-learn's
+OrthogonalMatchingPursuitCV), the number of terms chosen by cross-validation
+over the selection's own time-block folds (with their guards).  The chosen
+terms are then checked on held-out data as the vocabulary's effects are
+(selection.py): refitted by least squares on each fold's training rows and
+scored on its held-out blocks against an intercept-only baseline, a term is
+kept only if the signal's held-out squared error falls by `min_relative_gain`,
+consistently over the blocks, each term pays `parameter_penalty` and its
+coefficient is `min_parameter_z` standard deviations (fold jackknife) from
+zero.  A kept term with a physical reading whose normalised coefficient lies
+in its plausible range is an entry of `discovered` (kind `term`, or
+`sensor_lag` for the IMU operators); one without is listed as `unnamed`.
+
+Precedence: a vocabulary finding is replaced by discovered terms when, with
+the finding removed, terms outside the vocabulary explain its signals at least
+as well and the finding sits on a search bound or outside its plausible range,
+or the terms need no more parameters than it, or they explain significantly
+better.  Transients: recurring windows where one rotor's thrust drops are
+found from the residual of the rotor-sensitive signals (`transients`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from sklearn.linear_model import LinearRegression, OrthogonalMatchingPursuitCV
+
+from sim.diagnosis.effects import PHYSICS
+from sim.diagnosis.features import AXIS_WORD, Library, Reading, build_library, candidates, reading_of
+from sim.diagnosis.selection import _consistency_z, _paired_z
+from sim.diagnosis.settings import Discovery
+
+ROTOR_SIGNALS = ("ang_acc_x", "ang_acc_y", "ang_acc_z", "acc_z")   # where a rotor's thrust shows
+
+
+@dataclass
+class SignalFit:
+    """The validated terms of one signal."""
+
+    signal: str
+    features: list[str]
+    coef: np.ndarray
+    std: np.ndarray
+    heldout_pred: np.ndarray         # on the signal's valid rows
+    y: np.ndarray                    # the residual on those rows
+    block_before: np.ndarray         # (blocks,) normalised held-out SSE of the residual (intercept only)
+    block_after: np.ndarray
+    rmse_before: float
+    rmse_after: float
+    relative_gain: float
+    z: float
+    readings: list[Reading | None] = field(default_factory=list)
+    plausible: list[bool] = field(default_factory=list)
+    normalised: list[float] = field(default_factory=list)
+
+
+class Discoverer:
+    """The discovery stage on one diagnosis Context (pipeline.py)."""
+
+    def __init__(self, ctx, st: Discovery, theta: np.ndarray):
+        self.ctx, self.st = ctx, st
+        self.model, self.cv = ctx.model, ctx.cv
+        self.lib: Library = build_library(ctx.model, theta)
+        q = ctx.vocab.quantities(theta)
+        self.J, self.m, self.g = q.inertia_kgm2, q.mass_kg, ctx.cfg.vehicle.gravity_m_s2
+        self.signals = [c for c in PHYSICS if c in ctx.sigma and self.model.valid[c].sum() > 0]
+        self.exclude: np.ndarray | None = None     # physics rows left out (a transient's windows)
+
+    # ------------------------------------------------------------------------------ one signal
+    def _rows(self, c: str) -> np.ndarray:
+        v = self.model.valid[c] & self.lib.ok
+        return v & ~self.exclude if self.exclude is not None else v
+
+    def _splits(self, c: str, v: np.ndarray):
+        idx = np.flatnonzero(v)
+        pos = -np.ones(len(v), int)
+        pos[idx] = np.arange(len(idx))
+        out = []
+        for f in range(len(self.cv.train)):
+            tr = pos[self.cv.train[f][c] & v]
+            te = pos[self.cv.test[f][c] & v]
+            if len(tr) > 10 and len(te) > 0:
+                out.append((tr, te))
+        return out
+
+    def _heldout(self, X: np.ndarray, y: np.ndarray, splits) -> tuple[np.ndarray, list[np.ndarray]]:
+        pred = np.zeros(len(y))
+        coefs = []
+        for tr, te in splits:
+            if X.shape[1]:
+                lr = LinearRegression().fit(X[tr], y[tr])
+                pred[te] = lr.predict(X[te])
+                coefs.append(lr.coef_)
+            else:
+                pred[te] = y[tr].mean()
+        return pred, coefs
+
+    def _blocks(self, c: str, v: np.ndarray, r: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.cv.sel.blocks)
+        w = self.model.weight[c][v] / self.ctx.sigma[c]
+        np.add.at(out, self.cv.block[c][v], (r * w) ** 2)
+        return out
+
+    def fit_signal(self, c: str, resid: np.ndarray, allowed=None) -> SignalFit | None:
+        """Sparse regression of one signal's held-out residual, validated on held-out blocks; None: nothing kept."""
+        st = self.st
+        v = self._rows(c)
+        if v.sum() < 50:
+            return None
+        y = resid[v]
+        names = [n for n in candidates(self.lib, c) if allowed is None or n in allowed]
+        X = self.lib.columns(names)[v]
+        sd = X.std(axis=0)
+        keep = sd > 1e-12
+        names = [n for n, k in zip(names, keep) if k]
+        X = X[:, keep]
+        Xs = (X - X.mean(axis=0)) / X.std(axis=0)
+        splits = self._splits(c, v)
+        if len(splits) < 2 or not names:
+            return None
+        omp = OrthogonalMatchingPursuitCV(cv=splits, max_iter=min(st.max_terms, len(names)), fit_intercept=True)
+        omp.fit(Xs, y)
+        support = [i for i in np.flatnonzero(omp.coef_)]
+        base_pred, _ = self._heldout(Xs[:, []], y, splits)
+        base_b = self._blocks(c, v, y - base_pred)
+
+        def gain_of(sup):
+            pred, _ = self._heldout(Xs[:, sup], y, splits)
+            return float((base_b - self._blocks(c, v, y - pred)).sum())
+
+        # backward pruning: every term must pay for itself on held-out data
+        while support:
+            g_all = gain_of(support)
+            drops = [(g_all - gain_of([j for j in support if j != i]), i) for i in support]
+            worth, worst = min(drops)
+            if worth >= st.parameter_penalty:
+                break
+            support.remove(worst)
+        if not support:
+            return None
+        pred, fold_coefs = self._heldout(Xs[:, support], y, splits)
+        after_b = self._blocks(c, v, y - pred)
+        gain_b = base_b - after_b
+        gain = float(gain_b.sum())
+        rel = gain / float(base_b.sum()) if base_b.sum() > 0 else 0.0
+        z = _consistency_z(gain_b)
+        scale = X.std(axis=0)[support]
+        full = LinearRegression().fit(Xs[:, support], y)
+        coef = full.coef_ / scale
+        fc = np.array(fold_coefs) / scale
+        k = len(fc)
+        std = np.sqrt((k - 1) / k * ((fc - fc.mean(axis=0)) ** 2).sum(axis=0))
+        pz = np.abs(coef) / np.maximum(std, 1e-300)
+        if (gain <= st.parameter_penalty * len(support) or rel < st.min_relative_gain or z < st.min_block_z
+                or np.any(pz < st.min_parameter_z)):
+            return None
+        feats = [names[i] for i in support]
+        fit = SignalFit(c, feats, coef, std, pred, y, base_b, after_b, float(np.sqrt(np.mean(y * y))),
+                        float(np.sqrt(np.mean((y - pred) ** 2))), rel, z)
+        for f_, cf in zip(feats, coef):
+            rd = reading_of(f_, c)
+            fit.readings.append(rd)
+            nv = cf * self._normaliser(rd, c, f_) if rd is not None else float("nan")
+            fit.normalised.append(nv)
+            fit.plausible.append(rd is not None and rd.plausible[0] <= nv <= rd.plausible[1])
+        return fit
+
+    def _normaliser(self, rd: Reading, c: str, feature: str) -> float:
+        if rd.normaliser == "weight":
+            return self.m * self.g
+        if rd.normaliser == "g":
+            return 1.0 / self.g
+        if rd.normaliser == "sensitivity":
+            s = self.lib.sensitivity.get((c, feature), 0.0)
+            return 1.0 / s if s != 0 else float("inf")
+        return 1.0
+
+    def _physical(self, rd: Reading, c: str, coef: float, std: float) -> tuple[float, float]:
+        a = "xyz".index(c[-1])
+        if rd.physical == "inertia":
+            return coef * self.J[a], std * self.J[a]
+        if rd.physical == "mass":
+            return coef * self.m, std * self.m
+        if rd.physical == "lag":
+            return -coef, std
+        return coef, std
+
+    # ------------------------------------------------------------------------------ all signals
+    def run(self, heldout: dict[str, np.ndarray], signals=None, allowed=None) -> dict[str, SignalFit]:
+        out = {}
+        for c in signals or self.signals:
+            if c in heldout and c in self.signals:
+                f = self.fit_signal(c, heldout[c], allowed)
+                if f is not None:
+                    out[c] = f
+        return out
+
+    def entries(self, fits: dict[str, SignalFit]) -> tuple[list[dict], list[dict]]:
+        """(discovered entries of the JSON contract, unnamed terms)."""
+        disc, unnamed, lags = [], [], {"gyro": [], "accel": []}
+        vocab_like = self.vocabulary_like = []
+        for c, f in fits.items():
+            terms, words = [], []
+            for feat, cf, sd, rd, ok, nv in zip(f.features, f.coef, f.std, f.readings, f.plausible, f.normalised):
+                t = {"feature": feat, "coefficient": float(cf), "std": float(sd)}
+                if rd is not None and ok and rd.vocabulary:
+                    vocab_like.append({"signal": c, **t, "reading": rd.words.format(
+                        axis=AXIS_WORD[c[-1]] if c.startswith("ang") else f"{c[-1]}-axis",
+                        rotor=feat.split("_")[-1]), "normalised": nv})
+                    continue
+                if rd is None or not ok:
+                    unnamed.append({"signal": c, **t, "reason": "no physical reading on this signal" if rd is None
+                                    else f"normalised coefficient {nv:.3g} outside the plausible "
+                                         f"[{rd.plausible[0]:g}, {rd.plausible[1]:g}]"})
+                    continue
+                if rd.kind == "sensor_lag":
+                    lags["gyro" if c.startswith("ang") else "accel"].append((c, t, f))
+                    continue
+                val, vsd = self._physical(rd, c, cf, sd)
+                rotor = feat.split("_")[1] if feat.startswith("thrust_") and feat[7:].isdigit() else ""
+                text = rd.words.format(axis=AXIS_WORD[c[-1]] if c.startswith("ang") else f"{c[-1]}-axis", rotor=rotor)
+                phys = {"value": val, "std": vsd, "unit": rd.unit}
+                if rd.normaliser == "weight":      # a thrust-proportional term: its value at hover thrust too
+                    w = self.m * self.g
+                    phys.update({"at_hover": val * w, "at_hover_std": vsd * w, "at_hover_unit": rd.unit.split(" per N")[0]})
+                    text += f", {val * w:.3g} ± {vsd * w:.2g} {phys['at_hover_unit']} at hover thrust"
+                words.append(f"{text} ({val:.3g} ± {vsd:.2g} {rd.unit})" if rd.physical != "fraction"
+                             else f"{text} ({100 * nv:+.0f} % of the nominal)")
+                terms.append({**t, "physical": phys, "vocabulary": rd.vocabulary})
+            if terms:
+                disc.append(self._entry("term", c, terms, "; ".join(words), f))
+        for sensor, items in lags.items():
+            if not items:
+                continue
+            lag = np.array([-t["coefficient"] for _, t, _ in items])
+            sd = np.array([max(t["std"], 1e-9) for _, t, _ in items])
+            w = 1.0 / sd ** 2
+            lag_s, lag_sd = float((w * lag).sum() / w.sum()), float(np.sqrt(1.0 / w.sum()))
+            c, _, f = max(items, key=lambda it: it[2].relative_gain)
+            what = "gyro" if sensor == "gyro" else "accelerometer"
+            sign = "behind" if lag_s > 0 else "ahead of"
+            e = self._entry("sensor_lag", c, [t for _, t, _ in items],
+                            f"the {what} is {1000 * abs(lag_s):.1f} ± {1000 * lag_sd:.1f} ms {sign} the commands "
+                            f"(an onboard low-pass or delay; seen on {', '.join(ci for ci, _, _ in items)})", f)
+            e.update({"sensor": sensor, "lag_s": lag_s, "lag_std_s": lag_sd})
+            disc.append(e)
+        return disc, unnamed
+
+    def _entry(self, kind: str, c: str, terms: list[dict], physics: str, f: SignalFit) -> dict:
+        t = self.model.times[c][self._rows(c)]
+        return {"kind": kind, "signal": c, "terms": terms, "physics": physics,
+                "held_out": {"rmse_before": f.rmse_before, "rmse_after": f.rmse_after},
+                "held_out_gain": f.relative_gain, "held_out_z": f.z,
+                "plot": plot_series(t, f.y, f.y - f.heldout_pred, self.st.plot_points)}
+
+
+def outside_vocabulary(entry: dict) -> bool:
+    """Every term of the entry has a reading no vocabulary effect has."""
+    return all(not t.get("vocabulary", False) for t in entry["terms"])
+
+
+def precedence_wins(disc_fits: dict[str, SignalFit], without_blocks: dict[str, np.ndarray],
+                    final_blocks: dict[str, np.ndarray], n_terms: int, n_params: int, weak: bool, st: Discovery,
+                    tie_fraction: float) -> tuple[bool, str]:
+    """Do discovered terms (fitted with a finding removed) beat the finding on all its signals?
+
+    disc_fits: the terms per signal; without_blocks / final_blocks: per signal of the finding, the held-out
+    block SSE without the finding (no terms) and with it.
+    """
+    if not disc_fits:
+        return False, ""
+    a = sum(disc_fits[c].block_after if c in disc_fits else without_blocks[c] for c in final_blocks)
+    b = sum(final_blocks.values())
+    if a.sum() > (1.0 + tie_fraction) * b.sum():
+        return False, ""
+    if weak:
+        return True, "the finding sits on a search bound or outside its plausible range"
+    if n_terms <= n_params:
+        return True, f"{n_terms} term(s) explain its signals at least as well as its {n_params} parameter(s)"
+    z = _paired_z(b, a)
+    if z >= st.precedence_z:
+        return True, f"the terms explain its signals better (z = {z:.1f})"
+    return False, ""
+
+
+# ------------------------------------------------------------------------------------------ transients
+def transients(ctx, heldout: dict[str, np.ndarray], theta: np.ndarray, st: Discovery) -> dict | None:
+    """Recurring windows where one rotor loses thrust, from the residual of the rotor-sensitive signals.
+
+    A rotor i whose thrust falls by a fraction s(t) leaves r_c(t) = -s(t) F_i(t) S_ci on every signal c
+    (S_ci the nominal sensitivity of c to rotor i's thrust).  s_i(t) is estimated by weighted least squares
+    over the signals, averaged over `smooth_s`; windows are where it stays above `threshold_z` of its robust
+    noise; the rotor is the one whose windows explain most.  The size of each window is its own least-squares
+    loss; held out, each window is predicted with the mean size of the other windows.
+    """
+    tr = st.transients
+    model = ctx.model
+    chans = [c for c in ROTOR_SIGNALS if c in heldout and c in ctx.sigma]
+    if len(chans) < 2:
+        return None
+    lib = build_library(model, theta)
+    v = np.all([model.valid[c] for c in chans], axis=0)
+    t = model.p_t
+    n_rot = model.cfg.vehicle.n_rotors
+    q = ctx.vocab.quantities(theta)
+    F, _, _ = model.thrusts(q)
+    dt_row = float(np.median(np.diff(t))) if len(t) > 1 else model.sig.dt
+    k = max(1, int(round(tr.smooth_s / dt_row)))
+    best = None
+    for i in range(n_rot):
+        G = np.column_stack([-F[:, i] * lib.sensitivity.get((c, f"thrust_{i + 1}"), 0.0) / ctx.sigma[c] for c in chans])
+        Rn = np.column_stack([heldout[c] / ctx.sigma[c] for c in chans])
+        G[~v] = 0.0
+        Rn[~v] = 0.0
+        num = np.convolve((G * Rn).sum(axis=1), np.ones(k), "same")
+        den = np.convolve((G * G).sum(axis=1), np.ones(k), "same")
+        s = np.where(den > 0, num / np.maximum(den, 1e-300), 0.0)
+        se = 1.0 / np.sqrt(np.maximum(den, 1e-300))
+        zs = s / se
+        on = (zs > tr.threshold_z) & v
+        wins = _windows(t, on, tr.min_length_s, tr.merge_s)
+        if len(wins) < tr.min_windows:
+            continue
+        sizes, masks = [], []
+        # the estimate is averaged over smooth_s and the residual over the derivative filter: the fault itself
+        # is the window shrunk by half of each
+        pad = 0.5 * tr.smooth_s
+        wins = [(a + pad, b - pad) if b - a > 2 * pad else (0.5 * (a + b), 0.5 * (a + b)) for a, b in wins]
+        for t0, t1 in wins:
+            m = (t >= t0) & (t <= t1) & v
+            g, r = G[m].ravel(), Rn[m].ravel()
+            sizes.append(float(g @ r / max(g @ g, 1e-300)))
+            masks.append(m)
+        sizes = np.array(sizes)
+        # held out: each window predicted with the mean size of the others
+        pred = np.zeros_like(Rn)
+        for j, m in enumerate(masks):
+            others = np.delete(sizes, j).mean()
+            pred[m] = others * G[m]
+        sse_b = float((Rn[v] ** 2).sum())
+        sse_a = float(((Rn - pred)[v] ** 2).sum())
+        gain = sse_b - sse_a
+        if best is None or gain > best["_gain"]:
+            best = {"rotor": i + 1, "windows": [[float(a), float(b)] for a, b in wins], "sizes": sizes,
+                    "_gain": gain, "_sse": (sse_b, sse_a), "_pred": pred, "_G": G, "_v": v}
+    if best is None:
+        return None
+    sizes = best["sizes"]
+    mean, spread = float(sizes.mean()), float(sizes.std(ddof=1)) if len(sizes) > 1 else 0.0
+    sse_b, sse_a = best["_sse"]
+    if (mean < tr.min_loss or spread > tr.max_size_spread * mean or sse_a > (1 - st.min_relative_gain) * sse_b):
+        return None
+    wins = best["windows"]
+    length = float(np.mean([b - a for a, b in wins]))
+    starts = np.array([a for a, _ in wins])
+    every = float(np.median(np.diff(starts))) if len(starts) > 1 else float("nan")
+    # per signal, before and after (held out), for the entry and its plot
+    i = best["rotor"] - 1
+    head = max(chans, key=lambda c: abs(lib.sensitivity.get((c, f"thrust_{i + 1}"), 0.0)) * ctx.sigma[c] ** -1)
+    j = chans.index(head)
+    vv = best["_v"]
+    r_head = heldout[head][vv]
+    after = r_head - best["_pred"][vv, j] * ctx.sigma[head]
+    return {"kind": "transient", "signal": head, "rotor": best["rotor"], "windows": wins,
+            "terms": [{"feature": f"thrust_{best['rotor']}", "coefficient": -mean,
+                       "std": spread / np.sqrt(len(sizes))}],
+            "loss": mean, "loss_std": spread, "length_s": length, "every_s": every, "count": len(wins),
+            "physics": (f"rotor {best['rotor']} loses {100 * mean:.0f} ± {100 * spread:.0f} % of its thrust for "
+                        f"{length:.2f} s, {len(wins)} times, every {every:.1f} s (an intermittent motor, ESC or "
+                        "connector fault)"),
+            "held_out": {"rmse_before": float(np.sqrt(np.mean(r_head ** 2))),
+                         "rmse_after": float(np.sqrt(np.mean(after ** 2)))},
+            "held_out_gain": 1.0 - sse_a / sse_b,
+            "plot": plot_series(model.p_t[vv], r_head, after, st.plot_points),
+            "_pred": {c: best["_pred"][:, jj] * ctx.sigma[c] for jj, c in enumerate(chans)}}
+
+
+def plot_series(t: np.ndarray, before: np.ndarray, after: np.ndarray, points: int) -> dict:
+    """A decimated before/after series for the report's plot (the held-out residual, the signal's unit)."""
+    step = max(1, len(t) // points)
+    # keep each stride's largest |before| so short windows (transients) stay visible
+    idx = [a + int(np.argmax(np.abs(before[a:a + step]))) for a in range(0, len(t), step)]
+    return {"t": t[idx], "before": before[idx], "after": after[idx]}
+
+
+def _windows(t: np.ndarray, on: np.ndarray, min_len: float, merge: float) -> list[tuple[float, float]]:
+    idx = np.flatnonzero(on)
+    if not len(idx):
+        return []
+    runs, start, prev = [], idx[0], idx[0]
+    for j in idx[1:]:
+        if t[j] - t[prev] > merge:
+            runs.append((t[start], t[prev]))
+            start = j
+        prev = j
+    runs.append((t[start], t[prev]))
+    return [(a, b) for a, b in runs if b - a >= min_len]
+
+
+# ------------------------------------------------------------------------------------------ the stage
+def _weak(vb, theta: np.ndarray, effect: str) -> bool:
+    """The finding sits on a search bound or outside its plausible range."""
+    for p, x in zip(vb[effect].params, theta[vb.slices[effect]]):
+        lo, hi = p.plausible_range
+        tol = 1e-3 * (p.hi - p.lo)
+        if not lo <= x <= hi or x <= p.lo + tol or x >= p.hi - tol:
+            return True
+    return False
+
+
+def _without(thetas: list[np.ndarray], vb, effects) -> list[np.ndarray]:
+    out = []
+    for th in thetas:
+        th = th.copy()
+        for e in effects:
+            th[vb.slices[e]] = vb.nominal[vb.slices[e]]
+        out.append(th)
+    return out
+
+
+def discover(ctx, names: list[str], final_cv, st: Discovery, tie_fraction: float) -> dict:
+    """The discovery stage after the vocabulary's selection (module doc).
+
+    names: the chosen effects in order; final_cv: their cross-validated result.  Returns
+    {"discovered": [...], "unnamed": [...], "superseded": [{effect, reason}], "removed": [effect names]}.
+    """
+    vb = ctx.vocab
+    thetas = list(final_cv.fold_thetas)
+    D = Discoverer(ctx, st, final_cv.theta)
+    allowed = {n for n in D.lib.names if any((rd := reading_of(n, c)) is not None and not rd.vocabulary
+                                             for c in D.signals)}
+    removed, superseded = [], []
+    held_cur = final_cv.heldout
+    # precedence, last finding first: does a term outside the vocabulary explain the finding's signals as well?
+    for e in reversed(names):
+        own = [c for c in vb[e].channels if c in D.signals]
+        if not own:
+            continue
+        held_wo = ctx.heldout(_without(thetas, vb, removed + [e]))
+        fits = D.run(held_wo, own, allowed)
+        fits = {c: f for c, f in fits.items() if all(f.plausible)}
+        cur_blocks = {c: D._blocks(c, D._rows(c), held_cur[c][D._rows(c)]) for c in own}
+        wo_blocks = {c: D._blocks(c, D._rows(c), held_wo[c][D._rows(c)]) for c in own}
+        n_terms = sum(len(f.features) for f in fits.values())
+        wins, why = precedence_wins(fits, wo_blocks, cur_blocks, n_terms, len(vb[e].params),
+                                    _weak(vb, final_cv.theta, e), st, tie_fraction)
+        if wins:
+            removed.append(e)
+            held_cur = held_wo
+            superseded.append({"effect": e, "parameters": vb.get(final_cv.theta, e),
+                               "by": sorted({f_ for f in fits.values() for f_ in f.features}), "reason": why})
+    theta = _without([final_cv.theta], vb, removed)[0]
+    if removed:
+        D = Discoverer(ctx, st, theta)
+    out_entries = []
+    # transients first (a fault left in the residual would leak into the term regression): the averaged constant
+    # gain of the same rotor, if the vocabulary chose one, is the fault's average, not a finding of its own
+    tr_removed = []
+    if "motor_gain_mismatch" in names and "motor_gain_mismatch" not in removed:
+        held_g = ctx.heldout(_without(thetas, vb, removed + ["motor_gain_mismatch"]))
+        tr = transients(ctx, held_g, _without([theta], vb, ["motor_gain_mismatch"])[0], st)
+        if tr is not None:
+            d = vb.get(final_cv.theta, "motor_gain_mismatch")
+            worst = int(np.argmax(np.abs(list(d.values())))) + 1
+            if worst == tr["rotor"]:
+                tr_removed = ["motor_gain_mismatch"]
+                superseded.append({"effect": "motor_gain_mismatch", "parameters": d, "by": [f"transient rotor {worst}"],
+                                   "reason": f"the constant gain of rotor {worst} is the average of its intermittent "
+                                             "thrust loss"})
+                held_cur = held_g
+            else:
+                tr = None
+    else:
+        tr = None
+    if tr is None:
+        tr = transients(ctx, held_cur, theta, st)
+    removed += tr_removed
+    resid = dict(held_cur)
+    if tr is not None:
+        for c, p in tr.pop("_pred").items():
+            resid[c] = resid[c] - p
+        out_entries.append(tr)
+        # the closed loop's reaction to each fault lasts beyond it: those rows are no evidence of other physics
+        t = ctx.model.p_t
+        ex = np.zeros(len(t), bool)
+        for a, b in tr["windows"]:
+            ex |= (t >= a - st.transients.exclude_s) & (t <= b + st.transients.exclude_s)
+        D.exclude = ex
+    fits = D.run(resid)
+    entries, unnamed = D.entries(fits)
+    return {"discovered": out_entries + entries, "unnamed": unnamed, "superseded": superseded, "removed": removed,
+            "vocabulary_like": D.vocabulary_like}
