@@ -68,7 +68,7 @@ def run(args) -> int:
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps({"fitted": cal.values, "held": cal.held, "at_bound": cal.at_bound,
-                                         "effects": cal.effects,
+                                         "effects": cal.effects, "discovered": cal.discovered,
                                          "skipped": cal.skipped,
                                          "flights": cal.flights, "validation": cal.validation,
                                          "written": [str(p) for p in written]}, indent=2))
@@ -84,6 +84,11 @@ def _print_table(cal) -> None:
     if cal.at_bound:
         print(f"on a search bound: {', '.join(cal.at_bound)} (the flights push them past the effect's "
               f"range: the model lacks something these flights show; read those values as limits, not estimates)")
+    for t in (cal.discovered or {}).get("terms", []):
+        print(f"discovered (written to the vehicle file): {t['signal']} ~ {t['coefficient']:.4g} {t['feature']}: "
+              f"{t['physics']}")
+    for sensor, lag in (cal.discovered or {}).get("lowpass_s", {}).items():
+        print(f"discovered: the {sensor} lags the commands by {1000 * lag:.1f} ms (written as its low-pass)")
     if "mass_kg" in cal.held:
         print(f"held: mass {cal.held['mass_kg']:.4g} kg ({cal.held['why']})")
     print("held-out validation (each flight with the vehicle fitted on the others):")

@@ -46,6 +46,8 @@ def register(subparsers) -> None:
     p.add_argument("--out", default=None, metavar="DIR", help="generate: folder for the proof set; --batch: output folder")
     p.add_argument("--seed", default="0", metavar="N", help="generate: base seed (default 0)")
     p.add_argument("--cases", default=None, metavar="LIST", help="generate: only these case names (comma separated)")
+    p.add_argument("--no-discovery", action="store_true",
+                   help="skip the discovery stage (terms, transients and sensor lags outside the vocabulary)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     from backend.commands.campaign import add_cluster_options
 
@@ -114,7 +116,7 @@ def _generate(args) -> int:
 
 
 def diagnose_file(path: Path, vehicle: str | None = None, baseline: list[str] = (), report: bool = False,
-                  progress=None, on_note=None) -> tuple[dict, str | None, dict]:
+                  progress=None, on_note=None, discovery: bool = True) -> tuple[dict, str | None, dict]:
     """Diagnose one recording file as `qball diagnose` does: (result JSON, HTML report or None, its meta).
 
     Any problem with the file, the vehicle or the fit is a UserError of one line naming the file
@@ -144,7 +146,9 @@ def diagnose_file(path: Path, vehicle: str | None = None, baseline: list[str] = 
             on_note(f"{path}: {note}")
         trim = _trim(rec, path, cfg, list(baseline)) if baseline else None
         try:
-            result = diagnose(rec.without_truth(), cfg, progress=progress, name=path.name)
+            from sim.diagnosis.settings import load_settings, without_discovery
+            st = load_settings() if discovery else without_discovery(load_settings())
+            result = diagnose(rec.without_truth(), cfg, progress=progress, name=path.name, settings=st)
         except DiagnosisError as e:
             if trim is None:
                 import numpy as np
@@ -195,7 +199,8 @@ def run(args) -> int:
     show = _Progress(args.quiet, "diagnose")
     note = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     try:
-        result, html, _ = diagnose_file(path, args.vehicle, args.baseline, bool(args.report), show, note)
+        result, html, _ = diagnose_file(path, args.vehicle, args.baseline, bool(args.report), show, note,
+                                        discovery=not getattr(args, "no_discovery", False))
     finally:
         show.close()
     text = json.dumps(result, indent=2)
@@ -242,11 +247,17 @@ def _print_summary(result: dict) -> None:
     if not f and verdict == "clean":
         print(f"{result['recording']}: the nominal model fits within the noise; no findings{scope}.")
         return
-    print(f"{result['recording']}: {len(f)} finding(s){scope}")
+    n_disc = len(result.get("discovered") or [])
+    print(f"{result['recording']}: {len(f)} finding(s)" + (f", {n_disc} discovered" if n_disc else "") + scope)
     for i, x in enumerate(f, 1):
         print(f"  {i}. {x['effect']}: {x['summary']}")
     for a in result.get("data", {}).get("anomalies") or []:
         print(f"  data: {a}")
+    for x in result.get("discovered") or []:
+        print(f"  discovered ({x['kind']}, {x['signal']}): {x['physics']}; held-out RMSE "
+              f"{x['held_out']['rmse_before']:.3g} -> {x['held_out']['rmse_after']:.3g}")
+    for x in (result.get("discovery") or {}).get("superseded") or []:
+        print(f"  not a finding: {x['effect']} (superseded by {', '.join(x['by'])}: {x['reason']})")
     for x in result.get("outside_vocabulary") or []:
         print(f"  outside the vocabulary? {x['effect']} would fit, but {x['reason']}")
     for x in result.get("unexplained_mismatches") or []:

@@ -92,3 +92,8 @@ open_world:                               # physics and faults the vocabulary ha
     aero: {flap_damping_nms_per_rad_per_n: [0.00583, 0.00583, 0.00291]}
     effects: {motor_gain_mismatch: {d1: 0.0, d2: 0.0, d3: -0.07, d4: 0.0}}
     truth: {rate_damping_nms_per_rad: [0.08, 0.08, 0.04], d3: -0.07}
+
+clean_variety:                            # clean flights the discovery stage must leave clean (tests/test_discovery.py)
+  missions: [proof, scenario1, scenario3, hover]
+  noise_factors: [1.0, 2.0, 0.5]
+  count: 20

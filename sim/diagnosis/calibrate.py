@@ -25,6 +25,7 @@ import yaml
 
 from sim.config import CONFIG_DIR, SimConfig, apply_overrides, read_vehicle_yaml
 from sim.diagnosis.fitting import levenberg_marquardt
+from sim.diagnosis.discovery import calibration_discovery
 from sim.diagnosis.pipeline import GROUPS, Context, load_vehicle_config
 from sim.diagnosis.settings import DiagnosisSettings, load_settings
 from sim.diagnosis.signals import DiagnosisError
@@ -53,6 +54,7 @@ class Calibration:
     cost: float = 0.0
     held: dict = field(default_factory=dict)                 # held, not fitted: {"mass_kg": .., "why": ..}
     at_bound: list[str] = field(default_factory=list)        # "effect.param" the fit left on a search bound
+    discovered: dict = field(default_factory=dict)           # discovery.calibration_discovery: terms, low-pass
 
 
 def _contexts(recs: list[Recording], names: list[str], cfg: SimConfig, st: DiagnosisSettings, say) -> list[Context]:
@@ -178,6 +180,9 @@ def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None =
     out = Calibration(chosen, skipped, {e: vb.get(theta, e) for e in chosen}, names, cost=cost,
                       held={} if "mass_error" in chosen else {"mass_kg": cfg.vehicle.mass_kg, "why": GAUGE},
                       at_bound=_at_bound(vb, theta, chosen))
+    if st.discovery.enabled:      # physics the vocabulary lacks, on the calibrated residual (discovery.py)
+        say(0.45, "discovering terms outside the vocabulary")
+        out.discovered = calibration_discovery(ctxs, theta, st.discovery)
     if len(ctxs) > 1:
         for k, (name, ctx) in enumerate(zip(names, ctxs)):
             say(0.5 + 0.5 * k / len(ctxs), f"validating on {name} (fitted on the others)")
@@ -230,15 +235,20 @@ def calibrated_vehicle(cal: Calibration, base_vehicle_file: str | Path, out: str
     if "body_drag" in v:
         data["drag_xy_n_per_m_s"] = float(v["body_drag"]["kxy"])
         data["drag_z_n_per_m_s"] = float(v["body_drag"]["kz"])
+    disc = cal.discovered or {}
+    if disc.get("terms"):         # flown by sim/effects/discovered.py
+        data["discovered"] = list(data.get("discovered") or []) + disc["terms"]
     written = []
     sensor_keys = {"mocap_latency", "gyro_bias", "accel_bias"} & set(v)
-    if sensor_keys and data.get("sensors_file"):
+    if (sensor_keys or disc.get("lowpass_s")) and data.get("sensors_file"):
         sens = yaml.safe_load(Path(data["sensors_file"]).read_text())
         if "mocap_latency" in v:
             sens["mocap"]["latency_s"] = float(v["mocap_latency"]["delay_s"])
         for key, field_name in (("gyro_bias", "gyro_bias_rad_s"), ("accel_bias", "accel_bias_m_s2")):
             if key in v:
                 sens["imu"][field_name] = [float(v[key][f"b{a}"]) for a in "xyz"]
+        for sensor, lag in disc.get("lowpass_s", {}).items():
+            sens["imu"]["gyro_lowpass_s" if sensor == "gyro" else "accel_lowpass_s"] = float(lag)
         spath = out.with_name(out.stem + "_sensors.yaml")
         spath.write_text(f"# Sensors of {data.get('name', 'the vehicle')} calibrated from {', '.join(cal.flights)}\n"
                          + yaml.safe_dump(sens, sort_keys=False))

@@ -234,21 +234,73 @@ class Discoverer:
             if terms:
                 disc.append(self._entry("term", c, terms, "; ".join(words), f))
         for sensor, items in lags.items():
-            if not items:
+            first = [it for it in items if "jerk" in it[1]["feature"]]
+            if not first:      # a second-order term alone is no lag estimate
+                unnamed += [{"signal": c, **t, "reason": "a low-pass's second-order term without its lag"}
+                            for c, t, _ in items]
                 continue
-            lag = np.array([-t["coefficient"] for _, t, _ in items])
-            sd = np.array([max(t["std"], 1e-9) for _, t, _ in items])
+            lag = np.array([-t["coefficient"] for _, t, _ in first])
+            sd = np.array([max(t["std"], 1e-9) for _, t, _ in first])
             w = 1.0 / sd ** 2
             lag_s, lag_sd = float((w * lag).sum() / w.sum()), float(np.sqrt(1.0 / w.sum()))
-            c, _, f = max(items, key=lambda it: it[2].relative_gain)
+            lag_linear = lag_s
+            if lag_s > 0:            # behind: the first-order low-pass itself, fitted to the same residuals
+                lag_s = self._lowpass(first, lag_s)
+            c, _, f = max(first, key=lambda it: it[2].relative_gain)
             what = "gyro" if sensor == "gyro" else "accelerometer"
             sign = "behind" if lag_s > 0 else "ahead of"
             e = self._entry("sensor_lag", c, [t for _, t, _ in items],
                             f"the {what} is {1000 * abs(lag_s):.1f} ± {1000 * lag_sd:.1f} ms {sign} the commands "
                             f"(an onboard low-pass or delay; seen on {', '.join(ci for ci, _, _ in items)})", f)
-            e.update({"sensor": sensor, "lag_s": lag_s, "lag_std_s": lag_sd})
+            e.update({"sensor": sensor, "lag_s": lag_s, "lag_std_s": lag_sd, "lag_linear_s": lag_linear})
             disc.append(e)
         return disc, unnamed
+
+    def _lowpass(self, items, start: float) -> float:
+        """The time constant of a first-order low-pass on the log grid (y_k = y_k-1 + a (x_k - y_k-1),
+        a = 1 - exp(-dt / tau)) that, applied to the model's signal, best explains the residuals of `items`'
+        signals: r = LP_tau(model) - model.  Signals without a model on the grid keep the linear estimate."""
+        from scipy.optimize import minimize_scalar
+
+        grid = self.lib.model_grid
+        work = []
+        for c, _, f in items:
+            G = grid["ang_acc"][:, "xyz".index(c[-1])] if c.startswith("ang_acc_") else \
+                (grid["acc_z"] if c == "acc_z" else None)
+            if G is not None:
+                work.append((G, self.model.p_rows[self._rows(c)], f.y))
+        if not work:
+            return start
+
+        lp = self._lp
+
+        def sse(tau):
+            return sum(float(((y - (lp(G, tau) - G)[idx]) ** 2).sum()) for G, idx, y in work)
+
+        hi = self.st_lag_max
+        r = minimize_scalar(sse, bounds=(1e-4, hi), method="bounded", options={"xatol": 1e-5})
+        return float(r.x) if r.success and r.fun < sse(1e-4) else start
+
+    st_lag_max = 0.1      # s: the plausible range of the lag readings (features.py)
+
+    def _lp(self, x: np.ndarray, tau: float) -> np.ndarray:
+        from scipy.signal import lfilter
+
+        sig = self.model.sig
+        a = 1.0 - np.exp(-sig.dt / tau)
+        out = np.empty_like(x)
+        for i0, i1 in sig.grid.segments:
+            seg = x[i0:i1]
+            out[i0:i1], _ = lfilter([a], [1.0, a - 1.0], seg, zi=[(1.0 - a) * seg[0]])
+        return out
+
+    def lowpass_prediction(self, sensor: str, tau: float) -> dict[str, np.ndarray]:
+        """What a sensor behind a low-pass tau leaves in the residuals it feeds, at all physics rows."""
+        grid, rows = self.lib.model_grid, self.model.p_rows
+        if sensor == "gyro":
+            return {f"ang_acc_{a}": (self._lp(grid["ang_acc"][:, i], tau) - grid["ang_acc"][:, i])[rows]
+                    for i, a in enumerate("xyz")}
+        return {"acc_z": (self._lp(grid["acc_z"], tau) - grid["acc_z"])[rows]}
 
     def _entry(self, kind: str, c: str, terms: list[dict], physics: str, f: SignalFit) -> dict:
         t = self.model.times[c][self._rows(c)]
@@ -492,5 +544,69 @@ def discover(ctx, names: list[str], final_cv, st: Discovery, tie_fraction: float
         D.exclude = ex
     fits = D.run(resid)
     entries, unnamed = D.entries(fits)
+    lags = [e for e in entries if e["kind"] == "sensor_lag" and e["lag_s"] > 0]
+    if lags:
+        # the sensors' low-pass models taken out, the terms are sought again without the lag operators
+        for e in lags:
+            for c, p in D.lowpass_prediction(e["sensor"], e["lag_s"]).items():
+                if c in resid:
+                    resid[c] = resid[c] - p
+            v = D._rows(e["signal"])
+            r = resid[e["signal"]][v]
+            e["held_out"]["rmse_after"] = float(np.sqrt(np.mean(r * r)))
+            e["plot"] = plot_series(ctx.model.p_t[v], held_cur[e["signal"]][v], r, st.plot_points)
+        no_lag = {n for n in D.lib.names if "jerk" not in n}
+        entries2, unnamed = D.entries(D.run(resid, allowed=no_lag))
+        entries = [e for e in entries if e["kind"] == "sensor_lag"] + [e for e in entries2 if e["kind"] != "sensor_lag"]
     return {"discovered": out_entries + entries, "unnamed": unnamed, "superseded": superseded, "removed": removed,
             "vocabulary_like": D.vocabulary_like}
+
+
+# ------------------------------------------------------------------------------------------ model it
+def flyable_terms(entries: list[dict]) -> list[dict]:
+    """The discovered terms the simulator can fly (sim/effects/discovered.py FORMS), as vehicle-file entries."""
+    from sim.effects.discovered import form_of
+
+    out = []
+    for e in entries:
+        if e["kind"] != "term":
+            continue
+        for t in e["terms"]:
+            if form_of(e["signal"], t["feature"]) is not None:
+                out.append({"signal": e["signal"], "feature": t["feature"], "coefficient": float(t["coefficient"]),
+                            "std": float(t["std"]), "physics": e["physics"]})
+    return out
+
+
+def with_terms(cfg, terms: list[dict], source: str = "discovered"):
+    """cfg with the vehicle's discovered terms extended by `terms` (flown by sim.dynamics)."""
+    from sim.config import apply_overrides
+
+    old = [t.model_dump() for t in cfg.vehicle.discovered]
+    return apply_overrides(cfg, {"vehicle": {"discovered": old + terms}}, source)
+
+
+def calibration_discovery(ctxs: list, theta: np.ndarray, st: Discovery) -> dict:
+    """Discovery on each calibration flight's residual at the calibrated parameters; a term found on at least
+    half of the flights (same signal and feature) goes into the vehicle file with the flights' mean coefficient,
+    a sensor lag found so into the sensors file (`qball calibrate`)."""
+    per_flight, found, lags = [], {}, {"gyro": [], "accel": []}
+    for ctx in ctxs:
+        held = ctx.heldout([theta] * len(ctx.cv.train))
+        D = Discoverer(ctx, st, theta)
+        entries, unnamed = D.entries(D.run(held))
+        per_flight.append([{k: v for k, v in e.items() if k != "plot"} for e in entries])
+        for t in flyable_terms(entries):
+            found.setdefault((t["signal"], t["feature"]), []).append(t)
+        for e in entries:
+            if e["kind"] == "sensor_lag":
+                lags[e["sensor"]].append(e["lag_s"])
+    need = max(1, int(np.ceil(0.5 * len(ctxs))))
+    terms = []
+    for (sig, feat), ts in found.items():
+        if len(ts) >= need:
+            c = np.array([t["coefficient"] for t in ts])
+            terms.append({"signal": sig, "feature": feat, "coefficient": float(c.mean()),
+                          "std": float(c.std(ddof=1)) if len(c) > 1 else ts[0]["std"], "physics": ts[0]["physics"]})
+    lag = {s: float(np.mean(v)) for s, v in lags.items() if len(v) >= need and np.mean(v) > 0}
+    return {"terms": terms, "lowpass_s": lag, "per_flight": per_flight}

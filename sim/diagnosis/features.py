@@ -21,7 +21,7 @@ Features whose reading is a vocabulary effect's (a rotor's thrust, the height, t
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -58,6 +58,7 @@ READINGS: dict[tuple[str, str], Reading] = {
                                       "one", "s", "lag", kind="sensor_lag"),
     ("jerk_b", "acc_same"): Reading("the accelerometer lags the commands (an onboard low-pass or delay)",
                                     (-0.1, 0.1), "one", "s", "lag", kind="sensor_lag"),
+
     ("thrust_i", "any"): Reading("a {axis} term proportional to rotor {rotor}'s thrust: its thrust, arm or reaction "
                                  "torque differs from the file's", (-0.5, 0.5), "sensitivity", "of nominal",
                                  "fraction", vocabulary=True),
@@ -97,6 +98,7 @@ class Library:
     units: dict[str, str]
     ok: np.ndarray                 # rows where every feature is defined (no gap in the derivative operators)
     sensitivity: dict[tuple[str, str], float]   # (signal, thrust_i) -> d signal / d thrust_i of the nominal model
+    model_grid: dict = field(default_factory=dict)   # the model's ang_acc (n, 3) and acc_z (n,) on the log grid
 
     def columns(self, names: list[str]) -> np.ndarray:
         idx = [self.names.index(n) for n in names]
@@ -124,6 +126,45 @@ def _time_derivative(y: np.ndarray, t: np.ndarray, max_step: float) -> tuple[np.
     return d, ok
 
 
+def _model_jerk(model, q, f: np.ndarray, step: float):
+    """d/dt of the model's angular acceleration and specific force at the physics rows (rad/s^3, m/s^3).
+
+    The rotor loads move through the motor lag, dF_i/dt = F_i'(v_i) omega_i (c_i - v_i) on the log grid, exactly
+    (before the matched smoothing, which is linear and applied after); the angular acceleration's rate is
+    their moments over the inertia, the vertical specific force's their sum over the mass.  The horizontal
+    specific force (drag, wind) is differentiated across the rows.
+    """
+    from sim.diagnosis.kernels import apply_kernel
+
+    af, bank, sig = model.airframe, model.bank, model.sig
+    n = af.n
+    P = np.polynomial.polynomial
+    rows = len(model.p_rows)
+    n_grid = len(sig.t)
+    c = np.maximum(np.clip(sig.pwm, model.cfg.vehicle.pwm_min, model.cfg.vehicle.pwm_max) - q.idle, 0.0)
+    grid = {k: np.zeros((n_grid, n)) for k in ("F", "tau", "dF", "dtau")}
+    for i in range(n):
+        w = q.rotor_bandwidth_rad_s[i]
+        v = bank.raw(i, w, q.idle)
+        vdot = w * (c[:, i] - v)
+        for k, poly in (("F", af.thrust_poly[i]), ("tau", af.torque_poly[i])):
+            grid[k][:, i] = apply_kernel(P.polyval(v, poly), bank.kernel)
+            grid["d" + k][:, i] = apply_kernel(P.polyval(v, P.polyder(poly)) * vdot, bank.kernel)
+    J = q.inertia_kgm2
+    out = []
+    for kF, kt in (("F", "tau"), ("dF", "dtau")):
+        F_, t_ = grid[kF] * q.rotor_gain, grid[kt] * q.rotor_gain
+        _, Mx, My, Mz = np.moveaxis(af.wrench(F_, t_), -1, 0)
+        T_ = F_.sum(axis=1)
+        out.append((np.column_stack([(Mx - q.cg_xy_m[1] * T_) / J[0], (My + q.cg_xy_m[0] * T_) / J[1], Mz / J[2]]),
+                    T_ / q.mass_kg))
+    lin, ok = _time_derivative(f, model.p_t, step)
+    lin[:, 2] = out[1][1][model.p_rows]
+    # on the whole log grid, for the low-pass refinement: the model's angular acceleration and thrust / mass
+    model_grid = {"ang_acc": out[0][0], "acc_z": out[0][1]}
+    return out[1][0][model.p_rows], lin, np.ones(rows, bool), ok, model_grid
+
+
 def build_library(model, theta: np.ndarray) -> Library:
     """The features at the model's physics rows for parameters theta (the vocabulary's fitted model)."""
     from sim.diagnosis.attitude import world_to_body
@@ -142,8 +183,7 @@ def build_library(model, theta: np.ndarray) -> Library:
     cmd = smooth_segments(sig.pwm, model.k_rot, sig.grid.segments)[rows]
     cmd_rate = smooth_segments(sig.pwm, model.h_rot, sig.grid.segments)[rows]
     step = 1.5 * (np.median(np.diff(model.p_t)) if len(model.p_t) > 1 else sig.dt)
-    ang_jerk, ok1 = _time_derivative(wd, model.p_t, step)
-    jerk, ok2 = _time_derivative(f, model.p_t, step)
+    ang_jerk, jerk, ok1, ok2, model_grid = _model_jerk(model, q, f, step)
     cols, units = {}, {}
 
     def add(name, x, unit):
@@ -172,6 +212,7 @@ def build_library(model, theta: np.ndarray) -> Library:
         add(f"ang_jerk_{a}", ang_jerk[:, i], "rad/s^3")
     for i, a in enumerate(AXES):
         add(f"jerk_b{a}", jerk[:, i], "m/s^3")
+
     # the nominal model's sensitivity of each physics signal to each rotor's thrust (for the readings' ranges)
     af = model.airframe
     J = q.inertia_kgm2
@@ -185,4 +226,4 @@ def build_library(model, theta: np.ndarray) -> Library:
         sens[("ang_acc_z", f"thrust_{k + 1}")] = -af.spin[k] * kappa[k] / J[2]
         sens[("acc_z", f"thrust_{k + 1}")] = 1.0 / q.mass_kg
     names = list(cols)
-    return Library(names, np.column_stack([cols[k] for k in names]), units, ok1 & ok2, sens)
+    return Library(names, np.column_stack([cols[k] for k in names]), units, ok1 & ok2, sens, model_grid)

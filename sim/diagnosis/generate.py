@@ -78,6 +78,14 @@ class OpenWorldSpec(_Strict):
     truth: dict[str, Any] = Field(default_factory=dict, description="what the discovery should name (the tests)")
 
 
+class CleanVariety(_Strict):
+    """Clean flights of other missions, seeds and noise levels: the discovery stage must name nothing."""
+
+    missions: list[str] = Field(min_length=1, description="waypoint missions (configs/missions); 'proof': the generator's")
+    noise_factors: list[float] = Field(min_length=1, description="IMU and motion-capture noise times these")
+    count: int = Field(ge=1)
+
+
 class GeneratorConfig(_Strict):
     mission: WaypointMission
     clean_seeds: list[int]
@@ -87,6 +95,7 @@ class GeneratorConfig(_Strict):
     pairs: list[CaseSpec]
     robustness: list[RobustnessSpec]
     open_world: list[OpenWorldSpec] = Field(default_factory=list)
+    clean_variety: CleanVariety | None = None
 
 
 @lru_cache(maxsize=2)
@@ -189,6 +198,31 @@ def open_world_cases(seed: int = 0, names=None) -> list[GeneratedCase]:
             rec = hold_imu_rows(rec, spec.stale_imu_fraction, np.random.default_rng(s))
         out.append(GeneratedCase(spec.name, "open_world", dict(spec.effects), {}, s, rec, tracking_error(rec), None,
                                  {"name": spec.name, "description": spec.description, "truth": spec.truth}))
+    return out
+
+
+def clean_variety_cases(seed: int = 0, count: int | None = None) -> list[GeneratedCase]:
+    """`clean_variety` of generator.yaml: flight k flies mission k mod M with noise factor k mod F, seed 7000 + k."""
+    from sim.mission import load_waypoint_mission
+
+    gc = load_generator_config()
+    cv = gc.clean_variety
+    base = load_sim_config()
+    gains = gains_for(base.vehicle)
+    imu, mc = base.sensors.imu, base.sensors.mocap
+    out = []
+    for k in range(count or cv.count):
+        name = cv.missions[k % len(cv.missions)]
+        mission = gc.mission if name == "proof" else load_waypoint_mission(name)
+        f = cv.noise_factors[(k // len(cv.missions)) % len(cv.noise_factors)]
+        sim = apply_overrides(base, {"sensors": {
+            "imu": {"accel_noise_std_m_s2": f * imu.accel_noise_std_m_s2, "gyro_noise_std_rad_s": f * imu.gyro_noise_std_rad_s},
+            "mocap": {"position_noise_std_m": f * mc.position_noise_std_m,
+                      "attitude_noise_std_rad": f * mc.attitude_noise_std_rad}}}, f"clean variety {k}")
+        s = seed * 1000 + 7000 + k
+        rec = fly(mission, sim, gains, s)
+        out.append(GeneratedCase(f"clean_{name}_x{f:g}_{s}", "clean", {}, {}, s, rec, tracking_error(rec), None,
+                                 {"mission": name, "noise_factor": f}))
     return out
 
 

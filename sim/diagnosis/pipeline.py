@@ -14,6 +14,7 @@ The result is the JSON of diagnosis.md (keys `recording`, `nominal`,
 """
 from __future__ import annotations
 
+import copy
 import math
 import time
 from pathlib import Path
@@ -23,7 +24,7 @@ import numpy as np
 from sim.airframe import poly_solve
 
 from sim.config import SimConfig, VehicleConfig, load_sim_config, read_yaml, validate
-from sim.diagnosis.discovery import discover
+from sim.diagnosis.discovery import discover, flyable_terms, with_terms
 from sim.diagnosis.effects import CHANNEL_INFO, CHANNELS, PHYSICS, Vocabulary
 from sim.diagnosis.fitting import Fitter, noise_scales
 from sim.diagnosis.heightmap import height_mapping
@@ -197,6 +198,35 @@ def _summary_context(ctx: Context, mapping: dict) -> dict:
     return out
 
 
+def _mocap_lag(ctx: Context, disc: dict, findings: list[dict], final_cv: CVResult) -> None:
+    """With the gyro's lag behind the commands discovered, the motion capture's delay against the gyro (the
+    consistency rows' delay, fitted or nominal) becomes its lag behind the commands: delay + gyro lag.  A fitted
+    mocap_latency is then this relation, not a latency of its own: the sensor_lag entry replaces it."""
+    gyro = next((e for e in disc["discovered"] if e["kind"] == "sensor_lag" and e["sensor"] == "gyro"), None)
+    if gyro is None or not ctx.model.has["consistency"]:
+        return
+    vb = ctx.vocab
+    d = float(final_cv.theta[vb.slices["mocap_latency"]][0])
+    lag = d + gyro["lag_s"]
+    f = next((x for x in findings if x["effect"] == "mocap_latency"), None)
+    sig = f["signal"] if f is not None else "gyro_vs_mocap_x"
+    rms = ctx.rms(final_cv.heldout, [sig])
+    held = {"rmse_before": f["rmse_before"], "rmse_after": f["rmse_after"]} if f else \
+        {"rmse_before": rms, "rmse_after": rms}
+    side = "behind" if d >= 0 else "ahead of"
+    disc["discovered"].append({
+        "kind": "sensor_lag", "signal": sig, "sensor": "mocap", "lag_s": lag, "lag_std_s": gyro["lag_std_s"],
+        "lag_vs_gyro_s": d, "terms": [{"feature": "delay_vs_gyro", "coefficient": d, "std": gyro["lag_std_s"]}],
+        "physics": (f"the motion capture is {1000 * abs(d):.1f} ms {side} the gyro and so {1000 * lag:.1f} ms behind "
+                    f"the commands (the gyro itself is {1000 * gyro['lag_s']:.1f} ms behind them)"),
+        "held_out": held})
+    if f is not None:
+        disc["removed"].append("mocap_latency")
+        disc["superseded"].append({"effect": "mocap_latency", "parameters": f["parameters"], "by": ["gyro lag"],
+                                   "reason": "the fitted delay is the motion capture's against a gyro that lags the "
+                                             "commands, not a latency of its own"})
+
+
 def _verdict(outside, left, anomalies, findings, disc) -> str:
     """clean | explained | unexplained.  Discovered entries explain the residual windows on their signals and the
     implausible fits of effects acting on them."""
@@ -205,7 +235,9 @@ def _verdict(outside, left, anomalies, findings, disc) -> str:
         if e["kind"] == "transient":
             covered |= {"ang_acc_x", "ang_acc_y", "ang_acc_z", "acc_z"}
         if e["kind"] == "sensor_lag":
-            covered |= set(PHYSICS) if e["sensor"] == "gyro" else {"acc_x", "acc_y", "acc_z"}
+            covered |= ({"ang_acc_x", "ang_acc_y", "ang_acc_z", "gyro_vs_mocap_x", "gyro_vs_mocap_y", "gyro_vs_mocap_z"}
+                        if e["sensor"] != "accel" else {"acc_x", "acc_y", "acc_z", "acc_vs_mocap_x", "acc_vs_mocap_y",
+                                                        "acc_vs_mocap_z"})
     if covered:
         from sim.effects import REGISTRY
         outside = [o for o in outside if not set(REGISTRY[o["effect"]].channels) & covered]
@@ -298,6 +330,7 @@ def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: Di
     if st.discovery.enabled:
         say(0.87, "discovering terms outside the vocabulary")
         disc = discover(ctx, names, final_cv, st.discovery, st.selection.tie_fraction)
+        _mocap_lag(ctx, disc, findings, final_cv)
         if disc["removed"]:
             findings = [f for f in findings if f["effect"] not in disc["removed"]]
 
@@ -318,8 +351,20 @@ def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: Di
                            ctx.sigma, regimes, ctx.sig.t, air_t, st.locate)
     say(0.92, "replaying the recorded PWM")
     rep_nom = run_replays(model, vb, lambda t: vb.nominal, [], st.replay)
-    rep_fit = run_replays(model, vb, lambda t: final_cv.fold_thetas[ctx.fold_of_time(t)], names, st.replay) \
-        if names else rep_nom
+    kept = [n for n in names if n not in disc["removed"]]
+    fold_kept = [ctx.theta_from(ctx.effects_of(th, kept)) for th in final_cv.fold_thetas]
+    rep_fit = run_replays(model, vb, lambda t: fold_kept[ctx.fold_of_time(t)], kept, st.replay) \
+        if kept else rep_nom
+    # the replay again with the discovered terms flown by the simulator (sim/effects/discovered.py)
+    flown = flyable_terms(disc["discovered"])
+    if flown:
+        say(0.95, "replaying with the discovered terms")
+        m2 = copy.copy(model)
+        m2.cfg = with_terms(cfg, flown, "discovered terms")
+        disc_replay = {"before": rep_fit, "after": run_replays(m2, vb, lambda t: fold_kept[ctx.fold_of_time(t)], kept,
+                                                             st.replay), "terms": flown}
+    else:
+        disc_replay = None
 
     nominal = ctx.group_rms(nominal_cv.heldout)
     nominal["noise"] = ctx.sigma
@@ -341,7 +386,8 @@ def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: Di
         "unexplained_mismatches": left,
         "discovered": disc["discovered"],
         "discovery": {"enabled": st.discovery.enabled, "unnamed": disc["unnamed"], "superseded": disc["superseded"],
-                      "vocabulary_like": disc.get("vocabulary_like", [])},
+                      "vocabulary_like": disc.get("vocabulary_like", []), "replay": disc_replay,
+                      "vehicle_terms": flown},
         "verdict": _verdict(fs.outside, left, ctx.sig.anomalies, findings, disc),
         "data": {"duration_s": float(sum(sig.t[b - 1] - sig.t[a] for a, b in sig.grid.segments)),
                  "segments": len(sig.grid.segments), "rate_hz": 1.0 / sig.dt,

@@ -137,6 +137,63 @@ def _replay_figure(nom: dict, fit: dict) -> str | None:
     return _png(fig)
 
 
+def _discovered_figure(e: dict) -> str:
+    p = e["plot"]
+    fig = Figure(figsize=(10, 2.6))
+    ax = fig.add_subplot(111)
+    ax.plot(p["t"], p["before"], lw=0.7, color="#c0392b", label="held-out residual before")
+    ax.plot(p["t"], p["after"], lw=0.7, color="#1f6fb4", label="after the discovered " +
+            ("fault windows" if e["kind"] == "transient" else "terms"))
+    for a, b in e.get("windows", []):
+        ax.axvspan(a, b, color="#f0b000", alpha=0.25, lw=0)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(f"{e['signal']} ({CHANNEL_INFO[e['signal']][1]})")
+    ax.legend(loc="upper right", fontsize=8)
+    return _png(fig)
+
+
+def _discovered_section(result: dict) -> str:
+    """Each discovered entry in words, its terms, its held-out fit before and after, and its plot."""
+    disc = result.get("discovered") or []
+    info = result.get("discovery") or {}
+    if not disc and not info.get("superseded") and not info.get("unnamed"):
+        return ""
+    parts = ["<h2>Discovered: physics the vocabulary lacks</h2>",
+             "<p class='small'>Sparse regression (orthogonal matching pursuit) of each signal's held-out residual on a "
+             "library of physical features, cross-validated over the same time blocks as the findings; a term is kept "
+             "only if it improves held-out data consistently and its size is physically plausible.</p>"]
+    for i, e in enumerate(disc, 1):
+        parts.append(f"<h3>Discovered {i}: {html.escape(e['kind'])} on {html.escape(e['signal'])}</h3>"
+                     f"<p>{html.escape(e['physics'])}</p>")
+        parts.append(_table(["feature", "coefficient", "± 1 std"],
+                            [[t["feature"], t["coefficient"], t["std"]] for t in e["terms"]]))
+        h = e["held_out"]
+        parts.append(_table(["signal", "held-out RMSE before", "after", "unit"],
+                            [[e["signal"], h["rmse_before"], h["rmse_after"], CHANNEL_INFO[e["signal"]][1]]]))
+        if e["kind"] == "transient":
+            parts.append("<p class='small'>Windows (s): " + ", ".join(f"{a:.2f}-{b:.2f}" for a, b in e["windows"])
+                         + "</p>")
+        if e.get("plot"):
+            parts.append(_discovered_figure(e))
+    rep = info.get("replay")
+    if rep:
+        b, a = rep["before"], rep["after"]
+        parts.append("<h3>Re-simulation with the discovered terms</h3>")
+        parts.append(_table(["model", "replays", "attitude RMSE (deg)", "yaw RMSE (deg)", "velocity RMSE (m/s)"],
+                            [["vocabulary only", b.get("replays"), b.get("attitude_rmse_deg"), b.get("yaw_rmse_deg"),
+                              b.get("velocity_rmse_m_s")],
+                             ["with the discovered terms", a.get("replays"), a.get("attitude_rmse_deg"),
+                              a.get("yaw_rmse_deg"), a.get("velocity_rmse_m_s")]]))
+    for x in info.get("superseded", []):
+        parts.append(f"<p>Not a finding: <b>{html.escape(x['effect'])}</b> "
+                     f"({html.escape(', '.join(f'{k} = {v:.4g}' for k, v in x['parameters'].items()))}) is superseded by "
+                     f"{html.escape(', '.join(x['by']))}: {html.escape(x['reason'])}.</p>")
+    for x in info.get("unnamed", []):
+        parts.append(f"<p class='small'>A term with no physical reading improves {html.escape(x['signal'])}: "
+                     f"{html.escape(x['feature'])} × {x['coefficient']:.3g} ({html.escape(x['reason'])}).</p>")
+    return "\n".join(parts)
+
+
 def render_report(result: dict, recording: Recording, vehicle_cfg=None) -> str:
     """One self-contained HTML page for a diagnosis result of `recording`."""
     from sim.diagnosis.replay import run_replays
@@ -163,9 +220,13 @@ def render_report(result: dict, recording: Recording, vehicle_cfg=None) -> str:
         parts.append("<div class='act'><ol>" + "".join(f"<li><b>{html.escape(f['effect'])}</b>: "
                                                         f"{html.escape(f['summary'])}</li>"
                                                         for f in result["findings"]) + "</ol></div>")
-    else:
+    elif not result.get("discovered"):
         parts.append("<div class='ok'>The nominal model fits this recording within the sensor noise: no effect of "
                      "the vocabulary improves the held-out fit. Nothing to change.</div>")
+    if result.get("discovered"):
+        parts.append("<div class='act'><p>Physics the vocabulary lacks (discovered):</p><ol>" + "".join(
+            f"<li><b>{html.escape(e['kind'])}</b> on {html.escape(e['signal'])}: {html.escape(e['physics'])}</li>"
+            for e in result["discovered"]) + "</ol></div>")
 
     # ------------------------------------------------------------ nominal fit
     parts.append("<h2>Nominal model against the data</h2>")
@@ -202,6 +263,9 @@ def render_report(result: dict, recording: Recording, vehicle_cfg=None) -> str:
         before = ctx.heldout(prev) if i > 1 else prev_res
         parts.append(_finding_figure(ctx, f["signal"], before, after, f["effect"]))
         prev = folds
+
+    # ------------------------------------------------------------ discovered
+    parts.append(_discovered_section(result))
 
     # ------------------------------------------------------------ height mapping
     hm = result.get("height_mapping", {})

@@ -102,6 +102,11 @@ def _load(path: str) -> DiagnosisSettings:
     return load(DiagnosisSettings, path)
 
 
+def without_discovery(st: DiagnosisSettings) -> DiagnosisSettings:
+    """The same settings with the discovery stage switched off (`qball diagnose --no-discovery`)."""
+    return st.model_copy(update={"discovery": st.discovery.model_copy(update={"enabled": False})})
+
+
 def load_settings(path: str | Path | None = None) -> DiagnosisSettings:
     """The diagnosis settings (default `configs/diagnosis/diagnosis.yaml`)."""
     return _load(str(Path(path) if path else DIAGNOSIS_DIR / "diagnosis.yaml"))
