@@ -1,12 +1,14 @@
 """Diagnosis speed: a 120 s recording at 200 Hz, from file to JSON and report.
 
-    python bench/bench_diagnosis.py [--seconds 120] [--effect motor_gain_mismatch] [--keep DIR]
+    python bench/bench_diagnosis.py [--seconds 120] [--effect motor_gain_mismatch] [--keep DIR] [--no-discovery]
 
 Flies the thesis' flight test 2 (`scenario2`, height steps with the Optitrack
 height error on) stretched or cut to --seconds, with one more hidden effect
 from the proof set, writes it as CSV, then times `read_recording`,
 `diagnose` (progress on stderr) and `render_report`.  The target is 30 s for
-the read and the diagnosis together; nothing here is asserted.
+the read and the diagnosis together; nothing here is asserted.  The diagnosis
+is timed twice, with the discovery stage and without it (side by side, same
+process; the target is a ratio of 1.5 at most), unless --no-discovery.
 """
 from __future__ import annotations
 
@@ -40,6 +42,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=120.0)
     ap.add_argument("--effect", default="motor_gain_mismatch", help="a case of configs/diagnosis/generator.yaml")
     ap.add_argument("--keep", default=None, metavar="DIR", help="keep the CSV, JSON and HTML here")
+    ap.add_argument("--no-discovery", action="store_true", help="time the diagnosis without the discovery stage only")
     a = ap.parse_args(argv)
     case = next(c for c in load_generator_config().cases if c.name == a.effect)
     mission = load_waypoint_mission("scenario2")
@@ -54,9 +57,17 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     rec2 = read_recording(path)
     t_read = time.perf_counter() - t0
+    from sim.diagnosis.settings import load_settings, without_discovery
+    off = without_discovery(load_settings())
     t0 = time.perf_counter()
-    res = diagnose(rec2, progress=progress, name=path.name)
-    t_diag = time.perf_counter() - t0
+    res_off = diagnose(rec2, progress=progress, name=path.name, settings=off)
+    t_off = time.perf_counter() - t0
+    t_diag = t_off
+    res = res_off
+    if not a.no_discovery:
+        t0 = time.perf_counter()
+        res = diagnose(rec2, progress=progress, name=path.name)
+        t_diag = time.perf_counter() - t0
     t0 = time.perf_counter()
     page = render_report(res, rec2)
     t_rep = time.perf_counter() - t0
@@ -70,6 +81,9 @@ def main(argv=None) -> int:
     print(f"read CSV:        {t_read:6.2f} s")
     print(f"diagnose:        {t_diag:6.2f} s   (findings: {', '.join(f['effect'] for f in res['findings']) or 'none'})")
     print(f"read + diagnose: {t_read + t_diag:6.2f} s   target {TARGET_S:g} s")
+    if not a.no_discovery:
+        print(f"without discovery: {t_off:6.2f} s; with / without: {t_diag / t_off:.2f}  (target <= 1.5; "
+              f"discovered: {', '.join(e['kind'] + ' ' + e['signal'] for e in res['discovered']) or 'none'})")
     print(f"HTML report:     {t_rep:6.2f} s   ({len(page) / 1e3:.0f} kB)")
     return 0
 

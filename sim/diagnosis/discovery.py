@@ -35,6 +35,7 @@ from sim.diagnosis.selection import _consistency_z, _paired_z
 from sim.diagnosis.settings import Discovery
 
 ROTOR_SIGNALS = ("ang_acc_x", "ang_acc_y", "ang_acc_z", "acc_z")   # where a rotor's thrust shows
+FLOOR_MARGIN_S = 0.5      # beyond the floor guard, as the unexplained mismatches (pipeline.py)
 
 
 @dataclass
@@ -69,10 +70,15 @@ class Discoverer:
         self.J, self.m, self.g = q.inertia_kgm2, q.mass_kg, ctx.cfg.vehicle.gravity_m_s2
         self.signals = [c for c in PHYSICS if c in ctx.sigma and self.model.valid[c].sum() > 0]
         self.exclude: np.ndarray | None = None     # physics rows left out (a transient's windows)
+        # in flight only: near the floor, contact forces and the landing gear's rocking are not physics to name
+        sig = ctx.sig
+        from sim.diagnosis.model import _dilate
+        flying = ~_dilate(sig.on_floor, int(round((ctx.st.guards.floor_guard_s + FLOOR_MARGIN_S) / sig.dt)))
+        self.flying = flying[self.model.p_rows]
 
     # ------------------------------------------------------------------------------ one signal
     def _rows(self, c: str) -> np.ndarray:
-        v = self.model.valid[c] & self.lib.ok
+        v = self.model.valid[c] & self.lib.ok & self.flying
         return v & ~self.exclude if self.exclude is not None else v
 
     def _splits(self, c: str, v: np.ndarray):
@@ -125,38 +131,52 @@ class Discoverer:
         omp = OrthogonalMatchingPursuitCV(cv=splits, max_iter=min(st.max_terms, len(names)), fit_intercept=True)
         omp.fit(Xs, y)
         support = [i for i in np.flatnonzero(omp.coef_)]
+        # the baseline: the residual as it is, or its fold means if they fit better (a constant is no term)
         base_pred, _ = self._heldout(Xs[:, []], y, splits)
         base_b = self._blocks(c, v, y - base_pred)
+        raw_b = self._blocks(c, v, y)
+        if raw_b.sum() < base_b.sum():
+            base_b = raw_b
 
         def gain_of(sup):
             pred, _ = self._heldout(Xs[:, sup], y, splits)
             return float((base_b - self._blocks(c, v, y - pred)).sum())
 
-        # backward pruning: every term must pay for itself on held-out data
+        # backward pruning: every term must pay for itself on held-out data (the penalty, and a share of the
+        # signal's error), and its coefficient must stand out of its fold-to-fold spread
+        scale_all = X.std(axis=0)
+        min_gain = max(st.parameter_penalty, st.min_term_share * float(base_b.sum()))
+
+        def coefs(sup):
+            pred, fc = self._heldout(Xs[:, sup], y, splits)
+            full = LinearRegression().fit(Xs[:, sup], y)
+            fc = np.array(fc) / scale_all[sup]
+            k = len(fc)
+            sd = np.sqrt((k - 1) / k * ((fc - fc.mean(axis=0)) ** 2).sum(axis=0))
+            return full.coef_ / scale_all[sup], sd, pred
+
         while support:
             g_all = gain_of(support)
             drops = [(g_all - gain_of([j for j in support if j != i]), i) for i in support]
             worth, worst = min(drops)
-            if worth >= st.parameter_penalty:
-                break
-            support.remove(worst)
+            if worth < min_gain:
+                support.remove(worst)
+                continue
+            cf, sd, _ = coefs(support)
+            pz = np.abs(cf) / np.maximum(sd, 1e-300)
+            if pz.min() < st.min_parameter_z:
+                support.remove(support[int(np.argmin(pz))])
+                continue
+            break
         if not support:
             return None
-        pred, fold_coefs = self._heldout(Xs[:, support], y, splits)
+        coef, std, pred = coefs(support)
         after_b = self._blocks(c, v, y - pred)
         gain_b = base_b - after_b
         gain = float(gain_b.sum())
         rel = gain / float(base_b.sum()) if base_b.sum() > 0 else 0.0
         z = _consistency_z(gain_b)
-        scale = X.std(axis=0)[support]
-        full = LinearRegression().fit(Xs[:, support], y)
-        coef = full.coef_ / scale
-        fc = np.array(fold_coefs) / scale
-        k = len(fc)
-        std = np.sqrt((k - 1) / k * ((fc - fc.mean(axis=0)) ** 2).sum(axis=0))
-        pz = np.abs(coef) / np.maximum(std, 1e-300)
-        if (gain <= st.parameter_penalty * len(support) or rel < st.min_relative_gain or z < st.min_block_z
-                or np.any(pz < st.min_parameter_z)):
+        if gain <= st.parameter_penalty * len(support) or rel < st.min_relative_gain or z < st.min_block_z:
             return None
         feats = [names[i] for i in support]
         fit = SignalFit(c, feats, coef, std, pred, y, base_b, after_b, float(np.sqrt(np.mean(y * y))),
@@ -226,7 +246,8 @@ class Discoverer:
                 phys = {"value": val, "std": vsd, "unit": rd.unit}
                 if rd.normaliser == "weight":      # a thrust-proportional term: its value at hover thrust too
                     w = self.m * self.g
-                    phys.update({"at_hover": val * w, "at_hover_std": vsd * w, "at_hover_unit": rd.unit.split(" per N")[0]})
+                    phys.update({"at_hover": val * w, "at_hover_std": vsd * w,
+                                 "at_hover_unit": rd.unit.replace(" per N of thrust", "").replace(" per N", "")})
                     text += f", {val * w:.3g} ± {vsd * w:.2g} {phys['at_hover_unit']} at hover thrust"
                 words.append(f"{text} ({val:.3g} ± {vsd:.2g} {rd.unit})" if rd.physical != "fraction"
                              else f"{text} ({100 * nv:+.0f} % of the nominal)")
@@ -494,7 +515,14 @@ def discover(ctx, names: list[str], final_cv, st: Discovery, tie_fraction: float
             continue
         held_wo = ctx.heldout(_without(thetas, vb, removed + [e]))
         fits = D.run(held_wo, own, allowed)
-        fits = {c: f for c, f in fits.items() if all(f.plausible)}
+        for c in list(fits):          # only plausible terms may take a finding's place: refit with those alone
+            if not all(fits[c].plausible):
+                keep = {f_ for f_, ok in zip(fits[c].features, fits[c].plausible) if ok}
+                f2 = D.fit_signal(c, held_wo[c], keep) if keep else None
+                if f2 is not None and all(f2.plausible):
+                    fits[c] = f2
+                else:
+                    del fits[c]
         cur_blocks = {c: D._blocks(c, D._rows(c), held_cur[c][D._rows(c)]) for c in own}
         wo_blocks = {c: D._blocks(c, D._rows(c), held_wo[c][D._rows(c)]) for c in own}
         n_terms = sum(len(f.features) for f in fits.values())

@@ -82,6 +82,8 @@ class Discovery(_Strict):
     min_block_z: float = Field(gt=0)
     min_parameter_z: float = Field(gt=0)
     parameter_penalty: float = Field(ge=0)
+    min_term_share: float = Field(ge=0, lt=1, description="each term's held-out gain: at least this share of the "
+                                                          "signal's error")
     precedence_z: float = Field(ge=0, description="a discovered term beats a plausible vocabulary finding with "
                                                   "fewer parameters only when better by this many standard errors")
     plot_points: int = Field(ge=10, description="points of each entry's before/after series in the JSON")
