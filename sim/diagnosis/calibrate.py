@@ -25,7 +25,7 @@ import yaml
 
 from sim.config import CONFIG_DIR, SimConfig, apply_overrides, read_vehicle_yaml
 from sim.diagnosis.fitting import levenberg_marquardt
-from sim.diagnosis.discovery import calibration_discovery
+from sim.diagnosis.discovery import calibration_discovery, merge_discoveries, with_terms
 from sim.diagnosis.pipeline import GROUPS, Context, load_vehicle_config
 from sim.diagnosis.settings import DiagnosisSettings, load_settings
 from sim.diagnosis.signals import DiagnosisError
@@ -155,6 +155,14 @@ def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None =
     names = names or [r.meta.get("file", f"flight {i + 1}") for i, r in enumerate(recs)]
     vnames = validate_names or [r.meta.get("file", f"validation flight {i + 1}") for i, r in enumerate(validate)]
     ctxs = _contexts(recs, names, cfg, st, say)
+    first = {}
+    if st.discovery.enabled:
+        # physics the vocabulary lacks, found on the nominal residual before the joint fit can bend the vocabulary
+        # around it (a damping moment would otherwise make the motors "faster"); flown in the model from here on
+        first = calibration_discovery(ctxs, ctxs[0].vocab.nominal, st.discovery, outside_only=True)
+        if first["terms"]:
+            cfg = with_terms(cfg, first["terms"], "discovered terms")
+            ctxs = _contexts(recs, names, cfg, st, say)
     vctxs = _contexts(validate, vnames, cfg, st, say) if validate else []
     vb = ctxs[0].vocab
     skipped = {}
@@ -182,7 +190,7 @@ def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None =
                       at_bound=_at_bound(vb, theta, chosen))
     if st.discovery.enabled:      # physics the vocabulary lacks, on the calibrated residual (discovery.py)
         say(0.45, "discovering terms outside the vocabulary")
-        out.discovered = calibration_discovery(ctxs, theta, st.discovery)
+        out.discovered = merge_discoveries(first, calibration_discovery(ctxs, theta, st.discovery))
     if len(ctxs) > 1:
         for k, (name, ctx) in enumerate(zip(names, ctxs)):
             say(0.5 + 0.5 * k / len(ctxs), f"validating on {name} (fitted on the others)")

@@ -128,9 +128,12 @@ class Discoverer:
         splits = self._splits(c, v)
         if len(splits) < 2 or not names:
             return None
-        omp = OrthogonalMatchingPursuitCV(cv=splits, max_iter=min(st.max_terms, len(names)), fit_intercept=True)
-        omp.fit(Xs, y)
-        support = [i for i in np.flatnonzero(omp.coef_)]
+        if len(names) > 1:
+            omp = OrthogonalMatchingPursuitCV(cv=splits, max_iter=min(st.max_terms, len(names)), fit_intercept=True)
+            omp.fit(Xs, y)
+            support = [int(i) for i in np.flatnonzero(omp.coef_)]
+        else:                 # one feature (a refit on the plausible terms): it is the support
+            support = [0]
         # the baseline: the residual as it is, or its fold means if they fit better (a constant is no term)
         base_pred, _ = self._heldout(Xs[:, []], y, splits)
         base_b = self._blocks(c, v, y - base_pred)
@@ -614,7 +617,13 @@ def with_terms(cfg, terms: list[dict], source: str = "discovered"):
     return apply_overrides(cfg, {"vehicle": {"discovered": old + terms}}, source)
 
 
-def calibration_discovery(ctxs: list, theta: np.ndarray, st: Discovery) -> dict:
+def outside_features(lib: Library, signals) -> set[str]:
+    """The library's features whose reading (on some signal) is no vocabulary effect's, without the lag operators."""
+    return {n for n in lib.names if "jerk" not in n and any(
+        (rd := reading_of(n, c)) is not None and not rd.vocabulary for c in signals)}
+
+
+def calibration_discovery(ctxs: list, theta: np.ndarray, st: Discovery, outside_only: bool = False) -> dict:
     """Discovery on each calibration flight's residual at the calibrated parameters; a term found on at least
     half of the flights (same signal and feature) goes into the vehicle file with the flights' mean coefficient,
     a sensor lag found so into the sensors file (`qball calibrate`)."""
@@ -622,7 +631,7 @@ def calibration_discovery(ctxs: list, theta: np.ndarray, st: Discovery) -> dict:
     for ctx in ctxs:
         held = ctx.heldout([theta] * len(ctx.cv.train))
         D = Discoverer(ctx, st, theta)
-        entries, unnamed = D.entries(D.run(held))
+        entries, unnamed = D.entries(D.run(held, allowed=outside_features(D.lib, D.signals) if outside_only else None))
         per_flight.append([{k: v for k, v in e.items() if k != "plot"} for e in entries])
         for t in flyable_terms(entries):
             found.setdefault((t["signal"], t["feature"]), []).append(t)
@@ -638,3 +647,18 @@ def calibration_discovery(ctxs: list, theta: np.ndarray, st: Discovery) -> dict:
                           "std": float(c.std(ddof=1)) if len(c) > 1 else ts[0]["std"], "physics": ts[0]["physics"]})
     lag = {s: float(np.mean(v)) for s, v in lags.items() if len(v) >= need and np.mean(v) > 0}
     return {"terms": terms, "lowpass_s": lag, "per_flight": per_flight}
+
+
+def merge_discoveries(first: dict, second: dict) -> dict:
+    """Terms found before the vocabulary's fit (flown in it) and after it: one list, same forms summed."""
+    out = {}
+    for t in first.get("terms", []) + second.get("terms", []):
+        key = (t["signal"], t["feature"])
+        if key in out:
+            out[key] = {**out[key], "coefficient": out[key]["coefficient"] + t["coefficient"],
+                        "std": float(np.hypot(out[key]["std"], t["std"]))}
+        else:
+            out[key] = dict(t)
+    return {"terms": list(out.values()), "lowpass_s": second.get("lowpass_s", {}),
+            "per_flight": first.get("per_flight", []) + second.get("per_flight", []),
+            "before_fit": first.get("terms", []), "after_fit": second.get("terms", [])}
