@@ -67,9 +67,9 @@ def run(seed: int = 0) -> str:
         res = diagnose(c.recording.without_truth(), name=c.name)
         n_terms += len(res["discovered"]) + len(res["discovery"]["superseded"])
     lines.append("")
-    lines.append(f"Clean flights (clean_variety, {len(cases)}: missions "
-                 f"{', '.join(sorted({c.variant['mission'] for c in cases}))}, noise x"
-                 f"{', x'.join(sorted({f'{c.variant['noise_factor']:g}' for c in cases}))}): "
+    missions = ", ".join(sorted({c.variant["mission"] for c in cases}))
+    noise = ", x".join(sorted({"%g" % c.variant["noise_factor"] for c in cases}))
+    lines.append(f"Clean flights (clean_variety, {len(cases)}: missions {missions}, noise x{noise}): "
                  f"{n_terms} discovered entries or superseded findings.")
     return "\n".join(lines)
 
