@@ -329,3 +329,23 @@ def test_calibrate_writes_the_terms_and_the_vehicle_flies_them(tmp_path):
     # the calibrated vehicle's own flight (qball sim --vehicle) carries the damping: the same file, flown
     own = fly(gc.mission, cfg, gains_for(cfg.vehicle), seed=34)
     assert np.isfinite(own["true_z"]).all() and own["true_z"].max() > 0.5
+
+
+def test_declared_imu_lowpass_kernel_is_the_sensors_filter():
+    """model.lowpass_kernel through kernels.apply_kernel reproduces sim/sensors.py's recursion (to its 6-tau tail)."""
+    from sim.diagnosis.kernels import apply_kernel
+    from sim.diagnosis.model import lowpass_kernel
+
+    dt, tau = 0.005, 0.012
+    rng = np.random.default_rng(5)
+    x = np.cumsum(rng.normal(0, 1, 400))
+    a = 1.0 - np.exp(-dt / tau)
+    y = np.empty_like(x)
+    y[0] = x[0]
+    for k in range(1, len(x)):
+        y[k] = y[k - 1] + a * (x[k] - y[k - 1])
+    w = lowpass_kernel(tau, dt)
+    got = apply_kernel(x, w)
+    K = len(w) // 2
+    np.testing.assert_allclose(got[K:-K], y[K:-K], atol=0.01 * np.abs(x).max())
+    assert lowpass_kernel(0.0, dt).tolist() == [1.0]

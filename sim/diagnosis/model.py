@@ -102,6 +102,23 @@ def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w
     return f, wd
 
 
+LOWPASS_SPAN = 6.0    # time constants of a low-pass kept in its FIR kernel (e^-6: 0.25 %)
+
+
+def lowpass_kernel(tau_s: float, dt: float) -> np.ndarray:
+    """The IMU's first-order low-pass y_k = y_k-1 + a (x_k - y_k-1), a = 1 - exp(-dt/tau) (sim/sensors.py), as a
+    centred correlation kernel for `kernels.apply_kernel` (causal: weights on the past only); [1] when tau = 0."""
+    if tau_s <= 0.0:
+        return np.ones(1)
+    a = 1.0 - np.exp(-dt / tau_s)
+    K = int(np.ceil(LOWPASS_SPAN * tau_s / dt))
+    h = a * (1.0 - a) ** np.arange(K + 1)
+    h /= h.sum()
+    w = np.zeros(2 * K + 1)
+    w[:K + 1] = h[::-1]
+    return w
+
+
 def _dilate(mask: np.ndarray, n: int) -> np.ndarray:
     return maximum_filter1d(mask.astype(np.uint8), size=2 * n + 1) > 0 if n > 0 else mask.copy()
 
@@ -147,6 +164,15 @@ class Model:
         self.p_V = np.where(np.isfinite(self.p_V), self.p_V, self.v_ref)
         self.bank = MotorBank(sig.pwm, segs, self.p_rows, self.k_rot, v.pwm_min, v.pwm_max, dt, euler_lag)
         self.bank_rot = self.bank
+        imu = cfg.sensors.imu
+        if not sig.pseudo_imu and (imu.gyro_lowpass_s > 0 or imu.accel_lowpass_s > 0):
+            # the vehicle's declared IMU low-pass (sim/sensors.py; `qball calibrate` writes it): the model side
+            # goes through the same filter as the measurement
+            self.bank = MotorBank(sig.pwm, segs, self.p_rows, np.convolve(self.k_rot, lowpass_kernel(imu.accel_lowpass_s, dt)),
+                                  v.pwm_min, v.pwm_max, dt, euler_lag)
+            self.bank_rot = MotorBank(sig.pwm, segs, self.p_rows,
+                                      np.convolve(self.k_rot, lowpass_kernel(imu.gyro_lowpass_s, dt)),
+                                      v.pwm_min, v.pwm_max, dt, euler_lag)
         if sig.pseudo_imu and sig.mocap is not None:
             # without an IMU the "measured" specific force and rates went through the motion-capture
             # derivative filters too: the model is smoothed by those filters' matched kernels as well
