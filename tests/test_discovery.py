@@ -349,3 +349,21 @@ def test_declared_imu_lowpass_kernel_is_the_sensors_filter():
     K = len(w) // 2
     np.testing.assert_allclose(got[K:-K], y[K:-K], atol=0.01 * np.abs(x).max())
     assert lowpass_kernel(0.0, dt).tolist() == [1.0]
+
+
+@pytest.mark.slow
+def test_cli_discovery_switch(tmp_path, capsys):
+    """qball diagnose says what it discovered; --no-discovery gives the vocabulary's answer alone."""
+    from backend.cli import main
+    from sim.recording import write_recording
+
+    c = open_world_cases(0, names=["rotor_drag"])[0]
+    rec = tmp_path / "rotor_drag.csv"
+    write_recording(rec, c.recording.without_truth())
+    assert main(["diagnose", str(rec), "--json", str(tmp_path / "on.json"), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "discovered (term, acc_x)" in out and "not a finding: body_drag" in out
+    assert main(["diagnose", str(rec), "--json", str(tmp_path / "off.json"), "--quiet", "--no-discovery"]) == 0
+    off = json.loads((tmp_path / "off.json").read_text())
+    assert off["discovered"] == [] and off["discovery"]["enabled"] is False
+    assert [f["effect"] for f in off["findings"]] == ["body_drag"]
