@@ -67,12 +67,14 @@ def ground_effect_factor(z: np.ndarray, radius_m: float, rotor_h: float) -> np.n
 
 
 def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w: np.ndarray, mass: float,
-               J, airframe: Airframe, cg, drag, wind, vz_scale: float = 1.0, drag_height_m: float = 0.0):
+               J, airframe: Airframe, cg, drag, wind, vz_scale: float = 1.0, drag_height_m: float = 0.0,
+               aero=None):
     """Body specific force (n, 3), m/s^2, and angular acceleration (n, 3), rad/s^2 (model.md + diagnosis.md).
 
     R: body-to-world (n, 3, 3); vel: velocity in W (n, 3), m/s (vz divided by vz_scale); w: body rates (n, 3);
     the rotors' moments from the airframe's hub positions and spins (sim/airframe.py, as sim.dynamics);
-    the drag acts drag_height_m above the CG (vehicle file), its moment (-h F_By, h F_Bx, 0).
+    the drag acts drag_height_m above the CG (vehicle file), its moment (-h F_By, h F_Bx, 0);
+    aero: (rate_damp, flap_damp, tv_drag, vel_drag_b) of the vehicle's discovered terms (sim/effects/discovered.py).
     """
     T = F.sum(axis=1)
     kxy, kz = drag
@@ -92,10 +94,35 @@ def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w
         FdB = world_to_body(R, np.column_stack([-kxy * vel[:, 0], -kxy * vel[:, 1], -kz * vel[:, 2] / vz_scale]))
         Mx = Mx - drag_height_m * FdB[:, 1]
         My = My + drag_height_m * FdB[:, 0]
+    if aero is not None and any(np.any(a != 0.0) for a in aero):
+        rate_damp, flap_damp, tv_drag, vel_drag_b = aero
+        M = (rate_damp[None, :] + flap_damp[None, :] * T[:, None]) * w
+        Mx, My, Mz = Mx + M[:, 0], My + M[:, 1], Mz + M[:, 2]
+        vW = vel.copy()
+        vW[:, 2] = vW[:, 2] / vz_scale
+        vb = world_to_body(R, vW)
+        f = f + (tv_drag[None, :] * T[:, None] + vel_drag_b[None, :]) * vb / mass
     wd = np.column_stack([Mx / jx + w[:, 1] * w[:, 2] * (jy - jz) / jx,
                           My / jy + w[:, 0] * w[:, 2] * (jz - jx) / jy,
                           Mz / jz + w[:, 0] * w[:, 1] * (jx - jy) / jz])
     return f, wd
+
+
+LOWPASS_SPAN = 6.0    # time constants of a low-pass kept in its FIR kernel (e^-6: 0.25 %)
+
+
+def lowpass_kernel(tau_s: float, dt: float) -> np.ndarray:
+    """The IMU's first-order low-pass y_k = y_k-1 + a (x_k - y_k-1), a = 1 - exp(-dt/tau) (sim/sensors.py), as a
+    centred correlation kernel for `kernels.apply_kernel` (causal: weights on the past only); [1] when tau = 0."""
+    if tau_s <= 0.0:
+        return np.ones(1)
+    a = 1.0 - np.exp(-dt / tau_s)
+    K = int(np.ceil(LOWPASS_SPAN * tau_s / dt))
+    h = a * (1.0 - a) ** np.arange(K + 1)
+    h /= h.sum()
+    w = np.zeros(2 * K + 1)
+    w[:K + 1] = h[::-1]
+    return w
 
 
 def _dilate(mask: np.ndarray, n: int) -> np.ndarray:
@@ -144,6 +171,15 @@ class Model:
         self.p_V = np.where(np.isfinite(self.p_V), self.p_V, self.v_ref)
         self.bank = MotorBank(sig.pwm, segs, self.p_rows, self.k_rot, v.pwm_min, v.pwm_max, dt, euler_lag)
         self.bank_rot = self.bank
+        imu = cfg.sensors.imu
+        if not sig.pseudo_imu and (imu.gyro_lowpass_s > 0 or imu.accel_lowpass_s > 0):
+            # the vehicle's declared IMU low-pass (sim/sensors.py; `qball calibrate` writes it): the model side
+            # goes through the same filter as the measurement
+            self.bank = MotorBank(sig.pwm, segs, self.p_rows, np.convolve(self.k_rot, lowpass_kernel(imu.accel_lowpass_s, dt)),
+                                  v.pwm_min, v.pwm_max, dt, euler_lag)
+            self.bank_rot = MotorBank(sig.pwm, segs, self.p_rows,
+                                      np.convolve(self.k_rot, lowpass_kernel(imu.gyro_lowpass_s, dt)),
+                                      v.pwm_min, v.pwm_max, dt, euler_lag)
         if sig.pseudo_imu and sig.mocap is not None:
             # without an IMU the "measured" specific force and rates went through the motion-capture
             # derivative filters too: the model is smoothed by those filters' matched kernels as well
@@ -299,7 +335,7 @@ class Model:
     def _rigid_body(self, q: Quantities, F, tau, R, vel):
         return rigid_body(F, tau, R, vel, self.p_gyro - q.gyro_bias_rad_s, q.mass_kg, q.inertia_kgm2,
                           self.airframe, q.cg_xy_m, (q.drag_xy, q.drag_z), q.force_xy_n, q.mocap_scale,
-                          self.drag_height_m)
+                          self.drag_height_m, (q.rate_damp, q.flap_damp, q.tv_drag, q.vel_drag_b))
 
     def physics(self, theta: np.ndarray) -> dict[str, np.ndarray]:
         q = self.vocab.quantities(theta)
