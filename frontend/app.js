@@ -409,8 +409,11 @@ $("plan-import").onclick = async () => {
   const name = ($("plan-name").value.trim() || f.name.replace(/\.(plan|json)$/i, "")).replace(/[^A-Za-z0-9_.-]+/g, "_");
   try {
     const r = await api("POST", `/api/missions/import-plan?name=${encodeURIComponent(name)}`, await f.text(), { raw: true, contentType: "application/json" });
-    say("plan-status", `imported ${f.name} as mission ${r.stored} (${r.waypoints} waypoints)`);
-    log(`Plan ${f.name} imported as ${r.stored}.`);
+    const ends = r.land_at_end === true ? "lands at the end" : r.land_at_end === false ? "hovers at the end until you land it"
+      : "ends as the station's settings say";
+    const dropped = (r.dropped || []).length ? `\ndropped, not flown:\n${r.dropped.join("\n")}` : "";
+    say("plan-status", `imported ${f.name} as mission ${r.stored} (${r.waypoints} waypoints, ${ends})${dropped}`);
+    log(`Plan ${f.name} imported as ${r.stored}${(r.dropped || []).length ? `, ${r.dropped.length} item(s) dropped` : ""}.`);
     await refreshMissions();
     $("mission-list").value = r.stored; store.set("mission", r.stored); updatePlanLink();
   } catch (e) { say("plan-status", `${f.name} refused: ${e.message}`, false); }

@@ -98,18 +98,27 @@ def test_plan_export_and_import_over_rest(app):
     r = c.get("/api/missions/scenario1/plan", params={"frame": "enu"})
     assert r.status_code == 200 and 'filename="scenario1.plan"' in r.headers["content-disposition"]
     plan = r.json()
-    assert plan["fileType"] == "Plan" and plan["mission"]["items"][1]["params"][4:7] == [0.0, -1.0, 0.5]
+    assert plan["fileType"] == "Plan" and plan["mission"]["items"][2]["params"][4:7] == [0.0, -1.0, 0.5]
     body = json.dumps(plan)
     assert c.post("/api/missions/import-plan", params={"name": "from_qgc"}, content=body).status_code == 401
     r = c.post("/api/missions/import-plan", params={"name": "from_qgc"}, content=body, headers=auth())
-    assert r.status_code == 201 and r.json() == {"stored": "from_qgc", "kind": "waypoints", "waypoints": 3}
+    assert r.status_code == 201 and r.json() == {"stored": "from_qgc", "kind": "waypoints", "waypoints": 3,
+                                                 "land_at_end": None, "dropped": []}
+    # a camera command is dropped and named; a built-in name is not overwritten
+    cam = json.loads(body)
+    cam["mission"]["items"].insert(2, {"type": "SimpleItem", "command": 206, "frame": 2, "params": [1, 0, 0, 0, 0, 0, 0]})
+    r = c.post("/api/missions/import-plan", params={"name": "with_cam"}, content=json.dumps(cam), headers=auth())
+    assert r.status_code == 201 and len(r.json()["dropped"]) == 1
+    assert "mission.items[2]" in r.json()["dropped"][0] and "DO_SET_CAM_TRIGG_DIST" in r.json()["dropped"][0]
+    assert c.post("/api/missions/import-plan", params={"name": "scenario1"}, content=body,
+                  headers=auth()).status_code == 409
     assert c.get("/api/missions/from_qgc").json()["waypoints"][2]["y_m"] == -1.0
-    plan["mission"]["items"][2]["frame"] = 0
+    plan["mission"]["items"][3]["frame"] = 0
     r = c.post("/api/missions/import-plan", params={"name": "g"}, content=json.dumps(plan), headers=auth())
-    assert r.status_code == 422 and "mission.items[2].frame" in r.json()["detail"][0]["msg"]
+    assert r.status_code == 422 and "mission.items[3].frame" in r.json()["detail"][0]["msg"]
     # the lab's rules still apply: a waypoint outside the flyable zone is refused, naming it
-    plan["mission"]["items"][2]["frame"] = 4
-    plan["mission"]["items"][2]["params"][4] = 9.0      # ENU x East 9 m: W y = -9 m
+    plan["mission"]["items"][3]["frame"] = 4
+    plan["mission"]["items"][3]["params"][4] = 9.0      # ENU x East 9 m: W y = -9 m
     r = c.post("/api/missions/import-plan", params={"name": "far"}, content=json.dumps(plan), headers=auth())
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["waypoints", 2, "y_m"]
     assert c.get("/api/missions/idvd_obstacle/plan").status_code == 422

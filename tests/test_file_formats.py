@@ -51,7 +51,7 @@ def test_plan_round_trip_is_exact_for_every_waypoint_mission(frame):
                 assert b[k] == a[k], (m["name"], k)
             assert b["heading_deg"] == a.get("heading_deg", 0.0)
             assert b["wait_s"] == a.get("wait_s", 0.0)
-        assert back["duration_s"] == m["duration_s"] and back["land_at_end"] == m.get("land_at_end", False)
+        assert back["duration_s"] == m["duration_s"] and back["land_at_end"] == m.get("land_at_end")
 
 
 def test_local_frames_map_to_w():
@@ -68,9 +68,13 @@ def test_local_frames_map_to_w():
 
 
 @pytest.mark.parametrize("plan, words", [
-    (plan_of(wp_item(3, 47.39, 8.54, 10)), ["items[0].frame", "3", "GLOBAL_RELATIVE_ALT"]),
+    (plan_of(wp_item(3, 47.39, 8.54, 10)), ["items[0].frame", "3", "GLOBAL_RELATIVE_ALT", "--origin"]),
     (plan_of(wp_item(1, 0, 0, -1), wp_item(0, 47.39, 8.54, 10)), ["items[1].frame", "MAV_FRAME_GLOBAL"]),
-    (plan_of(wp_item(1, 0, 0, -1, command=22)), ["items[0].command", "22", "NAV_TAKEOFF"]),
+    (plan_of(wp_item(1, 0, 0, -1), wp_item(1, 0, 0, -1, command=20)), ["items[1].command", "20", "RETURN_TO_LAUNCH", "21 NAV_LAND"]),
+    (plan_of(wp_item(1, 0, 0, -1), wp_item(1, 1, 0, -1, command=22)), ["items[1].command", "22", "before the first"]),
+    (plan_of(wp_item(1, 0, 0, -1, command=17), wp_item(1, 1, 0, -1)), ["items[0].command", "17", "last item"]),
+    (plan_of(wp_item(1, 0, 0, -1), wp_item(1, 0, 0, -1, command=177)), ["items[1].command", "DO_JUMP", "unroll"]),
+    (plan_of(wp_item(8, 0, 0, -1)), ["items[0].frame", "BODY_NED"]),
     (plan_of(wp_item(1, 0, 0, -1, accept=0.5)), ["items[0].params[1]", "acceptance radius"]),
     (plan_of(wp_item(1, 0, 0, 1.0)), ["items[0].params[6]", "not above the floor"]),
     (plan_of(wp_item(1, 0, 0, 0, command=21), wp_item(1, 0, 0, -1)), ["items[0].command", "last item"]),
@@ -94,14 +98,18 @@ def test_mission_cli_export_import(tmp_path, capsys):
     assert main(["mission", "export", "scenario1", "--plan", str(out), "--frame", "enu"]) == 0
     plan = json.loads(out.read_text())
     assert plan["fileType"] == "Plan" and {i["frame"] for i in plan["mission"]["items"]} == {4}
-    assert all(i["command"] == 16 and len(i["params"]) == 7 for i in plan["mission"]["items"])
+    # scenario1 takes off over its start, flies three waypoints and ends as the station's settings say
+    assert [i["command"] for i in plan["mission"]["items"]] == [22, 16, 16, 16]
+    assert all(len(i["params"]) == 7 for i in plan["mission"]["items"])
     back = tmp_path / "back.yaml"
     assert main(["mission", "import", str(out), "--out", str(back), "--name", "s1_copy"]) == 0
     doc = yaml.safe_load(back.read_text())
     assert doc["name"] == "s1_copy" and [(w["x_m"], w["y_m"]) for w in doc["waypoints"]] == [(0.0, 0.0), (-1.0, 0.0), (-1.0, -1.0)]
     from sim.mission import load_waypoint_mission
     assert load_waypoint_mission(str(back)).waypoints[2].wait_s == 12.0
-    capsys.readouterr()
+    assert doc["land_at_end"] is None                 # null, "land at mission end" by the station's settings
+    said = capsys.readouterr().out
+    assert said.count(str(out)) == 1 and said.count(str(back)) == 1 and "station's settings" in said
     # refusals: one line naming the file, the item and the field; exit 2
     bad = tmp_path / "global.plan"
     bad.write_text(json.dumps(plan_of(wp_item(3, 47.39, 8.54, 10))))

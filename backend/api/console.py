@@ -15,11 +15,11 @@ from fastapi.responses import FileResponse, JSONResponse
 
 from backend import analysis
 from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
-from backend.api.missions import mission_or_422
+from backend.api.missions import builtin_missions, mission_or_422
 from backend.api.recordings import recording_path
 from backend.security import AUTH_RESPONSES, require_token
 from backend.state import ServerState
-from backend.store import check_name
+from backend.store import StoreFull, check_name
 from sim.config import CONFIG_DIR
 from sim.control.gains import GainsConfig
 from sim.recording import RecordingError
@@ -194,20 +194,38 @@ def mission_plan(name: str, frame: Literal["ned", "enu"] = "ned", state: ServerS
 async def import_plan(request: Request, name: str = Query(..., min_length=1, max_length=100,
                                                            description="name of the mission to store"),
                       duration_s: float | None = Query(None, gt=0, le=3600),
+                      origin: str | None = Query(None, max_length=100, description=(
+                          "the lab's origin 'LAT,LON[,ALT_M]' (degrees, m above sea level): needed to read a "
+                          "plan in a global (latitude, longitude) frame")),
                       state: ServerState = Depends(get_state)):
-    """Store a QGroundControl .plan (local frame) as a waypoint mission, with the lab's rules applied."""
-    from backend.formats.qgc_plan import PlanError, parse_plan_text, plan_to_mission
+    """Store a QGroundControl .plan as a waypoint mission, with the lab's rules applied.
+
+    The answer names each item that was dropped (DO_* commands: camera, speed) in `dropped`, and says how the
+    mission ends (`land_at_end`: true lands, false hovers on, null follows the station's settings)."""
+    from backend.formats.qgc_plan import PlanError, convert_plan, parse_plan_text
 
     body = await request.body()
     try:
         check_name(name, "name")
-        plan = parse_plan_text(body.decode("utf-8", errors="replace"), "plan")
-        doc = plan_to_mission(plan, name, duration_s)
+        where = None
+        try:
+            where = None if origin is None else tuple(float(v) for v in origin.split(","))
+        except ValueError:
+            raise PlanError(f"origin: '{origin}' is not LAT,LON[,ALT_M] (numbers, comma-separated)") from None
+        plan = parse_plan_text(body.decode("utf-8", errors="replace"))
+        doc, notes = convert_plan(plan, name, duration_s, where)
     except (PlanError, ValueError) as e:
         raise HTTPException(422, [{"loc": ["body"], "msg": str(e), "type": "value_error"}]) from None
     m = mission_or_422(doc, state)
-    state.missions.save(m.name, m.model_dump(mode="json"))
-    return {"stored": m.name, "kind": m.kind, "waypoints": len(m.waypoints)}
+    if m.name in builtin_missions():
+        raise HTTPException(409, f"'{m.name}' is a built-in mission and cannot be overwritten: import it under "
+                                 "another name")
+    try:
+        state.missions.save(m.name, m.model_dump(mode="json"))
+    except StoreFull as e:
+        raise HTTPException(e.status, str(e)) from None
+    return {"stored": m.name, "kind": m.kind, "waypoints": len(m.waypoints), "land_at_end": m.land_at_end,
+            "dropped": notes}
 
 
 @router.get("/api/console/config")

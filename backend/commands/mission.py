@@ -1,11 +1,15 @@
 """`qball mission export|import`: QGroundControl .plan files from and to this lab's waypoint missions.
 
   qball mission export NAME_OR_FILE --plan OUT.plan [--frame ned|enu]
-  qball mission import IN.plan --out OUT.yaml [--name NAME] [--duration S]
+  qball mission import IN.plan --out OUT.yaml [--name NAME] [--duration S] [--origin LAT,LON,ALT_M]
 
-Local frames only (MAV_FRAME_LOCAL_NED or LOCAL_ENU), mapped exactly to W
-(x North, y West, z Up); what does not map is refused in one line naming the
-item and the field (see backend/formats/qgc_plan.py).
+Local frames (MAV_FRAME_LOCAL_NED or LOCAL_ENU) map exactly to W (x North,
+y West, z Up); a global frame (latitude, longitude) only with the lab's origin
+declared (--origin).  Take-off (22), waypoints (16), timed holds (19) and the
+mission's end map both ways: 21 NAV_LAND lands, 17 NAV_LOITER_UNLIM hovers on,
+no end item follows the station's settings.  DO_* commands (camera, speed) are
+dropped, each named; anything else that does not map is refused in one line
+naming the item and the field (docs/spec/console.md, ".plan files").
 """
 from __future__ import annotations
 
@@ -37,6 +41,9 @@ def register(sub) -> None:
     i.add_argument("--name", default=None, help="mission name (default: the plan's, else the file name)")
     i.add_argument("--duration", type=float, default=None,
                    help="mission duration, s (default: the plan's, else estimated from legs at 0.3 m/s and holds)")
+    i.add_argument("--origin", default=None, metavar="LAT,LON[,ALT_M]",
+                   help="the lab's origin (W's 0, 0, 0) in degrees and metres above sea level: needed to read a plan "
+                        "written in a global (latitude, longitude) frame")
     i.set_defaults(func=run_import)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
@@ -70,7 +77,7 @@ def run_export(args) -> int:
 
 
 def run_import(args) -> int:
-    from backend.formats.qgc_plan import PlanError, parse_plan_text, plan_to_mission
+    from backend.formats.qgc_plan import PlanError, convert_plan, parse_plan_text
     from sim.config import validate
     from sim.mission import WaypointMission
 
@@ -83,16 +90,29 @@ def run_import(args) -> int:
     except (OSError, UnicodeDecodeError) as e:
         raise UserError(f"{args.plan}: cannot read: {e}") from None
     try:
-        plan = parse_plan_text(text, str(args.plan))
+        origin = None if args.origin is None else _origin(args.origin)
+        plan = parse_plan_text(text)
         extra = plan.get("qball") if isinstance(plan, dict) and isinstance(plan.get("qball"), dict) else {}
         name = args.name or extra.get("name") or _name_from(args.plan)
-        doc = plan_to_mission(plan, name, args.duration)
+        doc, notes = convert_plan(plan, name, args.duration, origin)
     except PlanError as e:
         raise UserError(f"{args.plan}: {e}") from None
     validate(WaypointMission, doc, args.plan)      # one-line ConfigError naming the field if a value is off
     _write(args.out, yaml.safe_dump(doc, sort_keys=False))
-    print(f"wrote {args.out} (mission '{name}', {len(doc['waypoints'])} waypoints)")
+    for note in notes:
+        print(f"note: {note}")
+    ends = {True: "lands at the end", False: "hovers at the end until landed",
+            None: "ends as the station's settings say"}[doc["land_at_end"]]
+    print(f"wrote {args.out} (mission '{name}', {len(doc['waypoints'])} waypoints, {ends}"
+          + (f"; {len(notes)} item(s) dropped" if notes else "") + ")")
     return 0
+
+
+def _origin(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise UserError(f"--origin: '{text}' is not LAT,LON[,ALT_M] (numbers, comma-separated)") from None
 
 
 def _name_from(path: Path) -> str:
