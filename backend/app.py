@@ -86,5 +86,9 @@ def create_app(state: ServerState) -> FastAPI:
     def index():
         return FileResponse(FRONTEND / "index.html")
 
+    @app.get("/favicon.ico", include_in_schema=False)
+    def favicon():
+        return FileResponse(FRONTEND / "favicon.svg", media_type="image/svg+xml")
+
     app.mount("/static", StaticFiles(directory=FRONTEND), name="static")
     return app

@@ -8,6 +8,7 @@ printed as one line, never as a traceback.
 from __future__ import annotations
 
 import argparse
+import difflib
 import importlib
 import os
 import sys
@@ -42,8 +43,45 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _subcommand_parser(parser: argparse.ArgumentParser, argv: list[str]) -> tuple[argparse.ArgumentParser, list[str]]:
+    """The (sub)parser the words of argv lead to (`qball mission import ...`: mission's import), and its path."""
+    path = []
+    for tok in argv:
+        if tok == "--":
+            break
+        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        if not tok.startswith("-") and subs and tok in subs[0].choices:
+            parser = subs[0].choices[tok]
+            path.append(tok)
+    return parser, path
+
+
+def unknown_option(parser: argparse.ArgumentParser, argv: list[str]) -> str | None:
+    """The error for the first --option the command does not have, naming it and the closest it has; None if
+    every one is known (argparse itself then reports what is left, e.g. a missing required option)."""
+    sub, path = _subcommand_parser(parser, argv)
+    known = [o for o in sub._option_string_actions if o.startswith("--")]
+    for tok in argv:
+        if tok == "--":
+            break
+        if not tok.startswith("--") or tok == "--":
+            continue
+        name = tok.split("=", 1)[0]
+        if any(k == name or (sub.allow_abbrev and k.startswith(name)) for k in known):
+            continue
+        near = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+        hint = f": did you mean {near[0]}?" if near else f" (it takes {', '.join(sorted(known)) or 'no options'})"
+        return f"{sub.format_usage().rstrip()}\nqball {' '.join(path) + ': ' if path else ''}error: unknown option {name}{hint}"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    why = unknown_option(parser, argv)
+    if why:
+        print(why, file=sys.stderr)
+        return 2
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

@@ -135,7 +135,7 @@ def stability_errors(new: GainsConfig, vehicle, rules: Interlocks, old: GainsCon
         loc = named[0].split(".") if named else []
         if not m.stable:
             errors.append(_err(loc, f"{loop.name} unstable with {with_}: a closed-loop pole at "
-                                    f"{m.max_real_pole:+.3g} 1/s (the old gains stay in force)"))
+                                    f"{m.max_real_pole:+.3g} 1/s"))
         elif m.phase_margin_deg < rules.phase_margin_min_deg:
             errors.append(_err(loc, f"{loop.name} too close to instability with {with_}: phase margin "
                                     f"{m.phase_margin_deg:.1f} deg, at least {rules.phase_margin_min_deg:g} deg"))
@@ -143,6 +143,29 @@ def stability_errors(new: GainsConfig, vehicle, rules: Interlocks, old: GainsCon
             errors.append(_err(loc, f"{loop.name} too close to instability with {with_}: gain margin "
                                     f"{m.gain_margin_db:.2f} dB, at least {rules.gain_margin_min_db:g} dB"))
     return errors
+
+
+def accepts(new: GainsConfig, vehicle, rules: Interlocks, field: str) -> bool:
+    """Whether a change of `field` to these gains passes the checks a PATCH meets: the command-unit rules
+    and, of the loops the field is in, stability and the margins (the loops it is not in are as they were)."""
+    from backend.gainrules import command_unit_errors
+    from sim.control.stability import flight_loops, margins
+
+    if command_unit_errors(new, vehicle):
+        return False
+    for loop in flight_loops(new, vehicle):
+        if field in loop.fields:
+            m = margins(loop)
+            if not (m.stable and m.phase_margin_deg >= rules.phase_margin_min_deg
+                    and m.gain_margin_db >= rules.gain_margin_min_db):
+                return False
+    return True
+
+
+def loop_fields(gains: GainsConfig, vehicle) -> set[str]:
+    """The gain fields some linearized flight loop depends on (sim/control/stability.py)."""
+    from sim.control.stability import flight_loops
+    return {f for loop in flight_loops(gains, vehicle) for f in loop.fields}
 
 
 def gain_errors(new: GainsConfig, vehicle, rules: Interlocks, old: GainsConfig | None = None) -> list[dict]:

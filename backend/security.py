@@ -10,6 +10,11 @@ The lease is a secret: the holder's name is public (GET /api/status shows it),
 so acquiring under that name does not hand out the holder's lease; only a
 request carrying the lease itself renews it.  Header values are compared as
 bytes, so any header (non-ASCII included) is a 401/403/409, never a crash.
+
+The holder gives control back with `POST /api/control/release`; a console's
+page that closes does it with a beacon (`navigator.sendBeacon` cannot send
+headers), `POST /api/control/release-beacon`, whose body carries the token and
+the lease: both must match, as in the headers.
 """
 from __future__ import annotations
 
@@ -50,7 +55,8 @@ class ControlAuthority:
 
     def check_token(self, authorization: str | None) -> None:
         if not authorization:
-            raise HTTPException(401, "operator token required: send 'Authorization: Bearer TOKEN'")
+            raise HTTPException(401, "operator token required: enter the token `qball serve` printed "
+                                     "(a program sends it as 'Authorization: Bearer TOKEN')")
         scheme, _, value = authorization.strip().partition(" ")
         if scheme.lower() != "bearer" or not _same(value, self.token):
             raise HTTPException(403, "operator token not valid")
@@ -59,6 +65,15 @@ class ControlAuthority:
         with self._lock:
             lease = self._current()
             return {"operator": lease.operator, "expires_in_s": round(lease.expires - self.clock(), 1)} if lease else None
+
+    def holder_of(self, lease_id: str | None) -> str | None:
+        """The operator of this lease when it is the one in force, else None."""
+        with self._lock:
+            lease = self._current()
+            return lease.operator if lease is not None and _same(lease_id, lease.id) else None
+
+    def token_ok(self, token: str | None) -> bool:
+        return _same(token, self.token)
 
     def _current(self) -> Lease | None:
         if self._lease and self._lease.expires < self.clock():

@@ -244,6 +244,25 @@ class VehicleSession:
             return writer.path.name
         return self.call(do)
 
+    def disarm(self) -> str | None:
+        """Back to idle on the ground: the throttle down, the recording closed now (no tail: nothing flew
+        after it), no mission armed, so Take off needs a new Arm.  The caller checks the vehicle is on the
+        ground.  Returns the recording that was closed (None: none was open)."""
+        def do():
+            name = self.recording_name
+            for k in ("throttle", "land"):
+                self.vehicle.set_input(k, 0)
+            self._close_recording()
+            fp = getattr(self.vehicle, "fp", None)
+            if fp is not None:
+                fp[W.FP_LAND_AT_END] = 0.0
+            self.land_at_end = False
+            self.mission_name = None
+            self.waypoints = []
+            self.feeder = None
+            return name
+        return self.call(do)
+
     def patch_gains(self, build: Callable[[GainsConfig], GainsConfig]) -> GainsConfig:
         """build(gains in force) -> new gains, applied at the next tick; serialised, so no update is lost."""
         with self.gains_lock:

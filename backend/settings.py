@@ -30,8 +30,19 @@ class LabBounds(_Strict):
 
 class ViewSettings(_Strict):
     trail_s: float = Field(gt=0, le=600)
-    update_hz: float = Field(gt=0, le=120)
+    update_hz: float = Field(gt=0, le=120, description="the 3D view's scene updates in its 'full' mode, Hz")
+    low_rate_hz: float = Field(5.0, gt=0, le=120, description="... in its 'low rate' mode, Hz (a software-rendered "
+                                                               "browser keeps up)")
+    trail_hz: float = Field(5.0, gt=0, le=120, description="the trails are sent again at most this often, Hz")
     lab_bounds_m: LabBounds
+
+
+class ConsoleMemory(_Strict):
+    """What the station keeps for its consoles (backend/station_log.py), so a reload loses nothing."""
+
+    history_s: float = Field(300.0, gt=0, le=3600, description="telemetry kept for a reloaded page, s")
+    history_rate_hz: float = Field(10.0, gt=0, le=50, description="... sampled this often from the snapshots, Hz")
+    events_kept: int = Field(1000, ge=10, le=100_000, description="messages kept (every vehicle's)")
 
 
 class VehicleSlot(_Strict):
@@ -67,6 +78,7 @@ class ServerSettings(_Strict):
     flyable_zone: Zone
     view: ViewSettings
     interlocks: Interlocks
+    console: ConsoleMemory = Field(default_factory=ConsoleMemory)
     allowed_hosts: list[str] = Field(default_factory=list, max_length=32,
                                      description="extra names this station answers to (Host header), "
                                                  "besides localhost, its own names and addresses")

@@ -35,6 +35,8 @@ class ServerState:
     sessions: dict[str, VehicleSession] = field(default_factory=dict)
     sims: dict[str, SimConfig] = field(default_factory=dict)
     separation: Any = None        # backend.fleet.SeparationMonitor when there are two or more vehicles
+    events: Any = None            # backend.station_log.EventLog: the consoles' message log
+    watcher: Any = None           # backend.station_log.StationWatcher: the last minutes of telemetry
 
     def __post_init__(self):
         if not self.sessions:
@@ -46,6 +48,11 @@ class ServerState:
             from backend.fleet import SeparationMonitor
             self.separation = SeparationMonitor(self.sessions, {n: c.vehicle.radius_m for n, c in self.sims.items()},
                                                 self.settings.telemetry_rate_hz)
+        from backend.station_log import EventLog, StationWatcher
+        if self.events is None:
+            self.events = EventLog(self.settings.console.events_kept)
+        if self.watcher is None:
+            self.watcher = StationWatcher(self)
 
     @property
     def vehicle_name(self) -> str:
@@ -67,8 +74,10 @@ class ServerState:
             s.start()
         if self.separation is not None:
             self.separation.start()
+        self.watcher.start()
 
     def stop(self) -> None:
+        self.watcher.stop()
         if self.separation is not None:
             self.separation.stop()
         for s in self.sessions.values():

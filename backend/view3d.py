@@ -2,9 +2,13 @@
 lab, the cameras, and a DOP layer (PDOP/HDOP/VDOP bands and isolines, or the visible-camera count, at a
 chosen height, with its legend; backend/dop_layer.py computes it in a worker process).
 
-It reads the sessions' snapshots and history on its own thread at `view.update_hz`
-and never touches the control loops; a vehicle's waypoints and plan are redrawn when
-its session arms another mission or takes a re-plan.  Its panel shows the gains and guidance
+It reads the sessions' snapshots on its own thread, at its mode's rate (`low`:
+`view.low_rate_hz`, `full`: `view.update_hz`; chosen in the console, POST /api/view), never per
+loop tick and never touching the control loops; the trails come from the station's telemetry
+ring (backend/station_log.py) and are sent again at most `view.trail_hz`.  With no browser
+showing the view (a console with the view off), nothing is sent at all.  viser's client renders
+on demand, so the rate it is sent at is what a (software-rendered) browser pays.  A vehicle's
+waypoints and plan are redrawn when its session arms another mission or takes a re-plan.  Its panel shows the gains and guidance
 source in force but offers no control: viser's port has no token, no lease and
 no origin check (any client, any web page in the operator's browser, can send
 GUI updates), so a change arriving from a client is undone and the operator is
@@ -34,8 +38,9 @@ from sim.rotation import quat_from_euler, quat_from_rotmat
 CAGE_RADIUS_M = 0.3
 ROTOR_RADIUS_M = 0.1
 ARM_M = 0.2
-PLOT_EVERY = 6          # live plots refresh every 6th view update (5 Hz at 30 Hz)
 PLOT_POINTS = 500       # the last 10 s of the 50 Hz history
+VIEW_MODES = ("low", "full")     # the console's third mode, "off", does not load the view at all
+IDLE_POLL_S = 0.25      # with no browser connected: how often the view looks again
 VEHICLE_COLORS = ((90, 90, 200), (200, 90, 160), (60, 160, 90), (200, 140, 40))   # cage colours, in vehicle order
 TRAIL_COLORS = ((20, 160, 160), (200, 60, 200), (40, 140, 40), (200, 120, 0))
 READ_ONLY = "read-only here: change gains and guidance in the console (token and control lease)"
@@ -95,6 +100,8 @@ class View3D:
         self._drawn: dict[str, tuple] = {}    # per vehicle: the (mission, recording, plan) drawn
         self._marks: dict[str, dict] = {}     # per vehicle: waypoint handles and the active one
         self._plan_handles: dict[str, list] = {}
+        self.mode = "low"
+        self.updates = 0                      # scene updates sent (each one every vehicle's pose)
         # looking at the flyable zone from the South-East corner, above head height
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
         self.server.initial_camera.position = (-4.5, -4.0, 3.5)
@@ -284,7 +291,8 @@ class View3D:
             self.layer_legend.image = legend_image(layer, c)
         tracked = np.isfinite(g.pdop)
         v = values[tracked] if layer in DOP_FIELDS else values
-        what = (f"median {np.median(v):.2f} over the {100 * tracked.mean():.0f} % of the lab tracked"
+        what = (f"median {np.median(v):.2f} over the whole lab's tracked points ({100 * tracked.mean():.0f} % of it; "
+                "`qball dop map` gives the flyable zone's)"
                 if layer in DOP_FIELDS and v.size else
                 f"{int(values.min())} to {int(values.max())} cameras; 3 or more over {100 * (values >= 3).mean():.0f} %")
         self.layer_note.content = (f"**{layer}** at {g.height_m:.2f} m{' (FOV ignored)' if g.ideal else ''}: {what}  \n"
@@ -384,6 +392,19 @@ class View3D:
             self._suppress = False
 
     # ------------------------------------------------------------ live update
+    @property
+    def rate_hz(self) -> float:
+        v = self.state.settings.view
+        return v.update_hz if self.mode == "full" else v.low_rate_hz
+
+    def set_mode(self, mode: str) -> None:
+        if mode not in VIEW_MODES:
+            raise ValueError(f"mode: '{mode}' is not one of {', '.join(VIEW_MODES)}")
+        self.mode = mode
+
+    def clients(self) -> int:
+        return len(self.server.get_clients())
+
     def start(self):
         c = self.layers.cfg
         self.request_layer(c.default_layer, c.default_height_m)
@@ -396,17 +417,23 @@ class View3D:
         self.server.stop()
 
     def _run(self):
-        period = 1.0 / self.state.settings.view.update_hz
-        trail_n = int(self.state.settings.view.trail_s * 50)
+        v = self.state.settings.view
         k = 0
+        next_t = time.monotonic()
         while not self._stop.is_set():
             self._layer_step()
+            if not self.clients():
+                self._stop.wait(IDLE_POLL_S)       # nobody looks: nothing to send
+                next_t = time.monotonic()
+                continue
+            rate = self.rate_hz
+            every = max(1, round(rate / v.trail_hz))      # trails and plots: at most trail_hz
             self._follow_missions()
             lines = []
             for n, (name, session) in enumerate(self.state.sessions.items()):
                 snap = session.snapshot()
                 if snap:
-                    lines.append(self._draw(name, n, session, snap, trail_n, k))
+                    lines.append(self._draw(name, n, session, snap, v.trail_s, k % every == 0))
             if self.state.separation is not None:
                 for p in self.state.separation.report():
                     if p["now_m"] is not None:
@@ -414,16 +441,22 @@ class View3D:
             if lines:
                 self.status.content = "  \n".join(lines)
             k += 1
-            time.sleep(period)
+            self.updates += 1
+            next_t += 1.0 / rate
+            delay = next_t - time.monotonic()
+            if delay < -1.0 / rate:
+                next_t = time.monotonic()
+            self._stop.wait(max(0.0, delay))
 
-    def _draw(self, name: str, n: int, session, snap: dict, trail_n: int, k: int) -> str:
+    def _draw(self, name: str, n: int, session, snap: dict, trail_s: float, trails: bool) -> str:
         """One vehicle's pose, trail (and the simulator's truth), active waypoint, plots; its status line."""
         pose = pose_of(snap)
         if pose is not None:                  # not tracked: the vehicle stays where it was last seen
             self.vehicles[name].position, self.vehicles[name].wxyz = pose
         COL = session.col      # the flying vehicle's log row
-        h = session.history()[-trail_n:]
-        self._line(f"/trails/{name}", track_of(h, COL), TRAIL_COLORS[n % len(TRAIL_COLORS)])
+        ring = self.state.watcher.rings.get(name) if self.state.watcher is not None else None
+        if trails and ring is not None:
+            self._line(f"/trails/{name}", ring.track(trail_s), TRAIL_COLORS[n % len(TRAIL_COLORS)])
         if session.source == "sim":
             truth = pose_of(snap, TRUE_POSE)
             if truth is not None:
@@ -431,10 +464,11 @@ class View3D:
                     self.truth[name] = self.server.scene.add_frame(f"/truth/{name}", axes_length=0.15,
                                                                    axes_radius=0.004)
                 self.truth[name].position, self.truth[name].wxyz = truth
-            self._line(f"/truth_trails/{name}", track_of(h, COL, TRUE_POSE), (150, 150, 150))
+            if trails and ring is not None:
+                self._line(f"/truth_trails/{name}", ring.track(trail_s, TRUE_POSE[:3]), (150, 150, 150))
         self._highlight(name, int(snap["wp_index"] or 0) if snap["fsm_state"] in (2, 3, 4) else -1)
-        if name == self.plot_vehicle.value and k % PLOT_EVERY == 0 and len(h) >= 2:
-            tail = h[-PLOT_POINTS:]
+        tail = session.history()[-PLOT_POINTS:] if name == self.plot_vehicle.value and trails else ()
+        if len(tail) >= 2:
             t = tail[:, COL["t"]]
             self.plot_h.data = (t, tail[:, COL["mocap_z"]], tail[:, COL["cmd_z"]])
             self.plot_att.data = (t, np.degrees(tail[:, COL["est_roll"]]), np.degrees(tail[:, COL["est_pitch"]]))

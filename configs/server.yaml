@@ -25,8 +25,14 @@ interlocks:                 # backend/interlocks.py
   low_battery_land: true    # land when the battery stays below health.yaml's critical level
 view:
   trail_s: 20.0             # trail length in the 3D view
-  update_hz: 30
+  update_hz: 30             # scene updates in the view's "full" mode (chosen in the console: off, low, full)
+  low_rate_hz: 5            # ... in its "low rate" mode
+  trail_hz: 5               # the trails are re-sent at most this often
   lab_bounds_m: {x: [-3.0, 3.0], y: [-2.0, 2.0], z: [0.0, 2.0]}
+console:                    # what the station keeps for its consoles (a reloaded page restores it)
+  history_s: 300            # the last minutes of telemetry: charts and ground track
+  history_rate_hz: 10
+  events_kept: 1000         # the message log, every vehicle's, with who did what
 vehicles:                   # the simulated vehicles; `qball serve --vehicles N` starts the first N (default 1)
   - {name: qb1, start_position_m: [0.0, 0.0, 0.0]}
   - {name: qb2, start_position_m: [0.0, -1.0, 0.0]}     # 1 m East of qb1 (y is West)

@@ -6,6 +6,7 @@ const DEG = 180 / Math.PI;
 const HISTORY_S = 30;                  // longest chart window
 const buf = [];                        // telemetry frames of the last HISTORY_S seconds
 const track = [];                      // the flight's ground track for the map (decimated)
+let trackRecording = null;             // the recording whose ground track the map shows
 const store = {                        // the console's choices survive a reload (localStorage)
   get: (k, d) => { try { const v = localStorage.getItem("qball." + k); return v === null ? d : JSON.parse(v); } catch (e) { return d; } },
   set: (k, v) => { try { localStorage.setItem("qball." + k, JSON.stringify(v)); } catch (e) { /* private mode */ } },
@@ -26,6 +27,8 @@ function headers(json = true) {
   const tok = $("token").value.trim();
   if (tok) h["Authorization"] = "Bearer " + tok;
   if (lease) h["X-Control-Lease"] = lease;
+  const who = $("operator").value.trim();
+  if (who) h["X-Operator"] = who.replace(/[^\w .@-]/g, "").slice(0, 64);     // the station's log names who did what
   return h;
 }
 
@@ -36,9 +39,10 @@ function where(loc) {
 
 function describeError(body, status) {
   const d = body && body.detail;
+  if (status === 401) return "the operator token is missing: paste the token `qball serve` printed into Operator > Token";
+  if (status === 403 && typeof d === "string" && d.includes("token")) return "the operator token is wrong: paste the token `qball serve` printed into Operator > Token";
   if (Array.isArray(d)) return d.map((e) => (where(e.loc) ? `${where(e.loc)}: ` : "") + e.msg).join("\n");
   if (typeof d === "string") return d;
-  if (status === 401) return "the operator token is missing or wrong: paste the token `qball serve` printed";
   if (status === 413) return "the file is too large for the server";
   return d ? JSON.stringify(d) : `the server answered HTTP ${status}`;
 }
@@ -70,15 +74,33 @@ function say(id, text, ok = true) {
   el.className = "msg " + (ok ? "ok" : "error");
 }
 
-function log(text, level = "info") {
+// the message log: this console's own notes, and the station's log (every console's commands, with who
+// sent them, and what the vehicles did), which the station keeps: a reloaded page gets it back
+const MAX_MESSAGES = 200;
+function log(text, level = "info", opts = {}) {
   const li = document.createElement("li");
   li.className = level;
-  const t = new Date();
+  const t = opts.time ? new Date(opts.time) : new Date();
   li.innerHTML = `<time>${t.toTimeString().slice(0, 8)}</time>`;
   li.appendChild(document.createTextNode(text));
+  if (opts.operator) { const w = document.createElement("span"); w.className = "who"; w.textContent = ` (${opts.operator})`; li.appendChild(w); }
+  if (opts.seq) li.dataset.seq = opts.seq;
   const ol = $("messages");
   ol.prepend(li);
-  while (ol.children.length > 40) ol.lastChild.remove();
+  while (ol.children.length > MAX_MESSAGES) ol.lastChild.remove();
+}
+let eventsSeen = 0, eventsBusy = false;
+async function pollEvents() {
+  if (eventsBusy) return;
+  eventsBusy = true;
+  try {
+    const r = await api("GET", `/api/events?after=${eventsSeen}`, undefined, { vehicle: "" });
+    for (const e of r.events) {
+      eventsSeen = Math.max(eventsSeen, e.seq);
+      log(e.text, e.level, { time: e.time, operator: e.operator, seq: e.seq });
+    }
+  } catch (e) { /* the health lights say the server is not answering */ }
+  finally { eventsBusy = false; }
 }
 
 function pill(id, text, level) {
@@ -95,15 +117,19 @@ function connect() {
   ws.onclose = () => { pill("conn", "telemetry: lost, reconnecting", "bad"); setTimeout(connect, 1000); };
   ws.onmessage = (ev) => {
     const s = JSON.parse(ev.data);
-    if (buf.length && s.t < buf[buf.length - 1].t) { buf.length = 0; track.length = 0; }   // a new flight
-    if (s.recording !== currentRecording) { currentRecording = s.recording; track.length = 0; if (s.recording) refreshOverview(); }
+    if (buf.length && s.t < buf[buf.length - 1].t) buf.length = 0;      // a fresh vehicle: its clock starts again
+    // the ground track stays on the map after the flight ends; it starts again with the next flight's recording
+    if (s.recording !== currentRecording) {
+      if (s.recording) { if (trackRecording !== s.recording) track.length = 0; trackRecording = s.recording; }
+      currentRecording = s.recording; refreshOverview();
+    }
     buf.push(s);
     while (buf.length && s.t - buf[0].t > HISTORY_S) buf.shift();
     // what the vehicle has: its motion-capture pose, held where it was last tracked (truth only as an overlay)
     if (s.mocap_x != null) lastPose = { x: s.mocap_x, y: s.mocap_y, yaw: s.mocap_yaw };
     if (s.source !== chartSource) { chartSource = s.source; buildLiveCharts(); }
     if (!track.length || s.t - track[track.length - 1][2] >= 0.1) {
-      track.push([s.mocap_x, s.mocap_y, s.t]);
+      if (s.recording || !trackRecording) track.push([s.mocap_x, s.mocap_y, s.t]);
       if (track.length > 6000) track.splice(0, track.length - 6000);
     }
     lastFrame = s; lastFrameAt = performance.now();
@@ -125,14 +151,17 @@ function showState(s) {
   $("vehicle-kind").textContent = (vehicle ? `${vehicle}: ` : "vehicle: ") + (s.vehicle_kind === "sim" ? "simulator" : s.vehicle_kind) + (s.mission ? ` / ${s.mission}` : "");
   $("vehicle-kind").dataset.source = s.source || "";
   let words = STATE_WORDS[s.fsm_state_name] || s.fsm_state_name;
-  const plan = overview && overview.plan;
+  const ovNow = overview && overview.mission === s.mission ? overview : null;
+  const plan = ovNow && ovNow.plan;
   if (s.fsm_state_name === "continuous_hover" && plan && s.guidance === 1) words = "following the plan";
+  if (!s.mission && ["initialize", "landed", "aborted"].includes(s.fsm_state_name)) words = s.fsm_state_name === "initialize" ? "idle, no mission armed" : words + ", disarmed";
   if (s.land_reason_name) words += ` (${LAND_WORDS[s.land_reason_name] || s.land_reason_name})`;
   const lvl = s.fsm_state_name === "aborted" ? "bad" : s.fsm_state_name === "landing" || s.land_reason_name === "mocap_lost" ? "warn" : "ok";
   pill("fsm", "state: " + words, lvl);
   $("fsm").dataset.state = s.fsm_state_name;
-  const n = overview && overview.mission === s.mission ? overview.waypoints.length : 0;
-  $("wp").textContent = "waypoint " + (s.wp_index ?? "?") + (n ? ` of ${n}` : "");
+  // the guidance selector shows the source in force (unless the operator is choosing one right now)
+  if (s.guidance != null && document.activeElement !== $("guidance")) $("guidance").value = String(s.guidance ? 1 : 0);
+  $("wp").textContent = waypointWords(s, ovNow);
   $("wp").dataset.wp = s.wp_index;
   showBattery(s.battery_v);
   const link = s.link || {};
@@ -145,6 +174,20 @@ function showState(s) {
   else if (s.mocap_x == null) pill("mocap", "mocap: no sample", "warn");
   else pill("mocap", "mocap: tracking" + via, "ok");
   showProgress(s);
+}
+
+// what the vehicle follows, in the status bar: a waypoint of the list, or the plan (an IDVD mission has no
+// waypoint list: it hovers at its start, then follows its plan)
+function waypointWords(s, ov) {
+  if (!s.mission) return "no mission";
+  if (!ov) return "waypoint: ?";
+  if (ov.plan) {
+    const p = ov.plan, tau = p.plan_time_s;
+    if (!p.started || tau == null) return "plan: hover at the start first";
+    return tau >= p.duration_s ? "plan: flown" : `plan: ${Math.round((100 * tau) / p.duration_s)} %`;
+  }
+  const n = ov.waypoints.length;
+  return `waypoint ${s.wp_index ?? "?"} of ${n}`;
 }
 
 function showBattery(v) {
@@ -174,9 +217,11 @@ function showProgress(s) {
       bar.style.width = "0";
     } else {
       const arrived = tau >= p.duration_s;
+      const pct = Math.round((100 * tau) / p.duration_s);
+      const how = s.guidance === 1 ? "following the plan" : "plan running (guidance: waypoint state machine)";
       text.textContent = arrived ? `${s.mission}: plan flown, arrived at ${p.duration_s.toFixed(1)} s` +
         (p.desired_time_s ? ` (desired ${p.desired_time_s} s)` : "") :
-        `${s.mission}: plan time ${tau.toFixed(1)} of ${p.duration_s.toFixed(1)} s, arrival in ${(p.duration_s - tau).toFixed(1)} s` +
+        `${s.mission}: ${how}: ${pct} % · plan time ${tau.toFixed(1)} s of ${p.duration_s.toFixed(1)} s, arrival in ${(p.duration_s - tau).toFixed(1)} s` +
         (p.desired_time_s ? ` (desired ${p.desired_time_s} s)` : "") + (p.replans ? `, ${p.replans} re-plan(s)` : "");
       bar.style.width = `${Math.min(100, (100 * tau) / p.duration_s)}%`;
     }
@@ -187,6 +232,27 @@ function showProgress(s) {
   const done = ["continuous_hover", "landing", "landed"].includes(s.fsm_state_name) && i >= n - 1;
   text.textContent = `${s.mission}: waypoint ${i} of ${n} (0 to ${n - 1}), ${done ? "mission done, " : ""}${st}`;
   bar.style.width = `${n ? (100 * (done ? n : i)) / n : 0}%`;
+}
+
+// a reloaded page: the charts, the ground track and the log from the station's memory
+async function restoreHistory() {
+  let r;
+  try { r = await api("GET", "/api/telemetry/recent?seconds=300"); } catch (e) { return; }
+  const n = r.t.length;
+  const rows = Array.from({ length: n }, (_, i) => { const f = {}; for (const k in r) if (Array.isArray(r[k])) f[k] = r[k][i]; return f; });
+  // the charts: the latest vehicle clock's last HISTORY_S seconds
+  let k = n - 1;
+  while (k > 0 && rows[k - 1].t <= rows[k].t && rows[n - 1].t - rows[k - 1].t <= HISTORY_S) k--;
+  buf.length = 0;
+  for (const f of rows.slice(k)) buf.push(f);
+  // the ground track: the latest recording's
+  const last = [...rows].reverse().find((f) => f.recording);
+  track.length = 0;
+  if (last) {
+    trackRecording = last.recording;
+    for (const f of rows) if (f.recording === last.recording && f.mocap_x != null) track.push([f.mocap_x, f.mocap_y, f.t]);
+  }
+  if (n) { const f = rows[n - 1]; if (f.mocap_x != null) lastPose = { x: f.mocap_x, y: f.mocap_y, yaw: f.mocap_yaw }; }
 }
 
 async function refreshOverview() {
@@ -290,24 +356,29 @@ function armWords(r) {
     return `Armed ${r.armed} on ${who}: plans ready, ${arrival}. Recording to ${Object.values(r.vehicles).map((v) => v.recording).join(", ")}. ` +
       "Next: Take off each vehicle; their plans start together once all of them hover at their starts.";
   }
-  return `Armed ${r.armed}` + (r.plan ? `: plan ready, ${arrival}, clearance ${r.plan.min_clearance_m?.toFixed?.(2) ?? "?"} m` : "") +
+  return `Armed ${r.armed}` + (r.plan ? `: plan ready, ${arrival}, ${r.plan.min_clearance_m?.toFixed?.(2) ?? "?"} m to spare beyond the safe zone` : "") +
     `. Recording to ${r.recording}. Next: Take off.`;
 }
 
 const COMMAND_WORDS = {
   arm: armWords,
   takeoff: (r) => `Taking off: throttle stick at ${Math.round(100 * r.throttle)} %; the state machine initialises for 3 s, then climbs.`,
-  land: () => "Landing at the current position.",
+  land: (r) => (r.disarmed ? `On the ground: disarmed${r.recording ? `, recording ${r.recording} closed` : ""}.` : "Landing at the current position."),
   abort: () => "Abort: motors stopped.",
+  disarm: (r) => `Disarmed${r.recording ? `: recording ${r.recording} closed` : ""}; Arm a mission to fly again.`,
   guidance: (r) => `Guidance: ${r.guidance ? "planned trajectory" : "waypoint state machine"}.`,
 };
 
+const SENDING_WORDS = { land: "Land", abort: "Abort", disarm: "Disarm", takeoff: "Take off", arm: "Arm", guidance: "Guidance" };
 async function command(name, body) {
+  // said at once, whatever the server's load: the operator sees the click taken while the answer comes
+  const sent = (vehicle ? `${vehicle}: ` : "") + `${SENDING_WORDS[name] || name}: sent, waiting for the station...`;
+  if (name !== "arm") say("command-status", sent);
   try {
     const r = await api("POST", "/api/vehicle/" + name, body);
     const text = (vehicle ? `${vehicle}: ` : "") + (COMMAND_WORDS[name] || ((x) => `${name}: done`))(r || {});
     say("command-status", text);
-    log(text);
+    pollEvents();               // the station's log has it now, with who sent it: every console shows it
     return r;
   } catch (e) {
     const text = `${vehicle ? vehicle + ": " : ""}${name} refused: ${e.message}`;
@@ -347,11 +418,37 @@ $("acquire").onclick = async () => {
   try {
     const r = await api("POST", "/api/control/acquire", { operator: $("operator").value || "operator" });
     lease = r.lease; sessionStorage.setItem("qball.lease", lease);
-    say("control-status", `control held by ${r.operator} (kept alive while this page is open)`);
+    say("control-status", `control held by ${r.operator} (kept alive while this page is open; closing it gives control back)`);
     leaseBanner(null);
-    log(`You have control as ${r.operator}.`);
+    pollEvents();
   } catch (e) { say("control-status", e.message, false); log("Take control refused: " + e.message, "error"); }
 };
+$("release").onclick = async () => {
+  if (!lease) return say("control-status", "this page does not hold control", false);
+  try {
+    const r = await api("POST", "/api/control/release");
+    lease = ""; sessionStorage.removeItem("qball.lease");
+    say("control-status", r.released ? "control released: another operator may take it" : "control had already lapsed or been taken");
+    pollEvents();
+  } catch (e) { say("control-status", e.message, false); }
+};
+// a page that closes (or reloads) gives control back at once: sendBeacon is the one request a closing page
+// still gets out; it sends no headers, so its body carries the token and the lease (POST /api/control/release-beacon)
+window.addEventListener("pagehide", () => {
+  const tok = $("token").value.trim();
+  if (lease && tok && navigator.sendBeacon) navigator.sendBeacon("/api/control/release-beacon", JSON.stringify({ token: tok, lease }));
+});
+// a reloaded page (or a new tab with the token entered) takes control back when nobody else took it meanwhile
+async function retakeControl() {
+  try {
+    const r = await api("POST", "/api/control/acquire", { operator: $("operator").value || "operator" });
+    lease = r.lease; sessionStorage.setItem("qball.lease", lease);
+    say("control-status", `control held by ${r.operator} again (this page had it before the reload)`);
+  } catch (e) {
+    lease = ""; sessionStorage.removeItem("qball.lease");
+    say("control-status", "control not taken back: " + e.message, false);
+  }
+}
 $("arm").onclick = async () => {
   const name = $("mission-list").value;
   if (!name) return say("command-status", "choose a mission first", false);
@@ -360,6 +457,7 @@ $("arm").onclick = async () => {
   if (r) { await refreshOverview(); refreshRecordings(); }
 };
 $("takeoff").onclick = () => command("takeoff");
+$("disarm").onclick = () => command("disarm");
 // Land and Abort need only the token (never refused for want of the lease); Abort asks first.
 function land() { closeAbort(); return command("land"); }
 function askAbort() { const d = $("abort-confirm"); if (!d.open) { d.showModal(); $("abort-yes").focus(); } }
@@ -575,8 +673,10 @@ $("apply-gains").onclick = async () => {
     if (buf.length) appliedAt.push(buf[buf.length - 1].t);
     const what = flatten(patch).map(([k, v]) => `${k} = ${v}`).join(", ");
     say("gains-status", "applied, in force now: " + what);
-    log("Gains applied: " + what);
-  } catch (e) { say("gains-status", "rejected, the old gains stay in force:\n" + e.message, false); }
+    pollEvents();
+  } catch (e) {
+    say("gains-status", "rejected, the old gains stay in force:\n" + e.message, false);
+  }
 };
 function flatten(o, p = "") {
   return Object.entries(o).flatMap(([k, v]) => (v && typeof v === "object" && !Array.isArray(v) ? flatten(v, p + k + ".") : [[p + k, Array.isArray(v) ? `[${v}]` : v]]));
@@ -678,7 +778,8 @@ function showJob(s) {
   const state = el.querySelector(".state");
   if (s.status === "failed") state.textContent = "failed: " + s.error;
   else if (s.status === "done") state.textContent = "done";
-  else state.textContent = `${s.status === "queued" ? "waiting for the previous job" : "diagnosing"}: ${(100 * s.progress).toFixed(0)} % ${s.message || ""}`;
+  else state.textContent = s.status === "queued" ? `queued: starts when an analysis worker is free ${s.message || ""}`
+    : `diagnosing: ${(100 * s.progress).toFixed(0)} % ${s.message || ""}`;
   if (s.status === "done" && s.result && !el.querySelector(".result ul")) {
     const r = s.result;
     const items = r.findings.length
@@ -697,12 +798,13 @@ function showJob(s) {
   }
 }
 
-async function followJob(id) {
-  for (;;) {
+async function followJob(id, restored = false) {
+  for (let first = true; ; first = false) {
     let s;
     try { s = await api("GET", `/api/diagnose/${id}`); } catch (e) { return; }
     showJob(s);
     if (s.status === "done" || s.status === "failed") {
+      if (restored && first) return;       // finished before this page loaded: shown, not news
       log(`Diagnosis of ${s.recording}: ${s.status === "done" ? `done, ${s.result.findings.length} finding(s)` : "failed: " + s.error}`, s.status === "failed" ? "error" : "info");
       return;
     }
@@ -730,7 +832,7 @@ $("diag-upload").onclick = async () => {
 };
 async function restoreJobs() {
   try {
-    for (const j of await api("GET", "/api/diagnose")) { showJob(j); followJob(j.job); }
+    for (const j of await api("GET", "/api/diagnose")) { showJob(j); followJob(j.job, true); }
   } catch (e) { /* diagnosis not installed */ }
 }
 
@@ -804,11 +906,15 @@ $("vehicle-select").onchange = () => selectVehicle($("vehicle-select").value);
 async function everyVehicle(name) {
   const done = [], refused = [];
   await Promise.all(fleet.vehicles.map((v) => api("POST", "/api/vehicle/" + name, undefined, { vehicle: v.name })
-    .then(() => done.push(v.name)).catch((e) => refused.push(`${v.name}: ${e.message}`))));
-  const text = `${name === "land" ? "Landing" : "Abort, motors stopped on"} ${done.sort().join(" and ") || "no vehicle"}` +
-    (refused.length ? `; refused: ${refused.join("; ")}` : ".");
-  say("fleet-status", text, !refused.length);
-  log(text, refused.length ? "error" : "info");
+    .then((r) => done.push([v.name, r || {}])).catch((e) => refused.push(`${v.name}: ${e.message}`))));
+  const landed = done.filter(([, r]) => !r.disarmed).map(([n]) => n).sort(), disarmed = done.filter(([, r]) => r.disarmed).map(([n]) => n).sort();
+  const parts = name === "land"
+    ? [landed.length ? `Landing ${landed.join(" and ")}` : "", disarmed.length ? `disarmed ${disarmed.join(" and ")} (on the ground)` : ""].filter(Boolean)
+    : [`Abort, motors stopped on ${done.map(([n]) => n).sort().join(" and ")}`];
+  const text = (parts.join("; ") || "no vehicle") + (refused.length ? `; refused: ${refused.join("; ")}` : ".");
+  say("fleet-status", text.charAt(0).toUpperCase() + text.slice(1), !refused.length);
+  if (refused.length) log(text, "error");
+  pollEvents();
 }
 $("land-all").onclick = () => everyVehicle("land");
 $("abort-all").onclick = () => everyVehicle("abort");
@@ -869,7 +975,8 @@ function heartbeatIfDue() { if (lease && performance.now() - lastBeat > beatEver
 // What the station did on its own (low battery landing, mission end) and its battery level, in words
 let interlockTold = null;
 function showInterlock(s) {
-  if (s.interlock && s.interlock !== interlockTold) log("Station: " + s.interlock, "warn");
+  // the station writes it in its log (backend/station_log.py): fetched with the other consoles' messages
+  if (s.interlock && s.interlock !== interlockTold) pollEvents();
   interlockTold = s.interlock || null;
 }
 
@@ -888,6 +995,25 @@ function setViewSize(v) {
   store.set("viewSize", v);
 }
 $("view-size").onchange = () => setViewSize($("view-size").value);
+
+// The 3D view's mode: off (not loaded: the lightest page), low rate or full.  The browser renders the scene
+// when it changes, so the rate the station sends at is what the page pays; one scene serves every console,
+// so the rate is the one chosen last.  The choice is this browser's (remembered).
+let viewUrl = "";
+async function setViewMode(mode) {
+  if (!["off", "low", "full"].includes(mode)) mode = "low";
+  $("view-mode").value = mode;
+  store.set("viewMode", mode);
+  const frame = $("viser");
+  $("view-off").hidden = mode !== "off" || !viewUrl;
+  frame.hidden = mode === "off" && !!viewUrl;
+  if (mode === "off") { if (frame.getAttribute("src")) frame.removeAttribute("src"); document.body.dataset.view = "off"; return; }
+  if (!viewUrl) return;
+  try { await api("POST", "/api/view", { mode }, { vehicle: "" }); } catch (e) { say("command-status", "3D view: " + e.message, false); }
+  if (frame.getAttribute("src") !== viewUrl) frame.src = viewUrl;
+  document.body.dataset.view = mode;
+}
+$("view-mode").onchange = () => setViewMode($("view-mode").value);
 $("view-close").onclick = () => setViewSize("normal");
 $("chart-window").onchange = () => store.set("chartWindow", $("chart-window").value);
 
@@ -911,20 +1037,23 @@ async function init() {
     vehicle = names.includes(keep) ? keep : names[0];
     $("vehicle-select").value = vehicle;
   }
-  if (cfg.viser_port) $("viser").src = `${location.protocol}//${location.hostname}:${cfg.viser_port}/`;
-  else $("view").querySelector("h2").textContent = "3D view (not started)";
+  if (cfg.viser_port) viewUrl = `${location.protocol}//${location.hostname}:${cfg.viser_port}/`;
+  else { $("view").querySelector("h2").textContent = "3D view (not started)"; $("view-mode").disabled = true; }
+  setViewMode(store.get("viewMode", "low"));
   gainsMeta = await api("GET", "/api/gains/meta");
   renderGains(await api("GET", "/api/params"));
   await Promise.all([refreshMissions(), refreshPresets(), refreshRecordings(), refreshOverview()]);
   const sel = store.get("recording", "");
   if (sel && activeTab() === "recordings" && [...$("recordings").children].some((tr) => tr.dataset.name === sel)) showRecording(sel);
   restoreJobs();
-  if (lease) { say("control-status", "control lease restored from this tab"); heartbeat(); }
+  await Promise.all([restoreHistory(), pollEvents()]);
+  if (lease && $("token").value.trim()) await retakeControl();
   startHeartbeat();
   connect();
   requestAnimationFrame(drawAll);
   refreshStatus();
   setInterval(refreshStatus, 1000);
+  setInterval(pollEvents, 1000);
   setInterval(refreshRecordings, 5000);
   if (vehicle) { refreshFleet(); setInterval(refreshFleet, 300); }
 }

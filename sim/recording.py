@@ -1,4 +1,4 @@
-"""Flight recordings in the format of shared/spec/recording.md: write (streaming), read, validate.
+"""Flight recordings in the format of docs/spec/recording.md: write (streaming), read, validate.
 
 A recording is CSV (optionally .csv.gz): `# key: value` metadata lines, one
 header row, one row per sample; a blank field is a missing value (NaN), e.g.

@@ -141,7 +141,9 @@ def test_operator_flies_a_mission_sees_progress_and_the_console_remembers(page, 
     page.click("#arm")
     expect(page.locator("#command-status")).to_contain_text("Armed e2e_scenario1", timeout=20000)
     page.click("#takeoff")
-    expect(page.locator("#messages")).to_contain_text("Taking off: throttle stick at 60 %")
+    expect(page.locator("#command-status")).to_contain_text("Taking off: throttle stick at 60 %")
+    # the station's log has it, with who sent it (every console shows it)
+    expect(page.locator("#messages")).to_contain_text("qb1: take off (e2e_scenario1) (e2e)")
     expect(page.locator("#command-status")).not_to_contain_text("{")          # no raw JSON
     expect(page.locator("#progress-text")).to_contain_text("waypoint 1 of 3", timeout=90000)
     expect(page.locator("#wp")).to_have_text("waypoint 1 of 3")
@@ -306,19 +308,33 @@ def test_qgroundcontrol_plans_in_and_out(page, server, tmp_path):
     page.select_option("#mission-list", "scenario1")
     href = page.locator("#plan-export").get_attribute("href")
     plan = page.evaluate("async (u) => (await fetch(u)).json()", href)
-    assert plan["fileType"] == "Plan" and len(plan["mission"]["items"]) == 3
+    # take-off, three waypoints; no end item: scenario1 ends as the station's settings say (land_at_end null)
+    assert plan["fileType"] == "Plan" and [i["command"] for i in plan["mission"]["items"]] == [22, 16, 16, 16]
     f = tmp_path / "lab square.plan"
     f.write_text(json.dumps(plan))
     page.set_input_files("#plan-file", str(f))
     page.click("#plan-import")
-    expect(page.locator("#plan-status")).to_contain_text("imported lab square.plan as mission lab_square (3 waypoints)")
+    expect(page.locator("#plan-status")).to_contain_text("imported lab square.plan as mission lab_square (3 waypoints, "
+                                                         "ends as the station's settings say)")
     expect(page.locator("#mission-list")).to_have_value("lab_square")
-    plan["mission"]["items"][0]["frame"] = 3
+    # the round trip keeps what the mission does: null land_at_end ("land at mission end", the station's
+    # setting) and the holds (issue 24: it came back false and the copy hovered on after its end)
+    back, orig = state.missions.load("lab_square"), state.missions.load("scenario1")
+    assert back["land_at_end"] is None and [w["wait_s"] for w in back["waypoints"]] == [w["wait_s"] for w in orig["waypoints"]]
+    # what the station does not act on is dropped and named
+    cam = json.loads(json.dumps(plan))
+    cam["mission"]["items"].insert(2, {"type": "SimpleItem", "command": 206, "frame": 2, "params": [1, 0, 0, 0, 0, 0, 0]})
+    c = tmp_path / "camera.plan"
+    c.write_text(json.dumps(cam))
+    page.set_input_files("#plan-file", str(c))
+    page.click("#plan-import")
+    expect(page.locator("#plan-status")).to_contain_text("dropped, not flown:\nmission.items[2]: command 206 (DO_SET_CAM_TRIGG_DIST)")
+    plan["mission"]["items"][1]["frame"] = 3
     g = tmp_path / "gps.plan"
     g.write_text(json.dumps(plan))
     page.set_input_files("#plan-file", str(g))
     page.click("#plan-import")
-    expect(page.locator("#plan-status")).to_contain_text("gps.plan refused: mission.items[0].frame: 3 (MAV_FRAME_GLOBAL_RELATIVE_ALT)")
+    expect(page.locator("#plan-status")).to_contain_text("gps.plan refused: mission.items[1].frame: 3 (MAV_FRAME_GLOBAL_RELATIVE_ALT)")
 
 
 def test_docs_render_with_no_network(browser, server):
@@ -374,7 +390,7 @@ def test_interlocks_confirm_abort_shortcuts_heartbeat_and_lease_lost_banner(page
         expect(page.locator("#abort-confirm")).to_be_visible()
         page.keyboard.press("Escape")
         expect(page.locator("#abort-confirm")).to_be_hidden()
-        expect(page.locator("#messages")).not_to_contain_text("Abort: motors stopped")
+        expect(page.locator("#messages")).not_to_contain_text("abort, motors off")
         assert page.locator("#fsm").get_attribute("data-state") != "aborted"
         page.click("#abort")
         expect(page.locator("#abort-confirm")).to_be_visible()
@@ -390,7 +406,8 @@ def test_interlocks_confirm_abort_shortcuts_heartbeat_and_lease_lost_banner(page
         # and Land still goes through, from the keyboard
         page.evaluate("document.activeElement && document.activeElement.blur()")
         page.keyboard.press("l")
-        expect(page.locator("#command-status")).to_have_text("Landing at the current position.")
+        # aborted, it is on the ground: Land disarms it (the recording closes, no mission armed)
+        expect(page.locator("#command-status")).to_contain_text("On the ground: disarmed")
     finally:
         if thief is not None:
             auth.release(thief.id)

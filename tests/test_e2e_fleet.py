@@ -1,6 +1,7 @@
 """Two vehicles in the console, end to end in headless Chromium: choose a vehicle, arm the thesis'
 two-vehicle exchange on both, take each off, watch both follow their plans with their separation, land
 both; the choice of vehicle survives a reload.  Every wait is for a condition, with a bounded timeout."""
+import re
 from pathlib import Path
 
 import pytest
@@ -67,7 +68,8 @@ def test_operator_flies_the_two_vehicle_exchange(browser, server):
         now, least = float(sep.get_attribute("data-now-m")), float(sep.get_attribute("data-min-m"))
         assert least < 2.0 < now          # they passed each other (3.2 m apart at the ends) and are apart again
         page.click("#land-all")
-        expect(page.locator("#fleet-status")).to_contain_text("Landing qb1 and qb2")
+        # each one lands, or, when the station's mission-end landing already brought it down, is disarmed
+        expect(page.locator("#fleet-status")).to_contain_text(re.compile(r"(Landing|disarmed) qb1"))
         for name in ("qb1", "qb2"):
             expect(page.locator(f"#fleet-rows tr[data-vehicle={name}] .state")).to_have_text("landed", timeout=120000)
         names = sorted(p.name for p in state.recordings_dir.iterdir() if "idvd_exchange" in p.name)
@@ -77,6 +79,19 @@ def test_operator_flies_the_two_vehicle_exchange(browser, server):
         expect(page.locator("#conn")).to_have_text("telemetry: live", timeout=30000)
         assert page.locator("#vehicle-select").input_value() == "qb2"
         expect(page.locator("#vehicle-kind")).to_contain_text("qb2:")
+        # Land all on two vehicles armed on the ground disarms both: the recordings close, nothing is armed
+        for name in ("qb1", "qb2"):
+            page.select_option("#vehicle-select", name)
+            expect(page.locator("#vehicle-kind")).to_contain_text(f"{name}:")
+            page.select_option("#mission-list", "hover")
+            page.click("#arm")
+            expect(page.locator("#command-status")).to_contain_text(f"{name}: Armed hover", timeout=60000)
+        assert all(state.sessions[n].recording_name for n in ("qb1", "qb2"))
+        page.click("#land-all")
+        expect(page.locator("#fleet-status")).to_contain_text("Disarmed qb1 and qb2 (on the ground).")
+        assert all(state.sessions[n].mission_name is None and state.sessions[n].recording_name is None
+                   for n in ("qb1", "qb2"))
+        expect(page.locator("#messages")).to_contain_text("qb2: disarmed on the ground (Land)")
     finally:
         release_control(page, server)
         ctx.close()

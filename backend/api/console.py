@@ -12,8 +12,9 @@ import numpy as np
 import yaml
 from fastapi import APIRouter, BackgroundTasks, Depends, HTTPException, Query, Request
 from fastapi.responses import FileResponse, JSONResponse
+from pydantic import BaseModel, Field
 
-from backend import analysis
+from backend import analysis, interlocks
 from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
 from backend.api.missions import builtin_missions, mission_or_422
 from backend.api.recordings import recording_path
@@ -77,11 +78,66 @@ def gains_meta(state: ServerState = Depends(get_state)):
                        "slider": [info.get("min", 0 if lo is None or lo >= 0 else lo), smax],
                        "editable": carried is None or path in carried,
                        "where": "station" if carried is None or path in carried else "onboard"})
+    _stable_slider_tops(fields, state)
     note = "" if carried is None else (
         f"the vehicle keeps its own gains (link layout '{state.session.vehicle.link.name}' carries none): shown "
         "read-only" if not carried else "gains marked onboard are the vehicle's own; the others go up the link and "
         "are in force once the vehicle reports them")
     return {"groups": view.get("groups", []), "fields": fields, "note": note}
+
+
+SLIDER_BISECTIONS = 8          # halvings between the value in force and a refused top: 1/256 of the span
+_tops_cache: dict[tuple, dict] = {}
+
+
+def _stable_slider_tops(fields: list[dict], state: ServerState) -> None:
+    """A slider ends where the station's checks stop accepting: for a gain a linearized loop depends on,
+    the top is lowered to the largest value (the others held as they are) that a PATCH would accept, so
+    the slider's own top is never refused as unstable."""
+    from sim.config import merge_patch
+
+    gains, vehicle, rules = state.session.gains, state.sim.vehicle, state.settings.interlocks
+    key = (gains.model_dump_json(), vehicle.model_dump_json(), rules.model_dump_json())
+    tops = _tops_cache.get(key)
+    if tops is None:
+        tops = {}
+        in_loops = interlocks.loop_fields(gains, vehicle)
+        current = gains.model_dump()
+
+        def ok(path, v):
+            patch: dict = {}
+            node = patch
+            keys = path.split(".")
+            for k in keys[:-1]:
+                node = node.setdefault(k, {})
+            node[keys[-1]] = v
+            try:
+                new = GainsConfig.model_validate(merge_patch(current, patch))
+            except ValueError:
+                return False
+            return interlocks.accepts(new, vehicle, rules, path)
+
+        for f in fields:
+            if f["kind"] not in ("number", "int") or f["path"] not in in_loops:
+                continue
+            lo_ok = current
+            for k in f["path"].split("."):
+                lo_ok = lo_ok[k]
+            hi = float(f["slider"][1])
+            if not isinstance(lo_ok, (int, float)) or hi <= lo_ok or ok(f["path"], hi):
+                continue
+            good, bad = float(lo_ok), hi
+            for _ in range(SLIDER_BISECTIONS):
+                mid = (good + bad) / 2
+                good, bad = (mid, bad) if ok(f["path"], mid) else (good, mid)
+            tops[f["path"]] = float(f"{good:.3g}") if ok(f["path"], float(f"{good:.3g}")) else good
+        if len(_tops_cache) > 32:
+            _tops_cache.clear()
+        _tops_cache[key] = tops
+    for f in fields:
+        if f["path"] in tops:
+            f["slider"] = [f["slider"][0], tops[f["path"]]]
+            f["slider_limited_by"] = "stability"
 
 
 # ---------------------------------------------------------------- mission progress and the map
@@ -226,6 +282,36 @@ async def import_plan(request: Request, name: str = Query(..., min_length=1, max
         raise HTTPException(e.status, str(e)) from None
     return {"stored": m.name, "kind": m.kind, "waypoints": len(m.waypoints), "land_at_end": m.land_at_end,
             "dropped": notes}
+
+
+# ---------------------------------------------------------------- the 3D view's rate
+class ViewMode(BaseModel):
+    mode: Literal["low", "full"] = Field(description="low: the scene at view.low_rate_hz; full: at view.update_hz "
+                                                     "(the console's 'off' does not load the view at all)")
+
+
+def _view_state(state: ServerState) -> dict:
+    v = state.view
+    if v is None:
+        return {"running": False, "mode": None, "rate_hz": None}
+    return {"running": True, "mode": v.mode, "rate_hz": v.rate_hz, "clients": v.clients(), "updates": v.updates,
+            "rates_hz": {"low": state.settings.view.low_rate_hz, "full": state.settings.view.update_hz}}
+
+
+@router.get("/api/view")
+def view_mode(state: ServerState = Depends(get_state)):
+    """The 3D view's mode and the rate its scene is sent at; `clients`: browsers showing it now."""
+    return _view_state(state)
+
+
+@router.post("/api/view", responses={409: {"description": "the 3D view is not running (qball serve --no-view)"}})
+def set_view_mode(req: ViewMode, state: ServerState = Depends(get_state)):
+    """Choose the 3D view's rate.  One scene serves every console, so the rate is the one chosen last; it
+    changes only the picture (like the view's own DOP controls), so no token is needed."""
+    if state.view is None:
+        raise HTTPException(409, "the 3D view is not running (qball serve was started with --no-view)")
+    state.view.set_mode(req.mode)
+    return _view_state(state)
 
 
 @router.get("/api/console/config")

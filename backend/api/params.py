@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, Body, Depends, HTTPException, Path as PathParam
+from fastapi import APIRouter, Body, Depends, HTTPException, Path as PathParam, Request
 from pydantic import ValidationError
 
 from backend import interlocks
@@ -116,10 +116,13 @@ def get_params(state: ServerState = Depends(get_state)):
 
 
 @router.patch("", dependencies=[Depends(require_control)], responses={**CONTROL_RESPONSES, **REFUSED})
-def patch_params(patch: dict[str, Any] = Body(..., examples=[{"limits": {"vlimit": 0.4}}]),
+def patch_params(request: Request, patch: dict[str, Any] = Body(..., examples=[{"limits": {"vlimit": 0.4}}]),
                  state: ServerState = Depends(get_state)):
     """Change some gains; the whole new set takes effect at the next control tick, or none of it does."""
-    return apply_gains_patch(state, patch).model_dump()
+    from backend.station_log import flat_patch, log_event
+    out = apply_gains_patch(state, patch).model_dump()
+    log_event(state, f"{state.vehicle_name}: gains applied: {flat_patch(patch)}", request)
+    return out
 
 
 @router.get("/presets")

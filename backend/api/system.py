@@ -1,7 +1,9 @@
 """Health, status and the control lease."""
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends, Header
+import json
+
+from fastapi import APIRouter, Depends, Header, HTTPException, Request
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 
@@ -9,6 +11,9 @@ from backend import deadlines
 from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
 from backend.security import AUTH_RESPONSES, CONTROL_RESPONSES, Lease, require_control, require_token
 from backend.state import ServerState
+from backend.station_log import log_event
+
+MAX_BEACON_BYTES = 1000
 
 router = APIRouter(tags=["system"])
 
@@ -64,12 +69,15 @@ class LeaseOut(BaseModel):
 
 @router.post("/api/control/acquire", response_model=LeaseOut, dependencies=[Depends(require_token)],
              responses={**AUTH_RESPONSES, 409: {"description": "another operator holds control"}})
-def acquire(req: AcquireRequest, x_control_lease: str | None = Header(None),
+def acquire(req: AcquireRequest, request: Request, x_control_lease: str | None = Header(None),
             state: ServerState = Depends(get_state)):
     """Take control (one operator at a time), or renew it by sending the lease as `X-Control-Lease`.
 
     Send the lease with every command.  A name alone never gets the holder's lease back."""
+    renewing = x_control_lease is not None and state.authority.holder_of(x_control_lease) is not None
     lease = state.authority.acquire(req.operator, x_control_lease)
+    if not renewing:
+        state.events.add(f"{lease.operator} took control", None, lease.operator)
     return {"lease": lease.id, "operator": lease.operator, "expires_in_s": state.authority.lease_s}
 
 
@@ -84,4 +92,39 @@ def heartbeat(lease: Lease = Depends(require_control), state: ServerState = Depe
 @router.post("/api/control/release", dependencies=[Depends(require_token)], responses=AUTH_RESPONSES)
 def release(x_control_lease: str | None = Header(None), state: ServerState = Depends(get_state)):
     """Give control back (only the holder's lease releases it)."""
-    return {"released": state.authority.release(x_control_lease)}
+    return {"released": _release(state, x_control_lease, "released control")}
+
+
+def _release(state: ServerState, lease_id: str | None, words: str) -> bool:
+    who = state.authority.holder_of(lease_id)
+    done = state.authority.release(lease_id)
+    if done:
+        state.events.add(f"{who} {words}", None, who)
+    return done
+
+
+@router.post("/api/control/release-beacon", responses={**AUTH_RESPONSES, 413: {"description": "body too large"},
+                                                          422: {"description": "not a JSON object"}},
+             openapi_extra={"requestBody": {"required": True, "content": {"text/plain": {"schema": {
+                 "type": "string", "example": '{"token": "TOKEN", "lease": "LEASE"}'}}}}})
+async def release_beacon(request: Request, state: ServerState = Depends(get_state)):
+    """Give control back from a closing page: `navigator.sendBeacon` sends no headers, so the body (JSON, as
+    text) carries `{"token": ..., "lease": ...}`; the token is checked as the header's is, and only the
+    holder's lease releases.  The console sends it on `pagehide`."""
+    body = await request.body()
+    if len(body) > MAX_BEACON_BYTES:
+        raise HTTPException(413, f"a release beacon is under {MAX_BEACON_BYTES} bytes")
+    try:
+        doc = json.loads(body.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        doc = None
+    if not isinstance(doc, dict):
+        raise HTTPException(422, [{"loc": ["body"], "msg": 'expected {"token": ..., "lease": ...} as JSON',
+                                   "type": "value_error"}])
+    token, lease = doc.get("token"), doc.get("lease")
+    if not isinstance(token, str) or not token:
+        raise HTTPException(401, "operator token required in the beacon's body ('token')")
+    if not state.authority.token_ok(token):
+        raise HTTPException(403, "operator token not valid")
+    return {"released": _release(state, lease if isinstance(lease, str) else None,
+                                 "released control (the console's page closed)")}

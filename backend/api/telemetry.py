@@ -5,9 +5,10 @@ import asyncio
 import math
 
 import numpy as np
-from fastapi import APIRouter, Depends, WebSocket, WebSocketDisconnect
+from fastapi import APIRouter, Depends, Query, WebSocket, WebSocketDisconnect
 
-from backend.api.deps import get_state
+from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
+from backend.station_log import recent_json
 
 from backend.broadcast import hub_for
 from backend.session import TRUTH_FIELDS
@@ -38,3 +39,20 @@ def history_json(session, seconds: float) -> dict:
         col = h[:, session.col[f]] if len(h) else np.zeros(0)
         out[f] = [None if math.isnan(v) else round(float(v), 5) for v in col]
     return out
+
+
+@router.get("/api/events")
+def events(after: int = Query(0, ge=0, description="only the messages numbered above this"),
+           state=Depends(get_state)):
+    """The station's message log, every vehicle's, oldest first: who did what (`operator`; null for what the
+    vehicle or the station did on its own), numbered (`seq`), so a console asks for what it has not seen."""
+    return {"events": state.events.since(after)}
+
+
+@router.get("/api/telemetry/recent", dependencies=[VEHICLE], responses=VEHICLE_RESPONSES)
+def recent(seconds: float = Query(300.0, gt=0, le=3600), state=Depends(get_state)):
+    """The last minutes of this vehicle's telemetry kept by the station (`console.history_s` at
+    `console.history_rate_hz`), as columns: a reloaded console restores its charts and ground track."""
+    c = state.settings.console
+    return {"rate_hz": c.history_rate_hz,
+            **recent_json(state.watcher.rings[state.vehicle_name], min(seconds, c.history_s), c.history_rate_hz)}

@@ -1,20 +1,24 @@
-"""Vehicle commands: arm a mission, take off, land, abort, guidance source.
+"""Vehicle commands: arm a mission, take off, land, abort, disarm, guidance source.
 
-Land and Abort need only the operator token: they are never refused to an
-authenticated operator, whoever holds the control lease (or none does).  The rest
-needs the lease too; the refusals of backend/interlocks.py apply.
+Land, Abort and Disarm need only the operator token: they are never refused to an
+authenticated operator, whoever holds the control lease (or none does).  Land on a
+vehicle still on the ground disarms it (nothing to land: the recording closes, the
+mission is no longer armed).  The rest needs the lease too; the refusals of
+backend/interlocks.py apply.  Each command is written in the station's message log
+with the operator who sent it (backend/station_log.py).
 """
 from __future__ import annotations
 
 from typing import Literal
 
-from fastapi import APIRouter, Depends, HTTPException
+from fastapi import APIRouter, Depends, HTTPException, Request
 from pydantic import BaseModel, Field
 
 from backend import interlocks
 from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
 from backend.security import AUTH_RESPONSES, CONTROL_RESPONSES, require_control, require_token
 from backend.session import StorageError
+from backend.station_log import log_event
 from backend.state import ServerState
 from backend.api.missions import mission_or_422
 from backend.api.params import apply_gains_patch, onboard_gains
@@ -44,7 +48,7 @@ class GuidanceRequest(BaseModel):
                                                      "are onboard gains its link layout does not carry"},
                                 422: {"description": "the mission breaks a rule"},
                                 504: {"description": "the vehicle did not confirm the mission's gains"}, **STORAGE})
-def arm(req: ArmRequest, state: ServerState = Depends(get_state)):
+def arm(req: ArmRequest, request: Request, state: ServerState = Depends(get_state)):
     """Put a fresh vehicle on the floor with this mission loaded; a new recording starts.
 
     The recordings folder is checked first: when it cannot take the flight the answer is 507/503 naming
@@ -67,6 +71,7 @@ def arm(req: ArmRequest, state: ServerState = Depends(get_state)):
         raise HTTPException(e.status, str(e)) from None
     if state.view and gains is not None:
         state.view.refresh_gains(gains)
+    log_event(state, f"{state.vehicle_name}: armed {m.name}, recording to {name}", request)
     return {"armed": m.name, "recording": name}
 
 
@@ -93,46 +98,80 @@ def _flight_configs(m, state: ServerState):
 def _arm_idvd(m, state: ServerState) -> dict:
     """Plan the IDVD mission; each vehicle it names takes off to its start, hovers, then follows its plan."""
     from backend.fleet import arm_idvd
-    return arm_idvd(m, state)
+    out = arm_idvd(m, state)
+    for name, v in (out.get("vehicles") or {state.vehicle_name: {"recording": out.get("recording")}}).items():
+        state.events.add(f"{name}: armed {m.name} (IDVD plan), recording to {v.get('recording')}", name)
+    return out
 
 
 @router.post("/takeoff", responses=STORAGE)
-def takeoff(state: ServerState = Depends(get_state)):
+def takeoff(request: Request, state: ServerState = Depends(get_state)):
     """Raise the throttle: the state machine takes off (after its 3 s initialise) and flies the mission."""
     if state.session.mission_name is None:
-        raise HTTPException(409, "no mission armed: POST /api/vehicle/arm first")
+        raise HTTPException(409, "no mission armed: Arm a mission first (POST /api/vehicle/arm)")
     if interlocks.flight_state(state.session) == ST_INIT and state.session.recording_name is None:
         err = state.session.storage_error
         raise HTTPException(state.session.storage_status if err else 409,
                             f"this flight would not be recorded ({err or 'its recording has ended'}): arm again")
     state.session.set_input("land", 0)
     state.session.set_input("throttle", TAKEOFF_THROTTLE)
+    log_event(state, f"{state.vehicle_name}: take off ({state.session.mission_name})", request)
     return {"throttle": TAKEOFF_THROTTLE}
 
 
 @router.post("/start", responses=STORAGE)
-def start(state: ServerState = Depends(get_state)):
+def start(request: Request, state: ServerState = Depends(get_state)):
     """Same as take-off: the state machine flies the waypoints once airborne."""
-    return takeoff(state)
+    return takeoff(request, state)
+
+
+def _on_ground_armed(state: ServerState) -> bool:
+    s = state.session
+    return interlocks.flight_state(s) in interlocks.ON_GROUND and (s.mission_name is not None or
+                                                                  s.recording_name is not None)
 
 
 @safety_router.post("/land")
-def land(state: ServerState = Depends(get_state)):
-    """Land where the vehicle is (operator token; no lease needed)."""
+def land(request: Request, state: ServerState = Depends(get_state)):
+    """Land where the vehicle is (operator token; no lease needed).  A vehicle still on the ground is
+    disarmed instead: `disarmed` is true, its recording closes and no mission is armed."""
+    if _on_ground_armed(state):
+        try:
+            rec = state.session.disarm()
+            log_event(state, f"{state.vehicle_name}: disarmed on the ground (Land)"
+                             + (f", recording {rec} closed" if rec else ""), request)
+            return {"land": True, "disarmed": True, "recording": rec}
+        except Exception:  # noqa: BLE001 - Land is never refused: if disarming fails, land as always
+            pass
     state.session.set_input("land", 1)
-    return {"land": True}
+    log_event(state, f"{state.vehicle_name}: land", request)
+    return {"land": True, "disarmed": False}
 
 
 @safety_router.post("/abort")
-def abort(state: ServerState = Depends(get_state)):
+def abort(request: Request, state: ServerState = Depends(get_state)):
     """Motors off now (operator token; no lease needed)."""
     state.session.set_input("abort", 1)
+    log_event(state, f"{state.vehicle_name}: abort, motors off", request, "warn")
     return {"abort": True}
 
 
+@safety_router.post("/disarm", responses={409: {"description": "the vehicle is flying: land or abort first"}})
+def disarm(request: Request, state: ServerState = Depends(get_state)):
+    """Disarm a vehicle on the ground (operator token; no lease needed, like Land: it only makes the vehicle
+    safer): the throttle down, its recording closed, no mission armed (Arm again to fly)."""
+    if interlocks.flight_state(state.session) not in interlocks.ON_GROUND:
+        raise HTTPException(409, "the vehicle is flying: Land (or Abort) first; it can be disarmed once on the ground")
+    rec = state.session.disarm()
+    log_event(state, f"{state.vehicle_name}: disarmed" + (f", recording {rec} closed" if rec else ""), request)
+    return {"disarmed": True, "recording": rec}
+
+
 @router.post("/guidance", responses={409: {"description": "no reference for that source"}})
-def guidance(req: GuidanceRequest, state: ServerState = Depends(get_state)):
+def guidance(req: GuidanceRequest, request: Request, state: ServerState = Depends(get_state)):
     """Switch the guidance source; the trajectory only while one is being fed."""
     interlocks.check_guidance(req.source, state.session)
     state.session.set_input("guidance", req.source)
+    log_event(state, f"{state.vehicle_name}: guidance {'planned trajectory' if req.source else 'waypoint state machine'}",
+              request)
     return {"guidance": req.source}

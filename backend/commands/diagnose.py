@@ -1,4 +1,4 @@
-"""`qball diagnose`: find the physics a recording has and the nominal model lacks (shared/spec/diagnosis.md).
+"""`qball diagnose`: find the physics a recording has and the nominal model lacks (docs/spec/diagnosis.md).
 
     qball diagnose RECORDING [--vehicle CONFIG] [--json OUT.json] [--report OUT.html]
     qball diagnose generate --out DIR [--seed N] [--cases NAME,...]

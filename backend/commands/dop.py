@@ -107,7 +107,7 @@ def run(args) -> int:
             raise UserError("--grid must be >= 2")
         summary = analysis.run_maps(cfg, cam_path, cams, an, heights, args.model, args.ideal, grid, args.out, figs)
         for h, st in summary["per_height"].items():
-            print(f"z={h} m: tracked {st['tracked_fraction']:.3f}, PDOP median {_fmt(st['pdop_median'])}, "
+            print(f"z={h} m, over the flyable zone: tracked {st['tracked_fraction']:.3f}, PDOP median {_fmt(st['pdop_median'])}, "
                   f"HDOP {_fmt(st['hdop_median'])}, VDOP {_fmt(st['vdop_median'])}, PDOP max {_fmt(st['pdop_max'])}")
     elif args.action == "trajectory":
         target = args.target or "exchange"

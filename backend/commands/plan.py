@@ -75,9 +75,18 @@ def run(args) -> int:
     clear = r["min_clearance_m"]
     print(f"{mission.name}: {'feasible' if r['feasible'] else 'INFEASIBLE'}; solve {r['solve_time_s'] * 1e3:.1f} ms, "
           f"arrival {r['arrival_time_s']:.2f} s (desired {r['desired_time_s']:.2f} s), "
-          f"min clearance {'n/a' if clear is None else f'{clear:.3f} m'}, max tilt {r['max_tilt_deg']:.2f} deg "
+          f"{_clearance_words(clear, r.get('min_gap_to_obstacle_m'))}, max tilt {r['max_tilt_deg']:.2f} deg "
           f"(limit {r['tilt_limit_deg']:.1f})")
     if not r["feasible"]:
         print(f"infeasible: {r['infeasible_reason']}")
         return 1
     return 0
+
+
+def _clearance_words(margin, gap) -> str:
+    """The planner's min_clearance_m is the margin beyond the safe zone (the vehicle's radius plus the
+    mission's clearance margin around each obstacle), not the distance to the obstacle: say which."""
+    if margin is None:
+        return "no obstacles"
+    words = f"{margin:.3f} m to spare beyond the safe zone (vehicle radius + clearance margin)"
+    return words + (f", closest approach to an obstacle's surface {gap:.3f} m" if gap is not None else "")

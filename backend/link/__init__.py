@@ -1,4 +1,4 @@
-"""Link to the real Qball-X4 over its QuaRC TCP stream (shared/spec/link.md).
+"""Link to the real Qball-X4 over its QuaRC TCP stream (docs/spec/link.md).
 
 - `uri`: `tcpip://host:port` URIs;
 - `layout`: the link config (message layouts, byte order, timing) and its codec;

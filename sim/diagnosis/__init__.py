@@ -1,4 +1,4 @@
-"""Sim-vs-real mismatch diagnosis (shared/spec/diagnosis.md).
+"""Sim-vs-real mismatch diagnosis (docs/spec/diagnosis.md).
 
     diagnose(recording, vehicle_cfg=None, progress=None) -> dict    the JSON of diagnosis.md
     render_report(result, recording) -> str                        one self-contained HTML page

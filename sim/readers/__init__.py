@@ -1,4 +1,4 @@
-"""Flight logs of any supported kind as a Recording (shared/spec/recording.md columns).
+"""Flight logs of any supported kind as a Recording (docs/spec/recording.md columns).
 
     rec = read_any("E8_log00", vehicle="configs/vehicle/crazyflie21.yaml")
 

@@ -1,6 +1,6 @@
 """What every reader shares: the error type, the vehicle's rotor mapping, frames, notes, the output shape.
 
-Output (shared/spec/recording.md): `t` s; `pwm1..pwmN` per rotor in the vehicle file's rotor order
+Output (docs/spec/recording.md): `t` s; `pwm1..pwmN` per rotor in the vehicle file's rotor order
 and native command unit; `gyro_*` rad/s and `acc_*` m/s^2 (specific force) in B = x forward, y left,
 z up; `mocap_*` m in W = x North, y West, z Up; `mocap_roll/pitch/yaw` rad in model.md's yaw-pitch-roll
 convention (positive roll right side down, pitch nose down, yaw nose left); `battery_v` V.

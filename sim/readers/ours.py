@@ -1,4 +1,4 @@
-"""Our own recording CSV / CSV.gz (shared/spec/recording.md), read by `sim.recording.read_recording`."""
+"""Our own recording CSV / CSV.gz (docs/spec/recording.md), read by `sim.recording.read_recording`."""
 from __future__ import annotations
 
 import shutil
