@@ -117,7 +117,9 @@ function connect() {
   ws.onclose = () => { pill("conn", "telemetry: lost, reconnecting", "bad"); setTimeout(connect, 1000); };
   ws.onmessage = (ev) => {
     const s = JSON.parse(ev.data);
-    if (buf.length && s.t < buf[buf.length - 1].t) buf.length = 0;      // a fresh vehicle: its clock starts again
+    // a fresh vehicle (Arm): its clock starts again, and so do the charts and, for a recorded flight, the track
+    if (buf.length && s.t < buf[buf.length - 1].t) buf.length = 0;
+    if (track.length && s.recording && s.t < track[track.length - 1][2]) track.length = 0;
     // the ground track stays on the map after the flight ends; it starts again with the next flight's recording
     if (s.recording !== currentRecording) {
       if (s.recording) { if (trackRecording !== s.recording) track.length = 0; trackRecording = s.recording; }

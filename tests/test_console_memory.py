@@ -79,7 +79,7 @@ def test_release_by_the_holder_and_by_a_closing_pages_beacon(app):
                                  headers={"Content-Type": "text/plain;charset=UTF-8"})
     assert beacon(json.dumps({"lease": r["lease"]})).status_code == 401
     assert beacon(json.dumps({"token": "wrong-token-x", "lease": r["lease"]})).status_code == 403
-    assert beacon("not json").status_code == 422 and beacon("x" * 5000).status_code == 413
+    assert beacon("not json").status_code == 401 and beacon("x" * 5000).status_code == 413
     assert beacon(json.dumps({"token": TOKEN, "lease": "someone-elses"})).json() == {"released": False}
     assert state.authority.holder()["operator"] == "ann"
     assert beacon(json.dumps({"token": TOKEN, "lease": r["lease"]})).json() == {"released": True}

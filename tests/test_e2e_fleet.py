@@ -69,7 +69,7 @@ def test_operator_flies_the_two_vehicle_exchange(browser, server):
         assert least < 2.0 < now          # they passed each other (3.2 m apart at the ends) and are apart again
         page.click("#land-all")
         # each one lands, or, when the station's mission-end landing already brought it down, is disarmed
-        expect(page.locator("#fleet-status")).to_contain_text(re.compile(r"(Landing|disarmed) qb1"))
+        expect(page.locator("#fleet-status")).to_contain_text(re.compile(r"(Landing|[Dd]isarmed) qb1"))
         for name in ("qb1", "qb2"):
             expect(page.locator(f"#fleet-rows tr[data-vehicle={name}] .state")).to_have_text("landed", timeout=120000)
         names = sorted(p.name for p in state.recordings_dir.iterdir() if "idvd_exchange" in p.name)

@@ -103,8 +103,7 @@ def _release(state: ServerState, lease_id: str | None, words: str) -> bool:
     return done
 
 
-@router.post("/api/control/release-beacon", responses={**AUTH_RESPONSES, 413: {"description": "body too large"},
-                                                          422: {"description": "not a JSON object"}},
+@router.post("/api/control/release-beacon", responses={**AUTH_RESPONSES, 413: {"description": "body too large"}},
              openapi_extra={"requestBody": {"required": True, "content": {"text/plain": {"schema": {
                  "type": "string", "example": '{"token": "TOKEN", "lease": "LEASE"}'}}}}})
 async def release_beacon(request: Request, state: ServerState = Depends(get_state)):
@@ -118,12 +117,9 @@ async def release_beacon(request: Request, state: ServerState = Depends(get_stat
         doc = json.loads(body.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError):
         doc = None
-    if not isinstance(doc, dict):
-        raise HTTPException(422, [{"loc": ["body"], "msg": 'expected {"token": ..., "lease": ...} as JSON',
-                                   "type": "value_error"}])
-    token, lease = doc.get("token"), doc.get("lease")
+    token, lease = (doc.get("token"), doc.get("lease")) if isinstance(doc, dict) else (None, None)
     if not isinstance(token, str) or not token:
-        raise HTTPException(401, "operator token required in the beacon's body ('token')")
+        raise HTTPException(401, 'operator token required: a release beacon\'s body is JSON, {"token": ..., "lease": ...}')
     if not state.authority.token_ok(token):
         raise HTTPException(403, "operator token not valid")
     return {"released": _release(state, lease if isinstance(lease, str) else None,
