@@ -61,12 +61,15 @@ def main(argv=None) -> int:
             with sync_playwright() as p:
                 browser = p.chromium.launch(executable_path=args.chromium, args=ARGS)
                 page = browser.new_page(viewport={"width": 1280, "height": 800})
+                page.set_default_timeout(180_000)
                 page.goto(url + "/")
                 page.wait_for_selector("#gains details", state="attached", timeout=120000)
                 page.fill("#token", TOKEN)
                 rows = []
                 for mode in ("off", "low", "full"):
-                    page.select_option("#view-mode", mode)
+                    print(f"mode {mode} ...", file=sys.stderr, flush=True)
+                    page.evaluate("(m) => { const s = document.getElementById('view-mode'); s.value = m; "
+                                  "s.dispatchEvent(new Event('change')); }", mode)
                     end = time.monotonic() + 60
                     while time.monotonic() < end and (state.view.clients() == 0) != (mode == "off"):
                         time.sleep(0.2)
@@ -77,7 +80,7 @@ def main(argv=None) -> int:
                     clicks = []
                     while time.monotonic() < t_end:
                         tab, _ = page.evaluate(CLICK_TO_FEEDBACK, ["[data-tab=gains]", "#tab-gains", None])
-                        page.click("[data-tab=telemetry]")
+                        page.evaluate("document.querySelector('[data-tab=telemetry]').click()")
                         ack, answer = page.evaluate(CLICK_TO_FEEDBACK, ["#disarm", "#command-status", "refused"])
                         clicks.append((tab, ack, answer))
                         time.sleep(1.0)
