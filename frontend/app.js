@@ -900,7 +900,7 @@ async function selectVehicle(name) {
   if (ws) { ws.onclose = null; ws.close(); }
   connect();
   log(`The console shows and commands ${name}.`);
-  await Promise.all([refreshOverview(), refreshFleet(), api("GET", "/api/params").then(renderGains).catch(() => {}),
+  await Promise.all([refreshOverview(), refreshFleet(), restoreHistory(), api("GET", "/api/params").then(renderGains).catch(() => {}),
     api("GET", "/api/console/config").then((c) => Object.assign(cfg, c)).catch(() => {})]);
 }
 $("vehicle-select").onchange = () => selectVehicle($("vehicle-select").value);
@@ -1042,17 +1042,20 @@ async function init() {
   if (cfg.viser_port) viewUrl = `${location.protocol}//${location.hostname}:${cfg.viser_port}/`;
   else { $("view").querySelector("h2").textContent = "3D view (not started)"; $("view-mode").disabled = true; }
   setViewMode(store.get("viewMode", "low"));
+  // telemetry, the station's memory and control first: the gains' metadata (slider ranges checked for
+  // stability) can take seconds on a loaded station
+  const remembered = Promise.all([restoreHistory(), pollEvents()]);
+  connect();
+  requestAnimationFrame(drawAll);
+  if (lease && $("token").value.trim()) retakeControl();
+  startHeartbeat();
   gainsMeta = await api("GET", "/api/gains/meta");
   renderGains(await api("GET", "/api/params"));
   await Promise.all([refreshMissions(), refreshPresets(), refreshRecordings(), refreshOverview()]);
   const sel = store.get("recording", "");
   if (sel && activeTab() === "recordings" && [...$("recordings").children].some((tr) => tr.dataset.name === sel)) showRecording(sel);
   restoreJobs();
-  await Promise.all([restoreHistory(), pollEvents()]);
-  if (lease && $("token").value.trim()) await retakeControl();
-  startHeartbeat();
-  connect();
-  requestAnimationFrame(drawAll);
+  await remembered;
   refreshStatus();
   setInterval(refreshStatus, 1000);
   setInterval(pollEvents, 1000);
