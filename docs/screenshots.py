@@ -102,6 +102,7 @@ def console_page(args, prefix: str, vehicles: int = 1):
                 browser = p.chromium.launch(executable_path=args.chromium, args=ARGS)
                 try:
                     page = browser.new_page(viewport={"width": 1280, "height": 800})
+                    page.set_default_timeout(180_000)      # a loaded machine renders the 3D view slowly
                     operator_login(page, url)
                     yield state, url, browser, page
                 finally:
