@@ -20,7 +20,7 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 from sim.config import ConfigError  # noqa: E402
 
 # Order is the order shown by `qball --help`.
-COMMAND_MODULES = ["sim", "plan", "dop", "diagnose", "calibrate", "convert", "serve", "emulate", "mission",
+COMMAND_MODULES = ["sim", "plan", "dop", "diagnose", "calibrate", "tune", "convert", "serve", "emulate", "mission",
                    "export", "campaign"]
 
 

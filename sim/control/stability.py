@@ -23,6 +23,12 @@ Not modelled: the 200 Hz sampling and the motion-capture delay (a few degrees of
 phase at these crossovers), saturations (tlimit, climit: a stable linear loop is
 what is asked of a gain change), and the SO(3) follower (nonlinear by design).
 
+With `plant` (a second vehicle: the one that flies, e.g. identified from a flight by `qball tune`) the
+loops are those of the flight software designed and configured on `vehicle` (its file: the LQR gain,
+the actuator model the LQR feeds back, the hover point) flying `plant`: the attitude LQR then reads
+u = -(k_e + k_i / s) e - k_r rate - k_v v_hat with v_hat = w_n / (s + w_n) u the flight software's
+motor model at the file's bandwidth w_n, while the plant's motors lag at their own bandwidth.
+
 A loop passes when its closed-loop characteristic polynomial D + N has every root
 in the open left half plane, its phase margin (at every gain crossover) is at
 least `phase_margin_deg` and its gain margin (every phase crossover, above and
@@ -74,6 +80,7 @@ class Loop:
     num: np.ndarray
     den: np.ndarray
     fields: tuple[str, ...] = ()
+    ref_num: np.ndarray | None = None    # set point -> output: ref_num / characteristic (None: not a tracking loop)
 
     def characteristic(self) -> np.ndarray:
         """The closed loop's characteristic polynomial den + num (ascending coefficients)."""
@@ -82,6 +89,10 @@ class Loop:
     def poles(self) -> np.ndarray:
         c = np.trim_zeros(self.characteristic(), "b")
         return P.polyroots(c) if len(c) > 1 else np.zeros(0)
+
+    def closed_loop(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(num, den) of the set point -> output transfer (ascending coefficients), or None."""
+        return None if self.ref_num is None else (np.asarray(self.ref_num, float), self.characteristic())
 
     def response(self, w: np.ndarray = FREQ_GRID_RAD_S) -> np.ndarray:
         s = 1j * w
@@ -137,18 +148,24 @@ def _rigid(b: float, w: float) -> tuple[np.ndarray, np.ndarray]:
 
 def pid_filtered_loop(name: str, kp: float, ki: float, kd: float, wf: float | None,
                       plant: tuple[np.ndarray, np.ndarray], fields: tuple[str, ...] = ()) -> Loop:
-    """kp + ki / s + kd s F(s) (F = wf / (s + wf), or 1 when wf is None) in series with the plant (num, den)."""
+    """kp + ki / s + kd s F(s) (F = wf / (s + wf), or 1 when wf is None) in series with the plant (num, den).
+
+    The derivative acts on the measured rate, not the error: the set point enters through (kp s + ki) / s.
+    """
     pn, pd = plant
     if wf is None:
         cn, cd = _pid_num(kp, ki, kd), S
+        rn = _mul([ki, kp], pn)
     else:
         # ((kp s + ki)(s + wf) + kd wf s^2) / (s (s + wf))
         cn = _add(_mul([ki, kp], [wf, 1.0]), [0, 0, kd * wf])
         cd = _mul(S, [wf, 1.0])
-    return Loop(name, _mul(cn, pn), _mul(cd, pd), fields)
+        rn = _mul([ki, kp], [wf, 1.0], pn)
+    return Loop(name, _mul(cn, pn), _mul(cd, pd), fields, rn)
 
 
-def height_loops(g: GainsConfig, vehicle: VehicleConfig) -> list[Loop]:
+def height_loops(g: GainsConfig, vehicle: VehicleConfig, plant: VehicleConfig | None = None) -> list[Loop]:
+    vehicle = plant or vehicle
     af = vehicle.airframe
     plant = _rigid(float(af.channel_gain[0, 0]) / vehicle.mass_kg, af.mean_bandwidth_rad_s)
     h, ws = g.height, g.estimator.sonar_filter_rad_s
@@ -162,12 +179,16 @@ def _axis(axis: str) -> tuple[int, str]:
     return {"roll": (1, "jxx_kgm2"), "pitch": (2, "jyy_kgm2")}[axis]
 
 
-def attitude_loop(g: GainsConfig, vehicle: VehicleConfig, axis: str) -> tuple[Loop, tuple[np.ndarray, np.ndarray]]:
+def attitude_loop(g: GainsConfig, vehicle: VehicleConfig, axis: str,
+                  plant: VehicleConfig | None = None) -> tuple[Loop, tuple[np.ndarray, np.ndarray]]:
     """(the inner loop, its closed-loop transfer angle / angle command as (num, den))."""
     from scipy.signal import ss2tf
 
-    af = vehicle.airframe
     ch, jname = _axis(axis)
+    if plant is not None and g.controller == "quanser":
+        return _lqr_on_plant(g, vehicle, plant, axis)
+    vehicle = plant or vehicle
+    af = vehicle.airframe
     w = af.mean_bandwidth_rad_s
     if g.controller == "quanser":
         A, B = attitude_model(vehicle, axis)
@@ -178,7 +199,8 @@ def attitude_loop(g: GainsConfig, vehicle: VehicleConfig, axis: str) -> tuple[Lo
         # e = angle - command: the command enters through k_angle (u) and the integral state (s' = -command)
         Bc = B * K[0, 0] + np.array([[0.0], [0.0], [0.0], [-1.0]])
         tn, td = ss2tf(A - B @ K, Bc, np.array([[1.0, 0.0, 0.0, 0.0]]), np.zeros((1, 1)))
-        return loop, (np.asarray(tn[0], float)[::-1], np.asarray(td, float)[::-1])
+        loop.ref_num = np.asarray(tn[0], float)[::-1]
+        return loop, (loop.ref_num, np.asarray(td, float)[::-1])
     c = g.cascade
     pn, pd = _rigid(float(af.channel_gain[ch, ch]) / getattr(vehicle, jname), w)
     loop = pid_filtered_loop(f"{axis} loop (PID)", c.inner_kp, c.inner_ki, c.inner_kd, None, (pn, pd),
@@ -187,15 +209,37 @@ def attitude_loop(g: GainsConfig, vehicle: VehicleConfig, axis: str) -> tuple[Lo
     return loop, (_mul(pn, [c.inner_ki, c.inner_kp]), loop.characteristic())
 
 
-def heading_loop(g: GainsConfig, vehicle: VehicleConfig) -> Loop:
+def _lqr_on_plant(g: GainsConfig, vehicle: VehicleConfig, plant: VehicleConfig,
+                  axis: str) -> tuple[Loop, tuple[np.ndarray, np.ndarray]]:
+    """The LQR designed on `vehicle` (its gain and actuator model) flying `plant`, as transfer functions.
+
+    u = -F(s) [(k_e + k_i / s)(theta - cmd) + k_r s theta], F = (s + w_n) / (s + w_n (1 + k_v)) the
+    actuator-model feedback closed; theta = P(s) u with P the plant's b_p w_p / (s^2 (s + w_p)).
+    On plant == vehicle this is the state-space loop above (the tests check it).
+    """
+    ch, jname = _axis(axis)
+    k_e, k_r, k_v, k_i = attitude_lqr_gain(vehicle, axis, g.inner_lqr.q, g.inner_lqr.r)
+    w_n = vehicle.airframe.mean_bandwidth_rad_s
+    pn, pd = _rigid(float(plant.airframe.channel_gain[ch, ch]) / getattr(plant, jname),
+                    plant.airframe.mean_bandwidth_rad_s)
+    fn, fd = np.array([w_n, 1.0]), np.array([w_n * (1.0 + k_v), 1.0])
+    num = _mul(fn, [k_i, k_e, k_r], pn)
+    den = _mul(fd, S, pd)
+    loop = Loop(f"{axis} loop (LQR)", num, den, ("inner_lqr.q", "inner_lqr.r"), _mul(fn, [k_i, k_e], pn))
+    return loop, (loop.ref_num, loop.characteristic())
+
+
+def heading_loop(g: GainsConfig, vehicle: VehicleConfig, plant: VehicleConfig | None = None) -> Loop:
+    vehicle = plant or vehicle
     af = vehicle.airframe
     pn, pd = _rigid(float(af.channel_gain[3, 3]) / vehicle.jzz_kgm2, af.mean_bandwidth_rad_s)
-    return Loop("heading loop", _mul([g.heading.kp, g.heading.kd], pn), pd, ("heading.kp", "heading.kd"))
+    return Loop("heading loop", _mul([g.heading.kp, g.heading.kd], pn), pd, ("heading.kp", "heading.kd"),
+                _mul([g.heading.kp], pn))
 
 
-def position_loops(g: GainsConfig, vehicle: VehicleConfig, axis: str) -> list[Loop]:
+def position_loops(g: GainsConfig, vehicle: VehicleConfig, axis: str, plant: VehicleConfig | None = None) -> list[Loop]:
     """The waypoint position loop and the trajectory follower (pid) over this inner axis."""
-    _, (tn, td) = attitude_loop(g, vehicle, axis)
+    _, (tn, td) = attitude_loop(g, vehicle, axis, plant)
     wv = g.estimator.velocity_filter_rad_s
     # x'' = g theta: plant = g T(s) / s^2
     plant = (_mul([GRAVITY_M_S2], tn), _mul([0, 0, 1.0], td))
@@ -213,7 +257,8 @@ def position_loops(g: GainsConfig, vehicle: VehicleConfig, axis: str) -> list[Lo
         cn = _mul([c.kv_i, c.kv_p], _add([c.kpos * wv, c.kpos], [0, wv]))
         cd = _mul(S, [wv, 1.0])
         loops.append(Loop(f"position loop {which} (cascade)", _mul(cn, plant[0]), _mul(cd, plant[1]),
-                          ("cascade.kpos", "cascade.kv_p", "cascade.kv_i", *wv_field, *inner)))
+                          ("cascade.kpos", "cascade.kv_p", "cascade.kv_i", *wv_field, *inner),
+                          _mul([c.kv_i, c.kv_p], [c.kpos * wv, c.kpos], plant[0])))
     if g.trajectory.follower == "pid":
         f = g.trajectory.pid
         loops.append(pid_filtered_loop(f"trajectory follower {which} (PID)", f.kp / GRAVITY_M_S2,
@@ -222,16 +267,16 @@ def position_loops(g: GainsConfig, vehicle: VehicleConfig, axis: str) -> list[Lo
     return loops
 
 
-def flight_loops(g: GainsConfig, vehicle: VehicleConfig) -> list[Loop]:
-    """Every loop of the flight software these gains fly with on this vehicle."""
-    loops = height_loops(g, vehicle)
+def flight_loops(g: GainsConfig, vehicle: VehicleConfig, plant: VehicleConfig | None = None) -> list[Loop]:
+    """Every loop of the flight software these gains fly with on this vehicle (flying `plant`, if given)."""
+    loops = height_loops(g, vehicle, plant)
     for axis in ("roll", "pitch"):
-        loops.append(attitude_loop(g, vehicle, axis)[0])
-    loops.append(heading_loop(g, vehicle))
+        loops.append(attitude_loop(g, vehicle, axis, plant)[0])
+    loops.append(heading_loop(g, vehicle, plant))
     for axis in ("pitch", "roll"):
-        loops += position_loops(g, vehicle, axis)
+        loops += position_loops(g, vehicle, axis, plant)
     return loops
 
 
-def loop_margins(g: GainsConfig, vehicle: VehicleConfig) -> list[Margins]:
-    return [margins(loop) for loop in flight_loops(g, vehicle)]
+def loop_margins(g: GainsConfig, vehicle: VehicleConfig, plant: VehicleConfig | None = None) -> list[Margins]:
+    return [margins(loop) for loop in flight_loops(g, vehicle, plant)]

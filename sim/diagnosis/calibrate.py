@@ -134,16 +134,19 @@ def _group_rms(ctx: Context, theta: np.ndarray) -> dict:
 
 def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None = None, effects=CALIBRATED,
               settings: DiagnosisSettings | None = None, progress=None, validate: list[Recording] | None = None,
-              validate_names: list[str] | None = None, mass_kg: float | None = None) -> Calibration:
+              validate_names: list[str] | None = None, mass_kg: float | None = None,
+              single_flight: bool = False) -> Calibration:
     """Fit the vehicle's own parameters on all flights together, then validate held out.
 
     With several flights, each is left out once (fitted on the others, evaluated on it).  `validate`: other
     flights of the same vehicle, never fitted, evaluated against the calibration on all of `recs`.
     mass_kg: the weighed mass (kg), held; default the vehicle file's (see GAUGE).
+    single_flight: allow one flight and nothing to validate on (`qball tune` from one flight; its report says
+    the identification is not validated out of sample).
     """
     say = progress or (lambda frac, msg: None)
     validate = validate or []
-    if len(recs) < 2 and not validate:
+    if len(recs) < 2 and not validate and not (single_flight and recs):
         raise DiagnosisError("calibration needs at least two known-good flights (one is held out to validate), "
                              "or flights to validate on")
     cfg = load_vehicle_config(vehicle_cfg)

@@ -1,0 +1,83 @@
+"""The tune service: recordings -> identified vehicle -> proposed gains and their report (CLI and console jobs).
+
+`qball tune` and the console's "Tune from this flight" job (backend/analysis.py, a worker process, never the
+loop's) both call `tune_from_recordings`; the design itself is sim/control/tuning.py.  Nothing here applies
+gains: the console applies what the operator picks, through the gain path of backend/api/params.py.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+
+
+class TuneError(ValueError):
+    """A tune that cannot run: the message names the input and the reason (one line)."""
+
+
+def _interlock_check(vehicle, settings_path=None):
+    from backend.interlocks import gain_errors
+    from backend.settings import load_settings
+
+    rules = load_settings(settings_path).interlocks
+
+    def check(g):
+        return [e["msg"] for e in gain_errors(g, vehicle, rules)]
+    return check
+
+
+def tune_from_recordings(paths: list[Path], vehicle_file: Path | None = None, gains_file: Path | None = None,
+                         targets_file: Path | None = None, controller: str | None = None, progress=None,
+                         names: list[str] | None = None) -> dict:
+    """Identify, design, predict; return {"report": dict (JSON-able), "gains_yaml": text of the proposed gains}."""
+    from sim.config import CONFIG_DIR, ConfigError, apply_overrides, load_sim_config, load_vehicle
+    from sim.control.gains import gains_for, load_gains
+    from sim.control.tuning import identified_sim, load_targets, tune
+    from sim.diagnosis.calibrate import calibrate
+    from sim.diagnosis.signals import DiagnosisError
+    from sim.recording import RecordingError
+
+    from backend.recording_input import read_for_diagnosis
+
+    say = progress or (lambda f, m: None)
+    if controller == "lqr":
+        raise TuneError("--controller lqr: the flight software has no full-state LQR position controller to tune "
+                        "(the quanser structure's inner loop is the LQR, and `--controller quanser` tunes its weight r)")
+    vehicle_file = Path(vehicle_file) if vehicle_file else CONFIG_DIR / "vehicle" / "qball_x4.yaml"
+    try:
+        targets = load_targets(targets_file)
+        vehicle = load_vehicle(vehicle_file)
+        base = load_sim_config(vehicle=vehicle_file)
+        current = load_gains(gains_file) if gains_file else gains_for(vehicle)
+        if controller and controller != current.controller:
+            current = apply_overrides(current, {"controller": controller}, "--controller")
+        names = names or [Path(p).name for p in paths]
+        recs = [read_for_diagnosis(Path(p), vehicle, n)[0] for p, n in zip(paths, names)]
+        say(0.02, "identifying the vehicle (calibrate)")
+        cal = calibrate(recs, vehicle_file, names=names, single_flight=True,
+                        progress=lambda f, m: say(0.02 + 0.3 * f, m))
+        ident = identified_sim(cal.values, base)
+    except (ConfigError, DiagnosisError, RecordingError) as e:
+        raise TuneError(str(e).splitlines()[0]) from None
+    check = _interlock_check(vehicle)
+    res = tune(current, base, ident, [r.without_truth() for r in recs], targets, check=check, skipped=cal.skipped,
+               progress=lambda f, m: say(0.35 + 0.65 * f, m))
+    refused = check(res.proposed)
+    report = {
+        "flights": names, "vehicle_file": str(vehicle_file), "controller": current.controller,
+        "identified": {"fitted": cal.values, "held": cal.held, "skipped": cal.skipped, "at_bound": cal.at_bound,
+                       "validated_out_of_sample": len(recs) > 1,
+                       "validation": cal.validation},
+        "decisions": [{"loop": d.group, "tuned": d.tuned, "why": d.why} for d in res.decisions],
+        "not_excited": res.not_excited,
+        "loops": {"current": res.loops_current, "proposed": res.loops_proposed,
+                  "proposed_on_file": res.loops_file_proposed},
+        "prediction": res.prediction,
+        "changes": {k: {"current": a, "proposed": b} for k, (a, b) in res.changes.items()},
+        "interlocks": refused,
+        "proposed": res.proposed.model_dump(),
+    }
+    header = (f"# Gains proposed by `qball tune` from {', '.join(names)} on {vehicle_file.name}: "
+              + "; ".join(f"{d.group} {'tuned' if d.tuned else 'kept'}" for d in res.decisions) + "\n"
+              + "".join(f"#   {k}: {a!r} -> {b!r}\n" for k, (a, b) in res.changes.items()))
+    return {"report": report, "gains_yaml": header + yaml.safe_dump(res.proposed.model_dump(), sort_keys=False)}
