@@ -233,3 +233,48 @@ def mcap_job(path: str, out: str, rate_hz: float | None) -> None:
     from backend.formats.mcap_export import export_mcap
     from sim.recording import read_recording
     export_mcap(read_recording(path), out, rate_hz)
+
+
+def tune_job(path: str, sim_cfg, gains, rules, recording: str, budget: dict, ch: JobChannel) -> dict:
+    """`qball tune` on one stored recording, for the vehicle and gains in force: {status, result, error}.
+
+    result: {report (backend/tuning.py), gains (the proposal as a dict), steps_png (base64 PNG)}."""
+    import base64
+    import tempfile
+
+    from backend.tuning import TuneError, step_plot, tune_from_recordings
+
+    try:
+        ch.report(0.0, "reading the recording")
+        out = tune_from_recordings([Path(path)], names=[recording], base_sim=sim_cfg, gains=gains, budget=budget,
+                                   rules=rules, progress=ch.report)
+        rep = out["report"]
+        with tempfile.TemporaryDirectory() as d:
+            png = Path(step_plot(rep, Path(d) / "steps.png")).read_bytes()
+        return {"status": "done", "result": {"report": rep, "gains": rep["proposed"], "gains_yaml": out["gains_yaml"],
+                                             "steps_png": base64.b64encode(png).decode()}}
+    except JobCancelled:
+        return {"status": "cancelled", "error": "cancelled by the operator"}
+    except TuneError as e:
+        return {"status": "failed", "error": str(e).replace(str(path), recording)}
+    except MemoryError:
+        return {"status": "failed", "error": f"{recording}: too large to tune from on this station"}
+    except Exception as e:  # noqa: BLE001 - a job reports its failure, the server carries on
+        return {"status": "failed", "error": f"{type(e).__name__}: {e}".replace(str(path), recording).splitlines()[0]}
+
+
+def step_response_job(path: str, sim_cfg, gains) -> dict:
+    """A recording's step responses per axis with the design's prediction for the gains in force, and the figure."""
+    import base64
+    import tempfile
+
+    from sim.analysis.step_response import predicted_steps, step_figure, step_responses
+    from sim.recording import read_recording
+
+    rec = read_recording(path)
+    flown = step_responses(rec)
+    pred = predicted_steps(gains, sim_cfg.vehicle, sim_cfg.vehicle)
+    with tempfile.TemporaryDirectory() as d:
+        png = Path(step_figure(flown, {"predicted, gains in force (vehicle file)": pred}, Path(d) / "s.png",
+                               title=f"{Path(path).name}: flown (estimated) against the design")).read_bytes()
+    return {"name": Path(path).name, "flown": flown, "predicted": pred, "png": base64.b64encode(png).decode()}

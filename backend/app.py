@@ -32,7 +32,7 @@ def create_app(state: ServerState) -> FastAPI:
     for r in (console.router, system.router, vehicle.safety_router, vehicle.router, missions.router, params.router,
               recordings.router, telemetry.router, fleet.router):
         app.include_router(r)
-    for name in ("planning", "dop", "diagnosis"):
+    for name in ("planning", "dop", "diagnosis", "tuning"):
         try:
             mod = __import__(f"backend.api.{name}", fromlist=["router"])
         except ImportError:

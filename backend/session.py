@@ -28,7 +28,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from sim.control.gains import GainsConfig
+from sim.control.gains import GainsConfig, gains_header
 from sim.flight import LOG_COLUMNS, Flight
 from sim.guidance import waypoints as W
 from sim.guidance.waypoints import Waypoint
@@ -332,6 +332,7 @@ class VehicleSession:
         meta = {"vehicle": sim.vehicle.name if sim is not None else "qball_x4", "source": self.kind, "rate_hz": f"{1 / self.dt:g}",
                 "mission": mission_name, "controller": gains.controller,
                 **({"vehicle_name": self.name} if self.name else {}),
+                "gains": gains_header(gains),
                 "started": _dt.datetime.now().isoformat(timespec="seconds")}
         try:
             return BackgroundRecorder(self.recordings_dir / name, self.columns, meta, flush_s=RECORDING_FLUSH_S)

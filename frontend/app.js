@@ -617,6 +617,7 @@ async function refreshRecordings() {
       b.textContent = "diagnose";
       b.onclick = () => diagnoseStored(r.name);
       tr.lastChild.appendChild(b);
+      if (window.QTune) QTune.decorateRow(tr, r.name);      // frontend/tune.js
     }
     body.appendChild(tr);
   }
@@ -648,6 +649,7 @@ async function showRecording(name) {
   };
   requestAnimationFrame(draw);
   new ResizeObserver(() => requestAnimationFrame(draw)).observe($("rec-charts"));
+  if (window.QTune) QTune.showRecording(name, d);        // frontend/tune.js
 }
 
 // ---------------------------------------------------------------- diagnosis: one panel per job

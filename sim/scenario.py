@@ -16,7 +16,7 @@ import numpy as np
 
 from sim.analysis.step_metrics import all_steps, cross_track_error, height_mapping_factors
 from sim.config import SimConfig, load_sim_config
-from sim.control.gains import GainsConfig, gains_for
+from sim.control.gains import GainsConfig, gains_for, gains_header
 from sim.figures import flight_figures, ground_track
 from sim.flight import Flight
 from sim.mission import WaypointMission, mission_configs
@@ -41,7 +41,7 @@ def mission_flight(mission: WaypointMission, sim: SimConfig, gains: GainsConfig,
 
 def recording_meta(mission: WaypointMission, sim: SimConfig, gains: GainsConfig, seed: int) -> dict:
     return {"vehicle": sim.vehicle.name, "source": "sim", "rate_hz": f"{1.0 / sim.settings.dt_s:g}",
-            "mission": mission.name, "controller": gains.controller, "seed": seed,
+            "mission": mission.name, "controller": gains.controller, "seed": seed, "gains": gains_header(gains),
             "integrator": sim.settings.integrator, "kinematics": sim.settings.kinematics}
 
 

@@ -30,6 +30,8 @@ def register(subparsers) -> None:
                    help="controller structure to design (default the gains file's)")
     p.add_argument("--targets", type=Path, default=None, metavar="FILE",
                    help="design targets (default configs/tuning/targets.yaml)")
+    p.add_argument("--plot", type=Path, default=None, metavar="PNG",
+                   help="step responses flown against predicted (default GAINS_steps.png beside --out)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(func=run)
 
@@ -54,11 +56,13 @@ def run(args) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(res["gains_yaml"])
     rep = res["report"]
+    from backend.tuning import step_plot
+    plot = step_plot(rep, args.plot or args.out.with_name(args.out.stem + "_steps.png"))
     print_report(rep)
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(rep, indent=2))
-    print(f"wrote {args.out}" + (f", {args.json}" if args.json else ""))
+    print(f"wrote {args.out}, {plot}" + (f", {args.json}" if args.json else ""))
     return 0
 
 
@@ -90,6 +94,10 @@ def print_report(rep: dict) -> None:
         print("changes: " + ", ".join(f"{k} {v['current']:.4g} -> {v['proposed']:.4g}" for k, v in rep["changes"].items()))
     else:
         print("no change proposed")
+    for rec_name, axes in rep["step_response"]["flown"].items():
+        for axis, e in axes.items():
+            if "why" in e:
+                print(f"step response {axis} ({rec_name}): {e['why']}")
     for e in rep["interlocks"]:
         print(f"the station would refuse: {e}")
     sys.stdout.flush()

@@ -21,7 +21,7 @@ position:                      # x and y: the waypoint loop (Quanser PID or the 
   # margins, and those that pass are flown in the simulator on the identified vehicle)
   kp_factors: [0.4, 0.6, 0.8, 1.0]
   kd_factors: [0.5, 0.7, 1.0, 1.4]
-  ki_factors: [0.5, 1.0, 2.0]
+  ki_factors: [0.5, 1.0, 2.0, 4.0]
   max_flights: 60              # at most this many candidates flown (evenly over those that pass)
 # the attitude knob: the LQR weight r (controller quanser) or a common scale of the inner PID's gains (pid),
 # times each of these; those crossing over within the tolerance with the margins go on to the position design

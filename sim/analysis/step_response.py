@@ -56,7 +56,11 @@ def airborne(rec) -> np.ndarray:
 
 
 def estimate_axis(t: np.ndarray, x: np.ndarray, y: np.ndarray, a: AxisSettings, st: StepResponseSettings) -> dict:
-    """{t, step, freq_hz, gain, phase_deg, coherence} of set point x -> measured y, or {"why": ...}."""
+    """{t, step, freq_hz, gain, phase_deg, coherence, explained} of set point x -> measured y, or {"why": ...}.
+
+    explained: the fraction of the measured motion's variance the estimated response reproduces from the
+    set point (low: the motion is mostly something else, e.g. ground contact, noise, a limit cycle).
+    """
     from scipy import signal
 
     ok = np.isfinite(t) & np.isfinite(x) & np.isfinite(y)
@@ -79,12 +83,15 @@ def estimate_axis(t: np.ndarray, x: np.ndarray, y: np.ndarray, a: AxisSettings, 
     _, pxy = signal.csd(dx, dy, fs=st.rate_hz, nperseg=n, detrend="constant")
     _, coh = signal.coherence(dx, dy, fs=st.rate_hz, nperseg=n, detrend="constant")
     m = int(round(a.horizon_s / dt))
-    step = np.cumsum(fir_deconvolution(dx, dy, m, st.regularization))
+    h = fir_deconvolution(dx, dy, m, st.regularization)
+    step = np.cumsum(h)
+    y_fit = yu[0] + np.concatenate([[0.0], np.cumsum(np.convolve(dx, h)[:len(dy)])])
+    explained = float(1.0 - np.var(yu - y_fit) / max(np.var(yu), 1e-30))
     H = pxy / np.where(pxx > 0, pxx, np.inf)
     keep = f > 0
     return {"t": (np.arange(m) * dt).tolist(), "step": step.tolist(), "freq_hz": f[keep].tolist(),
             "gain": np.abs(H[keep]).tolist(), "phase_deg": np.degrees(np.angle(H[keep])).tolist(),
-            "coherence": coh[keep].tolist(), "samples": int(len(tu))}
+            "coherence": coh[keep].tolist(), "samples": int(len(tu)), "explained": explained}
 
 
 def fir_deconvolution(dx: np.ndarray, dy: np.ndarray, m: int, reg: float) -> np.ndarray:
@@ -134,7 +141,9 @@ def predicted_steps(gains, vehicle, plant, st: StepResponseSettings | None = Non
     for name, a in st.axes.items():
         lp = next((lp for n, lp in loops.items() if n.startswith(a.loop)), None)
         fig = step_figures(lp) if lp is not None else None
-        if fig and fig.get("t") is not None:
+        if fig and not fig.get("stable", True):
+            out[name] = {"unstable": True, "loop": lp.name}
+        elif fig and fig.get("t") is not None:
             tt = np.asarray(fig["t"])
             keep = tt <= a.horizon_s
             out[name] = {"t": tt[keep][::10].tolist(), "step": np.asarray(fig["y"])[keep][::10].tolist(),
@@ -157,11 +166,18 @@ def step_figure(flown: dict, predicted: dict[str, dict], out: str | Path, title:
         else:
             ax.text(0.5, 0.5, e.get("why", "")[:60], ha="center", va="center", wrap=True, fontsize=7,
                     transform=ax.transAxes)
+        notes = []
         for (label, pred), style in zip(predicted.items(), ("C0--", "C1-", "C2:")):
-            if name in pred:
+            if name in pred and pred[name].get("unstable"):
+                notes.append(f"{label}: unstable (linearized)")
+            elif name in pred:
                 ax.plot(pred[name]["t"], pred[name]["step"], style, label=label)
+        for i, note in enumerate(notes):
+            ax.text(0.98, 0.04 + 0.08 * i, note, ha="right", fontsize=7, color="C3", transform=ax.transAxes)
         ax.axhline(1.0, color="0.7", lw=0.8)
-        ax.set_title(name)
+        ex = e.get("explained")
+        ax.set_title(name + (f" (set point explains {100 * ex:.0f} % of the motion)" if ex is not None else ""),
+                     fontsize=9)
         ax.set_xlabel("time after the step, s")
         ax.grid(alpha=0.3)
     axs[0][0].set_ylabel("response to a unit set-point step")

@@ -141,6 +141,12 @@ def load_gains(path: str | Path | None = None) -> GainsConfig:
     return load(GainsConfig, path or CONFIG_DIR / "gains" / "default.yaml")
 
 
+def gains_header(g: GainsConfig) -> str:
+    """The gains as one line of compact JSON: a recording's `# gains:` header (recording.md), so two flights'
+    gains compare side by side; `GainsConfig.model_validate_json` reads it back."""
+    return g.model_dump_json()
+
+
 def gains_for(vehicle: VehicleConfig) -> GainsConfig:
     """The gains the vehicle file names (`gains_file`), else the Qball-X4's default."""
     return load_gains(vehicle.gains_file)
