@@ -35,8 +35,8 @@ const QTune = (() => {
       el("tune-return-good").onclick = async () => {
         try {
           renderGains(await api("POST", `/api/params/presets/${KNOWN_GOOD}/load`));
+          if (proposal) await renderProposal(job);
           say("tune-status", "the known-good gains are in force again"); log("Returned to the known-good gains");
-          if (proposal) renderProposal(job);
         } catch (e) { say("tune-status", e.status === 404 ? "no known-good gains kept yet: keep the gains in force first" : e.message, false); }
       };
     }
@@ -114,9 +114,9 @@ const QTune = (() => {
     try {
       renderGains(await api("PATCH", "/api/params", patch));       // the gain path: bounds, stability, the link's confirmation
       const what = ticked.map((p) => `${p} = ${fmt(values.get(p))}`).join(", ");
+      await renderProposal(job);                                   // what still differs from the gains in force
       say("tune-status", "applied, in force now: " + what);
       log("Tuned gains applied: " + what);
-      renderProposal(job);
     } catch (e) { say("tune-status", "refused, the gains in force stay:\n" + e.message, false); }
   }
 
