@@ -447,6 +447,9 @@ def tune(current: GainsConfig, base: SimConfig, ident: SimConfig, recs, targets:
         g, d = design_position(g, vehicle, plant, ident, targets, check,
                                progress=lambda f, m: say(0.2 + 0.7 * f, m), inner=inner or None)
         decisions.append(d)
+        if inner and not d.tuned:
+            decisions.insert(-1, Decision("attitude", False, "kept: it is chosen with the position gains, and no "
+                                                             "candidate of those has the position loop's margins"))
         if inner and d.tuned:
             fa = d.detail["factors"][3]
             wc = next(c[2] for c in inner if c[0] == fa)
