@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 
@@ -67,8 +68,11 @@ def tune_from_recordings(paths: list[Path], vehicle_file: Path | None = None, ga
     except (ConfigError, DiagnosisError, RecordingError) as e:
         raise TuneError(str(e).splitlines()[0]) from None
     check = _interlock_check(vehicle, rules)
-    res = tune(current, base, ident, [r.without_truth() for r in recs], targets, check=check, skipped=cal.skipped,
-               progress=lambda f, m: say(0.35 + 0.65 * f, m))
+    try:
+        res = tune(current, base, ident, [r.without_truth() for r in recs], targets, check=check,
+                   skipped=cal.skipped, progress=lambda f, m: say(0.35 + 0.65 * f, m))
+    except (ConfigError, ValueError, ArithmeticError, np.linalg.LinAlgError) as e:
+        raise TuneError(f"the design failed on the identified vehicle: {e}".splitlines()[0]) from None
     refused = check(res.proposed)
     say(0.98, "estimating the flown step responses")
     from sim.analysis.step_response import predicted_steps, step_responses

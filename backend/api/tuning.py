@@ -113,6 +113,8 @@ def step_response(name: str, figure: bool = Query(False, description="the PNG fi
                               state.session.gains).result()
     except RecordingError as e:
         raise HTTPException(422, str(e).replace(str(f), f.name)) from None
+    except (ValueError, ArithmeticError, MemoryError) as e:       # a recording the estimate cannot use
+        raise HTTPException(422, f"{f.name}: cannot estimate its step responses: {e}".splitlines()[0]) from None
     if figure:
         return Response(base64.b64decode(out["png"]), media_type="image/png")
     return {k: v for k, v in out.items() if k != "png"}
