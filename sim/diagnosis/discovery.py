@@ -106,7 +106,7 @@ class Discoverer:
         return pred, coefs
 
     def _blocks(self, c: str, v: np.ndarray, r: np.ndarray) -> np.ndarray:
-        out = np.zeros(self.cv.sel.blocks)
+        out = np.zeros(self.cv.n_blocks)
         w = self.model.weight[c][v] / self.ctx.sigma[c]
         np.add.at(out, self.cv.block[c][v], (r * w) ** 2)
         return out
