@@ -1,12 +1,12 @@
 """The one-line notice before numba compiles the simulator (a first run is otherwise silent for tens of seconds).
 
-Numba caches compiled functions next to the sources (`__pycache__/<module>.<fn>-<line>.pyXY.nbi`)
-and recompiles a module whose source is newer than its cache, so a module of the
-flight loop without an index file newer than its source will be compiled now.
+Numba caches compiled functions as `<module>.<fn>-<line>.pyXY.nbi` index files, for this package in
+`sim.NUMBA_CACHE` (a folder per digest of the package's sources: sim/__init__.py), and recompiles a
+module whose source is newer than its cache, so a module of the flight loop without an index file
+newer than its source will be compiled now.
 """
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -19,16 +19,19 @@ FLIGHT_MODULES = ["flight.py", "dynamics.py", "sensors.py", "environment.py", "r
 NOTICE = "compiling the simulator (first run only, about 40 s; later runs start in a few seconds)..."
 
 
-def _cache_dirs(src: Path) -> list[Path]:
-    dirs = [src.parent / "__pycache__"]
-    env = os.environ.get("NUMBA_CACHE_DIR")
-    if env:
-        dirs.append(Path(env))
-    return dirs
+def _cache_dir(root: Path) -> Path:
+    """Where numba caches the modules of `root`: the package's digest folder, or (another tree, e.g. a
+    test's) its own `__pycache__` folders."""
+    if root.resolve() == SIM.resolve():
+        import sim
+        if sim.NUMBA_CACHE is not None:
+            return sim.NUMBA_CACHE
+    return root
 
 
 def modules_to_compile(root: Path | None = None) -> list[Path]:
     root = root or SIM
+    cache = _cache_dir(root)
     out = []
     for rel in FLIGHT_MODULES:
         src = root / rel
@@ -38,14 +41,7 @@ def modules_to_compile(root: Path | None = None) -> list[Path]:
             stamp = src.stat().st_mtime
         except OSError:
             continue
-        fresh = False
-        for d in _cache_dirs(src):
-            pattern = f"{src.stem}.*.nbi"
-            files = d.rglob(pattern) if d != src.parent / "__pycache__" else d.glob(pattern)
-            if any(f.stat().st_mtime >= stamp for f in files):
-                fresh = True
-                break
-        if not fresh:
+        if not any(f.stat().st_mtime >= stamp for f in cache.rglob(f"{src.stem}.*.nbi")):
             out.append(src)
     return out
 

@@ -68,6 +68,30 @@ async function api(method, path, body, opts = {}) {
   return data;
 }
 
+// a recording's CSV or MCAP: the downloads need the operator token, which a plain link cannot send
+async function download(a) {
+  const status = "recordings-status";
+  let r;
+  try { r = await fetch(a.getAttribute("href"), { headers: headers(false) }); }
+  catch (e) { say(status, "the server does not answer (is qball serve running?)", false); return; }
+  if (!r.ok) {
+    let data = null;
+    try { data = await r.json(); } catch (e) { /* not JSON */ }
+    say(status, "download: " + describeError(data, r.status), false);
+    return;
+  }
+  const disp = r.headers.get("Content-Disposition") || "";
+  const m = disp.match(/filename="?([^";]+)"?/);
+  const url = URL.createObjectURL(await r.blob());
+  const tmp = document.createElement("a");
+  tmp.href = url;
+  tmp.download = m ? m[1] : a.getAttribute("href").split("/").filter(Boolean).pop();
+  document.body.appendChild(tmp);
+  tmp.click();
+  tmp.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 60000);
+}
+
 function say(id, text, ok = true) {
   const el = $(id);
   el.textContent = text;
@@ -727,6 +751,7 @@ async function refreshRecordings() {
     tr.innerHTML = `<td><span class="name">${r.name}</span>${r.recording_now ? ' <span class="badge">recording</span>' : ""}</td>` +
       `<td>${fmtBytes(r.bytes)}${r.compressed ? " gz" : ""}</td>` +
       `<td><a href="/api/recordings/${enc}" download>CSV</a> · <a href="/api/recordings/${enc}/mcap" download>MCAP</a></td>`;
+    for (const a of tr.querySelectorAll("a[download]")) a.onclick = (ev) => { ev.preventDefault(); download(a); };
     if (!r.recording_now) {
       tr.querySelector(".name").onclick = () => showRecording(r.name);
       const b = document.createElement("button");

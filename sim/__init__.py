@@ -5,6 +5,64 @@ of atomic ones (`plain_refcounts`), before numba builds its runtime.
 """
 
 
+import hashlib
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parent
+
+
+def source_digest(root: Path = PACKAGE) -> str:
+    """A digest of every Python source of the package (paths and contents), 16 hex digits.
+
+    numba invalidates a cached function only when its own file changes, never when a global it
+    compiled in from another module does: a cached `sim/control/mixer.py` kept the old `sim/layout.py`
+    indices after a parameter slot was added there, read past the parameter vector and corrupted the
+    heap.  The compiled code is therefore cached per digest of the whole package (`numba_cache_dir`).
+    """
+    h = hashlib.blake2b(digest_size=8)
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def _writable(d: Path) -> bool:
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=d):
+            return True
+    except OSError:
+        return False
+
+
+def numba_cache_dir() -> Path | None:
+    """The folder numba caches this package's compiled code in: `sim/__pycache__/numba/<digest>`
+    (under `$QBALL_NUMBA_CACHE` if set, else `~/.cache/qball/numba` when the package folder is read-only);
+    the folders of other digests beside it are removed.  None: no writable folder (numba then compiles
+    every run)."""
+    digest = source_digest()
+    bases = [Path(os.environ["QBALL_NUMBA_CACHE"])] if os.environ.get("QBALL_NUMBA_CACHE") else []
+    bases += [PACKAGE / "__pycache__" / "numba", Path.home() / ".cache" / "qball" / "numba"]
+    for base in bases:
+        if _writable(base / digest):
+            for old in base.iterdir():
+                if old.is_dir() and old.name != digest and len(old.name) == len(digest):
+                    shutil.rmtree(old, ignore_errors=True)
+            return base / digest
+    return None
+
+
+def use_numba_cache_dir() -> Path | None:
+    """Point numba's cache at `numba_cache_dir()` (numba reads `config.CACHE_DIR` when it caches)."""
+    from numba.core import config
+    d = numba_cache_dir()
+    config.CACHE_DIR = str(d) if d is not None else ""
+    return d
+
+
 def _counting_inc_dec(module, op, ordering):
     """numba's `nrt_atomic_add/sub` without the lock, returning the NEW count as the atomic one does.
 
@@ -53,3 +111,4 @@ def plain_refcounts() -> bool:
     return bool(nrtdynmod._disable_atomicity) and nrtdynmod._define_atomic_inc_dec is _counting_inc_dec
 
 plain_refcounts()
+NUMBA_CACHE = use_numba_cache_dir()
