@@ -122,7 +122,7 @@ def test_discovered_terms_of_the_vehicle_file_are_flown_and_modelled():
     Rm = rotmat_from_quat(*x[L.Q0:L.Q3 + 1])
     F, tau = af.thrust(x[None, L.V1:L.V1 + 4]), af.torque(x[None, L.V1:L.V1 + 4])
     f, wd = rigid_body(F, tau, Rm[None], x[None, L.VX:L.VZ + 1], x[None, L.P:L.R + 1], v.mass_kg, qq.inertia_kgm2, af,
-                       (0.0, 0.0), (0.0, 0.0), (0.0, 0.0), 1.0, (qq.rate_damp, qq.flap_damp, qq.tv_drag, qq.vel_drag_b))
+                       (0.0, 0.0), (0.0, 0.0), (0.0, 0.0), 1.0, aero=(qq.rate_damp, qq.flap_damp, qq.tv_drag, qq.vel_drag_b))
     f_sim = Rm.T @ (xd[L.VX:L.VZ + 1] + np.array([0.0, 0.0, v.gravity_m_s2]))
     np.testing.assert_allclose(f[0], f_sim, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(wd[0], xd[L.P:L.R + 1], rtol=1e-10, atol=1e-10)

@@ -25,7 +25,7 @@ import yaml
 
 from sim.config import CONFIG_DIR, SimConfig, apply_overrides, read_vehicle_yaml
 from sim.diagnosis.fitting import levenberg_marquardt
-from sim.diagnosis.discovery import calibration_discovery, merge_discoveries, with_terms
+from sim.diagnosis.discovery import DRAG_FAMILIES, calibration_discovery, merge_discoveries, with_terms
 from sim.diagnosis.pipeline import GROUPS, Context, load_vehicle_config
 from sim.diagnosis.settings import DiagnosisSettings, load_settings
 from sim.diagnosis.signals import DiagnosisError
@@ -258,7 +258,8 @@ def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None =
     if st.discovery.enabled:
         # physics the vocabulary lacks, found on the nominal residual before the joint fit can bend the vocabulary
         # around it (a damping moment would otherwise make the motors "faster"); flown in the model from here on
-        first = calibration_discovery(ctxs, ctxs[0].vocab.nominal, st.discovery, outside_only=True)
+        first = calibration_discovery(ctxs, ctxs[0].vocab.nominal, st.discovery, outside_only=True,
+                                      without=DRAG_FAMILIES if "body_drag" in effects else ())
         if first["terms"]:
             cfg = with_terms(cfg, first["terms"], "discovered terms")
             ctxs = _contexts(recs, names, cfg, st, say)

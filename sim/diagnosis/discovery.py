@@ -30,7 +30,7 @@ import numpy as np
 from sklearn.linear_model import LinearRegression, OrthogonalMatchingPursuitCV
 
 from sim.diagnosis.effects import PHYSICS
-from sim.diagnosis.features import AXIS_WORD, Library, Reading, build_library, candidates, reading_of
+from sim.diagnosis.features import AXIS_WORD, Library, Reading, build_library, candidates, family, reading_of
 from sim.diagnosis.selection import _consistency_z, _paired_z
 from sim.diagnosis.settings import Discovery
 
@@ -339,10 +339,30 @@ def outside_vocabulary(entry: dict) -> bool:
     return all(not t.get("vocabulary", False) for t in entry["terms"])
 
 
+# forces along the body velocity: with a near-constant thrust (a hover, a slow flight) the same force as the
+# vocabulary's body_drag, so not searched for before a calibration that fits body_drag itself
+DRAG_FAMILIES = ("vel_b", "thrust_total*vel_b")
+
+
+# a vocabulary effect -> the term families that are its own physics in other words
+SAME_PHYSICS = {"body_drag": DRAG_FAMILIES}
+
+
+def _same_physics(effect: str, fits: dict[str, SignalFit]) -> bool:
+    """Every term of `fits` reads as `effect`'s own physics (SAME_PHYSICS)."""
+    fams = SAME_PHYSICS.get(effect, ())
+    return bool(fits) and all(family(f_, c)[0] in fams for c, fit in fits.items() for f_ in fit.features)
+
+
 def precedence_wins(disc_fits: dict[str, SignalFit], without_blocks: dict[str, np.ndarray],
-                    final_blocks: dict[str, np.ndarray], n_terms: int, n_params: int, weak: bool, st: Discovery,
+                    final_blocks: dict[str, np.ndarray], weak: bool, st: Discovery,
                     tie_fraction: float) -> tuple[bool, str]:
     """Do discovered terms (fitted with a finding removed) beat the finding on all its signals?
+
+    The vocabulary's finding stands unless it is weak (on a search bound or implausible: then terms that
+    explain its signals at least as well win) or the terms are better by `precedence_z` standard errors; a
+    plausible finding is not given up for a tie (a hover's body drag and a thrust x velocity term are the
+    same force there, and the vocabulary's name is the one the lab knows).
 
     disc_fits: the terms per signal; without_blocks / final_blocks: per signal of the finding, the held-out
     block SSE without the finding (no terms) and with it.
@@ -355,8 +375,6 @@ def precedence_wins(disc_fits: dict[str, SignalFit], without_blocks: dict[str, n
         return False, ""
     if weak:
         return True, "the finding sits on a search bound or outside its plausible range"
-    if n_terms <= n_params:
-        return True, f"{n_terms} term(s) explain its signals at least as well as its {n_params} parameter(s)"
     z = _paired_z(b, a)
     if z >= st.precedence_z:
         return True, f"the terms explain its signals better (z = {z:.1f})"
@@ -528,9 +546,10 @@ def discover(ctx, names: list[str], final_cv, st: Discovery, tie_fraction: float
                     del fits[c]
         cur_blocks = {c: D._blocks(c, D._rows(c), held_cur[c][D._rows(c)]) for c in own}
         wo_blocks = {c: D._blocks(c, D._rows(c), held_wo[c][D._rows(c)]) for c in own}
-        n_terms = sum(len(f.features) for f in fits.values())
-        wins, why = precedence_wins(fits, wo_blocks, cur_blocks, n_terms, len(vb[e].params),
-                                    _weak(vb, final_cv.theta, e), st, tie_fraction)
+        weak = _weak(vb, final_cv.theta, e)
+        if not weak and _same_physics(e, fits):
+            continue                  # the same force in other words: a plausible finding keeps its name
+        wins, why = precedence_wins(fits, wo_blocks, cur_blocks, weak, st, tie_fraction)
         if wins:
             removed.append(e)
             held_cur = held_wo
@@ -617,21 +636,25 @@ def with_terms(cfg, terms: list[dict], source: str = "discovered"):
     return apply_overrides(cfg, {"vehicle": {"discovered": old + terms}}, source)
 
 
-def outside_features(lib: Library, signals) -> set[str]:
-    """The library's features whose reading (on some signal) is no vocabulary effect's, without the lag operators."""
+def outside_features(lib: Library, signals, without=()) -> set[str]:
+    """The library's features whose reading (on some signal) is no vocabulary effect's, without the lag operators
+    and the feature families `without`."""
     return {n for n in lib.names if "jerk" not in n and any(
-        (rd := reading_of(n, c)) is not None and not rd.vocabulary for c in signals)}
+        (rd := reading_of(n, c)) is not None and not rd.vocabulary and family(n, c)[0] not in without
+        for c in signals)}
 
 
-def calibration_discovery(ctxs: list, theta: np.ndarray, st: Discovery, outside_only: bool = False) -> dict:
+def calibration_discovery(ctxs: list, theta: np.ndarray, st: Discovery, outside_only: bool = False,
+                          without=()) -> dict:
     """Discovery on each calibration flight's residual at the calibrated parameters; a term found on at least
     half of the flights (same signal and feature) goes into the vehicle file with the flights' mean coefficient,
-    a sensor lag found so into the sensors file (`qball calibrate`)."""
+    a sensor lag found so into the sensors file (`qball calibrate`).  outside_only: only features no vocabulary
+    effect reads, less the families `without`."""
     per_flight, found, lags = [], {}, {"gyro": [], "accel": []}
     for ctx in ctxs:
         held = ctx.heldout([theta] * len(ctx.cv.train))
         D = Discoverer(ctx, st, theta)
-        entries, unnamed = D.entries(D.run(held, allowed=outside_features(D.lib, D.signals) if outside_only else None))
+        entries, unnamed = D.entries(D.run(held, allowed=outside_features(D.lib, D.signals, without) if outside_only else None))
         per_flight.append([{k: v for k, v in e.items() if k != "plot"} for e in entries])
         for t in flyable_terms(entries):
             found.setdefault((t["signal"], t["feature"]), []).append(t)

@@ -67,7 +67,7 @@ def ground_effect_factor(z: np.ndarray, radius_m: float, rotor_h: float) -> np.n
 
 
 def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w: np.ndarray, mass: float,
-               J, airframe: Airframe, cg, drag, wind, vz_scale: float = 1.0, drag_height_m: float = 0.0,
+               J, airframe: Airframe, cg, drag, wind, vz_scale: float = 1.0, *, drag_height_m: float = 0.0,
                aero=None):
     """Body specific force (n, 3), m/s^2, and angular acceleration (n, 3), rad/s^2 (model.md + diagnosis.md).
 
@@ -335,7 +335,7 @@ class Model:
     def _rigid_body(self, q: Quantities, F, tau, R, vel):
         return rigid_body(F, tau, R, vel, self.p_gyro - q.gyro_bias_rad_s, q.mass_kg, q.inertia_kgm2,
                           self.airframe, q.cg_xy_m, (q.drag_xy, q.drag_z), q.force_xy_n, q.mocap_scale,
-                          self.drag_height_m, (q.rate_damp, q.flap_damp, q.tv_drag, q.vel_drag_b))
+                          drag_height_m=self.drag_height_m, aero=(q.rate_damp, q.flap_damp, q.tv_drag, q.vel_drag_b))
 
     def physics(self, theta: np.ndarray) -> dict[str, np.ndarray]:
         q = self.vocab.quantities(theta)
