@@ -55,7 +55,7 @@ def arm(req: ArmRequest, request: Request, state: ServerState = Depends(get_stat
     it, and the vehicle is left as it was.  A refused arm leaves nothing armed: take-off is refused until
     an arm succeeds (the operator meant this mission, not the one armed before)."""
     try:
-        out = _arm(req, state)
+        out = _arm(req, request, state)
     except HTTPException as e:
         state.session.arm_refused = f"{e.status_code}: {str(e.detail)[:200]}"
         raise
@@ -63,7 +63,7 @@ def arm(req: ArmRequest, request: Request, state: ServerState = Depends(get_stat
     return out
 
 
-def _arm(req: ArmRequest, state: ServerState) -> dict:
+def _arm(req: ArmRequest, request: Request, state: ServerState) -> dict:
     try:
         data = state.missions.load(req.mission)
     except (FileNotFoundError, ValueError):
