@@ -1,6 +1,6 @@
 """Simulator speed: simulated seconds per wall second, and vehicle-steps per second.
 
-    python bench/bench_sim.py [--seconds 60] [--no-rotorpy] [--baseline REV]
+    python bench/bench_sim.py [--seconds 60] [--no-rotorpy] [--baseline REV] [--c-steps N] [--c-only]
 
 Measures, in one run: the open-loop 6DOF (RK4 and Euler), the closed loop with
 sensors and the full flight software (compiled loop, and the per-tick path the
@@ -11,6 +11,12 @@ against real time.  With --baseline REV (a git revision, e.g. HEAD~1) the
 closed loop of that revision's source (exported with `git archive`) and of this
 tree are measured alike, each in a fresh process with an empty numba cache:
 the cold-start compile time and the steps/s, side by side, with their ratio.
+First of all, one RK4 plant step against a C reference of the same maths
+(bench/rk4_ref.c, built with the system compiler at -O3 and called through
+ctypes; skipped with a message where no compiler exists): the two are checked
+to agree on hover, tilted, spinning and all-aero states, then N steps are timed
+in a loop inside each language, best of 5, and the ratio numba / C printed
+(--c-only: that and nothing else).
 Timings are wall clock: nothing here is asserted.
 """
 from __future__ import annotations
@@ -24,13 +30,15 @@ import time
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
 
 from sim import layout as L  # noqa: E402
 from sim.config import load_sim_config  # noqa: E402
-from sim.dynamics import simulate, step_batch  # noqa: E402
+from sim.dynamics import simulate, step_batch, step_ws  # noqa: E402
 from sim.flight import Flight  # noqa: E402
 from sim.guidance.waypoints import Waypoint  # noqa: E402
 from sim.vehicle import initial_state, vehicle_params  # noqa: E402
@@ -55,6 +63,49 @@ def open_loop(seconds, method):
     U = np.tile([0.0787, 0.0785, 0.0786, 0.0786], (n, 1))
     simulate(x.copy(), U[:10], np.zeros(3), p, DT, method)     # compile
     return n / best_of(lambda: simulate(x.copy(), U, np.zeros(3), p, DT, method))
+
+
+@njit(cache=False, error_model="numpy")
+def _numba_run(x, u, f_ext, p, dt, n_steps, ws):
+    """n_steps RK4 steps with the inputs held: the timing loop, inside numba (the C side: rk4_run)."""
+    for _ in range(n_steps):
+        step_ws(x, u, f_ext, p, dt, L.RK4, ws)
+
+
+def rk4_against_c(n_steps: int, repeats: int = 5) -> None:
+    """One RK4 plant step, numba against the C reference, on the same arrays, side by side in this process."""
+    import rk4_ref
+    ref = rk4_ref.build()
+    if ref is None:
+        print(f"RK4 step against C: skipped ({rk4_ref.build.reason})")
+        print()
+        return
+    p = vehicle_params(load_sim_config())
+    worst = max(rk4_ref.max_relative_difference(ref, x, u, f, pp, DT, 200) for _, x, u, f, pp in rk4_ref.cases(p))
+    print(f"RK4 step against C (bench/rk4_ref.c, {' '.join(rk4_ref.CFLAGS)}): "
+          f"{len(rk4_ref.cases(p))} cases x 200 steps agree to {worst:.1e} relative")
+    if not worst <= 1e-12:
+        print("  the C reference is not the same maths as sim/dynamics.py: no timing")
+        print()
+        return
+    _, xa, ua, fa, pa = rk4_ref.cases(p)[3]                              # every aero term on, with wind
+    xa = xa.copy()
+    xa[L.Z] = 1000.0                                                    # far above the floor
+    runs = [("this vehicle, hover", initial_state(p, position=(0, 0, 1000.0), motors=0.0286),
+             np.array([0.0787, 0.0785, 0.0786, 0.0786, 0, 0, 0, 0]), np.zeros(3), p),
+            ("every aero term and battery sag on, wind", xa, ua, fa, pa)]
+    ws = np.empty((5, L.NX))
+    _numba_run(runs[0][1].copy(), runs[0][2], runs[0][3], p, DT, 10, ws)   # compile
+    print(f"  {n_steps} steps in a loop in each language, best of {repeats}")
+    print(f"  {'state':42s} {'numba ns/step':>14s} {'C ns/step':>10s} {'numba / C':>10s}  final states")
+    for name, x0, u, f, pp in runs:
+        xn, xc = x0.copy(), x0.copy()
+        t_n = best_of(lambda: _numba_run(xn, u, f, pp, DT, n_steps, ws), repeats)
+        t_c = best_of(lambda: ref.run(xc, u, f, pp, DT, n_steps), repeats)
+        same = "bit-identical" if np.array_equal(xn, xc) else f"differ by {np.max(np.abs(xn - xc)):.1e}"
+        print(f"  {name:42s} {t_n / n_steps * 1e9:14.1f} {t_c / n_steps * 1e9:10.1f} {t_n / t_c:10.2f}  {same}")
+    print("  (target: numba / C <= 2)")
+    print()
 
 
 def closed_loop(seconds):
@@ -160,7 +211,12 @@ def main():
     ap.add_argument("--no-rotorpy", action="store_true")
     ap.add_argument("--baseline", default=None, metavar="REV",
                     help="also time the closed loop of this git revision (e.g. HEAD~1) against this tree")
+    ap.add_argument("--c-steps", type=int, default=1_000_000, help="RK4 steps per timing of numba against C")
+    ap.add_argument("--c-only", action="store_true", help="only the RK4 step against the C reference")
     a = ap.parse_args()
+    rk4_against_c(a.c_steps)
+    if a.c_only:
+        return
     if a.baseline:
         against_baseline(a.baseline, a.seconds)
     rt = 1.0 / DT   # steps per second of real time
