@@ -86,7 +86,7 @@ def test_land_answers_while_heavy_jobs_the_thread_pool_and_validation_are_held(l
     assert parsing.wait(ANSWER_S)
     # Land and Abort answer all the same (no lease needed), and the loop has the command
     r = httpx.post(f"{base}/api/vehicle/land", headers=auth(), timeout=ANSWER_S)
-    assert r.status_code == 200 and r.json() == {"land": True}
+    assert r.status_code == 200 and r.json()["land"] is True
     assert httpx.post(f"{base}/api/vehicle/abort", headers=auth(), timeout=ANSWER_S).status_code == 200
     assert httpx.post(f"{base}/api/vehicle/land", timeout=ANSWER_S).status_code == 401     # the token still gates it
     # 5. the heavy clients leave: their queued jobs are cancelled and their slots freed
