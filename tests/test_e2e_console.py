@@ -217,7 +217,9 @@ def test_recordings_browser_plots_a_flight_and_exports_mcap(page, server):
     expect(page.locator("#rec-detail .rec-summary")).to_contain_text("mission e2e_scenario1")
     assert page.locator("#rec-charts .chart").count() == 6
     head = row.locator("a", has_text="MCAP").get_attribute("href")
-    magic = page.evaluate("async (u) => { const b = new Uint8Array(await (await fetch(u)).arrayBuffer()); return Array.from(b.slice(0, 8)); }", head)
+    # the export needs the operator token: fetched with the console's own headers, as its download link does
+    magic = page.evaluate("async (u) => { const b = new Uint8Array(await (await fetch(u, { headers: headers(false) }))"
+                          ".arrayBuffer()); return Array.from(b.slice(0, 8)); }", head)
     assert bytes(magic) == b"\x89MCAP0\r\n"
     page.reload()                                                       # the chosen flight is shown again
     expect(page.locator("#rec-title")).to_contain_text("e2e_scenario1", timeout=60000)
