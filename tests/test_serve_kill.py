@@ -22,21 +22,27 @@ def free_port():
         return s.getsockname()[1]
 
 
-def test_kill_9_loses_at_most_one_second(tmp_path):
+def _serve(data_dir, wait_s: float):
+    """`qball serve` as a subprocess on a free port; (process, base URL) once /health answers, or after wait_s."""
     port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "backend.cli", "serve", "--no-view", "--port", str(port),
-                             "--data-dir", str(tmp_path), "--token", TOKEN],
+                             "--data-dir", str(data_dir), "--token", TOKEN],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    base = f"http://127.0.0.1:{port}"
+    end = time.monotonic() + wait_s
+    while time.monotonic() < end:
+        try:
+            if httpx.get(base + "/health", timeout=1).status_code == 200:
+                break
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.2)
+    return proc, base
+
+
+def test_kill_9_loses_at_most_one_second(tmp_path):
+    proc, base = _serve(tmp_path, 60)
     try:
-        base = f"http://127.0.0.1:{port}"
-        end = time.monotonic() + 60
-        while time.monotonic() < end:
-            try:
-                if httpx.get(base + "/health", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.2)
         h = {"Authorization": f"Bearer {TOKEN}"}
         h["X-Control-Lease"] = httpx.post(base + "/api/control/acquire", json={"operator": "k"}, headers=h).json()["lease"]
         name = httpx.post(base + "/api/vehicle/arm", json={"mission": "hover"}, headers=h).json()["recording"]
@@ -104,21 +110,9 @@ def test_no_worker_outlives_the_server(tmp_path, sig):
 
     (tmp_path / "recordings").mkdir()
     write_recording(tmp_path / "recordings" / "20240101-000000_hover.csv", flight())
-    port = free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "backend.cli", "serve", "--no-view", "--port", str(port),
-                             "--data-dir", str(tmp_path), "--token", TOKEN],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc, base = _serve(tmp_path, 120)
     family: list[int] = []
     try:
-        base = f"http://127.0.0.1:{port}"
-        end = time.monotonic() + 120
-        while time.monotonic() < end:
-            try:
-                if httpx.get(base + "/health", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.2)
         h = {"Authorization": f"Bearer {TOKEN}"}
         assert httpx.get(base + "/api/dop/map", params={"n": 10}, timeout=120).status_code == 200     # a pool worker
         h["X-Control-Lease"] = httpx.post(base + "/api/control/acquire", json={"operator": "k"}, headers=h).json()["lease"]
