@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fastapi import Depends, FastAPI, Query, Request
+from fastapi import FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
@@ -11,7 +11,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
 from backend.api import console, docs, fleet, missions, params, recordings, system, telemetry, vehicle
-from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
+from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, StateDep
 from backend.guard import Guard
 from backend.lanes import ClientGone
 from backend.state import ServerState
@@ -41,12 +41,12 @@ def create_app(state: ServerState) -> FastAPI:
         app.include_router(mod.router)
 
     @app.get("/api/history", tags=["telemetry"], dependencies=[VEHICLE], responses=VEHICLE_RESPONSES)
-    def history(seconds: float = Query(20.0, gt=0, le=30), st: ServerState = Depends(get_state)):
+    def history(st: StateDep,seconds: float = Query(20.0, gt=0, le=30)):
         """Recent telemetry (50 Hz) for charts."""
         return telemetry.history_json(st.session, seconds)
 
     @app.get("/api/config", tags=["system"])
-    def client_config(request: Request, st: ServerState = Depends(get_state)):
+    def client_config(request: Request, st: StateDep):
         """What the console needs to know: the 3D view's port (the one it really runs on), the flyable zone, ..."""
         return {"viser_port": st.view.port if st.view else None, "flyable_zone": st.settings.flyable_zone.model_dump(),
                 "telemetry_rate_hz": st.settings.telemetry_rate_hz, "vehicle": st.session.kind,

@@ -26,11 +26,11 @@ def test_block_count_follows_the_flights_length():
 def test_a_sixty_second_hover_names_what_a_fifteen_second_one_does(effect):
     from backend.campaign.flights import flight_spec, nominal_config
     from sim.diagnosis import diagnose
-    from sim.fleet import fly_fleet
+    from sim.flightspec import fly_specs
     for duration in (15, 60):
         spec = flight_spec({"group": effect, "vehicle": "", "mission": "hover", "duration_s": duration,
                             f"effect_size.{effect}": 1.0, "seed": 1}, record=True)
-        rec = fly_fleet([spec])[0]["recording"].without_truth()
+        rec = fly_specs([spec])[0]["recording"].without_truth()
         res = diagnose(rec, nominal_config(""))
         assert effect in [f["effect"] for f in res["findings"]], (duration, res["selection"]["steps"][0])
         blocks = res["cross_validation"]["blocks"]

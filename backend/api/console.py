@@ -15,7 +15,7 @@ from fastapi.responses import FileResponse, JSONResponse, Response
 from pydantic import BaseModel, Field
 
 from backend import analysis, interlocks, lanes
-from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
+from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, StateDep
 from backend.api.missions import builtin_missions, mission_or_422
 from backend.api.recordings import recording_path
 from backend.security import AUTH_RESPONSES, require_token
@@ -45,7 +45,7 @@ def _schema_leaves(schema: dict, defs: dict, prefix: str = ""):
 
 
 @router.get("/api/gains/meta")
-def gains_meta(state: ServerState = Depends(get_state)):
+def gains_meta(state: StateDep):
     """Every gain field: its loop group, unit, hard bounds (what PATCH /api/params accepts), slider range, and
     where it lives: `editable` at the station, or `onboard` (a link vehicle whose layout does not carry it)."""
     from backend.api.params import onboard_gains
@@ -142,7 +142,7 @@ def _stable_slider_tops(fields: list[dict], state: ServerState) -> None:
 
 # ---------------------------------------------------------------- mission progress and the map
 @router.get("/api/mission/overview")
-def mission_overview(state: ServerState = Depends(get_state)):
+def mission_overview(state: StateDep):
     """The armed mission for the map and the progress line: waypoints, obstacles, the plan path, plan time."""
     s = state.session
     name = s.mission_name
@@ -182,8 +182,7 @@ HEAVY = {**AUTH_RESPONSES, 503: {"description": "as many heavy requests as the s
 @router.get("/api/recordings/{name}/plot", dependencies=[Depends(require_token)],
             responses={404: {"description": "no such recording"}, 409: {"description": "still being written"},
                        422: {"description": "not a readable recording"}, **HEAVY})
-async def recording_plot(request: Request, name: str, points: int = Query(1500, ge=50, le=MAX_PLOT_POINTS),
-                         state: ServerState = Depends(get_state)):
+async def recording_plot(request: Request, name: str, state: StateDep, points: int = Query(1500, ge=50, le=MAX_PLOT_POINTS)):
     """A recording decimated for plotting: the signals of the console's charts, metadata and a summary.
 
     Read in a worker process (a long flight is seconds of parsing): never beside the control loop; a heavy
@@ -210,8 +209,7 @@ async def recording_plot(request: Request, name: str, points: int = Query(1500, 
 @router.get("/api/recordings/{name}/mcap", response_class=FileResponse, dependencies=[Depends(require_token)],
             responses={404: {"description": "no such recording"}, 422: {"description": "not a readable recording"},
                        **HEAVY})
-async def recording_mcap(request: Request, name: str, rate_hz: float | None = Query(None, gt=0, le=1000),
-                         state: ServerState = Depends(get_state)):
+async def recording_mcap(request: Request, name: str, state: StateDep, rate_hz: float | None = Query(None, gt=0, le=1000)):
     """The recording as MCAP (Foxglove): pose, transform, commands, PWM and battery as typed messages.
 
     Converted in a worker process (backend/analysis.py), then streamed from its file; a heavy request
@@ -248,7 +246,7 @@ PLAN_FILE_SCHEMA = {"type": "object", "required": ["fileType", "mission"], "prop
                                                    {"type": "number"}]}}}}}}}}
 @router.get("/api/missions/{name}/plan", responses={404: {"description": "no such mission"},
                                                      422: {"description": "the mission does not map to a plan"}})
-def mission_plan(name: str, frame: Literal["ned", "enu"] = "ned", state: ServerState = Depends(get_state)):
+def mission_plan(name: str, state: StateDep, frame: Literal["ned", "enu"] = "ned"):
     """A stored waypoint mission as a QGroundControl .plan (local NED or ENU frame)."""
     from backend.formats.qgc_plan import FRAME_LOCAL_ENU, FRAME_LOCAL_NED, PlanError, mission_to_plan
 
@@ -269,13 +267,12 @@ def mission_plan(name: str, frame: Literal["ned", "enu"] = "ned", state: ServerS
                         422: {"description": "the plan does not map: the error names the item and the field"},
                         503: {"description": "the data folder cannot be written"},
                         507: {"description": "the data folder is full"}})
-async def import_plan(request: Request, name: str = Query(..., min_length=1, max_length=100,
+async def import_plan(request: Request, state: StateDep, name: str = Query(..., min_length=1, max_length=100,
                                                            description="name of the mission to store"),
                       duration_s: float | None = Query(None, gt=0, le=3600),
                       origin: str | None = Query(None, max_length=100, description=(
                           "the lab's origin 'LAT,LON[,ALT_M]' (degrees, m above sea level): needed to read a "
-                          "plan in a global (latitude, longitude) frame")),
-                      state: ServerState = Depends(get_state)):
+                          "plan in a global (latitude, longitude) frame"))):
     """Store a QGroundControl .plan as a waypoint mission, with the lab's rules applied.
 
     The answer names each item that was dropped (DO_* commands: camera, speed) in `dropped`, and says how the
@@ -326,14 +323,14 @@ def _view_state(state: ServerState) -> dict:
 
 
 @router.get("/api/view")
-def view_mode(state: ServerState = Depends(get_state)):
+def view_mode(state: StateDep):
     """The 3D view's mode and the rate its scene is sent at; `clients`: browsers showing it now."""
     return _view_state(state)
 
 
 @router.post("/api/view", dependencies=[Depends(require_token)],
              responses={**AUTH_RESPONSES, 409: {"description": "the 3D view is not running (qball serve --no-view)"}})
-def set_view_mode(req: ViewMode, state: ServerState = Depends(get_state)):
+def set_view_mode(req: ViewMode, state: StateDep):
     """Choose the 3D view's rate.  One scene serves every console, so the rate is the one chosen last.  It
     changes only the picture, so no lease is needed; the token is, since the rate costs the station CPU."""
     if state.view is None:
@@ -343,7 +340,7 @@ def set_view_mode(req: ViewMode, state: ServerState = Depends(get_state)):
 
 
 @router.get("/api/console/config")
-def console_config(state: ServerState = Depends(get_state)):
+def console_config(state: StateDep):
     """Thresholds of the console's health lights (configs/console/health.yaml) in the vehicle's units."""
     from backend.interlocks import battery_levels
     h = yaml.safe_load((CONFIG_DIR / "console" / "health.yaml").read_text())

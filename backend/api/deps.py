@@ -2,8 +2,11 @@
 
 `get_state` is the one place a route's vehicle is chosen: `?vehicle=NAME` (GET /api/fleet lists them) makes
 `state.session` and `state.sim` that vehicle's, the first when absent.  A router whose routes act on a
-vehicle adds `VEHICLE` to its dependencies, which documents the parameter and its 404.
+vehicle adds `VEHICLE` to its dependencies, which documents the parameter and its 404.  Routes take the
+state as `state: StateDep` (the `Annotated` alias below), never `Depends(get_state)` again.
 """
+from typing import Annotated
+
 from fastapi import Depends, HTTPException, Query, WebSocket, WebSocketException, status
 from starlette.requests import HTTPConnection
 
@@ -33,3 +36,6 @@ async def vehicle_query(vehicle: str | None = Query(None, min_length=1, max_leng
 
 
 VEHICLE = Depends(vehicle_query)
+
+#: A route's station state, scoped to its `?vehicle=`: `def route(state: StateDep)`.
+StateDep = Annotated[ServerState, Depends(get_state)]

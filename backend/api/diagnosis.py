@@ -29,7 +29,7 @@ from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse
 
 from backend import analysis
-from backend.api.deps import get_state
+from backend.api.deps import StateDep
 from backend.guard import STREAMED_BODY_BYTES
 from backend.security import AUTH_RESPONSES, require_token
 from backend.state import ServerState
@@ -176,9 +176,8 @@ async def _receive_upload(request: Request, state: ServerState, filename: str | 
 
 @router.post("", status_code=202, openapi_extra=UPLOAD_DOC, responses=RESPONSES,
              dependencies=[Depends(require_token)])
-async def start(request: Request, recording: str | None = Query(None, description="a stored recording's name"),
-                filename: str | None = Query(None, max_length=255, description="an upload's file name, shown with its job"),
-                state: ServerState = Depends(get_state)):
+async def start(request: Request, state: StateDep, recording: str | None = Query(None, description="a stored recording's name"),
+                filename: str | None = Query(None, max_length=255, description="an upload's file name, shown with its job")):
     """Diagnose a recording: send it as the body (CSV, or gzip-compressed CSV), or name a stored one."""
     jobs = _jobs(state)
     _admission(state).admit(jobs)
@@ -201,13 +200,13 @@ async def start(request: Request, recording: str | None = Query(None, descriptio
 
 
 @router.get("")
-def list_jobs(state: ServerState = Depends(get_state)):
+def list_jobs(state: StateDep):
     """Every job kept (the last MAX_JOBS_KEPT), oldest first, each with its own status; results left out."""
     return [{**j.public(), "result": None} for j in sorted(list(_jobs(state).values()), key=lambda j: j.started)]
 
 
 @router.get("/{job_id}", responses={404: {"description": "no such job"}})
-def status(job_id: str, state: ServerState = Depends(get_state)):
+def status(job_id: str, state: StateDep):
     """Progress (0..1) and, when done, the diagnosis JSON (diagnosis.md keys)."""
     job = _jobs(state).get(job_id)
     if job is None:
@@ -217,7 +216,7 @@ def status(job_id: str, state: ServerState = Depends(get_state)):
 
 @router.delete("/{job_id}", dependencies=[Depends(require_token)],
                responses={**AUTH_RESPONSES, 404: {"description": "no such job"}})
-def cancel(job_id: str, state: ServerState = Depends(get_state)):
+def cancel(job_id: str, state: StateDep):
     """Cancel a job: a queued one never starts, a running one stops at its next progress step."""
     job = _jobs(state).get(job_id)
     if job is None:
@@ -231,7 +230,7 @@ def cancel(job_id: str, state: ServerState = Depends(get_state)):
 
 
 @router.get("/{job_id}/report", response_class=HTMLResponse, responses={404: {"description": "no report (yet)"}})
-def report(job_id: str, state: ServerState = Depends(get_state)):
+def report(job_id: str, state: StateDep):
     job = _jobs(state).get(job_id)
     if job is None or job.report_html is None:
         raise HTTPException(404, f"no report for job '{job_id[:40]}' (yet)")

@@ -1,17 +1,16 @@
 """The station's vehicles: each one's state at a glance and the separation between them."""
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends
+from fastapi import APIRouter
 
-from backend.api.deps import get_state
+from backend.api.deps import StateDep
 from backend.fleet import position_of
-from backend.state import ServerState
 
 router = APIRouter(prefix="/api/fleet", tags=["fleet"])
 
 
 @router.get("")
-def fleet(state: ServerState = Depends(get_state)):
+def fleet(state: StateDep):
     """Every vehicle (the names `?vehicle=` takes) with its state, mission and measured position in W (m),
     and, with two or more, the separation of each pair: now, the minimum since their flights began, the
     contact distance (the two cage radii) and the armed mission's planned minimum."""

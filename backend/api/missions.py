@@ -12,7 +12,7 @@ import json
 from fastapi import APIRouter, Depends, HTTPException, Path as PathParam, Request
 
 from backend import lanes
-from backend.api.deps import get_state
+from backend.api.deps import StateDep
 from backend.guard import MAX_BODY_BYTES, too_deep
 from backend.security import AUTH_RESPONSES, require_token
 from backend.state import ServerState
@@ -167,7 +167,7 @@ def builtin_missions() -> set[str]:
 @router.post("", dependencies=[Depends(require_token)], openapi_extra=UPLOAD_DOC, status_code=201,
              responses={**AUTH_RESPONSES, 409: {"description": "a built-in mission has that name"},
                         **REFUSALS, **STORAGE_RESPONSES})
-async def upload(request: Request, state: ServerState = Depends(get_state)):
+async def upload(request: Request, state: StateDep):
     """Store a mission (waypoints with height, heading, wait time; or an IDVD goal with obstacles)."""
     m = await read_mission(request, state)
     if m.name in builtin_missions():
@@ -181,7 +181,7 @@ async def upload(request: Request, state: ServerState = Depends(get_state)):
 
 
 @router.get("")
-def list_missions(state: ServerState = Depends(get_state)):
+def list_missions(state: StateDep):
     out = []
     builtin = builtin_missions()
     for name in state.missions.names():
@@ -197,8 +197,7 @@ def list_missions(state: ServerState = Depends(get_state)):
 
 @router.get("/{name:path}", responses={404: {"description": "no such mission"},
                                        422: {"description": "not a valid mission name"}})
-def get_mission(name: str = PathParam(..., description="a stored mission's name", pattern=NAME_RE.pattern),
-                state: ServerState = Depends(get_state)):
+def get_mission(state: StateDep,name: str = PathParam(..., description="a stored mission's name", pattern=NAME_RE.pattern)):
     try:
         check_name(name, "mission")
     except ValueError as e:

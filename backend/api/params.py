@@ -21,7 +21,7 @@ from fastapi import APIRouter, Body, Depends, HTTPException, Path as PathParam, 
 from pydantic import ValidationError
 
 from backend import interlocks
-from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
+from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, StateDep
 from backend.security import CONTROL_RESPONSES, require_control
 from backend.state import ServerState
 from backend.store import NAME_RE, StoreFull, check_name
@@ -110,7 +110,7 @@ def _preset_name(name: str) -> str:
 
 
 @router.get("")
-def get_params(state: ServerState = Depends(get_state)):
+def get_params(state: StateDep):
     """The gains and limits in force (configs/gains/default.yaml layout, units in its comments)."""
     return state.session.gains.model_dump()
 
@@ -140,8 +140,7 @@ PATCH_DOC = {"requestBody": {"required": True, "content": {"application/json": {
 
 @router.patch("", dependencies=[Depends(require_control)], responses={**CONTROL_RESPONSES, **REFUSED},
               openapi_extra=PATCH_DOC)
-def patch_params(request: Request, patch: dict[str, Any] = Body(...),
-                 state: ServerState = Depends(get_state)):
+def patch_params(request: Request, state: StateDep, patch: dict[str, Any] = Body(...)):
     """Change some gains; the whole new set takes effect at the next control tick, or none of it does."""
     from backend.station_log import flat_patch, log_event
     out = apply_gains_patch(state, patch).model_dump()
@@ -150,13 +149,13 @@ def patch_params(request: Request, patch: dict[str, Any] = Body(...),
 
 
 @router.get("/presets")
-def list_presets(state: ServerState = Depends(get_state)):
+def list_presets(state: StateDep):
     return state.presets.names()
 
 
 @router.post("/presets/{name:path}/load", dependencies=[Depends(require_control)],
              responses={**CONTROL_RESPONSES, 404: {"description": "no such preset"}, **REFUSED})
-def load_preset(name: str = PathParam(..., pattern=NAME_RE.pattern), state: ServerState = Depends(get_state)):
+def load_preset(state: StateDep,name: str = PathParam(..., pattern=NAME_RE.pattern)):
     """Apply a stored preset (validated like a change)."""
     _preset_name(name)
     try:
@@ -170,7 +169,7 @@ def load_preset(name: str = PathParam(..., pattern=NAME_RE.pattern), state: Serv
 
 @router.post("/presets/{name:path}", dependencies=[Depends(require_control)], status_code=201,
              responses={**CONTROL_RESPONSES, 422: {"description": "not a valid preset name"}, **STORAGE})
-def save_preset(name: str = PathParam(..., pattern=NAME_RE.pattern), state: ServerState = Depends(get_state)):
+def save_preset(state: StateDep,name: str = PathParam(..., pattern=NAME_RE.pattern)):
     """Save the gains in force as a preset."""
     _preset_name(name)
     try:

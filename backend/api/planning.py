@@ -13,7 +13,7 @@ import numpy as np
 from fastapi import APIRouter, Depends, HTTPException, Request
 
 from backend import analysis
-from backend.api.deps import get_state
+from backend.api.deps import StateDep
 from sim.config import read_yaml
 from sim.mission import MISSION_DIR
 from backend.api.missions import MISSION_SCHEMA, REFUSALS, read_mission
@@ -52,7 +52,7 @@ def _show(m, result, state: ServerState) -> dict:
 
 @router.post("", openapi_extra=PLAN_DOC, dependencies=[Depends(require_token)],
              responses={**AUTH_RESPONSES, **REFUSALS, 429: {"description": "a plan is being computed; retry"}})
-async def preview(request: Request, state: ServerState = Depends(get_state)):
+async def preview(request: Request, state: StateDep):
     """Plan an IDVD mission (JSON or YAML body): the report (cost terms, margins, feasible, why not) and the path."""
     m = await read_mission(request, state)
     if m.kind != "idvd":

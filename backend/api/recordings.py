@@ -9,7 +9,7 @@ from fastapi import APIRouter, Depends, HTTPException
 from fastapi.responses import FileResponse
 
 from backend import lanes
-from backend.api.deps import get_state
+from backend.api.deps import StateDep
 from backend.security import AUTH_RESPONSES, require_token
 from backend.archive import is_recording_name, list_recordings as _files, resolve
 from backend.state import ServerState
@@ -29,7 +29,7 @@ def recording_path(state: ServerState, name: str):
 
 
 @router.get("")
-def list_recordings(state: ServerState = Depends(get_state)):
+def list_recordings(state: StateDep):
     active = state.active_recordings()
     out = []
     for p in _files(state.recordings_dir):
@@ -45,7 +45,7 @@ def list_recordings(state: ServerState = Depends(get_state)):
 @router.get("/{name}", response_class=FileResponse, dependencies=[Depends(require_token)],
             responses={404: {"description": "no such recording"}, **AUTH_RESPONSES,
                        503: {"description": "as many heavy requests as the station serves at once: retry"}})
-async def download(name: str, state: ServerState = Depends(get_state)):
+async def download(name: str, state: StateDep):
     """The recording's file, streamed; a heavy request (backend/lanes.py: operator token, bounded in number)."""
     f = recording_path(state, name)
     gz = f.name.endswith(".gz")

@@ -8,10 +8,9 @@ from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 
 from backend import deadlines
-from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
+from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, StateDep
 from backend.security import AUTH_RESPONSES, CONTROL_RESPONSES, Lease, require_control, require_token
 from backend.state import ServerState
-from backend.station_log import log_event
 
 MAX_BEACON_BYTES = 1000
 
@@ -40,7 +39,7 @@ class Health(BaseModel):
 @router.get("/health", response_model=Health, dependencies=[VEHICLE],
             responses={**VEHICLE_RESPONSES, 503: {"model": Health, "description": "the vehicle loop is not running, or flights "
                                                              "cannot be recorded (the error says why)"}})
-def health(state: ServerState = Depends(get_state)):
+def health(state: StateDep):
     s = state.session
     storage = s.probe_storage()
     # every vehicle's loop counts, so a stopped second vehicle is not hidden behind the first's "ok"
@@ -86,7 +85,7 @@ def _link_safety(sessions) -> tuple[dict, list[str], list[str]]:
 
 
 @router.get("/api/status", dependencies=[VEHICLE], responses=VEHICLE_RESPONSES)
-def status(state: ServerState = Depends(get_state)):
+def status(state: StateDep):
     """Latest telemetry, loop timing, mission, recording and who holds control."""
     s = state.session
     return {"telemetry": s.snapshot(), "loop": s.timing.stats(), "mission": s.mission_name,
@@ -107,8 +106,7 @@ class LeaseOut(BaseModel):
 
 @router.post("/api/control/acquire", response_model=LeaseOut, dependencies=[Depends(require_token)],
              responses={**AUTH_RESPONSES, 409: {"description": "another operator holds control"}})
-def acquire(req: AcquireRequest, request: Request, x_control_lease: str | None = Header(None),
-            state: ServerState = Depends(get_state)):
+def acquire(req: AcquireRequest, request: Request, state: StateDep, x_control_lease: str | None = Header(None)):
     """Take control (one operator at a time), or renew it by sending the lease as `X-Control-Lease`.
 
     Send the lease with every command.  A name alone never gets the holder's lease back."""
@@ -120,7 +118,7 @@ def acquire(req: AcquireRequest, request: Request, x_control_lease: str | None =
 
 
 @router.post("/api/control/heartbeat", response_model=LeaseOut, responses=CONTROL_RESPONSES)
-def heartbeat(lease: Lease = Depends(require_control), state: ServerState = Depends(get_state)):
+def heartbeat(state: StateDep,lease: Lease = Depends(require_control)):
     """Keep the lease alive (the console sends this while it is open); 409 once it has lapsed or been taken.
 
     Unlike acquire, a heartbeat never hands out a new lease: a console that lost control is told so."""
@@ -128,7 +126,7 @@ def heartbeat(lease: Lease = Depends(require_control), state: ServerState = Depe
 
 
 @router.post("/api/control/release", dependencies=[Depends(require_token)], responses=AUTH_RESPONSES)
-def release(x_control_lease: str | None = Header(None), state: ServerState = Depends(get_state)):
+def release(state: StateDep,x_control_lease: str | None = Header(None)):
     """Give control back (only the holder's lease releases it)."""
     return {"released": _release(state, x_control_lease, "released control")}
 
@@ -144,7 +142,7 @@ def _release(state: ServerState, lease_id: str | None, words: str) -> bool:
 @router.post("/api/control/release-beacon", responses={**AUTH_RESPONSES, 413: {"description": "body too large"}},
              openapi_extra={"requestBody": {"required": True, "content": {"text/plain": {"schema": {
                  "type": "string", "example": '{"token": "TOKEN", "lease": "LEASE"}'}}}}})
-async def release_beacon(request: Request, state: ServerState = Depends(get_state)):
+async def release_beacon(request: Request, state: StateDep):
     """Give control back from a closing page: `navigator.sendBeacon` sends no headers, so the body (JSON, as
     text) carries `{"token": ..., "lease": ...}`; the token is checked as the header's is, and only the
     holder's lease releases.  The console sends it on `pagehide`."""

@@ -5,9 +5,9 @@ import asyncio
 import math
 
 import numpy as np
-from fastapi import APIRouter, Depends, Query, WebSocket, WebSocketDisconnect
+from fastapi import APIRouter, Query, WebSocket, WebSocketDisconnect
 
-from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
+from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, StateDep
 from backend.station_log import recent_json
 
 from backend.broadcast import hub_for
@@ -20,7 +20,7 @@ HISTORY_FIELDS = ["t", "mocap_x", "mocap_y", "mocap_z", "cmd_x", "cmd_y", "cmd_z
 
 
 @router.websocket("/ws/telemetry")
-async def telemetry(ws: WebSocket, state=Depends(get_state)):
+async def telemetry(ws: WebSocket, state: StateDep):
     """`?vehicle=NAME` streams that vehicle's telemetry (default the first)."""
     await ws.accept()
     try:
@@ -42,15 +42,14 @@ def history_json(session, seconds: float) -> dict:
 
 
 @router.get("/api/events")
-def events(after: int = Query(0, ge=0, description="only the messages numbered above this"),
-           state=Depends(get_state)):
+def events(state: StateDep,after: int = Query(0, ge=0, description="only the messages numbered above this")):
     """The station's message log, every vehicle's, oldest first: who did what (`operator`; null for what the
     vehicle or the station did on its own), numbered (`seq`), so a console asks for what it has not seen."""
     return {"events": state.events.since(after)}
 
 
 @router.get("/api/telemetry/recent", dependencies=[VEHICLE], responses=VEHICLE_RESPONSES)
-def recent(seconds: float = Query(300.0, gt=0, le=3600), state=Depends(get_state)):
+def recent(state: StateDep,seconds: float = Query(300.0, gt=0, le=3600)):
     """The last minutes of this vehicle's telemetry kept by the station (`console.history_s` at
     `console.history_rate_hz`), as columns: a reloaded console restores its charts and ground track."""
     c = state.settings.console

@@ -20,7 +20,7 @@ from backend.api.diagnosis import MAX_JOBS_KEPT, READ_BUDGET, Admission, Job
 from backend.api.recordings import recording_path
 from backend.security import AUTH_RESPONSES, require_token
 from backend.state import ServerState
-from backend.api.deps import get_state
+from backend.api.deps import StateDep
 from sim.recording import RecordingError
 
 router = APIRouter(tags=["tuning"])
@@ -47,8 +47,7 @@ def _admission(state: ServerState) -> Admission:
 
 
 @router.post("/api/tune", status_code=202, responses=RESPONSES, dependencies=[Depends(require_token)])
-def start(recording: str = Query(..., max_length=255, description="a stored recording's name"),
-          state: ServerState = Depends(get_state)):
+def start(state: StateDep,recording: str = Query(..., max_length=255, description="a stored recording's name")):
     """Tune from a stored flight: identify the vehicle, design the loops, predict; the proposal is not applied."""
     path = recording_path(state, recording)
     if path.name in state.active_recordings():
@@ -75,14 +74,14 @@ def _job(state: ServerState, job_id: str) -> TuneJob:
 
 
 @router.get("/api/tune/{job_id}", responses={404: {"description": "no such job"}})
-def status(job_id: str, state: ServerState = Depends(get_state)):
+def status(job_id: str, state: StateDep):
     """The job's progress, then its proposal (report and gains) or its error."""
     return _job(state, job_id).public()
 
 
 @router.get("/api/tune/{job_id}/steps.png", responses={404: {"description": "no such job or not done"}},
             response_class=Response)
-def steps_png(job_id: str, state: ServerState = Depends(get_state)):
+def steps_png(job_id: str, state: StateDep):
     """The flown step responses against the current and the proposed gains' predictions."""
     job = _job(state, job_id)
     if not job.result or "steps_png" not in job.result:
@@ -91,7 +90,7 @@ def steps_png(job_id: str, state: ServerState = Depends(get_state)):
 
 
 @router.delete("/api/tune/{job_id}", dependencies=[Depends(require_token)], responses=RESPONSES)
-def cancel(job_id: str, state: ServerState = Depends(get_state)):
+def cancel(job_id: str, state: StateDep):
     job = _job(state, job_id)
     if job.channel is not None:
         job.channel.cancel()
@@ -101,8 +100,7 @@ def cancel(job_id: str, state: ServerState = Depends(get_state)):
 @router.get("/api/recordings/{name}/step_response", responses={404: {"description": "no such recording"},
                                                                409: {"description": "still being written"},
                                                                422: {"description": "not a readable recording"}})
-def step_response(name: str, figure: bool = Query(False, description="the PNG figure instead of the JSON"),
-                  state: ServerState = Depends(get_state)):
+def step_response(name: str, state: StateDep, figure: bool = Query(False, description="the PNG figure instead of the JSON")):
     """Per axis, the closed-loop step and frequency response estimated from the set point and the measured
     motion (sim/analysis/step_response.py), with the design's prediction for the gains in force.  In a worker."""
     f = recording_path(state, name)

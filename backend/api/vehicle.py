@@ -15,7 +15,7 @@ from fastapi import APIRouter, Depends, HTTPException, Request, Response
 from pydantic import BaseModel, Field
 
 from backend import interlocks, lanes
-from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, get_state
+from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, StateDep
 from backend.security import AUTH_RESPONSES, CONTROL_RESPONSES, require_control, require_token
 from backend.session import StorageError
 from backend.station_log import log_event
@@ -48,7 +48,7 @@ class GuidanceRequest(BaseModel):
                                                      "are onboard gains its link layout does not carry"},
                                 422: {"description": "the mission breaks a rule"},
                                 504: {"description": "the vehicle did not confirm the mission's gains"}, **STORAGE})
-def arm(req: ArmRequest, request: Request, state: ServerState = Depends(get_state)):
+def arm(req: ArmRequest, request: Request, state: StateDep):
     """Put a fresh vehicle on the floor with this mission loaded; a new recording starts.
 
     The recordings folder is checked first: when it cannot take the flight the answer is 507/503 naming
@@ -117,7 +117,7 @@ def _arm_idvd(m, state: ServerState) -> dict:
 
 @router.post("/takeoff", responses={**STORAGE, 409: {"description": "not armed: no mission, the last arm was "
                                                                    "refused, or the last flight has ended"}})
-def takeoff(request: Request, state: ServerState = Depends(get_state)):
+def takeoff(request: Request, state: StateDep):
     """Raise the throttle: the state machine takes off (after its 3 s initialise) and flies the mission."""
     s = state.session
     if s.mission_name is None:
@@ -140,7 +140,7 @@ def takeoff(request: Request, state: ServerState = Depends(get_state)):
 
 
 @router.post("/start", responses=STORAGE)
-def start(request: Request, state: ServerState = Depends(get_state)):
+def start(request: Request, state: StateDep):
     """Same as take-off: the state machine flies the waypoints once airborne."""
     return takeoff(request, state)
 
@@ -152,7 +152,7 @@ def _on_ground_armed(state: ServerState) -> bool:
 
 
 @safety_router.post("/land")
-async def land(request: Request, response: Response, state: ServerState = Depends(get_state)):
+async def land(request: Request, response: Response, state: StateDep):
     """Land where the vehicle is (operator token; no lease needed).  A vehicle still on the ground is
     disarmed instead: `disarmed` is true, its recording closes and no mission is armed.
 
@@ -172,7 +172,7 @@ async def land(request: Request, response: Response, state: ServerState = Depend
 
 
 @safety_router.post("/abort")
-async def abort(request: Request, response: Response, state: ServerState = Depends(get_state)):
+async def abort(request: Request, response: Response, state: StateDep):
     """Motors off now (operator token; no lease needed; on the safety lane, as Land)."""
     await lanes.safety(response, state.session.set_input, "abort", 1)
     log_event(state, f"{state.vehicle_name}: abort, motors off", request, "warn")
@@ -180,7 +180,7 @@ async def abort(request: Request, response: Response, state: ServerState = Depen
 
 
 @safety_router.post("/disarm", responses={409: {"description": "the vehicle is flying: land or abort first"}})
-def disarm(request: Request, state: ServerState = Depends(get_state)):
+def disarm(request: Request, state: StateDep):
     """Disarm a vehicle on the ground (operator token; no lease needed, like Land: it only makes the vehicle
     safer): the throttle down, its recording closed, no mission armed (Arm again to fly)."""
     if interlocks.flight_state(state.session) not in interlocks.ON_GROUND:
@@ -191,7 +191,7 @@ def disarm(request: Request, state: ServerState = Depends(get_state)):
 
 
 @router.post("/guidance", responses={409: {"description": "no reference for that source"}})
-def guidance(req: GuidanceRequest, request: Request, state: ServerState = Depends(get_state)):
+def guidance(req: GuidanceRequest, request: Request, state: StateDep):
     """Switch the guidance source; the trajectory only while one is being fed."""
     interlocks.check_guidance(req.source, state.session)
     state.session.set_input("guidance", req.source)

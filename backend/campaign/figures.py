@@ -16,7 +16,7 @@ import numpy as np
 
 from backend.campaign.spec import is_number
 
-METRICS = ("max_cross_track_error_m", "max_tilt_deg", "final_speed_m_s", "energy_used_j")   # fly_fleet keys
+METRICS = ("max_cross_track_error_m", "max_tilt_deg", "final_speed_m_s", "energy_used_j")   # fly_specs keys
 WILSON_Z = 1.96
 DETECT_SHARE = 0.8         # "named reliably": in at least this share of the flights (7 of 8)
 MAX_INPUT_PANELS = 9

@@ -1,13 +1,13 @@
 """What a worker does with a campaign's flights: build each one's FlightSpec from its inputs, fly, diagnose.
 
 `flight_spec(inputs)` is the one place that turns a flight's inputs (spec.py) into what flies: a
-`sim.fleet.FlightSpec` with the mission (its length set), the simulator config with the effects and
+`sim.flightspec.FlightSpec` with the mission (its length set), the simulator config with the effects and
 `sim.` overrides applied, the `gains.` overrides, the seed and the battery's state of charge.  The driver
 calls it once per flight before anything flies, so a bad value is refused up front with the field named;
-the workers call it again and fly the specs with `sim.fleet.fly_fleet` (a chunk of fly-only flights is one
+the workers call it again and fly the specs with `sim.flightspec.fly_specs` (a chunk of fly-only flights is one
 fleet stepped together; a diagnosed flight keeps its full-rate recording).
 
-Results are flat rows (one per flight): the inputs, the fleet's metrics (`fly_fleet`'s keys; the
+Results are flat rows (one per flight): the inputs, the lockstep batch's metrics (`fly_specs`'s keys; the
 airframe's name as `airframe`), and for `fly_and_diagnose` the diagnosis' verdict and findings
 (sim/diagnosis/pipeline.py against the vehicle file's nominal model).  A flight that fails becomes a row
 with `error`, never a lost batch.
@@ -20,7 +20,7 @@ from functools import lru_cache
 
 from sim.config import ConfigError, SimConfig, apply_overrides, merge_patch
 from sim.effects import REGISTRY
-from sim.fleet import FlightSpec, fly_fleet
+from sim.flightspec import FlightSpec, fly_specs
 from sim.mission import WaypointMission
 
 FULL_RATE = 1          # record_every of a flight to diagnose: every log row
@@ -122,7 +122,7 @@ def flight_spec(inputs: dict, record: bool = False) -> FlightSpec:
     sim = _patched(sim, sim_patch, group, "sim")
     from sim.control.gains import gains_for
 
-    _patched(gains_for(sim.vehicle), gains_patch, group, "gains")        # checked here, applied by the fleet
+    _patched(gains_for(sim.vehicle), gains_patch, group, "gains")        # checked here, applied by the lockstep batch
     soc = 1.0
     if battery is not None:
         b = sim.battery
@@ -154,14 +154,14 @@ def diagnosis_columns(result: dict) -> dict:
 
 
 def metric_columns(m: dict) -> dict:
-    """fly_fleet's metrics as table columns: the inputs keep their names, the airframe is `airframe`."""
+    """fly_specs's metrics as table columns: the inputs keep their names, the airframe is `airframe`."""
     out = {k: v for k, v in m.items() if k not in ("mission", "seed", "vehicle", "recording", "duration_s")}
     out["airframe"] = m.get("vehicle")
     return out
 
 
 def run_flights(flights: list[dict], action: str) -> list[dict]:
-    """Worker task: fly the flights as one fleet (and diagnose each); one row per flight, in order."""
+    """Worker task: fly the flights as one lockstep batch (and diagnose each); one row per flight, in order."""
     diagnose_them = action == "fly_and_diagnose"
     rows = [dict(f) for f in flights]
     specs, flying = [], []
@@ -179,14 +179,14 @@ def run_flights(flights: list[dict], action: str) -> list[dict]:
         return rows
     t0 = time.perf_counter()
     try:
-        results = fly_fleet(specs)
+        results = fly_specs(specs)
     except Exception as e:  # noqa: BLE001
         for row in flying:
             row["error"] = _one_line(e)
         return rows
     wall = (time.perf_counter() - t0) / len(specs)
     for row, m in zip(flying, results):
-        row["fly_wall_s"] = wall                # the fleet's time shared out
+        row["fly_wall_s"] = wall                # the lockstep batch's time shared out
         row.update(metric_columns(m))
         row.setdefault("duration_s", m["duration_s"])
         if diagnose_them:

@@ -1,8 +1,8 @@
-"""Many closed-loop flights at once: what a campaign worker calls (`fly_fleet`).
+"""Many closed-loop flights at once: what a campaign worker calls (`fly_specs`).
 
 A `FlightSpec` names one flight: the waypoint mission, the vehicle, gains and
 effect overrides, sensor-noise scale, wind, battery state of charge and seed.
-`fly_fleet` flies a list of them and returns one metrics dict per flight; it is
+`fly_specs` flies a list of them and returns one metrics dict per flight; it is
 pure (no files written, nothing printed) so a Dask task can call it as is.
 """
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Any
 
 from pydantic import Field, field_validator
 
-from sim.batch import Fleet
+from sim.lockstep import Lockstep
 from sim.config import SimConfig, apply_overrides, load_sim_config, merge_patch
 from sim.control.gains import GainsConfig, gains_for
 from sim.effects import REGISTRY
@@ -24,8 +24,8 @@ from sim.scenario import mission_flight, recording_meta
 from sim.schema import Strict
 
 
-FLEET_MAX_VEHICLES = 1000      # vehicles stacked in one fleet: a few MB of arrays, and the benchmark's largest N
-FLEET_MAX_LOG_ROWS = 250_000   # kept log rows per fleet (about 130 MB): some 20 full-rate 60 s recordings
+LOCKSTEP_MAX_VEHICLES = 1000      # vehicles stacked in one lockstep batch: a few MB of arrays, and the benchmark's largest N
+LOCKSTEP_MAX_LOG_ROWS = 250_000   # kept log rows per lockstep batch (about 130 MB): some 20 full-rate 60 s recordings
 
 
 class WindSpec(Strict):
@@ -66,7 +66,7 @@ class FlightSpec(Strict):
         return v
 
 
-def fly_fleet(specs: list[FlightSpec], duration_s: float | None = None) -> list[dict]:
+def fly_specs(specs: list[FlightSpec], duration_s: float | None = None) -> list[dict]:
     """Fly every spec (closed loop: sensors, flight software, plant) and return one metrics dict per spec, in order.
 
     duration_s: simulated seconds per flight; None flies each mission's own `duration_s`.  A flight
@@ -93,7 +93,7 @@ def fly_fleet(specs: list[FlightSpec], duration_s: float | None = None) -> list[
     resolved = [resolve(s, cache) for s in specs]
     fsm = load_fsm_config()
     out: list[dict | None] = [None] * len(specs)
-    for idx in _fleets(specs, resolved, duration_s):
+    for idx in _lockstep_groups(specs, resolved, duration_s):
         flights, n_ticks, events = [], [], []
         for i in idx:
             mission, sim, gains = resolved[i]
@@ -102,15 +102,15 @@ def fly_fleet(specs: list[FlightSpec], duration_s: float | None = None) -> list[
             flights.append(f)
             n_ticks.append(sum(n for n, _ in phases))
             events.append([(sum(n for n, _ in phases[:k]), "throttle", thr) for k, (_, thr) in enumerate(phases)])
-        fleet = Fleet(flights, n_ticks, events, [resolved[i][0].ground_path() for i in idx],
+        batch = Lockstep(flights, n_ticks, events, [resolved[i][0].ground_path() for i in idx],
                       [specs[i].record_every for i in idx])
-        fleet.run()
+        batch.run()
         for j, i in enumerate(idx):
             mission, sim, gains = resolved[i]
             m = {"mission": mission.name, "seed": specs[i].seed, "vehicle": sim.vehicle.name,
-                 "duration_s": n_ticks[j] * float(fleet.dt[j]), **fleet.metrics(j)}
+                 "duration_s": n_ticks[j] * float(batch.dt[j]), **batch.metrics(j)}
             if specs[i].record_every:
-                m["recording"] = Recording.from_array(fleet.columns, fleet.log(j),
+                m["recording"] = Recording.from_array(batch.columns, batch.log(j),
                                                       recording_meta(mission, sim, gains, specs[i].seed))
             out[i] = m
     return out
@@ -120,9 +120,9 @@ def _duration(mission: WaypointMission, duration_s: float | None) -> float:
     return duration_s if duration_s is not None else mission.duration_s
 
 
-def _fleets(specs, resolved, duration_s) -> list[list[int]]:
-    """The specs' indices split into fleets: one rotor count each (the stacked arrays share their shapes),
-    at most FLEET_MAX_VEHICLES vehicles and FLEET_MAX_LOG_ROWS kept log rows (bounded memory)."""
+def _lockstep_groups(specs, resolved, duration_s) -> list[list[int]]:
+    """The specs' indices split into lockstep groups: one rotor count each (the stacked arrays share their shapes),
+    at most LOCKSTEP_MAX_VEHICLES vehicles and LOCKSTEP_MAX_LOG_ROWS kept log rows (bounded memory)."""
     out: list[list[int]] = []
     by_rotors: dict[int, list[int]] = {}
     for i, (_, sim, _) in enumerate(resolved):
@@ -134,7 +134,7 @@ def _fleets(specs, resolved, duration_s) -> list[list[int]]:
             mission, sim, _ = resolved[i]
             k = specs[i].record_every
             r = math.ceil(_duration(mission, duration_s) / sim.settings.dt_s / k) if k else 0
-            if cur and (len(cur) >= FLEET_MAX_VEHICLES or rows + r > FLEET_MAX_LOG_ROWS):
+            if cur and (len(cur) >= LOCKSTEP_MAX_VEHICLES or rows + r > LOCKSTEP_MAX_LOG_ROWS):
                 out.append(cur)
                 cur, rows = [], 0
             cur.append(i)

@@ -1,13 +1,13 @@
-"""Closed-loop fleet throughput: vehicle-steps per second at N = 1, 10, 100, 1000 against one Flight.
+"""Closed-loop lockstep throughput: vehicle-steps per second at N = 1, 10, 100, 1000 against one Flight.
 
-    NUMBA_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python bench/bench_fleet.py [--seconds 10] [--sizes 1,10,100,1000]
+    NUMBA_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python bench/bench_lockstep.py [--seconds 10] [--sizes 1,10,100,1000]
 
 Every vehicle flies the hover mission's take-off and hover with sensors, noise and the full flight software
-(`sim/batch.py` `Fleet`: exactly `sim.flight.tick` per vehicle, in one compiled call); each vehicle has its
-own seed, and every fourth a weak rotor and wind, so the fleet is not N copies of one flight.  The baseline
+(`sim/lockstep.py` `Lockstep`: exactly `sim.flight.tick` per vehicle, in one compiled call); each vehicle has its
+own seed, and every fourth a weak rotor and wind, so the lockstep batch is not N copies of one flight.  The baseline
 is the single-vehicle compiled loop (`Flight.run`, one log row per tick) in the same run; for scale, also
 flights flown one at a time as `qball sim` flies them (`fly_mission`: take-off included, recording and
-`mission_metrics`), what a campaign would do without the fleet, and both loops again in a child process
+`mission_metrics`), what a campaign would do without the lockstep batch, and both loops again in a child process
 with numba's atomic reference counts (what sim/__init__.py turns off).  Compile time is
 measured apart (a fresh process with an empty numba cache).  Rates are best of --repeats; both wall clock
 and this thread's CPU time are printed (the machine is shared: CPU time is what the code costs, wall clock
@@ -24,7 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from sim.fleet import FlightSpec, resolve  # noqa: E402
+from sim.flightspec import FlightSpec, resolve  # noqa: E402
 from sim.mission import FLY_THROTTLE  # noqa: E402
 from sim.scenario import mission_flight  # noqa: E402
 
@@ -45,20 +45,20 @@ def _timed(fn) -> tuple[float, float]:
     return time.perf_counter() - w0, time.thread_time() - c0
 
 
-def fleet_rate(n: int, seconds: float, repeats: int) -> tuple[float, float]:
-    """Best (wall, cpu) vehicle-steps/s of a fleet of n flying `seconds` after take-off."""
-    from sim.batch import Fleet
+def lockstep_rate(n: int, seconds: float, repeats: int) -> tuple[float, float]:
+    """Best (wall, cpu) vehicle-steps/s of a lockstep batch of n flying `seconds` after take-off."""
+    from sim.lockstep import Lockstep
     configs = _configs(n)
     best_w = best_c = 0.0
     for _ in range(repeats):
         flights = [mission_flight(m, s, g, seed) for m, s, g, seed in configs]
         dt = flights[0].dt
         ticks = int(round((TAKEOFF_S + seconds) / dt))
-        fleet = Fleet(flights, [ticks] * n, [[(0, "throttle", FLY_THROTTLE)]] * n)
-        fleet.run(int(round(TAKEOFF_S / dt)))     # take off and settle: not timed
-        before = fleet.steps
-        wall, cpu = _timed(fleet.run)
-        steps = fleet.steps - before
+        batch = Lockstep(flights, [ticks] * n, [[(0, "throttle", FLY_THROTTLE)]] * n)
+        batch.run(int(round(TAKEOFF_S / dt)))     # take off and settle: not timed
+        before = batch.steps
+        wall, cpu = _timed(batch.run)
+        steps = batch.steps - before
         best_w, best_c = max(best_w, steps / wall), max(best_c, steps / cpu)
     return best_w, best_c
 
@@ -78,7 +78,7 @@ def single_rate(seconds: float, repeats: int) -> tuple[float, float]:
 
 def per_flight_rate(n: int, seconds: float) -> tuple[float, float]:
     """(wall, cpu) vehicle-steps/s of n flights flown one after the other the way `qball sim` does
-    (sim/scenario.py fly_mission: recording kept, then mission_metrics): a campaign's loop without the fleet."""
+    (sim/scenario.py fly_mission: recording kept, then mission_metrics): a campaign's loop without the lockstep batch."""
     from sim.scenario import fly_mission
     configs = _configs(n)
     dt = configs[0][1].settings.dt_s
@@ -92,21 +92,21 @@ def per_flight_rate(n: int, seconds: float) -> tuple[float, float]:
 _COLD_WORKER = r"""
 import json, sys, time
 sys.path.insert(0, sys.argv[1])
-from sim.batch import Fleet
-from sim.fleet import FlightSpec, resolve
+from sim.lockstep import Lockstep
+from sim.flightspec import FlightSpec, resolve
 from sim.scenario import mission_flight
 config = resolve(FlightSpec(mission="hover"))
 t0 = time.perf_counter()
 mission_flight(*config).run(0.005)
 t1 = time.perf_counter()
-Fleet([mission_flight(*config)], [1]).run(1)
+Lockstep([mission_flight(*config)], [1]).run(1)
 t2 = time.perf_counter()
-print(json.dumps({"single": t1 - t0, "fleet": t2 - t1}))
+print(json.dumps({"single": t1 - t0, "lockstep": t2 - t1}))
 """
 
 
 def compile_times() -> dict:
-    """Cold compile seconds of Flight.run (tick and its callees) and then of Fleet.run (on top), in a fresh
+    """Cold compile seconds of Flight.run (tick and its callees) and then of Lockstep.run (on top), in a fresh
     process with an empty numba cache."""
     import json
     import subprocess
@@ -118,7 +118,7 @@ def compile_times() -> dict:
 
 
 def atomic_rates(seconds: float, repeats: int, n: int) -> dict:
-    """Single and fleet cpu rates in a child process that keeps numba's atomic reference counts."""
+    """Single and lockstep batch cpu rates in a child process that keeps numba's atomic reference counts."""
     import json
     import subprocess
     out = subprocess.run([sys.executable, __file__, "--rates-only", "--seconds", str(seconds), "--repeats",
@@ -139,7 +139,7 @@ def main():
     if a.rates_only:
         import json
         print(json.dumps({"single": single_rate(a.seconds, a.repeats)[1],
-                          "fleet": fleet_rate(sizes[-1], a.seconds, max(1, a.repeats - 1))[1]}))
+                          "lockstep": lockstep_rate(sizes[-1], a.seconds, max(1, a.repeats - 1))[1]}))
         return
     print(f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', '(unset: all cores)')}  "
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', '(unset)')}  "
@@ -147,19 +147,19 @@ def main():
     if not a.no_compile:
         c = compile_times()
         print(f"cold compile (fresh process, empty numba cache): Flight.run {c['single']:.1f} s, "
-              f"then Fleet.run {c['fleet']:.1f} s more")
+              f"then Lockstep.run {c["lockstep"]:.1f} s more")
     base_w, base_c = single_rate(a.seconds, a.repeats)
     print(f"{'case':40s} {'wall steps/s':>14s} {'cpu steps/s':>14s} {'x single (cpu)':>15s}")
     print(f"{'single Flight.run (baseline)':40s} {base_w:14.0f} {base_c:14.0f} {1.0:15.2f}")
     w, c = per_flight_rate(10, a.seconds)
     print(f"{'10 x fly_mission (recording + metrics)':40s} {w:14.0f} {c:14.0f} {c / base_c:15.2f}")
     for n in sizes:
-        w, c = fleet_rate(n, a.seconds, a.repeats if n < 1000 else max(1, a.repeats - 1))
-        print(f"{f'Fleet, N = {n}':40s} {w:14.0f} {c:14.0f} {c / base_c:15.2f}")
+        w, c = lockstep_rate(n, a.seconds, a.repeats if n < 1000 else max(1, a.repeats - 1))
+        print(f"{f'Lockstep, N = {n}':40s} {w:14.0f} {c:14.0f} {c / base_c:15.2f}")
     atomic = atomic_rates(a.seconds, a.repeats, sizes[-1])
     print(f"with numba's atomic reference counts (QBALL_NUMBA_ATOMIC_REFCOUNTS=1, sim/__init__.py), cpu steps/s: "
-          f"single {atomic['single']:.0f}, Fleet N = {sizes[-1]} {atomic['fleet']:.0f}; plain counts are "
-          f"x{base_c / atomic['single']:.2f} and x{c / atomic['fleet']:.2f}")
+          f"single {atomic['single']:.0f}, Lockstep N = {sizes[-1]} {atomic["lockstep"]:.0f}; plain counts are "
+          f"x{base_c / atomic['single']:.2f} and x{c / atomic["lockstep"]:.2f}")
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 

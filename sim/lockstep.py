@@ -1,12 +1,12 @@
-"""A fleet: many closed-loop vehicles stepped together in one compiled call.
+"""A lockstep batch: many closed-loop vehicles stepped together in one compiled call.
 
 Each vehicle is a `Flight` (its own configs, gains, effects, waypoints, seed);
-the fleet stacks the arrays of all of them into (N, ...) arrays and runs, in
+the lockstep batch stacks the arrays of all of them into (N, ...) arrays and runs, in
 compiled code, every vehicle's ticks with exactly `sim.flight.tick` on views of
 its rows.  Noise comes from each vehicle's own generator inside the loop
 (`sim.sensors.draw_noise`, the stream `Flight` draws), so vehicle i flies
 the flight it would fly alone.  Instead of keeping every log row the loop
-accumulates on-line metrics per vehicle (`FLEET_METRICS`) from the log row it
+accumulates on-line metrics per vehicle (`LOCKSTEP_METRICS`) from the log row it
 has just written, and keeps a decimated log only for the vehicles asked.  A
 vehicle that has landed or aborted and rests on the floor stops: nothing of it
 changes but time and the idle drain of its battery, and it costs no more ticks.
@@ -32,7 +32,7 @@ _R22 = TICK_WS["rot"] + 8        # cos of the tilt: R[2, 2] of the tick's body-t
 
 # per-vehicle on-line metrics (compiled accumulators); cross-track as sim/scenario.py mission_metrics computes it:
 # from the first row with the vehicle hovering at a waypoint (all rows if it never does), while flying (state <= 4)
-FLEET_METRICS = Layout("fleet_metrics", [
+LOCKSTEP_METRICS = Layout("lockstep_metrics", [
     ("ticks", "ticks flown"), ("stopped", "1: landed or aborted and resting on the floor"),
     ("reached", "1 once a waypoint was reached (fsm state >= 3)"),
     ("ct_max_all", "max cross-track error over every flying row, m"), ("ct_sq_all", "sum of squares, m^2"),
@@ -42,7 +42,7 @@ FLEET_METRICS = Layout("fleet_metrics", [
     ("max_height", "largest true height, m"),
     ("e0", "battery energy drawn at the start, J"),
 ])
-FLEET_METRICS.export(globals(), prefix="_", size_name="_NMET")
+LOCKSTEP_METRICS.export(globals(), prefix="_", size_name="_NMET")
 
 @njit(cache=True, error_model="numpy")
 def _cross_track(px, py, path, n):
@@ -60,7 +60,7 @@ def _cross_track(px, py, path, n):
 
 @njit(cache=True, error_model="numpy")
 def _accumulate(st, wp, t, cos_tilt, px, py, z0, acc, arrival, path, npath):
-    """Fold the tick just run into the vehicle's metrics (FLEET_METRICS) and waypoint arrival times.
+    """Fold the tick just run into the vehicle's metrics (LOCKSTEP_METRICS) and waypoint arrival times.
 
     The values its log row would hold (scalars: cheaper to pass than the arrays): the state machine's
     state and waypoint after it, its time t, the cosine of the true tilt at its start, the motion-capture
@@ -98,7 +98,7 @@ def _resting(x):
 
 
 @njit(cache=True, error_model="numpy")
-def run_fleet(plant, sensor, world, fsw, nwp, gens, dt, method, n_ticks, events, n_events, next_event,
+def run_lockstep(plant, sensor, world, fsw, nwp, gens, dt, method, n_ticks, events, n_events, next_event,
               paths, n_path, acc, arrival, log_every, log_slot, logs, log_n, no_row, noise, n_run):
     """Up to n_run more ticks of every vehicle that has not finished (n_ticks) or stopped (resting).
 
@@ -107,7 +107,7 @@ def run_fleet(plant, sensor, world, fsw, nwp, gens, dt, method, n_ticks, events,
     waypoints.  gens: each vehicle's noise generator.  events (N, E, 3): operator inputs as rows
     (tick, input slot, value), applied before that tick, n_events[i] of them, next_event[i] the next one.
     paths (N, K, 2) / n_path: the commanded ground path of the cross-track metric (n_path < 2: none).
-    acc (N, FLEET_METRICS), arrival (N, max waypoints): the metrics.  log_every[i] > 0 keeps every k-th log
+    acc (N, LOCKSTEP_METRICS), arrival (N, max waypoints): the metrics.  log_every[i] > 0 keeps every k-th log
     row of vehicle i in logs[log_slot[i]] (log_n rows so far); the other ticks write none (no_row, empty).
     noise (B, NNOISE): scratch for a block of noise rows.
     """
@@ -159,7 +159,7 @@ def _stack(arrays: list[np.ndarray]) -> np.ndarray:
     return out
 
 
-class Fleet:
+class Lockstep:
     """N vehicles (each a fresh, unflown `Flight`) flown together; see the module doc.
 
     n_ticks[i]: ticks vehicle i flies at most.  events[i]: (tick, input name, value) operator inputs
@@ -170,13 +170,13 @@ class Fleet:
     def __init__(self, flights: list[Flight], n_ticks, events=None, paths=None, log_every=None):
         n = len(flights)
         if n == 0:
-            raise ValueError("a fleet needs at least one vehicle")
+            raise ValueError("a lockstep batch needs at least one vehicle")
         nrot = {f.sim.vehicle.n_rotors for f in flights}
         if len(nrot) != 1:
-            raise ValueError(f"a fleet flies one rotor count; these vehicles have {sorted(nrot)}")
+            raise ValueError(f"a lockstep batch flies one rotor count; these vehicles have {sorted(nrot)}")
         for f in flights:
             if f.t != 0.0 or len(f.noise.rows) != f.noise.i:
-                raise ValueError("a fleet starts from unflown Flights (their noise streams from the first row)")
+                raise ValueError("a lockstep batch starts from unflown Flights (their noise streams from the first row)")
         self.flights = flights
         self.n = n
         self.columns = flights[0].columns
@@ -226,7 +226,7 @@ class Fleet:
     def run(self, n_ticks: int | None = None) -> None:
         """Fly every vehicle up to n_ticks more ticks (None: to its end)."""
         n_run = int(self.n_ticks.max()) if n_ticks is None else int(n_ticks)
-        run_fleet(self.plant, self.sensor, self.world, self.fsw, self.nwp, self.gens, self.dt, self.method,
+        run_lockstep(self.plant, self.sensor, self.world, self.fsw, self.nwp, self.gens, self.dt, self.method,
                   self.n_ticks, self.events, self.n_events, self.next_event, self.paths, self.n_path,
                   self.acc, self.arrival, self.log_every, self.log_slot, self.logs, self.log_n, self._no_row,
                   self._noise, n_run)
@@ -243,7 +243,7 @@ class Fleet:
         return self.logs[self.log_slot[i], :self.log_n[i]].copy()
 
     def metrics(self, i: int) -> dict:
-        """Vehicle i's metrics so far (units in the names; see sim/fleet.py `fly_fleet` for each key)."""
+        """Vehicle i's metrics so far (units in the names; see sim/flightspec.py `fly_specs` for each key)."""
         a, x, fm = self.acc[i], self.plant[0][i], self.fsw[3][i]
         ticks = int(a[_TICKS])
         ct = a[_CT_MAX], a[_CT_SQ], a[_CT_N]
