@@ -46,11 +46,11 @@ def arm_idvd(m, state) -> dict:
     of them hover at their starts.  A station of fewer vehicles flies the mission's first plan on the
     named vehicle.
     """
-    from backend import analysis, interlocks
+    from backend import workers, interlocks
     from sim.planning.feed import ReferenceFeeder, StartTogether
 
-    # planned in a worker process (backend/analysis.py): this request's thread only waits
-    result = analysis.submit(state.settings, analysis.plan_job, m, state.sim.vehicle).result()
+    # planned in a worker process (backend/workers.py): this request's thread only waits
+    result = workers.submit(state.settings, workers.plan_job, m, state.sim.vehicle).result()
     report = result.to_dict()
     if not result.feasible:
         raise HTTPException(422, [{"loc": ["mission"], "msg": f"the plan is infeasible: {report.get('infeasible_reason')}",
@@ -74,7 +74,7 @@ def arm_idvd(m, state) -> dict:
         start = plan.problem.start[0]
         yaw = float(plan.problem.heading_rad)
         wp = [Waypoint(float(start[0]), float(start[1]), float(start[2]), yaw, float(m.hover_before_s))]
-        feeder = ReferenceFeeder(plan, s.gains.trajectory.replan, together, analysis.replanner(state.settings))
+        feeder = ReferenceFeeder(plan, s.gains.trajectory.replan, together, workers.replanner(state.settings))
         rec = s.arm(m.name, wp, feeder=feeder, start_position=(float(start[0]), float(start[1]), 0.0),
                     start_yaw_rad=yaw, land_at_end=interlocks.land_at_end(m, state.settings.interlocks))
         armed[name] = {"plan": plan.problem.name, "recording": rec}

@@ -10,7 +10,7 @@ hostile YAML parsed on the event loop held every request 141 s.  So:
   threads nothing else uses.
 - **Heavy lane.**  Recording plots, MCAP exports and CSV downloads need the operator token and pass
   `HeavyGate` (`heavy_requests_max` at once; past it a 503 that says so, with Retry-After).  Their
-  worker jobs (backend/analysis.py) are awaited (`heavy_job`), never waited for on a thread, and
+  worker jobs (backend/workers.py) are awaited (`heavy_job`), never waited for on a thread, and
   their results come encoded (a plot as JSON bytes) or as a file streamed (`HeldFileResponse`).  A
   client that leaves cancels its job: a queued one never starts; a running one (a worker cannot be
   interrupted mid-read) ends unread, keeping its slot until then, so the gate bounds the workers'
@@ -97,10 +97,10 @@ async def heavy_job(request: Request, state, fn, *args, keep: bool = False, aban
     its gate slot until it ends, so the gate bounds the workers' heavy jobs, not only the answers.
     keep: on success the slot stays taken, for the response that streams the result (HeldFileResponse).
     abandoned: called once a job whose client left is over (e.g. to remove the file it wrote)."""
-    from backend import analysis
+    from backend import workers
     gate = heavy_gate(state)
     gate.enter()
-    fut = analysis.submit(state.settings, fn, *args)
+    fut = workers.submit(state.settings, fn, *args)
     job = asyncio.wrap_future(fut)
     gone = asyncio.ensure_future(_client_gone(request))
     held = True

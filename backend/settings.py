@@ -88,7 +88,7 @@ class ServerSettings(_Strict):
     vehicles: list[VehicleSlot] = Field(default_factory=lambda: [VehicleSlot(name="qb1")], min_length=1,
                                         max_length=8, description="the simulated vehicles, in order")
     analysis_workers: int = Field(2, ge=1, le=16, description="worker processes for planning, DOP and diagnosis "
-                                                              "(backend/analysis.py)")
+                                                              "(backend/workers.py)")
     analysis_nice: int = Field(10, ge=0, le=19, description="their CPU niceness: below the control loop's process")
     loop_realtime_priority: int | None = Field(10, ge=1, le=99, description="the vehicle loops' threads run "
                                                "real-time (SCHED_FIFO) at this priority where permitted "

@@ -1,6 +1,6 @@
 """The tune service: recordings -> identified vehicle -> proposed gains and their report (CLI and console jobs).
 
-`qball tune` and the console's "Tune from this flight" job (backend/analysis.py, a worker process, never the
+`qball tune` and the console's "Tune from this flight" job (backend/workers.py, a worker process, never the
 loop's) both call `tune_from_recordings`; the design itself is sim/control/tuning.py.  Nothing here applies
 gains: the console applies what the operator picks, through the gain path of backend/api/params.py.
 """

@@ -262,8 +262,8 @@ def main():
         if emu is not None:
             emu.terminate()
             emu.wait(10)
-        from backend import analysis
-        analysis.shutdown()
+        from backend import workers
+        workers.shutdown()
 
     print(f"\n{'phase':52s} {'ticks':>7s} {'skipped':>7s} {'misses':>7s} {'miss %':>7s} {'tick p99':>9s} "
           f"{'late p99':>9s} {'late max':>9s} {'gc max':>8s} {'wd trips':>8s}")

@@ -14,7 +14,7 @@ import httpx
 import pytest
 import uvicorn
 
-from backend import analysis, lanes
+from backend import workers, lanes
 from backend.api import missions
 from backend.app import create_app
 from hostile_cases import YAML, many_errors_yaml
@@ -31,7 +31,7 @@ def live(tmp_path, monkeypatch):
     state = make_state(tmp_path)
     write_recording(state.recordings_dir / "20240101-000000_hover.csv", flight())
     held: list[cf.Future] = []
-    monkeypatch.setattr(analysis, "submit", lambda *a, **k: held.append(cf.Future()) or held[-1])  # never done
+    monkeypatch.setattr(workers, "submit", lambda *a, **k: held.append(cf.Future()) or held[-1])  # never done
     server = uvicorn.Server(uvicorn.Config(create_app(state), host="127.0.0.1", port=0, log_level="warning"))
     t = threading.Thread(target=server.run, daemon=True)
     t.start()

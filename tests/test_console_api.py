@@ -65,7 +65,7 @@ def test_mission_overview_after_arm(app):
 
 
 def test_recordings_plot_download_and_mcap_also_once_archived(app):
-    from backend.archive import compress_finished
+    from backend.compression import compress_finished
 
     s, c = app
     write_recording(s.recordings_dir / "20240101-000000_hover.csv", flight())

@@ -188,7 +188,7 @@ def test_gzip_recording_cut_short_still_reads(tmp_path):
 
 
 def test_archiver_compresses_only_finished_recordings(tmp_path):
-    from backend.archive import compress_finished, list_recordings, resolve
+    from backend.compression import compress_finished, list_recordings, resolve
 
     rec = sample_flight()
     old, active, young = (tmp_path / n for n in ("a_old.csv", "b_active.csv", "c_young.csv"))

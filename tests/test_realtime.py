@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 
-from backend import analysis
+from backend import workers
 from backend.broadcast import TelemetryHub
 from backend.recorder import BackgroundRecorder
 from backend.settings import load_settings
@@ -18,7 +18,7 @@ from server_fixtures import auth, client_for, make_state, wait_for
 
 def test_analysis_runs_in_another_process_at_a_lower_priority():
     settings = load_settings()
-    pid, nice = analysis.submit(settings, _pid_and_nice).result(timeout=120)
+    pid, nice = workers.submit(settings, _pid_and_nice).result(timeout=120)
     assert pid != os.getpid()
     assert nice >= os.nice(0) + min(settings.analysis_nice, 19 - os.nice(0))
 
@@ -28,11 +28,11 @@ def _pid_and_nice():
 
 
 def test_job_channel_carries_progress_and_cancel():
-    ch = analysis.channel()
+    ch = workers.channel()
     ch.report(0.25, "fitting")
     assert ch.read()["progress"] == 0.25 and ch.read()["message"] == "fitting" and ch.read()["running"]
     ch.cancel()
-    with pytest.raises(analysis.JobCancelled):
+    with pytest.raises(workers.JobCancelled):
         ch.report(0.5, "more")
 
 
@@ -176,7 +176,7 @@ def test_the_station_replans_in_a_worker_process_from_the_measured_state(cfg):
     from sim.planning.feed import ReferenceFeeder
 
     settings = load_settings()
-    rp = analysis.replanner(settings)
+    rp = workers.replanner(settings)
     assert rp.submit(os.getpid).result(timeout=120) != os.getpid()
     p0 = plan_mission(load_mission("idvd_obstacle"), cfg).plans[0]
     replan = load_gains().trajectory.replan

@@ -14,7 +14,7 @@ from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import FileResponse, JSONResponse, Response
 from pydantic import BaseModel, Field
 
-from backend import analysis, interlocks, lanes
+from backend import workers, interlocks, lanes
 from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, StateDep
 from backend.api.missions import builtin_missions, mission_or_422
 from backend.api.recordings import recording_path
@@ -196,7 +196,7 @@ async def recording_plot(request: Request, name: str, state: StateDep, points: i
         if key in _plot_cache:
             return Response(_plot_cache[key], media_type="application/json")
     try:
-        out = await lanes.heavy_job(request, state, analysis.plot_json_job, str(f), points)
+        out = await lanes.heavy_job(request, state, workers.plot_json_job, str(f), points)
     except RecordingError as e:
         raise HTTPException(422, str(e).replace(str(f), f.name)) from None
     with _plot_lock:
@@ -212,13 +212,13 @@ async def recording_plot(request: Request, name: str, state: StateDep, points: i
 async def recording_mcap(request: Request, name: str, state: StateDep, rate_hz: float | None = Query(None, gt=0, le=1000)):
     """The recording as MCAP (Foxglove): pose, transform, commands, PWM and battery as typed messages.
 
-    Converted in a worker process (backend/analysis.py), then streamed from its file; a heavy request
+    Converted in a worker process (backend/workers.py), then streamed from its file; a heavy request
     (backend/lanes.py) until the last byte is sent."""
     f = recording_path(state, name)
     tmp = tempfile.NamedTemporaryFile(delete=False, suffix=".mcap", prefix="export-")
     tmp.close()
     try:
-        await lanes.heavy_job(request, state, analysis.mcap_job, str(f), tmp.name, rate_hz, keep=True,
+        await lanes.heavy_job(request, state, workers.mcap_job, str(f), tmp.name, rate_hz, keep=True,
                               abandoned=lambda: Path(tmp.name).unlink(missing_ok=True))
     except BaseException as e:
         Path(tmp.name).unlink(missing_ok=True)

@@ -1,7 +1,7 @@
 """Mismatch diagnosis over REST: upload a recording (or name a stored one), follow the job, get JSON and report.
 
 A diagnosis takes seconds to tens of seconds, so it runs as a job in a worker
-process (backend/analysis.py; never in the control loop's process): POST answers
+process (backend/workers.py; never in the control loop's process): POST answers
 at once with a job id; GET the job for its progress, then its result (the JSON of
 diagnosis.md) and its self-contained HTML report; DELETE cancels it.
 
@@ -28,7 +28,7 @@ from pathlib import Path
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.responses import HTMLResponse
 
-from backend import analysis
+from backend import workers
 from backend.api.deps import StateDep
 from backend.guard import STREAMED_BODY_BYTES
 from backend.security import AUTH_RESPONSES, require_token
@@ -63,7 +63,7 @@ class Job:
     error: str | None = None
     source: str = "stored"          # stored (a recording of this server) or upload
     started: float = field(default_factory=time.time)
-    channel: analysis.JobChannel | None = field(default=None, repr=False)
+    channel: workers.JobChannel | None = field(default=None, repr=False)
     future: object = field(default=None, repr=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
@@ -192,8 +192,8 @@ async def start(request: Request, state: StateDep, recording: str | None = Query
     for old in sorted(jobs.values(), key=lambda j: j.started)[:-MAX_JOBS_KEPT]:
         if old.status not in ("queued", "running"):
             jobs.pop(old.id, None)
-    job.channel = analysis.channel()
-    job.future = analysis.submit(state.settings, analysis.diagnosis_job, str(path), state.sim, name, READ_BUDGET,
+    job.channel = workers.channel()
+    job.future = workers.submit(state.settings, workers.diagnosis_job, str(path), state.sim, name, READ_BUDGET,
                                  job.channel, cleanup)
     job.future.add_done_callback(job.finish)
     return {"job": job.id, "status": job.status, "recording": name}

@@ -1,7 +1,7 @@
 """IDVD planner preview: plan a mission without flying it; the path appears in the 3D view.
 
 A plan takes up to seconds of CPU, so it needs the operator token, runs in a
-worker process (backend/analysis.py: never beside the control loop), and one at a
+worker process (backend/workers.py: never beside the control loop), and one at a
 time (429 while busy).
 """
 from __future__ import annotations
@@ -12,7 +12,7 @@ import threading
 import numpy as np
 from fastapi import APIRouter, Depends, HTTPException, Request
 
-from backend import analysis
+from backend import workers
 from backend.api.deps import StateDep
 from sim.config import read_yaml
 from sim.mission import MISSION_DIR
@@ -60,7 +60,7 @@ async def preview(request: Request, state: StateDep):
     if not _BUSY.acquire(blocking=False):
         raise HTTPException(429, "a plan is being computed: retry when it is done", headers={"Retry-After": "2"})
     try:
-        result = await asyncio.wrap_future(analysis.submit(state.settings, analysis.plan_job, m, state.sim.vehicle))
+        result = await asyncio.wrap_future(workers.submit(state.settings, workers.plan_job, m, state.sim.vehicle))
         return _show(m, result, state)
     finally:
         _BUSY.release()

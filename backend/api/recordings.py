@@ -1,7 +1,7 @@
 """Recordings of every flight: list and download (CSV or, once finished and archived, .csv.gz; recording.md format).
 
 Only regular files directly in the recordings folder are listed or served
-(backend/archive.py): a symlink placed there (to /etc/passwd, say) is neither.
+(backend/compression.py): a symlink placed there (to /etc/passwd, say) is neither.
 """
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from fastapi.responses import FileResponse
 from backend import lanes
 from backend.api.deps import StateDep
 from backend.security import AUTH_RESPONSES, require_token
-from backend.archive import is_recording_name, list_recordings as _files, resolve
+from backend.compression import is_recording_name, list_recordings as _files, resolve
 from backend.state import ServerState
 from backend.store import NAME_RE
 

@@ -1,7 +1,7 @@
 """Gains from a flight over REST: "Tune from this flight" as a job, and each recording's step responses.
 
 POST /api/tune?recording=NAME starts `qball tune` (backend/tuning.py) on a stored recording for the vehicle
-and the gains in force, as a job in a worker process (backend/analysis.py; never the loop's process), guarded
+and the gains in force, as a job in a worker process (backend/workers.py; never the loop's process), guarded
 like a diagnosis (operator token, a cap on pending jobs, a rate limit).  GET the job for its progress, then the
 proposal: the report (margins, predicted steps and tracking, what was not tuned and why) and the proposed gains;
 GET /api/tune/{id}/steps.png its figure.  Nothing here applies gains: the console sends the values the operator
@@ -15,7 +15,7 @@ import secrets
 from fastapi import APIRouter, Depends, HTTPException, Query
 from fastapi.responses import Response
 
-from backend import analysis
+from backend import workers
 from backend.api.diagnosis import MAX_JOBS_KEPT, READ_BUDGET, Admission, Job
 from backend.api.recordings import recording_path
 from backend.security import AUTH_RESPONSES, require_token
@@ -59,8 +59,8 @@ def start(state: StateDep,recording: str = Query(..., max_length=255, descriptio
     for old in sorted(jobs.values(), key=lambda j: j.started)[:-MAX_JOBS_KEPT]:
         if old.status not in ("queued", "running"):
             jobs.pop(old.id, None)
-    job.channel = analysis.channel()
-    job.future = analysis.submit(state.settings, analysis.tune_job, str(path), state.sim, state.session.gains,
+    job.channel = workers.channel()
+    job.future = workers.submit(state.settings, workers.tune_job, str(path), state.sim, state.session.gains,
                                  state.settings.interlocks, recording, READ_BUDGET, job.channel)
     job.future.add_done_callback(job.finish)
     return {"job": job.id, "status": job.status, "recording": recording}
@@ -107,7 +107,7 @@ def step_response(name: str, state: StateDep, figure: bool = Query(False, descri
     if f.name in state.active_recordings():
         raise HTTPException(409, f"recording '{name}' is still being written")
     try:
-        out = analysis.submit(state.settings, analysis.step_response_job, str(f), state.sim,
+        out = workers.submit(state.settings, workers.step_response_job, str(f), state.sim,
                               state.session.gains).result()
     except RecordingError as e:
         raise HTTPException(422, str(e).replace(str(f), f.name)) from None

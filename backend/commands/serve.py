@@ -188,11 +188,11 @@ def run(args) -> int:
         _check_port_free(s.host, s.viser_port, "3D view")
     from backend.api.diagnosis import clear_uploads
     clear_uploads(state)
-    from backend import analysis, deadlines
+    from backend import workers, deadlines
     deadlines.apply_settings(state)
-    analysis.start()           # the workers' forkserver, from this (main) thread: it dies with the server
+    workers.start()           # the workers' forkserver, from this (main) thread: it dies with the server
     state.start()
-    from backend.archive import Archiver
+    from backend.compression import Archiver
     archiver = Archiver(state.recordings_dir, state.active_recordings).start()
     if not args.no_view:
         from backend.view3d import View3D, ViewPortTaken
@@ -217,6 +217,6 @@ def run(args) -> int:
         if state.view:
             state.view.stop()
         state.stop()
-        from backend import analysis
-        analysis.shutdown()
+        from backend import workers
+        workers.shutdown()
     return 0

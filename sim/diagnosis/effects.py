@@ -38,8 +38,8 @@ CHANNEL_INFO = {   # what each residual compares, and its unit
 }
 
 @dataclass(frozen=True)
-class Effect:
-    """One registry effect with its parameters for this vehicle."""
+class VocabularyEntry:
+    """One registry effect as an entry of the diagnosis vocabulary: its parameters for this vehicle, the signals it changes."""
 
     name: str
     params: tuple[Param, ...]
@@ -49,9 +49,9 @@ class Effect:
     spec: Spec
 
 
-def vocabulary(cfg: SimConfig) -> list[Effect]:
+def vocabulary(cfg: SimConfig) -> list[VocabularyEntry]:
     """The registry's effects with nominal values from the vehicle config, in registry order."""
-    return [Effect(e.name, tuple(e.params(cfg)), e.channels, e.needs, e.kind, e) for e in REGISTRY.values()]
+    return [VocabularyEntry(e.name, tuple(e.params(cfg)), e.channels, e.needs, e.kind, e) for e in REGISTRY.values()]
 
 
 class Vocabulary:
@@ -73,7 +73,7 @@ class Vocabulary:
         self.scale = np.array([p.scale for p in allp])
         self.start = np.array([p.start if p.start is not None else p.nominal for p in allp])
 
-    def __getitem__(self, name: str) -> Effect:
+    def __getitem__(self, name: str) -> VocabularyEntry:
         return self.effects[name]
 
     def indices(self, names) -> np.ndarray:

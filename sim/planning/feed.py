@@ -7,7 +7,7 @@ trajectory and, every tick, hands the reference at the manoeuvre time to the
 vehicle.  Every `check_period_s` it compares the measured state with the
 reference and, past the threshold, re-plans from the measured state on the
 executor it was given (a re-plan takes a few ms, longer than a tick: the
-station's is a worker process, backend/analysis.py `replanner`; by default a
+station's is a worker process, backend/workers.py `replanner`; by default a
 thread); the new plan is taken at the next tick after it is ready, and only if
 it is feasible.
 """
