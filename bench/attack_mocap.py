@@ -1,4 +1,4 @@
-"""Issue 21's motion-capture attacks replayed against the emulated Qball (EXPERIMENTS.md, "Trusted motion capture").
+"""Issue 21's motion-capture attacks replayed against the emulated Qball (docs/experiments/link-safety.md, "Trusted motion capture").
 
     python bench/attack_mocap.py [--attack foreign|motive|range] [--seconds 6]
 

@@ -1,4 +1,4 @@
-"""Gains from a flight, the proof of EXPERIMENTS.md "Gains from a flight": fly, tune, fly again, same seed.
+"""Gains from a flight, the proof of docs/experiments/control.md "Gains from a flight": fly, tune, fly again, same seed.
 
     python bench/tune_from_flight.py [--out DIR] [--seed 1]
 

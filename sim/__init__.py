@@ -87,7 +87,7 @@ def plain_refcounts() -> bool:
 
     Every array a compiled function binds, slices or passes on is reference-counted, and numba counts
     atomically (a locked instruction, ~20 cycles) in case two threads share an array: that was 43 % of
-    a closed-loop tick (0.97 -> 0.55 us; bench/bench_fleet.py, EXPERIMENTS.md; measured while the plain
+    a closed-loop tick (0.97 -> 0.55 us; bench/bench_lockstep.py, docs/experiments/speed.md; measured while the plain
     counts leaked, see `_counting_inc_dec`: to be measured again on a quiet machine).  No compiled function here releases the
     GIL (no `nogil`, no `parallel`: tests/test_dynamics.py checks), so no two threads ever count
     at once and the atomicity buys nothing.  `_disable_atomicity` is numba's own switch for measuring

@@ -23,7 +23,7 @@ def test_open_world_flight_is_never_clean(results, name):
     assert res["verdict"] != "clean"
     if name != "reaction_torque_low_rotor1":
         # (a reaction torque 20 % low on one rotor is the same yaw moment as a thrust difference between the two
-        # spin pairs, which the vocabulary has: it is explained that way, plausibly; see EXPERIMENTS.md)
+        # spin pairs, which the vocabulary has: it is explained that way, plausibly; see docs/experiments/diagnosis.md)
         # ... said as a sign of physics outside the vocabulary, or named by the discovery stage (test_discovery.py)
         assert (res["outside_vocabulary"] or res["unexplained_mismatches"] or res["data"]["anomalies"]
                 or res["discovered"])

@@ -21,7 +21,7 @@ is what the link could spoil, and a stall of either process does not move it.
 Tolerance: RMS < 5 cm per axis, worst < 15 cm (measured about 1 mm RMS and
 at most 6 mm); the same state sequence, transitions within 0.25 s plus the
 longest stall either loop saw, in flight time (measured 20-60 ms later).  The station-time comparison
-(no segment alignment) is in EXPERIMENTS.md.
+(no segment alignment) is in docs/experiments/link-safety.md.
 
 The watchdog is 40 s of flight time here (10 s of wall time at 4x) instead of
 200 ms, so a loaded test machine stalling either process does not fake a link

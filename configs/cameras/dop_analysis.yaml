@@ -29,7 +29,7 @@ placement:
   sample_heights_m: [0.3, 0.8, 1.3, 1.8, 2.3, 2.8]   # the whole flight envelope of the exchange (up to 2.8 m)
   sample_spacing_m: 0.15
   min_cameras: 3
-  pdop_percentile: 100    # 100 = the worst PDOP (95 lets a few samples blow up, see EXPERIMENTS.md)
+  pdop_percentile: 100    # 100 = the worst PDOP (95 lets a few samples blow up, see docs/experiments/dop.md)
   mounts:
     wall_spacing_m: 0.5
     wall_heights_m: [3.6]   # just under the 3.7 m mounting limit: "mount them high"

@@ -1,4 +1,4 @@
-# The diagnosis' detection limits (EXPERIMENTS.md): every effect of the vocabulary (sim/effects/) hidden
+# The diagnosis' detection limits (docs/experiments/campaigns.md): every effect of the vocabulary (sim/effects/) hidden
 # alone in a hover of 15, 30 or 60 s at 1/16 .. 1 times its proof case's size (the size the concealed-flight
 # generator hides it at), 8 seeds each, and 330 clean hovers for the false-alarm rate: 2,010 flights, each
 # flown and diagnosed against the nominal Qball-X4.

@@ -52,7 +52,7 @@ estimator:
 trajectory:                  # guidance source 1: following a planned trajectory (IDVD, gnc.md eq. 73-74)
   follower: pid              # pid: Cichella-style follower over the inner loops above (`controller`) |
                              # so3: Lee 2010 geometric controller, replaces position, attitude and height loops
-  # Tuned on the thesis' mission (idvd_obstacle) with nominal sensor noise, seeds 0 and 1 (EXPERIMENTS.md);
+  # Tuned on the thesis' mission (idvd_obstacle) with nominal sensor noise, seeds 0 and 1 (docs/experiments/idvd.md);
   # both followers stay stable at twice these position gains.
   pid:                       # a_cmd = a_ref + kp (p_ref - p) + kd (v_ref - v) + ki int, tilt from flatness (eq. 50)
     kp: 4.0                  # (m/s^2) per m: 2 rad/s, a third of the LQR inner loop's bandwidth

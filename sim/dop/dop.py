@@ -11,7 +11,7 @@ Two models, vectorised over P points and N cameras:
   fourth unknown (a common range bias / clock term, a column of ones in H),
   which the thesis' text says is zero for one shared clock.  Its position block
   is (A - b b^T / n)^-1 with A = sum w u u^T, b = sum w u, n = sum w (Schur
-  complement); GDOP adds the time term.  >= 4 cameras.  EXPERIMENTS.md
+  complement); GDOP adds the time term.  >= 4 cameras.  docs/experiments/dop.md
   shows it, not the 3-state model, reproduces the thesis' VDOP/HDOP of 2-8.
 * ``bearing_covariance`` -- triangulation: camera i adds the information
   (I - u_i u_i^T) / (rho_i^2 sigma_i^2), sigma_i its angular noise in rad; the

@@ -1,0 +1,154 @@
+"""The documentation site (mkdocs.yml) builds strictly, offline, and follows the code.
+
+`mkdocs build --strict` fails on a broken link, a missing anchor, a page left out of the nav or an API
+reference that does not resolve.  The built pages must load nothing from another host (the lab has no
+internet: no web fonts, no CDN scripts or styles), the command pages must carry every option of
+`qball`'s own parser, and every figure in docs/img/ must be shown by some page.
+"""
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from html.parser import HTMLParser
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+pytestmark = pytest.mark.slow          # a strict build with the API reference: 15-30 s
+
+# the attributes through which a page makes the browser fetch something (an <a href> is only a link)
+LOADING = {"script": ("src",), "link": ("href",), "img": ("src", "srcset"), "iframe": ("src",), "source": ("src", "srcset"),
+           "video": ("src", "poster"), "audio": ("src",), "embed": ("src",), "object": ("data",), "track": ("src",)}
+EXTERNAL = re.compile(r"^\s*(?:[a-z][a-z0-9+.-]*:)?//", re.I)          # http://, https://, //host
+CSS_URL = re.compile(r"""(?:url\(\s*['"]?|@import\s+['"])\s*((?:[a-z][a-z0-9+.-]*:)?//[^'")\s]+)""", re.I)
+
+
+class _Loads(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.external: list[str] = []
+        self._in_style = False
+
+    def handle_starttag(self, tag, attrs):
+        self._in_style = tag == "style"
+        for name, value in attrs:
+            if value is None:
+                continue
+            if name in LOADING.get(tag, ()):
+                urls = [u.strip().split(" ")[0] for u in value.split(",")] if name == "srcset" else [value]
+                self.external += [f"<{tag} {name}={u}>" for u in urls if EXTERNAL.match(u)]
+            if name == "style":
+                self.external += [f"<{tag} style=url({u})>" for u in CSS_URL.findall(value)]
+
+    def handle_endtag(self, tag):
+        if tag == "style":
+            self._in_style = False
+
+    def handle_data(self, data):
+        if self._in_style:
+            self.external += [f"<style> url({u})" for u in CSS_URL.findall(data)]
+
+
+def external_loads(html: str) -> list[str]:
+    """What an HTML page would fetch from another host."""
+    p = _Loads()
+    p.feed(html)
+    return p.external
+
+
+def external_css(css: str) -> list[str]:
+    return CSS_URL.findall(css)
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("site")
+    r = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir", str(out)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=600,
+                       env={**__import__("os").environ, "NO_MKDOCS_2_WARNING": "1"})
+    assert r.returncode == 0, "mkdocs build --strict failed (pip install -e '.[docs]'?):\n" + r.stdout[-4000:] + r.stderr[-6000:]
+    return out
+
+
+def test_the_detector_finds_what_a_page_would_fetch_elsewhere():
+    """The check below can fail: each way of loading from another host is caught, local ones are not."""
+    page = """<html><head>
+      <link rel="stylesheet" href="https://fonts.googleapis.com/css?family=Roboto">
+      <link rel="preconnect" href="//fonts.gstatic.com">
+      <script src="https://unpkg.com/mermaid@10/dist/mermaid.min.js"></script>
+      <script src="assets/javascripts/bundle.js"></script>
+      <style>@font-face { src: url(https://example.org/f.woff2) }</style>
+    </head><body>
+      <img src="img/console.png"><img srcset="a.png 1x, http://cdn.example/b.png 2x">
+      <a href="https://squidfunk.github.io/mkdocs-material/">a link, not a load</a>
+      <div style="background: url('//cdn.example/bg.png')"></div>
+    </body></html>"""
+    found = external_loads(page)
+    assert len(found) == 6, found
+    assert not any("bundle.js" in f or "console.png" in f or "squidfunk" in f for f in found)
+    assert external_css("a{background:url(../img/x.png)} @import 'https://x.org/y.css';") == ["https://x.org/y.css"]
+
+
+def test_the_site_builds_strictly_and_loads_nothing_from_another_host(site):
+    pages = sorted(site.rglob("*.html"))
+    assert len(pages) > 40
+    bad = {str(p.relative_to(site)): found for p in pages if (found := external_loads(p.read_text(encoding="utf-8")))}
+    assert not bad, bad
+    css_bad = {str(p.relative_to(site)): found for p in site.rglob("*.css") if (found := external_css(p.read_text(encoding="utf-8")))}
+    assert not css_bad, css_bad
+    # no web font is asked for (theme.font: false): the system's fonts
+    assert not [p for p in pages if re.search(r"fonts\.(googleapis|gstatic)\.com", p.read_text(encoding="utf-8"))]
+
+
+def test_every_option_of_every_command_is_on_its_page(site):
+    """The command pages are generated from backend/cli.py's parser: nothing of it is missing."""
+    import argparse
+    from html import unescape
+
+    from backend.cli import build_parser
+
+    def walk(parser, page_text, path):
+        for action in parser._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                for name, sub in action.choices.items():
+                    assert f"{path} {name}" in page_text, f"{path} {name}"
+                    walk(sub, page_text, f"{path} {name}")
+            elif not isinstance(action, argparse._HelpAction) and action.help != argparse.SUPPRESS:
+                for opt in action.option_strings:
+                    assert opt in page_text, f"{path}: {opt} missing from its page"
+
+    root = build_parser()
+    subs = next(a for a in root._actions if isinstance(a, argparse._SubParsersAction))
+    assert len(subs.choices) >= 10
+    for name, parser in subs.choices.items():
+        page = site / "commands" / f"{name}.html"
+        assert page.exists(), f"no page for qball {name}"
+        walk(parser, unescape(re.sub(r"<[^>]+>", "", page.read_text(encoding="utf-8"))), f"qball {name}")
+
+
+def test_every_figure_is_shown_by_a_page(site):
+    shown = set()
+    for p in site.rglob("*.html"):
+        shown |= {Path(src).name for src in re.findall(r'<img[^>]+src="([^"]+)"', p.read_text(encoding="utf-8"))}
+    figures = {p.name for p in (ROOT / "docs" / "img").glob("*.png")}
+    assert figures and not figures - shown, figures - shown
+
+
+def test_the_readme_test_command_installs_the_docs_and_ci_runs_it():
+    """CI (.ci/run) runs the README's test command; its `test` extra brings the docs extra, so this file runs there."""
+    from importlib.metadata import requires
+
+    readme = (ROOT / "README.md").read_text()
+    assert re.search(r"^python3 -m venv \.venv && \.venv/bin/pip install -e '\.\[test\]' && \.venv/bin/pytest", readme, re.M)
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert ".venv/bin/pip install -q -e '.[test]'" in ci and ci.rstrip().splitlines()[-1].startswith(".venv/bin/pytest")
+    reqs = requires("qball") or []
+
+    def extra(name):
+        return {re.split(r"[<>=\[; ]", r)[0] for r in reqs if f'extra == "{name}"' in r}
+
+    assert "qball" in extra("test"), "the test extra must bring the docs extra (qball[docs])"
+    assert extra("docs") >= {"mkdocs", "mkdocs-material", "mkdocstrings"}
