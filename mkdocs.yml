@@ -47,6 +47,8 @@ plugins:
         python:
           paths: [.]
           options:
+            extensions:
+              - griffe_pydantic: {schema: false}    # pydantic models: their fields, types, defaults and validators
             docstring_style: numpy
             docstring_options:
               warn_unknown_params: false

@@ -69,23 +69,40 @@ class FlightSpec(Strict):
 def fly_specs(specs: list[FlightSpec], duration_s: float | None = None) -> list[dict]:
     """Fly every spec (closed loop: sensors, flight software, plant) and return one metrics dict per spec, in order.
 
-    duration_s: simulated seconds per flight; None flies each mission's own `duration_s`.  A flight
-    whose vehicle has landed (or aborted) and rests on the floor stops early: it costs nothing more.
-    Flight i is the flight `Flight` gives with the same configs and seed, flown alone.
+    A flight whose vehicle has landed (or aborted) and rests on the floor stops early: it costs nothing
+    more.  Flight i is the flight `Flight` gives with the same configs and seed, flown alone.
 
-    Keys of each dict (times in s from the start of the flight, W frame, SI units):
-      mission (str), seed (int), vehicle (str: the airframe's name),
-      duration_s: the flight's planned length; flown_s: simulated until it stopped (<= duration_s),
-      max_cross_track_error_m, rms_cross_track_error_m: the motion-capture ground track's distance from the
-          commanded path, from the first waypoint reached, while flying (as sim/scenario.py `mission_metrics`);
-          None for a mission without horizontal moves,
-      final_fsm_state (int, sim/guidance/waypoints.py ST_*), final_state (its name), land_reason ('' if none),
-      waypoint_arrival_s: list, per waypoint, of the first time the vehicle hovered at it (None: never),
-      all_waypoints_reached (bool),
-      max_tilt_deg: largest true tilt from vertical while the motors ran, deg,
-      max_height_m: largest true height, m,
-      final_position_m [x, y, z], final_speed_m_s, final_battery_v (true pack voltage), energy_used_j,
-      recording: a sim.recording.Recording of every `record_every`-th log row (only when record_every > 0).
+    Parameters
+    ----------
+    specs : list of FlightSpec
+        The flights, flown together in lockstep (one compiled call per tick for all of them).
+    duration_s : float, optional
+        Simulated seconds per flight; None flies each mission's own `duration_s`.
+
+    Returns
+    -------
+    list of dict
+        One per spec, in order; times in s from the start of the flight, W frame, SI units:
+
+        - `mission` (str), `seed` (int), `vehicle` (str: the airframe's name)
+        - `duration_s`: the flight's planned length; `flown_s`: simulated until it stopped (<= duration_s)
+        - `max_cross_track_error_m`, `rms_cross_track_error_m`: the motion-capture ground track's distance
+          from the commanded path, from the first waypoint reached, while flying (as sim/scenario.py
+          `mission_metrics`); None for a mission without horizontal moves
+        - `final_fsm_state` (int, sim/guidance/waypoints.py ST_*), `final_state` (its name),
+          `land_reason` ('' if none)
+        - `waypoint_arrival_s`: list, per waypoint, of the first time the vehicle hovered at it (None: never)
+        - `all_waypoints_reached` (bool)
+        - `max_tilt_deg`: largest true tilt from vertical while the motors ran, deg
+        - `max_height_m`: largest true height, m
+        - `final_position_m` [x, y, z], `final_speed_m_s`, `final_battery_v` (true pack voltage), `energy_used_j`
+        - `recording`: a sim.recording.Recording of every `record_every`-th log row (only when record_every > 0)
+
+    Raises
+    ------
+    ValueError
+        `duration_s` outside (0, MAX_TIME_S] s, or an effect override with an unknown parameter; the
+        message names the field.
     """
     if duration_s is not None and not 0 < duration_s <= MAX_TIME_S:
         raise ValueError(f"duration_s: {duration_s} is not in (0, {MAX_TIME_S:g}] s")

@@ -42,6 +42,14 @@ def _cell(text: str) -> str:
     return html.escape(" ".join(str(text).split())).replace("|", "&#124;")
 
 
+def _prose(text: str) -> str:
+    """Plain text as a Markdown paragraph: HTML-escaped, Markdown's emphasis and code marks taken literally."""
+    text = html.escape(" ".join(text.split()))
+    for ch in "\\`*_[]":
+        text = text.replace(ch, "\\" + ch)
+    return text
+
+
 def _code(text: str) -> str:
     return "<code>" + _cell(text) + "</code>"
 
@@ -78,7 +86,10 @@ def _section(parser: argparse.ArgumentParser, title: str, level: int, helpline: 
     if helpline:
         out += [_cell(helpline[0].upper() + helpline[1:]) + ".", ""]
     if parser.description:
-        out += ["```text", parser.description.strip("\n"), "```", ""]
+        if issubclass(parser.formatter_class, argparse.RawDescriptionHelpFormatter):
+            out += ["```text", parser.description.strip("\n"), "```", ""]     # laid out by hand (a module docstring)
+        else:
+            out += [_prose(parser.description), ""]                           # argparse re-wraps it: a paragraph
     out += ["```text", parser.format_usage().strip(), "```", ""]
     out += _arguments_table(parser)
     if parser.epilog:
@@ -99,7 +110,7 @@ def build_pages() -> dict[str, str]:
     for name, parser in _subparsers(root).items():
         lines = _section(parser, f"`qball {name}`", 1, helps.get(name, ""))
         lines.insert(2, f"*Generated from `backend/commands/{name}.py`'s parser at build time: "
-                        f"the same text as `qball {name} --help`.*\n")
+                        f"what `qball {name} --help` says.*\n")
         pages[f"{PAGE_DIR}/{name}.md"] = "\n".join(lines) + "\n"
     return pages
 

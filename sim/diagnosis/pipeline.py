@@ -279,9 +279,29 @@ def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: Di
              name: str | None = None) -> dict:
     """Diagnose one recording against the nominal model; the JSON of diagnosis.md as a dict.
 
-    recording: a Recording (its `true_` columns are dropped here); vehicle_cfg: SimConfig, VehicleConfig, a YAML
-    path or None for the default Qball-X4; progress(fraction, message) is called as the work proceeds.
-    Raises DiagnosisError (a ValueError) with a one-line reason when the recording cannot be used.
+    Parameters
+    ----------
+    recording : Recording
+        The flight (its `true_` columns are dropped here: the diagnosis sees what a real log has).
+    vehicle_cfg : SimConfig or VehicleConfig or str or Path, optional
+        The vehicle it flew: a config, a vehicle YAML path, or None for the default Qball-X4.
+    progress : callable, optional
+        `progress(fraction, message)`, called as the work proceeds.
+    settings : DiagnosisSettings, optional
+        The diagnosis' settings; None reads `configs/diagnosis/diagnosis.yaml`.
+    name : str, optional
+        The result's `recording` (default: the recording's `file` or `mission` metadata).
+
+    Returns
+    -------
+    dict
+        The result as docs/spec/diagnosis.md describes it (verdict, findings with their values and
+        uncertainty, mismatch windows, discovered terms, timings).
+
+    Raises
+    ------
+    DiagnosisError
+        A ValueError with a one-line reason when the recording cannot be used.
     """
     t_start = time.perf_counter()
     say = progress or (lambda frac, msg: None)

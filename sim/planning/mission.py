@@ -125,7 +125,23 @@ def _aggregate(mission: IdvdMission, plans: list[Plan]) -> dict:
 
 
 def plan_mission(mission: IdvdMission, vehicle_cfg: VehicleConfig | SimConfig) -> PlanResult:
-    """Plan every vehicle of `mission` on the vehicle model `vehicle_cfg` (a VehicleConfig or a SimConfig)."""
+    """Plan every vehicle of `mission` on the vehicle model `vehicle_cfg`.
+
+    The vehicles are planned in their order in the mission file; each later one treats the earlier
+    ones' planned paths as moving obstacles kept `min_separation_m` away.
+
+    Parameters
+    ----------
+    mission : IdvdMission
+        The IDVD mission (`sim.planning.problem.load_mission`): vehicles, obstacles, limits.
+    vehicle_cfg : VehicleConfig or SimConfig
+        The vehicle model the plans are made for (its mass and limits).
+
+    Returns
+    -------
+    PlanResult
+        One `Plan` per vehicle and the mission's report (the final check on the dense samples).
+    """
     vehicle = vehicle_cfg.vehicle if isinstance(vehicle_cfg, SimConfig) else vehicle_cfg
     plans: list[Plan] = []
     for i, vm in enumerate(mission.vehicles):
