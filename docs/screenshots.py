@@ -1,4 +1,4 @@
-"""Take the README's console screenshots (docs/img/console*.png) in headless Chromium.
+"""Take the docs' console screenshots (docs/img/console*.png: the README and docs/console.md) in headless Chromium.
 
     .venv/bin/python docs/screenshots.py [--out docs/img] [--chromium /usr/bin/chromium]
 

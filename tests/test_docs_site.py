@@ -17,7 +17,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-pytestmark = pytest.mark.slow          # a strict build with the API reference: 15-30 s
+slow = pytest.mark.slow                # the tests of the built site: a strict build with the API reference, 15-30 s
 
 # the attributes through which a page makes the browser fetch something (an <a href> is only a link)
 LOADING = {"script": ("src",), "link": ("href",), "img": ("src", "srcset"), "iframe": ("src",), "source": ("src", "srcset"),
@@ -92,6 +92,7 @@ def test_the_detector_finds_what_a_page_would_fetch_elsewhere():
     assert external_css("a{background:url(../img/x.png)} @import 'https://x.org/y.css';") == ["https://x.org/y.css"]
 
 
+@slow
 def test_the_site_builds_strictly_and_loads_nothing_from_another_host(site):
     pages = sorted(site.rglob("*.html"))
     assert len(pages) > 40
@@ -103,6 +104,7 @@ def test_the_site_builds_strictly_and_loads_nothing_from_another_host(site):
     assert not [p for p in pages if re.search(r"fonts\.(googleapis|gstatic)\.com", p.read_text(encoding="utf-8"))]
 
 
+@slow
 def test_every_option_of_every_command_is_on_its_page(site):
     """The command pages are generated from backend/cli.py's parser: nothing of it is missing."""
     import argparse
@@ -129,12 +131,57 @@ def test_every_option_of_every_command_is_on_its_page(site):
         walk(parser, unescape(re.sub(r"<[^>]+>", "", page.read_text(encoding="utf-8"))), f"qball {name}")
 
 
+@slow
 def test_every_figure_is_shown_by_a_page(site):
     shown = set()
     for p in site.rglob("*.html"):
         shown |= {Path(src).name for src in re.findall(r'<img[^>]+src="([^"]+)"', p.read_text(encoding="utf-8"))}
     figures = {p.name for p in (ROOT / "docs" / "img").glob("*.png")}
     assert figures and not figures - shown, figures - shown
+
+
+def _options(parser) -> set[str]:
+    """Every --option of a parser and of its sub-subcommands."""
+    import argparse
+
+    found = set()
+    for action in parser._actions:
+        found |= set(action.option_strings)
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                found |= _options(sub)
+    return found
+
+
+# `qball CMD ... --opt` in prose, a code block or the commands table (`[`qball CMD`](CMD.md) `...``), up to the
+# next `qball` or an unescaped table bar
+COMMAND_USE = re.compile(r"qball(?:`\]\([a-z]+\.md\) `|\s+)([a-z]+)\b(.*?)(?=qball\s|(?<!\\)\||$)")
+
+
+def test_every_option_the_pages_write_is_an_option_of_its_command():
+    """The hand-written pages (and the README) name only options the command has: a renamed option fails here."""
+    import argparse
+
+    from backend.cli import build_parser
+
+    subs = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction)).choices
+    options = {name: _options(p) for name, p in subs.items()}
+    used, bad = 0, []
+    for page in sorted((ROOT / "docs").rglob("*.md")) + [ROOT / "README.md"]:
+        for i, line in enumerate(page.read_text(encoding="utf-8").splitlines(), 1):
+            for m in COMMAND_USE.finditer(line):
+                if m.group(1) not in options:
+                    continue
+                for opt in re.findall(r"(?<![\w-])--[a-z][a-z0-9-]*", m.group(2)):
+                    used += 1
+                    if opt not in options[m.group(1)]:
+                        bad.append(f"{page.relative_to(ROOT)}:{i}: qball {m.group(1)} has no {opt}")
+    assert used > 100 and not bad, bad
+
+
+def test_the_option_check_finds_a_wrong_option():
+    m = list(COMMAND_USE.finditer("| [`qball serve`](serve.md) `[--link-role server\\|client] [--bogus]` | x --nope |"))
+    assert [g.group(1) for g in m] == ["serve"] and "--bogus" in m[0].group(2) and "--nope" not in m[0].group(2)
 
 
 def test_the_readme_test_command_installs_the_docs_and_ci_runs_it():
