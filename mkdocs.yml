@@ -113,8 +113,10 @@ nav:
       - sim.dynamics: api/dynamics.md
       - sim.airframe: api/airframe.md
       - sim.layout: api/layout.md
+      - sim.config: api/config.md
       - sim.effects: api/effects.md
       - sim.diagnosis: api/diagnosis.md
+      - sim.mission: api/mission.md
       - sim.planning: api/planning.md
       - sim.flightspec and sim.lockstep: api/flightspec.md
       - sim.readers and sim.recording: api/recording.md

@@ -57,7 +57,7 @@ class LogMixer(_Strict):
     """How the vehicle's firmware turns its controller outputs into motor commands (its mixer, as written).
 
     For logs that carry the controller's outputs but not the motor commands (CrazyPAD's controller
-    logs): rotor i's command is sum_k rotors[i][k] * inputs[k], limited to [0, pwm_max] as the firmware
+    logs): rotor i's command is `sum_k rotors[i][k] * inputs[k]`, limited to [0, pwm_max] as the firmware
     limits it.  This is the firmware's own mixer, not the one sim/airframe.py derives.
     """
 
