@@ -23,6 +23,7 @@ theme:
   name: material
   font: false                   # no Google Fonts: the system's fonts (the lab has no internet)
   features:
+    - navigation.tabs
     - navigation.sections
     - navigation.top
     - navigation.indexes
@@ -73,16 +74,17 @@ markdown_extensions:
   - pymdownx.superfences
   - pymdownx.details
 
-nav:
-  - Getting started: index.md
-  - The console: console.md
-  - The station and its safety: station.md
-  - The lab set-up: lab.md
+nav:                            # one tab per top-level entry; the command pages are added by docs/hooks/cli_reference.py
+  - Guide:
+      - Getting started: index.md
+      - The console: console.md
+      - The station and its safety: station.md
+      - The lab set-up: lab.md
+      - Campaigns: campaigns.md
+      - Frames, units, recordings: concepts.md
+      - Code layout: layout.md
   - Commands:
       - commands/index.md
-  - Campaigns: campaigns.md
-  - Frames, units, recordings: concepts.md
-  - Code layout: layout.md
   - Extending:
       - A hidden-physics effect: extending/effect.md
       - An airframe: extending/airframe.md

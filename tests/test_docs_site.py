@@ -154,8 +154,8 @@ def _options(parser) -> set[str]:
 
 
 # `qball CMD ... --opt` in prose, a code block or the commands table (`[`qball CMD`](CMD.md) `...``), up to the
-# next `qball` or an unescaped table bar
-COMMAND_USE = re.compile(r"qball(?:`\]\([a-z]+\.md\) `|\s+)([a-z]+)\b(.*?)(?=qball\s|(?<!\\)\||$)")
+# next `qball` or a table's cell bar (` | `; `a|b` inside a code span is not one)
+COMMAND_USE = re.compile(r"qball(?:`\]\([a-z]+\.md\) `|\s+)([a-z]+)\b(.*?)(?=qball\s|\s\|(?:\s|$)|$)")
 
 
 def test_every_option_the_pages_write_is_an_option_of_its_command():
@@ -180,7 +180,7 @@ def test_every_option_the_pages_write_is_an_option_of_its_command():
 
 
 def test_the_option_check_finds_a_wrong_option():
-    m = list(COMMAND_USE.finditer("| [`qball serve`](serve.md) `[--link-role server\\|client] [--bogus]` | x --nope |"))
+    m = list(COMMAND_USE.finditer("| [`qball serve`](serve.md) `[--link-role server|client] [--bogus]` | x --nope |"))
     assert [g.group(1) for g in m] == ["serve"] and "--bogus" in m[0].group(2) and "--nope" not in m[0].group(2)
 
 
