@@ -102,6 +102,10 @@ def test_the_site_builds_strictly_and_loads_nothing_from_another_host(site):
     assert not css_bad, css_bad
     # no web font is asked for (theme.font: false): the system's fonts
     assert not [p for p in pages if re.search(r"fonts\.(googleapis|gstatic)\.com", p.read_text(encoding="utf-8"))]
+    # what Material's own script would fetch from a CDN or an API if a page gave it the occasion: mermaid from
+    # unpkg for a diagram, MathJax for arithmatex math, the repository's facts from GitHub for a repo_url
+    occasions = re.compile(r'class="[^"]*\b(mermaid|arithmatex)\b|data-md-component="source"')
+    assert not [p.name for p in pages if occasions.search(p.read_text(encoding="utf-8"))]
 
 
 @slow
