@@ -68,7 +68,8 @@ def _arguments_table(parser: argparse.ArgumentParser) -> list[str]:
         else:
             name = _code(fmt._format_args(action, fmt._get_default_metavar_for_positional(action)))
         helptext = fmt._expand_help(action) if action.help else ""
-        if action.choices is not None and not isinstance(action.choices, dict):
+        if action.choices is not None and not isinstance(action.choices, dict) and action.metavar is not None:
+            # (without a metavar the name already shows them: {a,b})
             helptext += " (one of: " + ", ".join(str(c) for c in action.choices) + ")"
         default = action.default
         if action.option_strings and action.nargs != 0 and default not in (None, argparse.SUPPRESS, [], ""):
