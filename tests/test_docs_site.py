@@ -188,6 +188,29 @@ def test_the_option_check_finds_a_wrong_option():
     assert [g.group(1) for g in m] == ["serve"] and "--bogus" in m[0].group(2) and "--nope" not in m[0].group(2)
 
 
+def lists_glued_to_a_paragraph(text: str) -> list[int]:
+    """Lines where a list starts right under a paragraph line: GitHub shows a list, MkDocs' Python-Markdown
+    runs it into the paragraph (a blank line before the list is what both read alike)."""
+    item = re.compile(r"^\s*([-*+]|\d+\.) ")
+    lines, fence, found = text.splitlines(), False, []
+    for i, line in enumerate(lines):
+        if line.lstrip().startswith("```"):
+            fence = not fence
+        elif not fence and i and item.match(line) and not line.startswith(" "):
+            prev = lines[i - 1]
+            if prev.strip() and not item.match(prev) and not prev.startswith((" ", "|", "#", "```")):
+                found.append(i + 1)
+    return found
+
+
+def test_no_list_is_glued_to_the_paragraph_above():
+    assert lists_glued_to_a_paragraph("Why:\n- a\n- b\n") == [2]
+    assert lists_glued_to_a_paragraph("Why:\n\n- a\n- b\n## H\n- c\n```\ntext\n- d\n```\n") == []
+    bad = {str(p.relative_to(ROOT)): n for p in sorted((ROOT / "docs").rglob("*.md"))
+           if (n := lists_glued_to_a_paragraph(p.read_text(encoding="utf-8")))}
+    assert not bad, f"add a blank line before these lists: {bad}"
+
+
 def test_the_readme_test_command_installs_the_docs_and_ci_runs_it():
     """CI (.ci/run) runs the README's test command; its `test` extra brings the docs extra, so this file runs there."""
     from importlib.metadata import requires
