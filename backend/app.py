@@ -30,7 +30,8 @@ def create_app(state: ServerState) -> FastAPI:
     app.state.qball = state
     app.add_middleware(Guard, settings=state.settings)
     # the console's routes first: /api/missions/{name}/plan must not be taken by /api/missions/{name:path}
-    for r in (console.router, system.router, vehicle.safety_router, vehicle.router, missions.router, params.router,
+    for r in (console.router, system.router, vehicle.safety_router, vehicle.router, missions.router,
+              missions.kinds_router, params.router,
               recordings.router, telemetry.router, fleet.router):
         app.include_router(r)
     for name in ("planning", "dop", "diagnosis", "tuning"):

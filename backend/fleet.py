@@ -38,8 +38,9 @@ def position_of(snap: dict | None):
     return None
 
 
-def arm_idvd(m, state) -> dict:
-    """Plan the IDVD mission and arm it: each vehicle takes off to its start, hovers, then follows its plan.
+def arm_planned(m, state) -> dict:
+    """Plan a mission of a planned kind (sim/missions/: IDVD, ...) and arm it: each vehicle takes off to its
+    start, hovers `hover_before_s`, then follows its plan (re-planned in flight only if the kind `replans`).
 
     A mission of N vehicles on a station of at least N arms the station's first N vehicles with the
     mission's N plans in order, whichever vehicle the request named; their plans start together once all
@@ -47,7 +48,10 @@ def arm_idvd(m, state) -> dict:
     named vehicle.
     """
     from backend import workers, interlocks
+    from sim.missions import kind_of
     from sim.planning.feed import ReferenceFeeder, StartTogether
+
+    kind = kind_of(m)
 
     # planned in a worker process (backend/workers.py): this request's thread only waits
     result = workers.submit(state.settings, workers.plan_job, m, state.sim.vehicle).result()
@@ -74,7 +78,10 @@ def arm_idvd(m, state) -> dict:
         start = plan.problem.start[0]
         yaw = float(plan.problem.heading_rad)
         wp = [Waypoint(float(start[0]), float(start[1]), float(start[2]), yaw, float(m.hover_before_s))]
-        feeder = ReferenceFeeder(plan, s.gains.trajectory.replan, together, workers.replanner(state.settings))
+        replan = s.gains.trajectory.replan
+        if not kind.replans:
+            replan = replan.model_copy(update={"enabled": False})
+        feeder = ReferenceFeeder(plan, replan, together, workers.replanner(state.settings))
         rec = s.arm(m.name, wp, feeder=feeder, start_position=(float(start[0]), float(start[1]), 0.0),
                     start_yaw_rad=yaw, land_at_end=interlocks.land_at_end(m, state.settings.interlocks))
         armed[name] = {"plan": plan.problem.name, "recording": rec}

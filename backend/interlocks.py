@@ -3,8 +3,9 @@
 One service for every entry point (REST routes, `qball sim`, `qball plan`, the
 server's loop); the routers only call it.
 
-- Flyable zone: one check for every mission kind: waypoints (and hover), an IDVD
-  mission's starts, goals and obstacles, and a planned path.
+- Flyable zone: one check for every mission kind, declared by the kind
+  (sim/missions/: waypoints and hover, an IDVD mission's starts, goals and
+  obstacles, ...), and a planned path.
 - Gains: a change must pass the command-unit rules (backend/gainrules.py) and
   leave every linearized loop of the flight software stable with the margins of
   the server settings (sim/control/stability.py); the controller structure
@@ -28,6 +29,7 @@ from backend.settings import Interlocks, Zone
 from sim.config import CONFIG_DIR
 from sim.control.gains import GainsConfig
 from sim.guidance import waypoints as W
+from sim.missions.base import max_height_m
 
 AIRBORNE = (W.ST_TAKEOFF, W.ST_GOTO, W.ST_HOVER, W.ST_CONT_HOVER, W.ST_LANDING)
 ON_GROUND = (W.ST_INIT, W.ST_LANDED, W.ST_ABORTED)
@@ -39,57 +41,11 @@ def _err(loc, msg: str) -> dict:
 
 
 # ---------------------------------------------------------------- flyable zone
-def _point_errors(loc, x: float, y: float, h: float, zone: Zone, hmax: float, what: str) -> list[dict]:
-    errors = []
-    if not zone.x_m[0] <= x <= zone.x_m[1]:
-        errors.append(_err([*loc, 0] if what != "waypoint" else [*loc, "x_m"],
-                           f"{x} m is outside the flyable zone x {list(zone.x_m)} m"))
-    if not zone.y_m[0] <= y <= zone.y_m[1]:
-        errors.append(_err([*loc, 1] if what != "waypoint" else [*loc, "y_m"],
-                           f"{y} m is outside the flyable zone y {list(zone.y_m)} m"))
-    if not zone.height_m[0] <= h <= hmax:
-        errors.append(_err([*loc, 2] if what != "waypoint" else [*loc, "height_m"],
-                           f"{h} m is outside the allowed height {zone.height_m[0]}..{hmax} m"))
-    return errors
-
-
-def max_height_m(zone: Zone, fsm) -> float:
-    """The highest set-point allowed: the zone's, or the state machine's clamp if lower."""
-    return min(zone.height_m[1], fsm.height_limits_m[1]) if fsm is not None else zone.height_m[1]
-
-
 def mission_zone_errors(m, zone: Zone, fsm=None) -> list[dict]:
-    """Every place a mission (waypoints or IDVD) would send the vehicle outside the flyable zone."""
-    hmax = max_height_m(zone, fsm)
-    errors: list[dict] = []
-    if m.kind == "waypoints":
-        for i, w in enumerate(m.waypoints):
-            errors += _point_errors(["waypoints", i], w.x_m, w.y_m, w.height_m, zone, hmax, "waypoint")
-            if fsm is not None and abs(w.heading_deg) > fsm.heading_limit_deg:
-                errors.append(_err(["waypoints", i, "heading_deg"],
-                                   f"{w.heading_deg} deg exceeds the heading limit +-{fsm.heading_limit_deg} deg"))
-            if len(errors) >= MAX_ZONE_ERRORS:
-                return errors
-        sx, sy, sz = m.start_position_m
-        for k, v, (lo, hi) in ((0, sx, zone.x_m), (1, sy, zone.y_m)):
-            if not lo <= v <= hi:
-                errors.append(_err(["start_position_m", k], f"{v} m is outside the flyable zone "
-                                                            f"{'xy'[k]} {[lo, hi]} m: the vehicle starts there"))
-        if not 0.0 <= sz <= zone.height_m[1]:
-            errors.append(_err(["start_position_m", 2], f"{sz} m: the start height must lie in 0..{zone.height_m[1]} m"))
-        return errors
-    for i, v in enumerate(m.vehicles):
-        for end in ("start", "goal"):
-            x, y, h = getattr(v, end).position_m
-            errors += _point_errors(["vehicles", i, end, "position_m"], x, y, h, zone, hmax, "point")
-    for i, o in enumerate(m.obstacles):
-        # an obstacle wholly outside the zone cannot be in the way: a sign or unit slip, not a lab
-        reach = getattr(o, "radius_m", None) or 0.5 * math.hypot(*o.size_m[:2])
-        x, y = o.center_m[0], o.center_m[1]
-        if not (zone.x_m[0] - reach <= x <= zone.x_m[1] + reach and zone.y_m[0] - reach <= y <= zone.y_m[1] + reach):
-            errors.append(_err(["obstacles", i, "center_m"], f"({x}, {y}) m: the obstacle lies wholly outside the "
-                                                             f"flyable zone x {list(zone.x_m)}, y {list(zone.y_m)} m"))
-    return errors[:MAX_ZONE_ERRORS]
+    """Every place a mission would send the vehicle outside the flyable zone, as its kind checks it
+    (sim/missions/<kind>.py `zone_errors`)."""
+    from sim.missions import kind_of
+    return kind_of(m).zone_errors(m, zone, fsm)[:MAX_ZONE_ERRORS]
 
 
 def path_zone_errors(position: np.ndarray, zone: Zone, fsm=None, loc=("plan",)) -> list[dict]:

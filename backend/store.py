@@ -26,7 +26,6 @@ from pydantic import ValidationError
 from backend.settings import Zone
 from sim.config import merge_patch
 from sim.guidance.waypoints import FsmConfig
-from sim.mission import WaypointMission
 from sim.safeyaml import YamlError, loads
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
@@ -69,25 +68,24 @@ def _pydantic_errors(e: ValidationError, prefix=()) -> list[dict]:
 
 
 def validate_mission(data: Any, zone: Zone, fsm: FsmConfig, gains=None, sim=None, rules=None):
-    """A WaypointMission or an IDVD mission from a parsed JSON/YAML document, with the lab's rules applied.
+    """A mission of any registered kind (sim/missions/) from a parsed JSON/YAML document, with the lab's rules.
 
-    gains, sim: the station's; a waypoint mission's gains_overrides and sim_overrides are applied to
-    them and must validate (with the command-unit rules of backend/gainrules.py and, given the
-    interlock settings `rules`, the loops' stability margins) to be accepted.
+    The kind's model, its zone check and its own refusals (`station_errors`); given the station's simulator
+    `sim`, its vehicle's limits (`vehicle_errors`).  gains, sim: the station's; a mission's gains_overrides and
+    sim_overrides are applied to them and must validate (with the command-unit rules of backend/gainrules.py
+    and, given the interlock settings `rules`, the loops' stability margins) to be accepted.
     """
+    from sim.missions import UnknownKind, kind_of
+
     if not isinstance(data, dict):
         raise MissionRejected([_err(["body"], "a mission is a mapping (JSON object / YAML mapping)")])
-    kind = data.get("kind", "waypoints")
-    if kind == "idvd":
-        try:
-            from sim.planning import IdvdMission
-        except ImportError:
-            raise MissionRejected([_err(["kind"], "IDVD missions need the planner, not installed")]) from None
-        model = IdvdMission
-    elif kind == "waypoints":
-        model = WaypointMission
-    else:
-        raise MissionRejected([_err(["kind"], f"{str(kind)[:40]!r} is not one of: waypoints, idvd")])
+    try:
+        kind = kind_of(data)
+        model = kind.model
+    except UnknownKind as e:
+        raise MissionRejected([_err(["kind"], str(e))]) from None
+    except ImportError:
+        raise MissionRejected([_err(["kind"], f"{data.get('kind')} missions need the planner, not installed")]) from None
     try:
         m = model.model_validate(data)
     except ValidationError as e:
@@ -98,33 +96,36 @@ def validate_mission(data: Any, zone: Zone, fsm: FsmConfig, gains=None, sim=None
         raise MissionRejected([_err(["name"], str(e))]) from None
     from backend.interlocks import mission_zone_errors
     errors = mission_zone_errors(m, zone, fsm)
-    if kind == "waypoints":
-        if m.sweep is not None:
-            errors.append(_err(["sweep"], "a sweep flies once per value with `qball sim`; the station flies one "
-                                          "flight per arm: upload one mission per value"))
-        errors += override_errors(m, gains, sim, rules)
+    errors += kind.station_errors(m)
+    if sim is not None:
+        errors += kind.vehicle_errors(m, sim.vehicle)
+    errors += override_errors(m, gains, sim, rules)
     if errors:
         raise MissionRejected(errors)
     return m
 
 
 def override_errors(m, gains, sim, rules=None) -> list[dict]:
-    """The mission's gains_overrides / sim_overrides applied to the station's configs: their errors."""
+    """The mission's gains_overrides / sim_overrides (its kind's `overrides`) applied to the station's configs:
+    their errors."""
+    from sim.missions import kind_of
+
+    sim_overrides, gains_overrides = kind_of(m).overrides(m)
     errors = []
-    if gains is not None and m.gains_overrides:
+    if gains is not None and gains_overrides:
         from backend.gainrules import command_unit_errors
         from backend.interlocks import gain_errors
         try:
-            g = type(gains).model_validate(merge_patch(gains.model_dump(), m.gains_overrides))
+            g = type(gains).model_validate(merge_patch(gains.model_dump(), gains_overrides))
         except ValidationError as e:
             errors += _pydantic_errors(e, ("gains_overrides",))
         else:
             if sim is not None:
                 found = gain_errors(g, sim.vehicle, rules, gains) if rules is not None else command_unit_errors(g, sim.vehicle)
                 errors += [{**x, "loc": ["gains_overrides", *x["loc"]]} for x in found]
-    if sim is not None and m.sim_overrides:
+    if sim is not None and sim_overrides:
         try:
-            type(sim).model_validate(merge_patch(sim.model_dump(), m.sim_overrides))
+            type(sim).model_validate(merge_patch(sim.model_dump(), sim_overrides))
         except ValidationError as e:
             errors += _pydantic_errors(e, ("sim_overrides",))
     return errors

@@ -174,9 +174,9 @@ def shutdown() -> None:
 
 # ---------------------------------------------------------------- the jobs (run in the workers)
 def plan_job(mission, vehicle):
-    """plan_mission in a worker: the PlanResult (plans with their references)."""
-    from sim.planning import plan_mission
-    return plan_mission(mission, vehicle)
+    """The mission kind's planner in a worker (sim/missions/<kind>.py `plan`): e.g. the IDVD PlanResult."""
+    from sim.missions import kind_of
+    return kind_of(mission).plan(mission, vehicle)
 
 
 @functools.lru_cache(maxsize=1)

@@ -369,10 +369,23 @@ function mapBounds() {
   return { x: lb.x, y: lb.y };
 }
 
+// what the map draws of the armed mission: the layers its kind names (GET /api/mission-kinds, the overview's
+// `view`): waypoints, plan, obstacles, and a circle (drawn as the plan's dashed line until a plan exists)
+function missionLayers(ov) {
+  if (!ov) return { waypoints: [], plan: null, obstacles: [] };
+  const draws = (ov.view && ov.view.draws) || (missionKinds[ov.kind] || {}).draws || ["waypoints", "plan", "obstacles"];
+  const c = ov.shapes && ov.shapes.circle;
+  const circle = draws.includes("circle") && c ? Array.from({ length: 73 }, (_, i) => [
+    c.center_m[0] + c.radius_m * Math.cos((i * Math.PI) / 36), c.center_m[1] + c.radius_m * Math.sin((i * Math.PI) / 36)]) : null;
+  return { waypoints: draws.includes("waypoints") ? ov.waypoints : [], obstacles: draws.includes("obstacles") ? ov.obstacles : [],
+    plan: draws.includes("plan") && ov.plan ? ov.plan.path : circle };
+}
+
 function mapScene(s) {
   const ov = overview && s.mission && overview.mission === s.mission ? overview : null;
-  return { bounds: mapBounds(), zone: cfg.zone, obstacles: ov ? ov.obstacles : [], waypoints: ov ? ov.waypoints : [],
-    plan: ov && ov.plan ? ov.plan.path : null, track, activeWp: s.wp_index, others: otherVehicles(),
+  const layers = missionLayers(ov);
+  return { bounds: mapBounds(), zone: cfg.zone, obstacles: layers.obstacles, waypoints: layers.waypoints,
+    plan: layers.plan, track, activeWp: s.wp_index, others: otherVehicles(),
     vehicle: { ...(lastPose || { x: null, y: null, yaw: null }), name: vehicle },
     cmd: { x: s.cmd_x, y: s.cmd_y } };
 }
@@ -424,6 +437,12 @@ async function command(name, body) {
   }
 }
 
+// the mission kinds the station flies, by name: title, what the map draws (draws), how it flies, .plan or not
+let missionKinds = {};
+async function refreshMissionKinds() {
+  try { missionKinds = Object.fromEntries((await api("GET", "/api/mission-kinds")).map((k) => [k.name, k])); } catch (e) { /* the list still shows */ }
+}
+
 async function refreshMissions() {
   const list = await api("GET", "/api/missions");
   const sel = $("mission-list");
@@ -431,7 +450,7 @@ async function refreshMissions() {
   sel.innerHTML = "";
   for (const m of list) {
     const o = document.createElement("option");
-    o.value = m.name; o.textContent = `${m.name} (${m.kind === "idvd" ? "IDVD plan" : m.waypoints + (m.waypoints === 1 ? " waypoint" : " waypoints")})`;
+    o.value = m.name; o.textContent = `${m.name} (${m.label || (missionKinds[m.kind] || {}).title || m.kind})`;
     sel.appendChild(o);
   }
   if (keep && list.some((m) => m.name === keep)) sel.value = keep;
@@ -547,7 +566,7 @@ $("plan-import").onclick = async () => {
     const ends = r.land_at_end === true ? "lands at the end" : r.land_at_end === false ? "hovers at the end until you land it"
       : "ends as the station's settings say";
     const dropped = (r.dropped || []).length ? `\ndropped, not flown:\n${r.dropped.join("\n")}` : "";
-    say("plan-status", `imported ${f.name} as mission ${r.stored} (${r.waypoints} waypoints, ${ends})${dropped}`);
+    say("plan-status", `imported ${f.name} as mission ${r.stored} (${r.label || r.waypoints + " waypoints"}, ${ends})${dropped}`);
     log(`Plan ${f.name} imported as ${r.stored}${(r.dropped || []).length ? `, ${r.dropped.length} item(s) dropped` : ""}.`);
     await refreshMissions();
     $("mission-list").value = r.stored; store.set("mission", r.stored); updatePlanLink();
@@ -1089,7 +1108,7 @@ async function init() {
   startHeartbeat();
   gainsMeta = await api("GET", "/api/gains/meta");
   renderGains(await api("GET", "/api/params"));
-  await Promise.all([refreshMissions(), refreshPresets(), refreshRecordings(), refreshOverview()]);
+  await Promise.all([refreshMissionKinds().then(refreshMissions), refreshPresets(), refreshRecordings(), refreshOverview()]);
   const sel = store.get("recording", "");
   if (sel && activeTab() === "recordings" && [...$("recordings").children].some((tr) => tr.dataset.name === sel)) showRecording(sel);
   restoreJobs();

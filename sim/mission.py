@@ -99,7 +99,9 @@ def resolve_mission_path(name_or_path: str) -> Path:
 def load_waypoint_mission(name_or_path: str) -> WaypointMission:
     path = resolve_mission_path(name_or_path)
     data = read_yaml(path)
-    if data.get("kind", "waypoints") != "waypoints":
+    from sim.missions import is_kind
+    from sim.missions.waypoints import KIND
+    if not is_kind(data, KIND):
         raise ConfigError(f"{path}: field 'kind': '{data.get('kind')}' is not a waypoint mission")
     return validate(WaypointMission, data, path)
 

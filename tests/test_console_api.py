@@ -105,7 +105,7 @@ def test_plan_export_and_import_over_rest(app):
     body = json.dumps(plan)
     assert c.post("/api/missions/import-plan", params={"name": "from_qgc"}, content=body).status_code == 401
     r = c.post("/api/missions/import-plan", params={"name": "from_qgc"}, content=body, headers=auth())
-    assert r.status_code == 201 and r.json() == {"stored": "from_qgc", "kind": "waypoints", "waypoints": 3,
+    assert r.status_code == 201 and r.json() == {"stored": "from_qgc", "kind": "waypoints", "label": "3 waypoints", "waypoints": 3,
                                                  "land_at_end": None, "dropped": []}
     # a camera command is dropped and named; a built-in name is not overwritten
     cam = json.loads(body)

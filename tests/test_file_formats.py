@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from backend.cli import main
-from backend.formats.qgc_plan import PlanError, mission_to_plan, plan_to_mission
+from sim.missions.qgc_plan import PlanError, mission_to_plan, plan_to_mission
 from sim.mission import MISSION_DIR
 from sim.recording import Recording, RecordingWriter, read_recording, write_recording
 

@@ -10,7 +10,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from backend.cli import main
-from backend.formats.qgc_plan import (CMD_NAV_LAND, CMD_NAV_LOITER_UNLIM, CMD_NAV_TAKEOFF, WGS84_A_M, PlanError,
+from sim.missions.qgc_plan import (CMD_NAV_LAND, CMD_NAV_LOITER_UNLIM, CMD_NAV_TAKEOFF, WGS84_A_M, PlanError,
                                       convert_plan, mission_to_plan, plan_to_mission)
 from sim.config import validate
 from sim.mission import WaypointMission, load_waypoint_mission

@@ -85,7 +85,7 @@ def test_colour_scale_bands_and_untracked():
 
 
 def test_two_vehicles_each_drawn_with_its_own_plan(tmp_path):
-    from backend.fleet import arm_idvd
+    from backend.fleet import arm_planned
     from backend.settings import load_settings
     from backend.state import build_state
     from backend.commands.serve import seed_missions
@@ -100,7 +100,7 @@ def test_two_vehicles_each_drawn_with_its_own_plan(tmp_path):
     v = View3D(state, port=_free_port())
     try:
         assert set(v.vehicles) == {"qb1", "qb2"}
-        arm_idvd(IdvdMission.model_validate(read_yaml(MISSION_DIR / "idvd_exchange.yaml")), state)
+        arm_planned(IdvdMission.model_validate(read_yaml(MISSION_DIR / "idvd_exchange.yaml")), state)
         v._follow_missions()
         starts = {}
         for name in ("qb1", "qb2"):

@@ -24,6 +24,7 @@ from backend.store import StoreFull, check_name
 from sim.config import CONFIG_DIR
 from sim.control.gains import GainsConfig
 from sim.recording import RecordingError
+from sim.missions import UnknownKind, kind_of
 
 router = APIRouter(tags=["console"], dependencies=[VEHICLE], responses=VEHICLE_RESPONSES)
 MAX_PLOT_POINTS = 4000
@@ -146,7 +147,7 @@ def mission_overview(state: StateDep):
     """The armed mission for the map and the progress line: waypoints, obstacles, the plan path, plan time."""
     s = state.session
     name = s.mission_name
-    out = {"mission": name, "kind": None, "waypoints": [], "obstacles": [], "plan": None,
+    out = {"mission": name, "kind": None, "view": None, "shapes": {}, "waypoints": [], "obstacles": [], "plan": None,
            "zone": state.settings.flyable_zone.model_dump(), "recording": s.recording_name}
     if name is None:
         return out
@@ -154,7 +155,14 @@ def mission_overview(state: StateDep):
         doc = state.missions.load(name)
     except (FileNotFoundError, ValueError, OSError):
         doc = {}
-    out["kind"] = doc.get("kind", "waypoints")
+    try:
+        kind = kind_of(doc)
+    except UnknownKind:
+        kind = None
+    # what the console draws of it (sim/missions/<kind>.py: its view hints and shapes)
+    out["kind"] = kind.name if kind else None
+    out["view"] = kind.view_hints() if kind else None
+    out["shapes"] = kind.shapes(doc) if kind else {}
     # what the vehicle flies (an IDVD mission: the hover at its start); the map also draws the plan
     out["waypoints"] = [{"x_m": w.x_m, "y_m": w.y_m, "height_m": w.height_m, "heading_deg": math.degrees(w.heading_rad),
                          "wait_s": w.wait_s} for w in s.waypoints]
@@ -231,7 +239,7 @@ async def recording_mcap(request: Request, name: str, state: StateDep, rate_hz: 
 
 
 # ---------------------------------------------------------------- QGroundControl plans
-# what import-plan reads of a .plan (backend/formats/qgc_plan.py): the file type and at least one mission item
+# what import-plan reads of a .plan (sim/missions/qgc_plan.py): the file type and at least one mission item
 PLAN_FILE_SCHEMA = {"type": "object", "required": ["fileType", "mission"], "properties": {
     "fileType": {"type": "string", "enum": ["Plan"]},
     "mission": {"type": "object", "required": ["items"],
@@ -247,8 +255,9 @@ PLAN_FILE_SCHEMA = {"type": "object", "required": ["fileType", "mission"], "prop
 @router.get("/api/missions/{name}/plan", responses={404: {"description": "no such mission"},
                                                      422: {"description": "the mission does not map to a plan"}})
 def mission_plan(name: str, state: StateDep, frame: Literal["ned", "enu"] = "ned"):
-    """A stored waypoint mission as a QGroundControl .plan (local NED or ENU frame)."""
-    from backend.formats.qgc_plan import FRAME_LOCAL_ENU, FRAME_LOCAL_NED, PlanError, mission_to_plan
+    """A stored mission as a QGroundControl .plan (local NED or ENU frame), as its kind maps it (422 with the
+    kind's reason when it does not: an IDVD mission is a goal, not a list of points)."""
+    from sim.missions.qgc_plan import FRAME_LOCAL_ENU, FRAME_LOCAL_NED, PlanError, mission_to_plan
 
     try:
         doc = state.missions.load(name)
@@ -273,7 +282,8 @@ async def import_plan(request: Request, state: StateDep, name: str = Query(..., 
                       origin: str | None = Query(None, max_length=100, description=(
                           "the lab's origin 'LAT,LON[,ALT_M]' (degrees, m above sea level): needed to read a "
                           "plan in a global (latitude, longitude) frame"))):
-    """Store a QGroundControl .plan as a waypoint mission, with the lab's rules applied.
+    """Store a QGroundControl .plan as a mission of the kind it reads as (sim/missions/qgc_plan.py `plan_kind`),
+    with the lab's rules applied.
 
     The answer names each item that was dropped (DO_* commands: camera, speed) in `dropped`, and says how the
     mission ends (`land_at_end`: true lands, false hovers on, null follows the station's settings)."""
@@ -286,14 +296,15 @@ async def import_plan(request: Request, state: StateDep, name: str = Query(..., 
         state.missions.save(m.name, m.model_dump(mode="json"))
     except StoreFull as e:
         raise HTTPException(e.status, str(e)) from None
-    return {"stored": m.name, "kind": m.kind, "waypoints": len(m.waypoints), "land_at_end": m.land_at_end,
-            "dropped": notes}
+    doc = m.model_dump(mode="json")
+    return {"stored": m.name, "kind": m.kind, "label": kind_of(m).summary(doc),
+            "waypoints": len(doc.get("waypoints") or []), "land_at_end": m.land_at_end, "dropped": notes}
 
 
 def _plan_mission(body: bytes, name: str, duration_s: float | None, origin: str | None, state: ServerState):
-    """A QGroundControl .plan body as (a validated waypoint mission, the items dropped), or a 422 naming the
+    """A QGroundControl .plan body as (a validated mission, the items dropped), or a 422 naming the
     item and field."""
-    from backend.formats.qgc_plan import PlanError, convert_plan, parse_plan_text
+    from sim.missions.qgc_plan import PlanError, convert_plan, parse_plan_text
     try:
         check_name(name, "name")
         where = None

@@ -17,9 +17,11 @@ from backend.guard import MAX_BODY_BYTES, too_deep
 from backend.security import AUTH_RESPONSES, require_token
 from backend.state import ServerState
 from backend.store import NAME_RE, MissionRejected, StoreFull, check_name, validate_mission
+from sim import missions as mission_kinds
 from sim.safeyaml import YamlError, loads
 
 router = APIRouter(prefix="/api/missions", tags=["missions"])
+kinds_router = APIRouter(prefix="/api/mission-kinds", tags=["missions"])
 
 MAX_MISSION_BYTES = MAX_BODY_BYTES
 YAML_TYPES = ("application/yaml", "application/x-yaml", "text/yaml", "text/x-yaml", "text/plain")
@@ -29,7 +31,7 @@ _WAYPOINT = {"type": "object", "required": ["x_m", "y_m", "height_m"], "properti
     "heading_deg": {"type": "number"}, "wait_s": {"type": "number"}}}
 MISSION_SCHEMA = {"type": "object", "required": ["name"], "properties": {
     "name": {"type": "string", "pattern": "^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$"},
-    "kind": {"type": "string", "enum": ["waypoints", "idvd"]}, "description": {"type": "string"},
+    "kind": {"type": "string", "enum": mission_kinds.names()}, "description": {"type": "string"},
     "duration_s": {"type": "number"}, "waypoints": {"type": "array", "items": _WAYPOINT}}}
 UPLOAD_DOC = {
     "requestBody": {
@@ -189,10 +191,22 @@ def list_missions(state: StateDep):
             d = state.missions.load(name)
         except (OSError, ValueError):
             continue
+        try:
+            kind = mission_kinds.kind_of(d)
+        except mission_kinds.UnknownKind:
+            continue
         wps = d.get("waypoints", [])
-        out.append({"name": name, "kind": d.get("kind", "waypoints"), "description": d.get("description", ""),
+        out.append({"name": name, "kind": kind.name, "label": kind.summary(d), "description": d.get("description", ""),
                     "waypoints": len(wps) if isinstance(wps, list) else 0, "builtin": name in builtin})
     return out
+
+
+@kinds_router.get("")
+def list_kinds():
+    """The mission kinds this station flies (sim/missions/), in order, with what the console draws of each:
+    `draws` (waypoints, plan, obstacles, circle), how it `flies` (the state machine's waypoints, or a planned
+    reference), whether it maps to a QGroundControl .plan (`plan_file`, else `no_plan` says why)."""
+    return mission_kinds.kinds()
 
 
 @router.get("/{name:path}", responses={404: {"description": "no such mission"},

@@ -1,4 +1,4 @@
-"""IDVD planner preview: plan a mission without flying it; the path appears in the 3D view.
+"""Planner preview: plan a mission of a planned kind (sim/missions/: IDVD, ...) without flying it; the path appears in the 3D view.
 
 A plan takes up to seconds of CPU, so it needs the operator token, runs in a
 worker process (backend/workers.py: never beside the control loop), and one at a
@@ -16,6 +16,7 @@ from backend import workers
 from backend.api.deps import StateDep
 from sim.config import read_yaml
 from sim.mission import MISSION_DIR
+from sim.missions import REGISTRY, kind_of
 from backend.api.missions import MISSION_SCHEMA, REFUSALS, read_mission
 from backend.security import AUTH_RESPONSES, require_token
 from backend.state import ServerState
@@ -28,7 +29,8 @@ PLAN_DOC = {"requestBody": {"required": True, "content": {
     # less than it accepts: pydantic takes 0 for false)
     "application/json": {"schema": {**MISSION_SCHEMA, "required": ["name", "kind"],
                                     "properties": {**MISSION_SCHEMA["properties"],
-                                                   "kind": {"type": "string", "enum": ["idvd"]}}},
+                                                   "kind": {"type": "string", "enum": [
+                                                       k.name for k in REGISTRY.values() if k.flies == "reference"]}}},
                          "example": PLAN_EXAMPLE},
     "application/yaml": {"schema": {"type": "string", "pattern": "\\S"}}}}}
 PREVIEW_POINTS = 300
@@ -55,8 +57,10 @@ def _show(m, result, state: ServerState) -> dict:
 async def preview(request: Request, state: StateDep):
     """Plan an IDVD mission (JSON or YAML body): the report (cost terms, margins, feasible, why not) and the path."""
     m = await read_mission(request, state)
-    if m.kind != "idvd":
-        raise HTTPException(422, [{"loc": ["kind"], "msg": "the planner takes kind: idvd", "type": "value_error"}])
+    if kind_of(m).flies != "reference":
+        planned = [k.name for k in REGISTRY.values() if k.flies == "reference"]
+        raise HTTPException(422, [{"loc": ["kind"], "msg": f"the planner takes the planned kinds: {', '.join(planned)} "
+                                                           f"(a {m.kind} mission is not planned)", "type": "value_error"}])
     if not _BUSY.acquire(blocking=False):
         raise HTTPException(429, "a plan is being computed: retry when it is done", headers={"Retry-After": "2"})
     try:

@@ -24,6 +24,7 @@ from backend.api.missions import mission_or_422
 from backend.api.params import apply_gains_patch, onboard_gains
 from sim.config import merge_patch
 from sim.guidance.waypoints import ST_ABORTED, ST_INIT, ST_LANDED
+from sim.missions import kind_of
 
 router = APIRouter(prefix="/api/vehicle", tags=["vehicle"], dependencies=[Depends(require_control), VEHICLE],
                    responses={**CONTROL_RESPONSES, **VEHICLE_RESPONSES})
@@ -71,13 +72,13 @@ def _arm(req: ArmRequest, request: Request, state: ServerState) -> dict:
     m = mission_or_422(data, state)
     if interlocks.flight_state(state.session) not in interlocks.ON_GROUND:
         raise HTTPException(409, "the vehicle is flying: land or abort first")
+    kind = kind_of(m)
     try:
-        if m.kind == "idvd":
-            return _arm_idvd(m, state)
+        if kind.flies == "reference":
+            return _arm_planned(m, state)
         gains, sim = _flight_configs(m, state)
-        sx, sy, sz = m.start_position_m
-        name = state.session.arm(m.name, m.waypoint_list(), start_position=(sx, sy, sz), gains=gains, sim=sim,
-                                 land_at_end=interlocks.land_at_end(m, state.settings.interlocks))
+        name = state.session.arm(m.name, kind.waypoints(m), start_position=kind.start_position(m), gains=gains,
+                                 sim=sim, land_at_end=interlocks.land_at_end(m, state.settings.interlocks))
     except StorageError as e:
         raise HTTPException(e.status, str(e)) from None
     if state.view and gains is not None:
@@ -91,27 +92,28 @@ def _flight_configs(m, state: ServerState):
     from sim.control.gains import GainsConfig
     from sim.config import SimConfig
     gains = sim = None
-    if m.sim_overrides:
+    sim_overrides, gains_overrides = kind_of(m).overrides(m)
+    if sim_overrides:
         if state.session.kind != "sim":
             raise HTTPException(422, [{"loc": ["sim_overrides"], "msg": "a mission's sim_overrides apply to the "
                                        "simulator; the station flies the real vehicle", "type": "value_error"}])
-        sim = SimConfig.model_validate(merge_patch(state.sim.model_dump(), m.sim_overrides))
-    if m.gains_overrides and onboard_gains(state.session.vehicle) is not None:
+        sim = SimConfig.model_validate(merge_patch(state.sim.model_dump(), sim_overrides))
+    if gains_overrides and onboard_gains(state.session.vehicle) is not None:
         # a vehicle flies its own gains: the mission's go up the link like a console change, checked the
         # same way, and the mission arms only once the vehicle reports them in force (409, 422, 504 otherwise)
-        apply_gains_patch(state, m.gains_overrides)
-    elif m.gains_overrides:
+        apply_gains_patch(state, gains_overrides)
+    elif gains_overrides:
         with state.session.gains_lock:
-            gains = GainsConfig.model_validate(merge_patch(state.session.gains.model_dump(), m.gains_overrides))
+            gains = GainsConfig.model_validate(merge_patch(state.session.gains.model_dump(), gains_overrides))
     return gains, sim
 
 
-def _arm_idvd(m, state: ServerState) -> dict:
-    """Plan the IDVD mission; each vehicle it names takes off to its start, hovers, then follows its plan."""
-    from backend.fleet import arm_idvd
-    out = arm_idvd(m, state)
+def _arm_planned(m, state: ServerState) -> dict:
+    """Plan the mission (its kind's planner); each vehicle takes off to its start, hovers, then follows its plan."""
+    from backend.fleet import arm_planned
+    out = arm_planned(m, state)
     for name, v in (out.get("vehicles") or {state.vehicle_name: {"recording": out.get("recording")}}).items():
-        state.events.add(f"{name}: armed {m.name} (IDVD plan), recording to {v.get('recording')}", name)
+        state.events.add(f"{name}: armed {m.name} ({kind_of(m).title}), recording to {v.get('recording')}", name)
     return out
 
 

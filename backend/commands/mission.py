@@ -1,4 +1,5 @@
-"""`qball mission export|import`: QGroundControl .plan files from and to this lab's waypoint missions.
+"""`qball mission export|import`: QGroundControl .plan files from and to this lab's missions (each kind's
+mapping, sim/missions/<kind>.py; the waypoint kind's below).
 
   qball mission export NAME_OR_FILE --plan OUT.plan [--frame ned|enu]
   qball mission import IN.plan --out OUT.yaml [--name NAME] [--duration S] [--origin LAT,LON,ALT_M]
@@ -29,7 +30,7 @@ def register(sub) -> None:
     p = sub.add_parser("mission", help="import and export QGroundControl .plan missions",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     msub = p.add_subparsers(dest="mission_command", metavar="ACTION")
-    e = msub.add_parser("export", help="write a waypoint mission as a QGroundControl .plan")
+    e = msub.add_parser("export", help="write a mission as a QGroundControl .plan (the kinds that map to one)")
     e.add_argument("mission", help="a name in configs/missions/ or a mission YAML/JSON file")
     e.add_argument("--plan", required=True, type=Path, metavar="OUT.plan", help="the .plan file to write")
     e.add_argument("--frame", choices=sorted(FRAME_CHOICES), default="ned",
@@ -56,15 +57,20 @@ def _load_mission_doc(name_or_file: str) -> dict:
     doc = read_yaml(path)
     if not isinstance(doc, dict):
         raise UserError(f"{path}: not a mission (expected a mapping)")
-    if doc.get("kind", "waypoints") == "waypoints":
+    from sim.missions import UnknownKind, kind_of
+    try:
+        kind = kind_of(doc)
+        model = kind.model
+    except (UnknownKind, ImportError) as e:
+        raise UserError(f"{path}: field 'kind': {e}") from None
+    if kind.no_plan is None:          # a kind that maps: validated (a kind that does not says why on export)
         from sim.config import validate
-        from sim.mission import WaypointMission
-        doc = validate(WaypointMission, doc, path).model_dump(mode="json")
+        doc = validate(model, doc, path).model_dump(mode="json")
     return doc
 
 
 def run_export(args) -> int:
-    from backend.formats.qgc_plan import PlanError, mission_to_plan
+    from sim.missions.qgc_plan import PlanError, mission_to_plan
 
     doc = _load_mission_doc(args.mission)
     try:
@@ -77,9 +83,9 @@ def run_export(args) -> int:
 
 
 def run_import(args) -> int:
-    from backend.formats.qgc_plan import PlanError, convert_plan, parse_plan_text
+    from sim.missions.qgc_plan import PlanError, convert_plan, parse_plan_text
     from sim.config import validate
-    from sim.mission import WaypointMission
+    from sim.missions.qgc_plan import plan_kind
 
     if args.duration is not None and not args.duration > 0:
         raise UserError(f"--duration must be > 0 (got {args.duration})")
@@ -97,13 +103,14 @@ def run_import(args) -> int:
         doc, notes = convert_plan(plan, name, args.duration, origin)
     except PlanError as e:
         raise UserError(f"{args.plan}: {e}") from None
-    validate(WaypointMission, doc, args.plan)      # one-line ConfigError naming the field if a value is off
+    kind = plan_kind(plan)
+    validate(kind.model, doc, args.plan)      # one-line ConfigError naming the field if a value is off
     _write(args.out, yaml.safe_dump(doc, sort_keys=False))
     for note in notes:
         print(f"note: {note}")
     ends = {True: "lands at the end", False: "hovers at the end until landed",
             None: "ends as the station's settings say"}[doc["land_at_end"]]
-    print(f"wrote {args.out} (mission '{name}', {len(doc['waypoints'])} waypoints, {ends}"
+    print(f"wrote {args.out} (mission '{name}', {kind.summary(doc)}, {ends}"
           + (f"; {len(notes)} item(s) dropped" if notes else "") + ")")
     return 0
 

@@ -14,7 +14,7 @@ def register(sub) -> None:
                        description="Fly a mission in the 6DOF simulator and write DIR/recording.csv "
                                    "(recording.md format, with true_ columns), DIR/metrics.json and figures.")
     p.add_argument("scenario", help="hover, scenario1, scenario2, scenario3, scenario4, idvd_obstacle, "
-                                    "or a mission YAML file")
+                                    "or a mission YAML file of any kind (sim/missions/)")
     p.add_argument("--out", required=True, type=Path,
                    help="output folder (recording.csv, metrics.json, figures); or a recording file: NAME.csv "
                         "(plain CSV, recording.md) or NAME.csv.gz, with NAME.metrics.json beside it and no figures")
@@ -23,7 +23,8 @@ def register(sub) -> None:
     add_vehicle_options(p)
     add_zone_option(p)
     p.add_argument("--controller", choices=["quanser", "pid"], default=None, help="override the gains file's controller")
-    p.add_argument("--follower", choices=["pid", "so3"], default="pid", help="trajectory follower (IDVD missions)")
+    p.add_argument("--follower", choices=["pid", "so3"], default="pid",
+                   help="trajectory follower (the kinds flown as a planned reference, e.g. idvd)")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.set_defaults(func=run)
 
@@ -88,7 +89,8 @@ def _summary(metrics: dict) -> dict:
 
 def _fly(args, out: Path, figures: bool, quiet: bool = False) -> int:
     from sim.config import apply_overrides, read_yaml
-    from sim.mission import load_waypoint_mission, resolve_mission_path
+    from sim.mission import resolve_mission_path
+    from sim.missions import UnknownKind, kind_of
 
     if args.duration is not None and not args.duration > 0:
         raise UserError(f"--duration must be > 0 (got {args.duration})")
@@ -99,22 +101,17 @@ def _fly(args, out: Path, figures: bool, quiet: bool = False) -> int:
     if args.controller:
         gains = apply_overrides(gains, {"controller": args.controller}, "--controller")
     path = resolve_mission_path(args.scenario)
-    kind = read_yaml(path).get("kind", "waypoints")
-    if kind == "idvd":
-        try:
-            from sim.planning import load_mission
-            from sim.planning.fly import run_idvd_scenario
-        except ImportError:
-            raise UserError("IDVD missions need the planner (sim/planning), not installed in this build") from None
-        check_zone(args, load_mission(path))
-        metrics = run_idvd_scenario(path, out, seed=args.seed, sim=sim, gains=gains,
-                                    follower=args.follower, figures=figures)
-    else:
-        from sim.scenario import run_scenario
-        mission = load_waypoint_mission(str(path))
-        check_zone(args, mission)
-        metrics = run_scenario(mission, out, seed=args.seed, sim=sim, gains=gains,
-                               duration_s=args.duration, figures=figures)
+    try:
+        kind = kind_of(read_yaml(path))
+        mission = kind.load(path)
+    except UnknownKind as e:
+        raise UserError(f"{path}: field 'kind': {e}") from None
+    except ImportError:
+        raise UserError(f"{path}: {read_yaml(path).get('kind')} missions need the planner (sim/planning), not "
+                        "installed in this build") from None
+    check_zone(args, mission)
+    metrics = kind.fly(mission, path, out, seed=args.seed, sim=sim, gains=gains, duration_s=args.duration,
+                       follower=args.follower, figures=figures)
     if not quiet:
         print(json.dumps({"out": str(out), **_summary(metrics)}))
     return 0

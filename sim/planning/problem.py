@@ -250,7 +250,9 @@ def load_mission(mission: str | Path) -> IdvdMission:
     path = resolve_mission_path(mission)
     data = _read_mission_yaml(path)
     kind = data.get("kind")
-    if kind != "idvd":
+    from sim.missions import is_kind
+    from sim.missions.idvd import KIND
+    if kind is None or not is_kind(data, KIND):
         raise ConfigError(f"{path}: field 'kind': {kind!r} is not an IDVD mission (expected 'idvd')")
     return validate(IdvdMission, data, path)
 

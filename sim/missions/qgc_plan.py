@@ -1,4 +1,10 @@
-"""QGroundControl `.plan` missions <-> this lab's waypoint missions.
+"""QGroundControl `.plan` missions <-> this lab's missions: the format, and the waypoint kind's mapping.
+
+Each mission kind declares its own mapping (sim/missions/<kind>.py `to_plan`,
+`from_plan`, or why it has none); `mission_to_plan` and `convert_plan` ask the
+kind of the document (a plan's `qball.kind`, else the kind that claims one of
+its commands, else the default kind: waypoints).  What follows is the format and
+the waypoint kind's mapping.
 
 A .plan is JSON (`fileType: "Plan"`) whose `mission.items` are `SimpleItem`s
 with a MAVLink command, a frame and seven params
@@ -92,7 +98,7 @@ def _is_blank(v) -> bool:
     return v is None or (isinstance(v, float) and math.isnan(v))
 
 
-def _num(v, where: str) -> float:
+def number(v, where: str) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
         raise PlanError(f"{where}: expected a finite number, got {json.dumps(v)}")
     return float(v)
@@ -110,7 +116,7 @@ def _label(table: dict, key) -> str:
     return f"{json.dumps(key)} ({name})" if name else json.dumps(key)
 
 
-class _Frame:
+class Frame:
     """Converts one item's (x, y, z) params into W, for a local frame or a global one with a declared origin."""
 
     def __init__(self, frame, origin, where: str):
@@ -146,19 +152,19 @@ class _Frame:
         return north + 0.0, -east + 0.0, up + 0.0
 
 
-def _from_w(frame: int, x: float, y: float, z: float) -> tuple[float, float, float]:
+def from_w(frame: int, x: float, y: float, z: float) -> tuple[float, float, float]:
     if frame == FRAME_LOCAL_NED:
         return x + 0.0, -y + 0.0, -z + 0.0
     return -y + 0.0, x + 0.0, z + 0.0
 
 
-def _position(params: list, fr: _Frame, where: str, need_z: bool = True):
+def position(params: list, fr: Frame, where: str, need_z: bool = True):
     """(x, y, z) in W, or None when the item leaves its position blank (QGC writes null or 0, 0 for 'here')."""
     raw = params[4:7]
     if all(_is_blank(p) for p in raw[:2]):
         return None
-    x, y = (_num(p, f"{where}.params[{4 + k}] ({'xy'[k]})") for k, p in enumerate(raw[:2]))
-    z = 0.0 if (_is_blank(raw[2]) and not need_z) else _num(raw[2], f"{where}.params[6] (z)")
+    x, y = (number(p, f"{where}.params[{4 + k}] ({'xy'[k]})") for k, p in enumerate(raw[:2]))
+    z = 0.0 if (_is_blank(raw[2]) and not need_z) else number(raw[2], f"{where}.params[6] (z)")
     return fr.to_w(x, y, z)
 
 
@@ -168,16 +174,14 @@ def check_origin(origin) -> tuple[float, float, float] | None:
         return None
     if len(origin) not in (2, 3):
         raise PlanError("origin: give LAT,LON or LAT,LON,ALT_M (degrees, degrees, metres)")
-    lat, lon, alt = (*[_num(v, f"origin[{i}]") for i, v in enumerate(origin)], 0.0)[:3]
+    lat, lon, alt = (*[number(v, f"origin[{i}]") for i, v in enumerate(origin)], 0.0)[:3]
     if not -90 < lat < 90 or not -180 <= lon <= 180:
         raise PlanError(f"origin: latitude {lat} must be within (-90, 90) and longitude {lon} within [-180, 180]")
     return lat, lon, alt
 
 
-def convert_plan(plan: Any, name: str, duration_s: float | None = None, origin=None) -> tuple[dict, list[str]]:
-    """(waypoint-mission document in the configs/missions layout, notes naming each dropped item) of a parsed
-    .plan; raises PlanError (one line naming the item and the field) for what the lab cannot fly as written."""
-    origin = check_origin(origin)
+def plan_items(plan: Any) -> list:
+    """The plan's mission items, checked to be a QGroundControl plan with at least one; raises PlanError."""
     if not isinstance(plan, dict) or plan.get("fileType") != "Plan":
         raise PlanError("fileType: not a QGroundControl plan (expected \"fileType\": \"Plan\")")
     mission = plan.get("mission")
@@ -186,6 +190,69 @@ def convert_plan(plan: Any, name: str, duration_s: float | None = None, origin=N
     items = mission["items"]
     if not items:
         raise PlanError("mission.items: empty, a mission needs at least one waypoint")
+    return items
+
+
+def simple_item(it, where: str) -> dict:
+    """The item, checked to be a SimpleItem object; raises PlanError."""
+    if not isinstance(it, dict):
+        raise PlanError(f"{where}: not an object")
+    if it.get("type") != "SimpleItem":
+        raise PlanError(f"{where}.type: '{it.get('type')}' does not map (only SimpleItem: a survey or "
+                        "corridor scan is a pattern over a map, not waypoints in the room)")
+    return it
+
+
+def droppable(cmd) -> bool:
+    """A command that does not move the vehicle (DO_*, camera): dropped on import, named in the notes."""
+    return isinstance(cmd, int) and any(cmd in r for r in DROPPABLE) and cmd not in NOT_DROPPABLE
+
+
+def dropped_note(where: str, cmd) -> str:
+    return (f"{where}: command {_label(COMMAND_NAMES, cmd)} dropped (it does not move the vehicle, "
+            "and the station does not act on it)")
+
+
+def command_label(cmd) -> str:
+    return _label(COMMAND_NAMES, cmd)
+
+
+def item_params(it: dict, where: str) -> list:
+    params = it.get("params")
+    if not isinstance(params, list) or len(params) != 7:
+        raise PlanError(f"{where}.params: expected 7 values [p1, p2, p3, yaw, x, y, z]")
+    return params
+
+
+def plan_kind(plan: Any):
+    """The mission kind a parsed .plan reads as: its `qball.kind`, else the first kind claiming it, else the default."""
+    from sim.missions import REGISTRY, UnknownKind, default_kind, kind_named
+
+    extra = plan.get("qball") if isinstance(plan, dict) and isinstance(plan.get("qball"), dict) else {}
+    if "kind" in extra:
+        try:
+            return kind_named(extra["kind"])
+        except UnknownKind as e:
+            raise PlanError(f"qball.kind: {e}") from None
+    if isinstance(plan, dict):
+        for kind in REGISTRY.values():
+            if kind.claims_plan(plan):
+                return kind
+    return default_kind()
+
+
+def convert_plan(plan: Any, name: str, duration_s: float | None = None, origin=None) -> tuple[dict, list[str]]:
+    """(mission document of the plan's kind, notes naming each dropped item); raises PlanError (one line
+    naming the item and the field) for what the lab cannot fly as written."""
+    return plan_kind(plan).from_plan(plan, name, duration_s, origin)
+
+
+def waypoints_from_plan(plan: Any, name: str, duration_s: float | None = None, origin=None) -> tuple[dict, list[str]]:
+    """(waypoint-mission document in the configs/missions layout, notes naming each dropped item) of a parsed
+    .plan; raises PlanError (one line naming the item and the field) for what the lab cannot fly as written."""
+    origin = check_origin(origin)
+    items = plan_items(plan)
+    mission = plan["mission"]
     waypoints: list[dict] = []
     notes: list[str] = []
     land_at_end = None
@@ -194,35 +261,28 @@ def convert_plan(plan: Any, name: str, duration_s: float | None = None, origin=N
     last = len(items) - 1
     for i, it in enumerate(items):
         where = f"mission.items[{i}]"
-        if not isinstance(it, dict):
-            raise PlanError(f"{where}: not an object")
-        if it.get("type") != "SimpleItem":
-            raise PlanError(f"{where}.type: '{it.get('type')}' does not map (only SimpleItem: a survey or "
-                            "corridor scan is a pattern over a map, not waypoints in the room)")
+        simple_item(it, where)
         cmd = it.get("command")
-        if isinstance(cmd, int) and any(cmd in r for r in DROPPABLE) and cmd not in NOT_DROPPABLE:
-            notes.append(f"{where}: command {_label(COMMAND_NAMES, cmd)} dropped (it does not move the vehicle, "
-                         "and the station does not act on it)")
+        if droppable(cmd):
+            notes.append(dropped_note(where, cmd))
             continue
         if cmd not in (CMD_NAV_WAYPOINT, CMD_NAV_LOITER_TIME, CMD_NAV_TAKEOFF, CMD_NAV_LAND, CMD_NAV_LOITER_UNLIM):
             why = NOT_DROPPABLE.get(cmd) or ("the lab lands where the mission ends: end with 21 NAV_LAND"
                                              if cmd == CMD_NAV_RETURN_TO_LAUNCH else f"the station flies {ACCEPTED}")
             raise PlanError(f"{where}.command: {_label(COMMAND_NAMES, cmd)} does not map ({why})")
-        fr = _Frame(it.get("frame"), origin, where)
-        params = it.get("params")
-        if not isinstance(params, list) or len(params) != 7:
-            raise PlanError(f"{where}.params: expected 7 values [p1, p2, p3, yaw, x, y, z]")
+        fr = Frame(it.get("frame"), origin, where)
+        params = item_params(it, where)
         if cmd == CMD_NAV_TAKEOFF:
             if waypoints or takeoff is not None:
                 raise PlanError(f"{where}.command: 22 (NAV_TAKEOFF) must come before the first waypoint "
                                 "(the lab takes off once, at the start)")
-            xy = _position(params, fr, where, need_z=False)
-            climb = None if _is_blank(params[6]) else _position([0, 0, 0, 0, 0, 0, params[6]], fr, where)[2]
+            xy = position(params, fr, where, need_z=False)
+            climb = None if _is_blank(params[6]) else position([0, 0, 0, 0, 0, 0, params[6]], fr, where)[2]
             if climb is not None and not climb > 0:
                 raise PlanError(f"{where}.params[6] (z): take-off height {climb} m in W is not above the floor "
                                 f"({fr.up_word()})")
             if not _is_blank(params[3]):
-                heading = _wrap_deg(-_num(params[3], f"{where}.params[3] (yaw)")) + 0.0
+                heading = _wrap_deg(-number(params[3], f"{where}.params[3] (yaw)")) + 0.0
             takeoff = (None if xy is None else xy[:2], climb)
             continue
         if cmd in (CMD_NAV_LAND, CMD_NAV_LOITER_UNLIM):
@@ -231,7 +291,7 @@ def convert_plan(plan: Any, name: str, duration_s: float | None = None, origin=N
                 raise PlanError(f"{where}.command: {what} must be the last item (it is how the mission ends)")
             if not waypoints and takeoff is None:
                 raise PlanError(f"{where}.command: {what} needs a waypoint before it")
-            pos = _position(params, fr, where, need_z=False)
+            pos = position(params, fr, where, need_z=False)
             ref = waypoints[-1] if waypoints else None
             if pos is not None and not (pos[0] == 0.0 and pos[1] == 0.0 and fr.frame in FRAMES) and ref is not None \
                     and (pos[0], pos[1]) != (ref["x_m"], ref["y_m"]):
@@ -241,17 +301,17 @@ def convert_plan(plan: Any, name: str, duration_s: float | None = None, origin=N
                                 "mission ends (add a waypoint there first)")
             land_at_end = cmd == CMD_NAV_LAND
             continue
-        hold = 0.0 if _is_blank(params[0]) else _num(params[0], f"{where}.params[0] (hold)")
+        hold = 0.0 if _is_blank(params[0]) else number(params[0], f"{where}.params[0] (hold)")
         if hold < 0:
             raise PlanError(f"{where}.params[0] (hold): {hold} s is negative")
         checks = ((1, "acceptance radius"), (2, "pass radius")) if cmd == CMD_NAV_WAYPOINT else ((2, "loiter radius"),)
         for k, what in checks:
-            if not _is_blank(params[k]) and _num(params[k], f"{where}.params[{k}] ({what})") != 0.0:
+            if not _is_blank(params[k]) and number(params[k], f"{where}.params[{k}] ({what})") != 0.0:
                 raise PlanError(f"{where}.params[{k}] ({what}): {params[k]} m does not map: the state machine's "
                                 "radius is the lab's (configs/guidance/waypoint_fsm.yaml) and it holds at a point; set 0")
         if not _is_blank(params[3]):
-            heading = _wrap_deg(-_num(params[3], f"{where}.params[3] (yaw)")) + 0.0   # + 0.0: no -0.0 in files
-        pos = _position(params, fr, where)
+            heading = _wrap_deg(-number(params[3], f"{where}.params[3] (yaw)")) + 0.0   # + 0.0: no -0.0 in files
+        pos = position(params, fr, where)
         if pos is None and cmd == CMD_NAV_LOITER_TIME and waypoints:
             waypoints[-1]["wait_s"] += hold           # a hold where the vehicle is: the last waypoint holds longer
             continue
@@ -301,51 +361,65 @@ def estimate_duration(waypoints: list[dict], speed=None) -> float:
     return float(math.ceil(total))
 
 
-def _item(cmd: int, frame: int, n: int, params: list, height: float) -> dict:
+def plan_item(cmd: int, frame: int, n: int, params: list, height: float) -> dict:
     return {"type": "SimpleItem", "command": cmd, "frame": frame, "autoContinue": True, "doJumpId": n,
             "params": params, "Altitude": height, "AltitudeMode": 1, "AMSLAltAboveTerrain": None}
 
 
 def mission_to_plan(mission: dict, frame: int = FRAME_LOCAL_NED) -> dict:
-    """A QGroundControl plan of a waypoint mission document (the inverse of plan_to_mission): a take-off
-    over the start to the first waypoint's height, the waypoints with their holds, and the mission's end
-    (21 NAV_LAND for land_at_end true, 17 NAV_LOITER_UNLIM for false, nothing for null)."""
+    """A QGroundControl plan of a mission document, as its kind maps it (PlanError: the kind's reason if not)."""
+    from sim.missions import UnknownKind, kind_of
+
     if frame not in FRAMES:
         raise PlanError(f"frame: {frame} is not a local frame (1 LOCAL_NED or 4 LOCAL_ENU)")
-    kind = mission.get("kind", "waypoints")
-    if kind != "waypoints":
-        raise PlanError(f"kind: '{kind}' has no waypoint list to export (an IDVD mission is planned on board); "
-                        "export a waypoint mission")
-    wps = mission["waypoints"]
-    sx, sy, _ = (float(v) for v in mission.get("start_position_m") or (0.0, 0.0, 0.0))
-    first = wps[0]
-    h0 = float(first["height_m"])
-    tx, ty, tz = _from_w(frame, sx, sy, h0)
-    items = [_item(CMD_NAV_TAKEOFF, frame, 1, [0, 0, 0, -float(first.get("heading_deg", 0.0)) + 0.0, tx, ty, tz], h0)]
-    for w in wps:
-        x, y, z = _from_w(frame, float(w["x_m"]), float(w["y_m"]), float(w["height_m"]))
-        yaw = -float(w.get("heading_deg", 0.0)) + 0.0
-        items.append(_item(CMD_NAV_WAYPOINT, frame, len(items) + 1, [float(w.get("wait_s", 0.0)), 0, 0, yaw, x, y, z],
-                           float(w["height_m"])))
-    end = mission.get("land_at_end")
-    if end is not None:
-        lw = wps[-1]
-        x, y, _ = _from_w(frame, float(lw["x_m"]), float(lw["y_m"]), 0.0)
-        if end:
-            items.append(_item(CMD_NAV_LAND, frame, len(items) + 1, [0, 0, 0, None, x, y, 0.0], 0.0))
-        else:
-            x, y, z = _from_w(frame, float(lw["x_m"]), float(lw["y_m"]), float(lw["height_m"]))
-            items.append(_item(CMD_NAV_LOITER_UNLIM, frame, len(items) + 1, [0, 0, 0, None, x, y, z],
-                               float(lw["height_m"])))
-    extra = {k: mission[k] for k in EXTRA_KEYS if k in mission}
+    try:
+        kind = kind_of(mission)
+    except UnknownKind as e:
+        raise PlanError(f"kind: {e}") from None
+    return kind.to_plan(mission, frame)
+
+
+def plan_document(items: list[dict], extra: dict, cruise_speed_m_s: float = None) -> dict:
+    """The .plan around mission items; `extra` rides in the `qball` key (QGC ignores it) for an exact round trip."""
+    speed = DEFAULT_TRAVEL_SPEED_M_S if cruise_speed_m_s is None else cruise_speed_m_s
     return {"fileType": "Plan", "version": 1, "groundStation": "qball",
             "mission": {"version": 2, "firmwareType": FIRMWARE_GENERIC, "vehicleType": VEHICLE_TYPE_QUADROTOR,
-                        "cruiseSpeed": DEFAULT_TRAVEL_SPEED_M_S, "hoverSpeed": DEFAULT_TRAVEL_SPEED_M_S,
+                        "cruiseSpeed": speed, "hoverSpeed": speed,
                         "plannedHomePosition": [0, 0, 0], "items": items},
             "geoFence": {"version": 2, "circles": [], "polygons": []},
             "rallyPoints": {"version": 2, "points": []},
             # QGC ignores keys it does not know; these make an export -> import round trip exact
             "qball": extra}
+
+
+def waypoints_to_plan(mission: dict, frame: int = FRAME_LOCAL_NED) -> dict:
+    """A QGroundControl plan of a waypoint mission document (the inverse of plan_to_mission): a take-off
+    over the start to the first waypoint's height, the waypoints with their holds, and the mission's end
+    (21 NAV_LAND for land_at_end true, 17 NAV_LOITER_UNLIM for false, nothing for null)."""
+    if frame not in FRAMES:
+        raise PlanError(f"frame: {frame} is not a local frame (1 LOCAL_NED or 4 LOCAL_ENU)")
+    wps = mission["waypoints"]
+    sx, sy, _ = (float(v) for v in mission.get("start_position_m") or (0.0, 0.0, 0.0))
+    first = wps[0]
+    h0 = float(first["height_m"])
+    tx, ty, tz = from_w(frame, sx, sy, h0)
+    items = [plan_item(CMD_NAV_TAKEOFF, frame, 1, [0, 0, 0, -float(first.get("heading_deg", 0.0)) + 0.0, tx, ty, tz], h0)]
+    for w in wps:
+        x, y, z = from_w(frame, float(w["x_m"]), float(w["y_m"]), float(w["height_m"]))
+        yaw = -float(w.get("heading_deg", 0.0)) + 0.0
+        items.append(plan_item(CMD_NAV_WAYPOINT, frame, len(items) + 1, [float(w.get("wait_s", 0.0)), 0, 0, yaw, x, y, z],
+                           float(w["height_m"])))
+    end = mission.get("land_at_end")
+    if end is not None:
+        lw = wps[-1]
+        x, y, _ = from_w(frame, float(lw["x_m"]), float(lw["y_m"]), 0.0)
+        if end:
+            items.append(plan_item(CMD_NAV_LAND, frame, len(items) + 1, [0, 0, 0, None, x, y, 0.0], 0.0))
+        else:
+            x, y, z = from_w(frame, float(lw["x_m"]), float(lw["y_m"]), float(lw["height_m"]))
+            items.append(plan_item(CMD_NAV_LOITER_UNLIM, frame, len(items) + 1, [0, 0, 0, None, x, y, z],
+                               float(lw["height_m"])))
+    return plan_document(items, {k: mission[k] for k in EXTRA_KEYS if k in mission})
 
 
 def parse_plan_text(text: str) -> Any:
