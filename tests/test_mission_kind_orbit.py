@@ -196,7 +196,8 @@ def test_fly_the_orbit_from_the_console(tmp_path):
                                               "direction": "ccw"}
             path = np.array(ov["plan"]["path"])          # the map's dashed plan line: the circle
             assert np.allclose(np.hypot(path[:, 0] - 0.25, path[:, 1] + 0.25), 0.6, atol=2e-4)   # rounded to 0.1 mm
-            assert c.post("/api/vehicle/takeoff", headers=h).status_code == 200
+            r = c.post("/api/vehicle/takeoff", headers=h)
+            assert r.status_code == 200, r.text
             wait_for(lambda: s.session.feeder.t_start is not None, timeout=120)
             assert s.session.feeder.settings.enabled is False          # an orbit is never re-planned
             wait_for(lambda: c.get("/api/status").json()["telemetry"]["fsm_state"] == 6, timeout=240)

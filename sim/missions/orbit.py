@@ -261,8 +261,12 @@ def fly_orbit(m: OrbitMission, out: Path, seed: int, sim, gains, figures: bool =
     rows = np.vstack(vehicles[0].rows)
     t = rows[:, C["t"]]
     pos = rows[:, [C["true_x"], C["true_y"], C["true_z"]]]
+    refs = np.vstack(vehicles[0].refs)
+    on = np.isfinite(refs[:, 0]) & (t - t_start <= m.orbit_s)
+    tracking = np.linalg.norm(pos[on] - refs[on, 0:3], axis=1)
     duration = float(t[-1])
-    metrics = {"mission": m.name, "kind": "orbit", "seed": seed, "controller": gains.controller,
+    metrics = {"tracking_rms_m": float(np.sqrt(np.mean(tracking ** 2))), "tracking_max_m": float(tracking.max()),
+               "mission": m.name, "kind": "orbit", "seed": seed, "controller": gains.controller,
                "follower": gains.trajectory.follower, "t_start_s": t_start, "orbit_s": m.orbit_s,
                "hover_after_s": HOVER_AFTER_S, "plan": result.to_dict(), **orbit_metrics(m, t, pos, t_start),
                "aborted": vehicles[0].aborted, "duration_s": duration, "wall_time_s": wall,
@@ -279,7 +283,7 @@ def _ground_track(m: OrbitMission, rows: np.ndarray, path: Path) -> Path:
 
     a = np.linspace(0, 2 * math.pi, 73)
     circle = np.column_stack([m.center_m[0] + m.radius_m * np.cos(a), m.center_m[1] + m.radius_m * np.sin(a)])
-    rec = {"true_x": rows[:, C["true_x"]], "true_y": rows[:, C["true_y"]], "t": rows[:, C["t"]]}
+    rec = {k: rows[:, C[k]] for k in ("t", "mocap_x", "mocap_y", "true_x", "true_y")}
     return ground_track(rec, path, circle.tolist(), f"Orbit {m.name}: ground track")
 
 
