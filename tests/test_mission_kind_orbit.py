@@ -218,3 +218,51 @@ def test_the_kind_is_registered_with_its_view():
     k = kind_named("orbit")
     assert k.flies == "reference" and not k.replans and k.no_plan is None
     assert k.shapes(ORBIT)["circle"]["radius_m"] == 0.6 and k.summary(ORBIT) == "orbit r 0.6 m, 1.5 laps"
+
+
+@pytest.mark.e2e
+@pytest.mark.skipif(not __import__("pathlib").Path("/usr/bin/chromium").exists(), reason="Debian chromium not installed")
+def test_the_console_lists_arms_draws_and_flies_the_orbit(tmp_path):
+    """In a real headless Chromium: the orbit uploaded in the editor, listed with its kind's words, armed,
+    drawn on the map as its circle (the plan's dashed purple line), taken off until its plan runs, landed."""
+    import sys
+    from pathlib import Path
+
+    from playwright.sync_api import expect, sync_playwright
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "docs"))
+    from screenshots import operator_login, start_server
+
+    state, url, stop = start_server(tmp_path, speed=8.0, view=False)
+    try:
+        with sync_playwright() as p:
+            b = p.chromium.launch(executable_path="/usr/bin/chromium", args=["--headless", "--no-sandbox", "--disable-gpu"])
+            page = b.new_page(viewport={"width": 1280, "height": 800})
+            page.set_default_timeout(180_000)
+            errors = []
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            operator_login(page, url, "orbit")
+            page.click("[data-tab=files]")
+            page.fill("#mission-text", json.dumps(ORBIT))
+            page.click("#upload")
+            expect(page.locator("#upload-status")).to_contain_text("stored ring")
+            expect(page.locator("#mission-list option[value=ring]")).to_have_text("ring (orbit r 0.6 m, 1.5 laps)")
+            page.click("#arm")
+            expect(page.locator("#command-status")).to_contain_text("Armed ring: plan ready", timeout=180_000)
+            expect(page.locator("#progress-text")).to_contain_text("planned")
+            layers = page.evaluate("missionLayers(overview)")
+            assert layers["waypoints"] == [] and len(layers["plan"]) > 10
+            # the map: purple (#6a1b9a) pixels of the dashed plan line, on the circle's ring only
+            ring = page.evaluate("""() => { const c = document.getElementById('map'), d = c.getContext('2d')
+                .getImageData(0, 0, c.width, c.height).data; let n = 0;
+                for (let i = 0; i < d.length; i += 4) if (Math.abs(d[i] - 0x6a) < 12 && Math.abs(d[i + 1] - 0x1b) < 12
+                    && Math.abs(d[i + 2] - 0x9a) < 12) n++; return n; }""")
+            assert ring > 100
+            page.click("#takeoff")
+            expect(page.locator("#progress-text")).to_contain_text("plan time", timeout=180_000)
+            page.click("#land")
+            expect(page.locator("#fsm")).to_have_attribute("data-state", "landed", timeout=180_000)
+            assert not errors, errors
+            b.close()
+    finally:
+        stop()
