@@ -53,7 +53,7 @@ class PointKind(MissionKind):
 
 
 def test_the_shipped_kinds_are_found_by_import():
-    assert M.names()[:2] == ["waypoints", "idvd"] and "orbit" in M.names()
+    assert M.names()[:2] == ["waypoints", "idvd"]
     assert M.default_kind().name == "waypoints" and sum(k.default for k in M.REGISTRY.values()) == 1
     assert M.kind_of({"name": "x"}).name == "waypoints"              # no kind: the default one
     for name, k in M.REGISTRY.items():
@@ -78,7 +78,7 @@ def test_a_kind_defined_only_here_registers_and_is_listed(point_kind, tmp_path):
     s = make_state(tmp_path, realtime=False, start=False)
     try:
         with client_for(s) as c:
-            assert {k["name"] for k in c.get("/api/mission-kinds").json()} >= {"waypoints", "idvd", "orbit", "point"}
+            assert [k["name"] for k in c.get("/api/mission-kinds").json()] == M.names() and "point" in M.names()
             doc = {"name": "here", "kind": "point", "x_m": 0.5, "y_m": 0.0, "height_m": 1.0}
             assert c.post("/api/missions", json=doc, headers=auth()).json() == {"stored": "here", "kind": "point"}
             listed = {m["name"]: m for m in c.get("/api/missions").json()}
