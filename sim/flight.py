@@ -36,29 +36,61 @@ from sim.dynamics import derivatives, rotation_into, step_ws
 from sim.environment import external_force, wind_params
 from sim.guidance import waypoints as W
 from sim.guidance.waypoints import Waypoint
-from sim.layout import NX, Layout
+from sim.layout import NX, ROTORS, Layout, RotorLayout
 from sim.rotation import euler_from_rotmat
 from sim.sensors import NoiseSource, history_length, measure, sensor_params
 from sim.vehicle import initial_state, integrator_code, vehicle_params
 
+# The log row (recording.md), declared once: the recording's columns, the compiled writer's offsets (`tick`),
+# the telemetry frame (backend/session.py) and the console's rotor labels all come from it.  The rotor blocks
+# have one element per rotor of the vehicle file (pwm1..pwmN, true_v1..true_vN, in its rotor order).
+LOG_ROW = RotorLayout("log_row", [
+    ("t", "time of the tick's start, s"),
+    ("pwm", ROTORS, "motor command, the vehicle's native unit"),
+    ("gyro_x", "body rates (measured), rad/s"), ("gyro_y", ""), ("gyro_z", ""),
+    ("acc_x", "body specific force (measured), m/s^2"), ("acc_y", ""), ("acc_z", ""),
+    ("mocap_x", "motion-capture position in W, m (NaN: not tracked)"), ("mocap_y", ""), ("mocap_z", ""),
+    ("mocap_roll", "motion-capture attitude, rad"), ("mocap_pitch", ""), ("mocap_yaw", ""),
+    ("sonar", "slant range, m"), ("battery_v", "measured battery voltage, V"), ("mag_heading", "rad"),
+    ("cmd_x", "commanded position in W, m"), ("cmd_y", ""), ("cmd_z", "commanded height, m"),
+    ("cmd_yaw", "commanded heading, rad"), ("cmd_roll", "attitude commands of the position loop, rad"),
+    ("cmd_pitch", ""), ("cmd_z_sigmoid", "the height reference after the sigmoid (or the reference flown), m"),
+    ("est_roll", "onboard estimates, rad"), ("est_pitch", ""),
+    ("est_vx", "m/s"), ("est_vy", ""), ("est_vz", ""),
+    ("u_th", "controller channels: thrust, roll, pitch, yaw, native unit"), ("u_roll", ""), ("u_pitch", ""),
+    ("u_yaw", ""),
+    ("throttle_stick", "operator throttle, 0..1"), ("fsm_state", "state machine (STATE_NAMES)"),
+    ("wp_index", "active waypoint"), ("guidance", "0 set-points, 1 trajectory reference"),
+    ("flag_mocap_lost", "1 while not tracked"), ("flag_link_timeout", "1 while the link is lost"),
+    ("flag_land", "1 landing or landed"), ("land_reason", "LAND_REASONS"),
+    ("true_x", "the simulator's truth: position in W, m"), ("true_y", ""), ("true_z", ""),
+    ("true_vx", "velocity in W, m/s"), ("true_vy", ""), ("true_vz", ""),
+    ("true_roll", "attitude at the tick's start, rad"), ("true_pitch", ""), ("true_yaw", ""),
+    ("true_p", "body rates, rad/s"), ("true_q", ""), ("true_r", ""),
+    ("true_v", ROTORS, "motor states after the lag, native unit"),
+    ("true_battery_v", "V"), ("true_fx_ext", "external force in W (wind), N"), ("true_fy_ext", ""),
+])
+LOG_ROW.export(globals(), prefix="_LOG_", size_name="_LOG_END")
+
+
+def log_layout(n_rotors: int = 4) -> Layout:
+    """The log row of a vehicle with n_rotors rotors (`LOG_ROW` made concrete)."""
+    return LOG_ROW.for_rotors(n_rotors)
+
+
 def log_columns(n_rotors: int = 4) -> list[str]:
-    """The log row of a vehicle with n_rotors rotors (recording.md): `pwm1..pwmN`, `true_v1..true_vN`."""
-    return (["t"] + [f"pwm{i + 1}" for i in range(n_rotors)] +
-            ["gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z",
-             "mocap_x", "mocap_y", "mocap_z", "mocap_roll", "mocap_pitch", "mocap_yaw",
-             "sonar", "battery_v", "mag_heading",
-             "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "cmd_roll", "cmd_pitch", "cmd_z_sigmoid",
-             "est_roll", "est_pitch", "est_vx", "est_vy", "est_vz",
-             "u_th", "u_roll", "u_pitch", "u_yaw",
-             "throttle_stick", "fsm_state", "wp_index", "guidance",
-             "flag_mocap_lost", "flag_link_timeout", "flag_land", "land_reason",
-             "true_x", "true_y", "true_z", "true_vx", "true_vy", "true_vz",
-             "true_roll", "true_pitch", "true_yaw", "true_p", "true_q", "true_r"] +
-            [f"true_v{i + 1}" for i in range(n_rotors)] + ["true_battery_v", "true_fx_ext", "true_fy_ext"])
+    """The log row's columns for n_rotors rotors (recording.md): `pwm1..pwmN`, `true_v1..true_vN`."""
+    return log_layout(n_rotors).names()
 
 
 LOG_COLUMNS = tuple(log_columns(4))   # the Qball-X4's (the QuaRC link layouts are written for it)
 NLOG = len(LOG_COLUMNS)
+
+
+@njit(cache=True, inline="always")
+def _at(place, nrot):
+    """A log slot's index for a vehicle of nrot rotors (RotorLayout.export's (fixed, per_rotor))."""
+    return place[0] + place[1] * nrot
 
 
 @njit(cache=True, error_model="numpy")
@@ -214,65 +246,79 @@ def tick(plant, sensor, world, fsw, noise, log, dt, method):
         h_cmd = 0.0
     mix(u_th, u_phi, u_theta, u_psi, g, enabled, u)
 
-    # --- log the row of this tick (the true attitude at the tick's start, before the plant step);
-    # an empty log array asks for no row (the fleet keeps on-line metrics instead, sim/batch.py)
-    j = 0
+    # --- log the row of this tick (the true attitude at the tick's start, before the plant step), each value
+    # at its slot of LOG_ROW; an empty log array asks for no row (the lockstep batch keeps on-line metrics instead)
+    written = 0
     if log.shape[0] > 0:
         nrot = int(p[L.NROT])
-        log[j] = fm[W.FM_T] - dt; j += 1
+        log[_at(_LOG_T, nrot)] = fm[W.FM_T] - dt
+        o = _at(_LOG_PWM, nrot)
         for i in range(nrot):
-            log[j] = u[i]; j += 1
-        for i in range(3):
-            log[j] = y[S.GYRO_X + i]; j += 1
-        for i in range(3):
-            log[j] = y[S.ACC_X + i]; j += 1
-        for i in range(6):
-            log[j] = y[S.MOCAP_X + i]; j += 1
-        log[j] = y[S.SONAR]; j += 1
-        log[j] = y[S.BATTERY_V]; j += 1
-        log[j] = y[S.MAG_HEADING]; j += 1
-        log[j] = fo[W.FO_CMD_X]; j += 1
-        log[j] = fo[W.FO_CMD_Y]; j += 1
-        log[j] = fo[W.FO_CMD_H]; j += 1
-        log[j] = fo[W.FO_CMD_YAW]; j += 1
-        log[j] = roll_c; j += 1
-        log[j] = pitch_c; j += 1
-        log[j] = h_cmd; j += 1
-        log[j] = m[M.M_PHI]; j += 1
-        log[j] = m[M.M_THETA]; j += 1
-        log[j] = m[M.M_VX]; j += 1
-        log[j] = m[M.M_VY]; j += 1
-        log[j] = m[M.M_VZ]; j += 1
-        log[j] = u_th; j += 1
-        log[j] = u_phi; j += 1
-        log[j] = u_theta; j += 1
-        log[j] = u_psi; j += 1
-        log[j] = inp[W.IN_THROTTLE]; j += 1
-        log[j] = fm[W.FM_STATE]; j += 1
-        log[j] = fm[W.FM_WP]; j += 1
-        log[j] = inp[W.IN_GUIDANCE]; j += 1
-        log[j] = 1.0 if y[S.MOCAP_VALID] < 0.5 else 0.0; j += 1
-        log[j] = 1.0 if inp[W.IN_LINK_TIMEOUT] > 0.5 else 0.0; j += 1
+            log[o + i] = u[i]
+        log[_at(_LOG_GYRO_X, nrot)] = y[S.GYRO_X]
+        log[_at(_LOG_GYRO_Y, nrot)] = y[S.GYRO_Y]
+        log[_at(_LOG_GYRO_Z, nrot)] = y[S.GYRO_Z]
+        log[_at(_LOG_ACC_X, nrot)] = y[S.ACC_X]
+        log[_at(_LOG_ACC_Y, nrot)] = y[S.ACC_Y]
+        log[_at(_LOG_ACC_Z, nrot)] = y[S.ACC_Z]
+        log[_at(_LOG_MOCAP_X, nrot)] = y[S.MOCAP_X]
+        log[_at(_LOG_MOCAP_Y, nrot)] = y[S.MOCAP_Y]
+        log[_at(_LOG_MOCAP_Z, nrot)] = y[S.MOCAP_Z]
+        log[_at(_LOG_MOCAP_ROLL, nrot)] = y[S.MOCAP_ROLL]
+        log[_at(_LOG_MOCAP_PITCH, nrot)] = y[S.MOCAP_PITCH]
+        log[_at(_LOG_MOCAP_YAW, nrot)] = y[S.MOCAP_YAW]
+        log[_at(_LOG_SONAR, nrot)] = y[S.SONAR]
+        log[_at(_LOG_BATTERY_V, nrot)] = y[S.BATTERY_V]
+        log[_at(_LOG_MAG_HEADING, nrot)] = y[S.MAG_HEADING]
+        log[_at(_LOG_CMD_X, nrot)] = fo[W.FO_CMD_X]
+        log[_at(_LOG_CMD_Y, nrot)] = fo[W.FO_CMD_Y]
+        log[_at(_LOG_CMD_Z, nrot)] = fo[W.FO_CMD_H]
+        log[_at(_LOG_CMD_YAW, nrot)] = fo[W.FO_CMD_YAW]
+        log[_at(_LOG_CMD_ROLL, nrot)] = roll_c
+        log[_at(_LOG_CMD_PITCH, nrot)] = pitch_c
+        log[_at(_LOG_CMD_Z_SIGMOID, nrot)] = h_cmd
+        log[_at(_LOG_EST_ROLL, nrot)] = m[M.M_PHI]
+        log[_at(_LOG_EST_PITCH, nrot)] = m[M.M_THETA]
+        log[_at(_LOG_EST_VX, nrot)] = m[M.M_VX]
+        log[_at(_LOG_EST_VY, nrot)] = m[M.M_VY]
+        log[_at(_LOG_EST_VZ, nrot)] = m[M.M_VZ]
+        log[_at(_LOG_U_TH, nrot)] = u_th
+        log[_at(_LOG_U_ROLL, nrot)] = u_phi
+        log[_at(_LOG_U_PITCH, nrot)] = u_theta
+        log[_at(_LOG_U_YAW, nrot)] = u_psi
+        log[_at(_LOG_THROTTLE_STICK, nrot)] = inp[W.IN_THROTTLE]
         st = fm[W.FM_STATE]
-        log[j] = 1.0 if (st == W.ST_LANDING or st == W.ST_LANDED) else 0.0; j += 1
-        log[j] = fm[W.FM_LAND_REASON]; j += 1
-        for i in range(6):
-            log[j] = x[L.X + i]; j += 1
-        log[j] = phi; j += 1
-        log[j] = theta; j += 1
-        log[j] = psi_true; j += 1
-        for i in range(3):
-            log[j] = x[L.P + i]; j += 1
+        log[_at(_LOG_FSM_STATE, nrot)] = st
+        log[_at(_LOG_WP_INDEX, nrot)] = fm[W.FM_WP]
+        log[_at(_LOG_GUIDANCE, nrot)] = inp[W.IN_GUIDANCE]
+        log[_at(_LOG_FLAG_MOCAP_LOST, nrot)] = 1.0 if y[S.MOCAP_VALID] < 0.5 else 0.0
+        log[_at(_LOG_FLAG_LINK_TIMEOUT, nrot)] = 1.0 if inp[W.IN_LINK_TIMEOUT] > 0.5 else 0.0
+        log[_at(_LOG_FLAG_LAND, nrot)] = 1.0 if (st == W.ST_LANDING or st == W.ST_LANDED) else 0.0
+        log[_at(_LOG_LAND_REASON, nrot)] = fm[W.FM_LAND_REASON]
+        log[_at(_LOG_TRUE_X, nrot)] = x[L.X]
+        log[_at(_LOG_TRUE_Y, nrot)] = x[L.Y]
+        log[_at(_LOG_TRUE_Z, nrot)] = x[L.Z]
+        log[_at(_LOG_TRUE_VX, nrot)] = x[L.VX]
+        log[_at(_LOG_TRUE_VY, nrot)] = x[L.VY]
+        log[_at(_LOG_TRUE_VZ, nrot)] = x[L.VZ]
+        log[_at(_LOG_TRUE_ROLL, nrot)] = phi
+        log[_at(_LOG_TRUE_PITCH, nrot)] = theta
+        log[_at(_LOG_TRUE_YAW, nrot)] = psi_true
+        log[_at(_LOG_TRUE_P, nrot)] = x[L.P]
+        log[_at(_LOG_TRUE_Q, nrot)] = x[L.Q]
+        log[_at(_LOG_TRUE_R, nrot)] = x[L.R]
+        o = _at(_LOG_TRUE_V, nrot)
         for i in range(nrot):
-            log[j] = x[L.V1 + i]; j += 1
+            log[o + i] = x[L.V1 + i]
         frac = min(x[L.E] / p[L.E_CAP], 1.0)
-        log[j] = p[L.V_FULL] - (p[L.V_FULL] - p[L.V_EMPTY]) * frac; j += 1
-        log[j] = f_ext[0]; j += 1
-        log[j] = f_ext[1]; j += 1
+        log[_at(_LOG_TRUE_BATTERY_V, nrot)] = p[L.V_FULL] - (p[L.V_FULL] - p[L.V_EMPTY]) * frac
+        log[_at(_LOG_TRUE_FX_EXT, nrot)] = f_ext[0]
+        log[_at(_LOG_TRUE_FY_EXT, nrot)] = f_ext[1]
+        written = _at(_LOG_END, nrot)
 
     # --- plant: one step with the new PWM
     step_ws(x, u, f_ext, p, dt, method, rk)
-    return j
+    return written
 
 
 @njit(cache=True, error_model="numpy")
@@ -323,7 +369,8 @@ class Flight:
         self.y = np.zeros(S.NY)
         self.u = np.full(self.sim.vehicle.n_rotors, self.sim.vehicle.pwm_min)
         self.noise = NoiseSource(seed)
-        self.columns = log_columns(self.sim.vehicle.n_rotors)
+        self.log_layout = log_layout(self.sim.vehicle.n_rotors)
+        self.columns = self.log_layout.names()
         self.nlog = len(self.columns)
         self.ws, self.rk = new_workspace()
 

@@ -56,6 +56,58 @@ class Layout:
             namespace[size_name] = self.size
 
 
+ROTORS = "rotors"     # a slot size: one element per rotor of the vehicle (RotorLayout)
+
+
+class RotorLayout:
+    """A row whose size depends on the vehicle: blocks `("pwm", ROTORS, doc)` hold one element per rotor.
+
+    `for_rotors(n)` is the plain `Layout` of a vehicle with n rotors (its `names()` are the row's columns:
+    blocks as pwm1..pwmN).  For compiled code that serves every vehicle, `export` writes each slot's place
+    as a pair (fixed, per_rotor): the slot's index for n rotors is fixed + per_rotor * n (`index`), so a
+    writer names its slots and never counts positions.
+    """
+
+    def __init__(self, name: str, fields):
+        self.name = name
+        self.fields = [(f[0], 1, f[1]) if len(f) == 2 else tuple(f) for f in fields]
+        self.places: dict[str, tuple[int, int]] = {}
+        fixed = per = 0
+        for key, size, _ in self.fields:
+            if key in self.places:
+                raise ValueError(f"layout {name}: slot '{key}' declared twice")
+            self.places[key] = (fixed, per)
+            if size == ROTORS:
+                per += 1
+            else:
+                fixed += int(size)
+        self.end = (fixed, per)              # the row's length: fixed + per * n
+
+    def index(self, key: str, n_rotors: int) -> int:
+        fixed, per = self.places[key]
+        return fixed + per * n_rotors
+
+    def size(self, n_rotors: int) -> int:
+        return self.end[0] + self.end[1] * n_rotors
+
+    def for_rotors(self, n_rotors: int) -> Layout:
+        """The concrete layout for a vehicle of n_rotors rotors."""
+        if not 1 <= n_rotors <= MAX_ROTORS:
+            raise ValueError(f"layout {self.name}: {n_rotors} rotors (1..{MAX_ROTORS})")
+        return Layout(f"{self.name}_{n_rotors}", [(k, n_rotors if s == ROTORS else s, d) for k, s, d in self.fields])
+
+    def rotor_slots(self) -> list[str]:
+        """The slots with one element per rotor (e.g. pwm, true_v)."""
+        return [k for k, s, _ in self.fields if s == ROTORS]
+
+    def export(self, namespace: dict, prefix: str = "", size_name: str | None = None) -> None:
+        """Write PREFIX + NAME = (fixed, per_rotor) for every slot, and the row's length pair as size_name."""
+        for key, place in self.places.items():
+            namespace[prefix + key.upper()] = place
+        if size_name:
+            namespace[size_name] = self.end
+
+
 # ----------------------------------------------------------------- state vector x
 STATE = Layout("state", [
     ("x", "position in W (x North, y West, z Up), m; z = 0 is the floor"), ("y", "m"), ("z", "m"),
