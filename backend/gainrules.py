@@ -32,7 +32,7 @@ def _err(loc: str, msg: str) -> dict:
 def command_unit_errors(g: GainsConfig, vehicle) -> list[dict]:
     """Errors (pydantic-style loc/msg entries) of the command-unit rules for this vehicle; [] if none."""
     span = float(vehicle.airframe.command_span)
-    unit = getattr(vehicle, "command_unit", "command unit")
+    unit = vehicle.command_unit
     d = g.model_dump()
     errors = []
     for path in PER_UNIT + LIMITS:

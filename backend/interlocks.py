@@ -257,10 +257,7 @@ class FlightMonitor:
 
     def _end_mission(self, session) -> None:
         """Back to the state machine with its land-at-end set: it lands where the vehicle is, reason mission_end."""
-        fp = getattr(session.vehicle, "fp", None)
-        if fp is None:
-            return self._land(session, "the planned trajectory is flown: landing at its goal")
-        fp[W.FP_LAND_AT_END] = 1.0
+        session.vehicle.set_land_at_end(True)
         session.vehicle.set_input("guidance", 0)
         self.action = "the planned trajectory is flown: landing at its goal"
 

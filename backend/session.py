@@ -1,7 +1,7 @@
 """A vehicle session: the 200 Hz loop on its own thread, commands applied between ticks, every flight recorded.
 
-The loop owns the vehicle (a `sim.flight.Flight`, or a link to the real Qball
-with the same surface).  Everything else talks to it through `submit`, which
+The loop owns the vehicle: anything of the `sim.vehicle_protocol.Vehicle` surface (the embedded
+simulator `sim.flight.Flight`, a link to the real Qball, the emulated Qball's onboard model).  Everything else talks to it through `submit`, which
 queues a function to run at the next tick boundary, so a command or a gain
 change is never applied mid-tick.  Readers get `snapshot()` (the latest
 telemetry) and `history()` (a decimated ring of recent rows); neither ever
@@ -29,24 +29,41 @@ from typing import Any, Callable
 import numpy as np
 
 from sim.control.gains import GainsConfig, gains_header
-from sim.flight import LOG_COLUMNS, Flight
-from sim.guidance import waypoints as W
+from sim.flight import Flight, log_layout
 from sim.guidance.waypoints import Waypoint
 from sim.guidance.waypoints import ST_ABORTED, ST_LANDED, STATE_NAMES, LAND_REASONS
+from sim.layout import Layout
+from sim.vehicle_protocol import Vehicle
 from backend import deadlines
 from backend.recorder import BackgroundRecorder
 
 HISTORY_DECIMATION = 4          # one history row every 4 ticks: 50 Hz at a 200 Hz loop
 RECORDING_FLUSH_S = 1.0         # the recording is synced to disk this often
 RECORDING_SUFFIX = ".csv.gz"
-# What a real vehicle has (motion capture, onboard estimates, sensors, commands, state): every view reads these.
-TELEMETRY_FIELDS = ["t", "mocap_x", "mocap_y", "mocap_z", "mocap_roll", "mocap_pitch", "mocap_yaw", "sonar",
-                    "est_roll", "est_pitch",
-                    "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "cmd_roll", "cmd_pitch", "cmd_z_sigmoid",
-                    "pwm1", "pwm2", "pwm3", "pwm4", "battery_v", "fsm_state", "wp_index", "guidance",
-                    "flag_mocap_lost", "flag_link_timeout", "flag_land", "land_reason", "throttle_stick"]
+# The telemetry frame: slots of the log row (sim.flight.LOG_ROW; a rotor block gives one field per rotor of the
+# vehicle, pwm1..pwmN).  What a real vehicle has (motion capture, onboard estimates, sensors, commands, state):
+# every view reads these.
+TELEMETRY_SLOTS = ("t", "mocap_x", "mocap_y", "mocap_z", "mocap_roll", "mocap_pitch", "mocap_yaw", "sonar",
+                   "est_roll", "est_pitch",
+                   "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "cmd_roll", "cmd_pitch", "cmd_z_sigmoid",
+                   "pwm", "battery_v", "fsm_state", "wp_index", "guidance",
+                   "flag_mocap_lost", "flag_link_timeout", "flag_land", "land_reason", "throttle_stick")
 # The simulator's truth: an overlay, in the telemetry only when the vehicle is simulated (source "sim").
 TRUTH_FIELDS = ["true_x", "true_y", "true_z", "true_roll", "true_pitch", "true_yaw"]
+
+
+def telemetry_fields(layout: Layout, simulated: bool, slots=TELEMETRY_SLOTS) -> list[str]:
+    """The telemetry frame of a vehicle whose log row is `layout`: these slots element by element (a rotor block
+    as pwm1..pwmN), and the truth overlay when simulated."""
+    out = []
+    for key in slots:
+        slot = layout.slots[key]
+        out += [key] if slot.size == 1 else [f"{key}{k + 1}" for k in range(slot.size)]
+    return out + (TRUTH_FIELDS if simulated else [])
+
+
+# the Qball-X4's frame (four rotors), for readers that know no vehicle
+TELEMETRY_FIELDS = telemetry_fields(log_layout(4), False)
 
 
 class StorageError(OSError):
@@ -125,16 +142,17 @@ class VehicleSession:
         self.recordings_dir.mkdir(parents=True, exist_ok=True)
         self.dt = dt
         self.kind = kind
-        # where the telemetry comes from: "sim" (the embedded simulator, truth known) or "link" (a vehicle)
-        self.source = "sim" if kind == "sim" else "link"
-        self.telemetry_fields = TELEMETRY_FIELDS + (TRUTH_FIELDS if self.source == "sim" else [])
         self.realtime = realtime
         self.period = dt / speed      # wall seconds per tick: speed > 1 flies the simulator faster than real time
         self.record_tail_s = record_tail_s
-        self.vehicle = make_vehicle([], gains, tuple(home_position), 0.0)
-        # the log row of this vehicle (one pwm and true_v per rotor: sim.flight.log_columns); the link's is the Qball's
-        self.columns = list(getattr(self.vehicle, "columns", LOG_COLUMNS))
+        self.vehicle: Vehicle = make_vehicle([], gains, tuple(home_position), 0.0)
+        # where the telemetry comes from: "sim" (a simulator, truth known) or "link" (a vehicle)
+        self.source = "sim" if self.vehicle.simulated else "link"
+        # the log row of this vehicle (one pwm and true_v per rotor of its vehicle file: sim.flight.LOG_ROW)
+        self.log_layout = self.vehicle.log_layout
+        self.columns = list(self.vehicle.columns)
         self.col = {n: i for i, n in enumerate(self.columns)}
+        self.telemetry_fields = telemetry_fields(self.vehicle.log_layout, self.vehicle.simulated)
         self.mission_name: str | None = None
         self.arm_refused: str | None = None   # why the last arm was refused (take-off refused until one succeeds)
         self.feeder = None      # sim.planning.feed.ReferenceFeeder while an IDVD mission is armed
@@ -172,9 +190,7 @@ class VehicleSession:
         self._close_recording()
         for w in self._closing:
             w.close()             # everything queued reaches the disk before the server goes
-        close = getattr(self.vehicle, "close", None)
-        if close:
-            close()
+        self.vehicle.close()
 
     # ------------------------------------------------------------ commands (any thread)
     def submit(self, fn: Callable[[], Any]) -> cf.Future:
@@ -210,7 +226,7 @@ class VehicleSession:
         writer = self._new_writer(mission_name, gains)
         try:
             fresh = None
-            if self.kind == "sim":
+            if not self.vehicle.persistent:
                 fresh = self._make(waypoints, gains, start_position, start_yaw_rad, **({"sim": sim} if sim else {}))
         except BaseException:
             writer.close()
@@ -220,17 +236,13 @@ class VehicleSession:
         def do():
             self._close_recording()
             if fresh is not None:
-                close = getattr(self.vehicle, "close", None)
-                if close:
-                    close()
+                self.vehicle.close()
                 self.vehicle = fresh
             else:
                 self.vehicle.new_flight(waypoints)
                 if gains is not self.gains:
                     self.vehicle.set_gains(gains)
-            fp = getattr(self.vehicle, "fp", None)
-            if fp is not None:
-                fp[W.FP_LAND_AT_END] = 1.0 if (land_at_end and feeder is None) else 0.0
+            self.vehicle.set_land_at_end(land_at_end and feeder is None)
             self.land_at_end = land_at_end
             for mon in self.monitors:
                 getattr(mon, "on_arm", lambda: None)()
@@ -254,9 +266,7 @@ class VehicleSession:
             for k in ("throttle", "land"):
                 self.vehicle.set_input(k, 0)
             self._close_recording()
-            fp = getattr(self.vehicle, "fp", None)
-            if fp is not None:
-                fp[W.FP_LAND_AT_END] = 0.0
+            self.vehicle.set_land_at_end(False)
             self.land_at_end = False
             self.mission_name = None
             self.waypoints = []
@@ -348,8 +358,7 @@ class VehicleSession:
         while (self.recordings_dir / name).exists():
             name = f"{stem}_{k}{RECORDING_SUFFIX}"
             k += 1
-        sim = getattr(self.vehicle, "sim", None)
-        meta = {"vehicle": sim.vehicle.name if sim is not None else "qball_x4", "source": self.kind, "rate_hz": f"{1 / self.dt:g}",
+        meta = {"vehicle": self.vehicle.sim.vehicle.name, "source": self.kind, "rate_hz": f"{1 / self.dt:g}",
                 "mission": mission_name, "controller": gains.controller,
                 **({"vehicle_name": self.name} if self.name else {}),
                 "gains": gains_header(gains),
@@ -408,7 +417,7 @@ class VehicleSession:
         """One loop iteration without the clock (the thread calls this; tests may too)."""
         self._drain()
         if self.feeder is not None:
-            self.feeder.step(self.vehicle, _measured(self.vehicle))
+            self.feeder.step(self.vehicle, self.vehicle.measured())
         row = self.vehicle.tick()
         for mon in self.monitors:
             mon(self, row)
@@ -429,8 +438,8 @@ class VehicleSession:
         snap["recording"] = self.recording_name
         snap["vehicle_kind"] = self.kind
         snap["vehicle"] = self.name
-        health = getattr(self.vehicle, "health", None)
-        snap["link"] = health() if health else {"connected": True, "kind": "embedded simulator"}
+        health = self.vehicle.health()
+        snap["link"] = health if health is not None else {"connected": True, "kind": "embedded simulator"}
         for mon in self.monitors:
             snap.update(getattr(mon, "telemetry", dict)())
         return snap
@@ -468,15 +477,6 @@ class VehicleSession:
         finally:
             self.running.clear()
             self._close_recording()
-
-
-def _measured(vehicle):
-    """(2, 3) onboard position and velocity estimates in W for the update switch, or None (not a simulator)."""
-    m = getattr(vehicle, "m", None)
-    if m is None:
-        return None
-    from sim.control import memory as M
-    return np.array([[m[M.M_POS_X], m[M.M_POS_Y], m[M.M_POS_Z]], [m[M.M_VX], m[M.M_VY], m[M.M_VZ_MC]]])
 
 
 def _storage_error(folder: Path, e: OSError) -> StorageError:

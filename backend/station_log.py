@@ -23,11 +23,15 @@ import time
 
 import numpy as np
 
+from sim.airframe import MAX_ROTORS
+
 # the snapshot fields a reloaded console needs for its charts, map and progress (and nothing bigger)
+# (the motor commands: as many as the vehicle has rotors, pwm1..pwmN of its log row, sim.flight.LOG_ROW)
 RING_FIELDS = ("t", "mocap_x", "mocap_y", "mocap_z", "mocap_roll", "mocap_pitch", "mocap_yaw", "sonar",
                "est_roll", "est_pitch", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "cmd_roll", "cmd_pitch",
-               "cmd_z_sigmoid", "pwm1", "pwm2", "pwm3", "pwm4", "battery_v", "fsm_state", "wp_index", "guidance",
+               "cmd_z_sigmoid", "battery_v", "fsm_state", "wp_index", "guidance",
                "true_x", "true_y", "true_z", "true_roll", "true_pitch", "true_yaw")
+ROTOR_FIELDS = tuple(f"pwm{i + 1}" for i in range(MAX_ROTORS))
 TEXT_FIELDS = ("recording", "mission", "source")
 OPERATOR_RE = re.compile(r"[^\w .@-]")
 MAX_OPERATOR_CHARS = 64
@@ -63,7 +67,12 @@ class TelemetryRing:
         self.rows: collections.deque = collections.deque(maxlen=maxlen)
 
     def add(self, snap: dict) -> None:
-        self.rows.append({k: snap.get(k) for k in RING_FIELDS + TEXT_FIELDS})
+        row = {k: snap.get(k) for k in RING_FIELDS + TEXT_FIELDS}
+        for k in ROTOR_FIELDS:
+            if k not in snap:
+                break
+            row[k] = snap[k]
+        self.rows.append(row)
 
     def last(self, n: int) -> list[dict]:
         rows = list(self.rows)
@@ -196,7 +205,8 @@ def recent_json(ring: TelemetryRing, seconds: float, rate_hz: float) -> dict:
     """The ring's last `seconds` (sampled at rate_hz) as columns, NaN as null; a console takes its charts from
     the rows of the latest vehicle clock and its ground track from the rows of the latest recording."""
     rows = ring.last(int(round(seconds * rate_hz)))
-    out: dict = {k: [r[k] for r in rows] for k in RING_FIELDS + TEXT_FIELDS}
-    for k in RING_FIELDS:
+    rotors = tuple(k for k in ROTOR_FIELDS if rows and k in rows[-1])
+    out: dict = {k: [r.get(k) for r in rows] for k in RING_FIELDS + rotors + TEXT_FIELDS}
+    for k in RING_FIELDS + rotors:
         out[k] = [None if v is None or v != v else round(float(v), 5) for v in out[k]]
     return out

@@ -32,6 +32,8 @@ import signal
 import threading
 from pathlib import Path
 
+from sim.airframe import MAX_ROTORS
+
 _POOL: cf.ProcessPoolExecutor | None = None
 _REPLANNER: cf.ProcessPoolExecutor | None = None
 _MANAGER = None
@@ -238,7 +240,7 @@ def diagnosis_job(path: str, sim_cfg, recording: str, budget: dict, ch: JobChann
 
 PLOT_FIELDS = ["t", "mocap_x", "mocap_y", "mocap_z", "true_x", "true_y", "true_z", "cmd_x", "cmd_y", "cmd_z", "sonar",
                "mocap_roll", "mocap_pitch", "mocap_yaw", "true_roll", "true_pitch", "true_yaw", "est_roll", "est_pitch",
-               "pwm1", "pwm2", "pwm3", "pwm4", "battery_v", "fsm_state", "wp_index"]
+               *(f"pwm{i + 1}" for i in range(MAX_ROTORS)), "battery_v", "fsm_state", "wp_index"]   # the rotors it has
 
 
 def _decimate(n: int, limit: int):

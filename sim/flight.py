@@ -40,6 +40,7 @@ from sim.layout import NX, ROTORS, Layout, RotorLayout
 from sim.rotation import euler_from_rotmat
 from sim.sensors import NoiseSource, history_length, measure, sensor_params
 from sim.vehicle import initial_state, integrator_code, vehicle_params
+from sim.vehicle_protocol import MachineArrays, Vehicle
 
 # The log row (recording.md), declared once: the recording's columns, the compiled writer's offsets (`tick`),
 # the telemetry frame (backend/session.py) and the console's rotor labels all come from it.  The rotor blocks
@@ -338,12 +339,19 @@ def run_reference_ticks(plant, sensor, world, fsw, noise, log, dt, method, refs)
         tick(plant, sensor, world, fsw, noise[k], log[k], dt, method)
 
 
-class Flight:
+class Flight(MachineArrays, Vehicle):
     """A simulated vehicle with its onboard flight software; all state in numpy arrays.
 
     `set_gains` swaps the whole gains array between ticks (atomic); `tick` runs
     one 5 ms period and returns its log row; `run` runs many in compiled code.
+    A `Vehicle` (sim/vehicle_protocol.py): the simulator's truth is in its row, a session builds a fresh
+    one for each flight, every gain can be changed, it has no link and its own simulated tracker.
     """
+
+    simulated = True
+    persistent = False
+    gain_paths = None
+    mocap = None
 
     def __init__(self, sim: SimConfig | None = None, gains: GainsConfig | None = None,
                  waypoints: list[Waypoint] | None = None, seed: int = 0, land_at_end: bool = False,
@@ -380,10 +388,6 @@ class Flight:
                 (self.g, self.m, self.fp, self.fm, self.wps, self.inp, self.u))
 
     # ------------------------------------------------------------ operator side
-    def set_waypoints(self, waypoints: list[Waypoint]) -> None:
-        self.wps = np.array([[w.x_m, w.y_m, w.height_m, w.heading_rad, w.wait_s] for w in waypoints],
-                            dtype=float).reshape(-1, 5)
-
     def set_gains(self, gains: GainsConfig) -> None:
         """Replace all gains at once; takes effect at the next tick."""
         new = pack_gains(gains, self.sim.vehicle)
@@ -393,10 +397,6 @@ class Flight:
     def set_input(self, name: str, value: float) -> None:
         self.inp[W.INPUT_SLOTS[name]] = float(value)
 
-    def set_reference(self, pos, vel, acc, yaw: float) -> None:
-        """Trajectory reference for guidance source 1 (W frame, m, m/s, m/s^2, rad)."""
-        W.write_reference(self.inp, pos, vel, acc, yaw)
-
     def set_mocap(self, pose, valid: bool) -> None:
         """Fly on this motion-capture sample from now on, not the simulated tracker's: pose x, y, z, roll, pitch,
         yaw (W; m, rad).  A vehicle whose ground station reads the Optitrack and sends the pose up its link."""
@@ -404,15 +404,31 @@ class Flight:
         self.inp[W.IN_MOCAP:W.IN_MOCAP + 6] = pose
         self.inp[W.IN_MOCAP + 6] = 1.0 if valid else 0.0
 
+    def new_flight(self, waypoints: list[Waypoint]) -> None:
+        """The state machine back to Initialize with these waypoints, where the vehicle is (its clock runs on).
+
+        A session arms a simulated flight with a fresh `Flight` instead (`persistent` is False); this is the
+        `Vehicle` surface for a caller that keeps one."""
+        t = self.fm[W.FM_T]
+        self.fm[:] = 0.0
+        self.fm[W.FM_T] = t
+        for k in (W.IN_THROTTLE, W.IN_LAND, W.IN_ABORT, W.IN_GUIDANCE):
+            self.inp[k] = 0.0
+        self.set_waypoints(waypoints)
+
+    def measured(self) -> np.ndarray:
+        """(2, 3) onboard position and velocity estimates in W (the Optitrack's height and climb rate)."""
+        m = self.m
+        return np.array([[m[M.M_POS_X], m[M.M_POS_Y], m[M.M_POS_Z]], [m[M.M_VX], m[M.M_VY], m[M.M_VZ_MC]]])
+
+    def health(self) -> None:
+        """No link: the embedded simulator."""
+        return None
+
+    def close(self) -> None:
+        """Nothing to release."""
+
     # ------------------------------------------------------------ stepping
-    @property
-    def t(self) -> float:
-        return float(self.fm[W.FM_T])
-
-    @property
-    def state(self) -> int:
-        return int(self.fm[W.FM_STATE])
-
     def tick(self) -> np.ndarray:
         """One control period; returns the log row (`self.columns`), a fresh array."""
         row = np.empty(self.nlog)

@@ -59,7 +59,7 @@ def _leaf_paths(patch: dict, prefix: str = "") -> list[str]:
 
 def onboard_gains(vehicle) -> tuple[str, ...] | None:
     """The gain paths the station can change on this vehicle: None for the simulator (all of them)."""
-    return getattr(vehicle, "gain_paths", None)
+    return vehicle.gain_paths
 
 
 def _refuse_onboard(vehicle, patch: dict) -> None:

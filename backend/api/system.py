@@ -59,10 +59,9 @@ def _link_safety(sessions) -> tuple[dict, list[str], list[str]]:
     """Each linked vehicle's pose source, refused frames and refused commands; the red and amber problems."""
     out, red, amber = {}, [], []
     for name, s in sessions.items():
-        read = getattr(s.vehicle, "health", None)
-        if read is None:
-            continue
-        h = read()
+        h = s.vehicle.health()
+        if h is None:
+            continue            # no link: the embedded simulator
         m, c = h.get("mocap") or {}, h.get("commands") or {}
         gate = m.get("gate") or {}
         refused = dict(gate.get("rejected") or {})

@@ -11,12 +11,13 @@ from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, StateDep
 from backend.station_log import recent_json
 
 from backend.broadcast import hub_for
-from backend.session import TRUTH_FIELDS
+from backend.session import TRUTH_FIELDS, telemetry_fields
 
 router = APIRouter(tags=["telemetry"])
-# measured (motion capture, sonar, onboard estimates) and commanded; the truth only for a simulated vehicle
-HISTORY_FIELDS = ["t", "mocap_x", "mocap_y", "mocap_z", "cmd_x", "cmd_y", "cmd_z", "sonar", "est_roll", "est_pitch",
-                  "mocap_yaw", "cmd_roll", "cmd_pitch", "cmd_yaw", "pwm1", "pwm2", "pwm3", "pwm4"]
+# measured (motion capture, sonar, onboard estimates) and commanded, slots of the log row (sim.flight.LOG_ROW:
+# "pwm", one per rotor of the vehicle); the truth only for a simulated vehicle
+HISTORY_SLOTS = ("t", "mocap_x", "mocap_y", "mocap_z", "cmd_x", "cmd_y", "cmd_z", "sonar", "est_roll", "est_pitch",
+                 "mocap_yaw", "cmd_roll", "cmd_pitch", "cmd_yaw", "pwm")
 
 
 @router.websocket("/ws/telemetry")
@@ -35,7 +36,7 @@ def history_json(session, seconds: float) -> dict:
     if len(h):
         h = h[h[:, session.col["t"]] >= h[-1, session.col["t"]] - seconds]
     out = {"source": session.source}
-    for f in HISTORY_FIELDS + (TRUTH_FIELDS if session.source == "sim" else []):
+    for f in telemetry_fields(session.log_layout, session.source == "sim", HISTORY_SLOTS):
         col = h[:, session.col[f]] if len(h) else np.zeros(0)
         out[f] = [None if math.isnan(v) else round(float(v), 5) for v in col]
     return out

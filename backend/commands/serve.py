@@ -208,7 +208,7 @@ def run(args) -> int:
           f"{'off' if args.no_view else f'http://{s.host}:{state.view.port}/'}   vehicle: {state.session.kind}"
           + (f" x {len(state.sessions)} ({', '.join(state.sessions)})" if len(state.sessions) > 1 else "")
           + (f"   Optitrack: NatNet {mocap.server[0]}:{mocap.server[1]}, rigid body {mocap.body}"
-             if (mocap := getattr(state.session.vehicle, "mocap", None)) is not None else ""),
+             if (mocap := state.session.vehicle.mocap) is not None else ""),
           file=sys.stderr, flush=True)
     try:
         uvicorn.run(app, host=s.host, port=s.port, log_level="warning")

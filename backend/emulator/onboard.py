@@ -54,19 +54,30 @@ from pydantic import ValidationError
 from backend.link.layout import GAINS_VERSION, Codec, LinkConfig, check_vehicle
 from sim.config import ConfigError, SimConfig, load_sim_config, merge_patch
 from sim.control.gains import GainsConfig, gains_for
-from sim.flight import LOG_COLUMNS, Flight
+from sim.flight import Flight
 from sim.guidance.waypoints import Waypoint
 from sim.guidance import waypoints as W
+from sim.vehicle_protocol import Vehicle
 
 EMULATOR_NEEDS = ("throttle_stick", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "fsm_state")
-_COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
 _AIRBORNE = (W.ST_TAKEOFF, W.ST_GOTO, W.ST_HOVER, W.ST_CONT_HOVER)
 _FF = ("cmd_vx", "cmd_vy", "cmd_vz", "cmd_ax", "cmd_ay", "cmd_az")
 MOCAP_FIELDS = ("mocap_x", "mocap_y", "mocap_z", "mocap_roll", "mocap_pitch", "mocap_yaw")
 NO_POSE = (math.nan,) * 6
 
 
-class EmulatedQball:
+class EmulatedQball(Vehicle):
+    """The onboard side of an emulated vehicle (see module doc): `apply` a command, `step`, `telemetry(row)`.
+
+    Also a `Vehicle` (sim/vehicle_protocol.py) in its own right, the onboard model flown directly: its row has
+    the simulator's truth, it restarts its onboard model itself (`new_flight`), every gain applies, no link.
+    """
+
+    simulated = True
+    persistent = True
+    gain_paths = None
+    mocap = None
+
     def __init__(self, link: LinkConfig, sim: SimConfig | None = None, gains=None, seed: int = 0,
                  start_position=(0.0, 0.0, 0.0), fsm=None, external_mocap: bool = False, zone=None):
         self.sim = sim or load_sim_config()
@@ -94,14 +105,19 @@ class EmulatedQball:
         self._gains_judged = 0                 # the last version looked at (a refused one is not retried)
         self.gains_refused = 0
         self.flight = self._new_flight(tuple(start_position))
+        self.dt = self.flight.dt
+        self.log_layout = self.flight.log_layout
+        self.columns = self.flight.columns
+        col = {n: i for i, n in enumerate(self.columns)}
+        self._i_lost_row = col["flag_mocap_lost"]
         ci = self.commands.index
         self._c = {n: ci.get(n) for n in ("throttle_stick", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "mode",
                                           "land", "abort", "fsm_state", "mocap_valid") + _FF + MOCAP_FIELDS}
         # telemetry: each field from the log row, or a value only the emulator knows
         src, nan_fill, unknown = [], [], []
         for f in link.qball_to_host.fields:
-            if f.name in _COL:
-                src.append(_COL[f.name])
+            if f.name in col:
+                src.append(col[f.name])
             elif f.name in ("emulated", "mocap_valid", GAINS_VERSION):
                 src.append(0)       # filled below
             elif f.nan_ok:
@@ -206,8 +222,54 @@ class EmulatedQball:
             self.flight.set_mocap(NO_POSE, False)        # the pose came over the link: it is gone with it
 
     def step(self) -> np.ndarray:
-        """One control period of the vehicle; its log row (LOG_COLUMNS)."""
+        """One control period of the vehicle; its log row (`columns`)."""
         return self.flight.tick()
+
+    # ------------------------------------------------------------ the Vehicle surface (the onboard model's)
+    @property
+    def t(self) -> float:
+        return self.flight.t
+
+    @property
+    def state(self) -> int:
+        return self.flight.state
+
+    def tick(self) -> np.ndarray:
+        return self.step()
+
+    def set_input(self, name: str, value: float) -> None:
+        self.flight.set_input(name, value)
+
+    def set_waypoints(self, waypoints: list[Waypoint]) -> None:
+        self.flight.set_waypoints(waypoints)
+
+    def set_gains(self, gains: GainsConfig) -> None:
+        """The onboard gains, in force from the next period and across flights (as a carried change is)."""
+        self._gains = gains
+        self.flight.set_gains(gains)
+
+    def set_reference(self, pos, vel, acc, yaw: float) -> None:
+        self.flight.set_reference(pos, vel, acc, yaw)
+
+    def set_land_at_end(self, on: bool) -> None:
+        self.flight.set_land_at_end(on)
+
+    def new_flight(self, waypoints: list[Waypoint]) -> None:
+        """The onboard model restarted where the vehicle is (as after a landing), flying these waypoints."""
+        x = self.flight.x
+        self.flight = self._new_flight((float(x[0]), float(x[1])))
+        if waypoints:
+            self.flight.set_waypoints(waypoints)
+
+    def measured(self) -> np.ndarray:
+        return self.flight.measured()
+
+    def health(self) -> None:
+        """The onboard side has no station link of its own (the runner's endpoint is the link)."""
+        return None
+
+    def close(self) -> None:
+        """Nothing to release: the runner owns the stream."""
 
     def telemetry(self, row: np.ndarray) -> np.ndarray:
         v = row[self._src]
@@ -216,7 +278,7 @@ class EmulatedQball:
         if self._i_emulated is not None:
             v[self._i_emulated] = 1.0
         if self._i_valid is not None:
-            v[self._i_valid] = 1.0 - row[_COL["flag_mocap_lost"]]
+            v[self._i_valid] = 1.0 - row[self._i_lost_row]
         if self._i_gains_version is not None:
             v[self._i_gains_version] = self.gains_version
         return v

@@ -27,7 +27,6 @@ from backend.recorder import BackgroundRecorder
 from backend.link.stream import StreamEndpoint
 from backend.link.watchdog import Watchdog
 from sim.config import SimConfig, load_sim_config
-from sim.flight import LOG_COLUMNS
 
 
 class Emulator:
@@ -57,7 +56,7 @@ class Emulator:
         self._cmd = np.full(len(self._cmd_names), math.nan)
         self.recorder = None
         if record_path is not None:
-            names = list(LOG_COLUMNS) + [f"rx_{n}" for n in self._cmd_names] + ["link_connected", "link_ok"]
+            names = list(self.onboard.columns) + [f"rx_{n}" for n in self._cmd_names] + ["link_connected", "link_ok"]
             self.recorder = BackgroundRecorder(record_path, names, {
                 "vehicle": self.sim.vehicle.name, "source": "emulator", "rate_hz": f"{1.0 / self.dt:g}",
                 "seed": seed, "link_layout": link.name, "link_role": role, "byte_order": link.byte_order,

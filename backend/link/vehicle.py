@@ -64,7 +64,8 @@ the link is down, so the vehicle cannot be launched blind.
 
 Rows and recording
 ------------------
-`tick()` returns a row in `sim.flight.LOG_COLUMNS` order: telemetry fields are
+`tick()` returns a row of the vehicle file's log row (`sim.flight.log_layout`, the Qball's
+`LOG_COLUMNS` for the default vehicle): telemetry fields are
 mapped by name, the station's own columns (t, commands, throttle, state
 machine, link-timeout and land flags) come from the station, NaN for columns
 the vehicle does not send.  With `record_path` the station also records, per
@@ -89,16 +90,16 @@ from backend.link.watchdog import Watchdog
 from backend.natnet.gate import PoseGate, attitude_acceleration
 from sim.config import ConfigError, SimConfig, load_sim_config
 from sim.control.gains import gains_for
-from sim.flight import LOG_COLUMNS, NLOG
+from sim.flight import log_layout
 from sim.guidance.waypoints import Waypoint
 from sim.guidance import waypoints as W
+from sim.vehicle_protocol import MachineArrays, Vehicle
 
 # columns of a tick's row that the station computes, whatever the telemetry says
 STATION_COLUMNS = ("t", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw", "throttle_stick", "fsm_state", "wp_index",
                    "guidance", "flag_link_timeout", "flag_land", "land_reason")
 LINK_COLUMNS = ("link_connected", "link_ok", "link_rx_age_s", "link_rx_new")
 INPUTS = W.INPUT_SLOTS
-_COL = {n: i for i, n in enumerate(LOG_COLUMNS)}
 # command fields filled from the state machine's outputs (W frame, m, rad, m/s, m/s^2)
 _FO_FIELDS = {"cmd_x": W.FO_CMD_X, "cmd_y": W.FO_CMD_Y, "cmd_z": W.FO_CMD_H, "cmd_yaw": W.FO_CMD_YAW,
               "cmd_vx": W.FO_VX_FF, "cmd_vy": W.FO_VY_FF, "cmd_ax": W.FO_AX_FF, "cmd_ay": W.FO_AY_FF,
@@ -106,8 +107,15 @@ _FO_FIELDS = {"cmd_x": W.FO_CMD_X, "cmd_y": W.FO_CMD_Y, "cmd_z": W.FO_CMD_H, "cm
 _MOCAP = ("mocap_x", "mocap_y", "mocap_z", "mocap_roll", "mocap_pitch", "mocap_yaw")
 
 
-class LinkVehicle:
-    """A vehicle on a QuaRC stream (see module doc).  All methods are non-blocking."""
+class LinkVehicle(MachineArrays, Vehicle):
+    """A vehicle on a QuaRC stream (see module doc).  All methods are non-blocking.
+
+    A `Vehicle` (sim/vehicle_protocol.py): no simulator truth in its row, one object for the whole
+    session (`new_flight` re-arms it), the gains its layout carries (`gain_paths`), a link (`health`).
+    """
+
+    simulated = False
+    persistent = True
 
     def __init__(self, role: str = "server", uri: str | None = None, link: LinkConfig | str | Path | None = None,
                  sim: SimConfig | None = None, waypoints: list[Waypoint] | None = None, fsm=None,
@@ -124,6 +132,10 @@ class LinkVehicle:
         check_vehicle(cfg, self.sim)
         self.gains_cfg = gains
         self.dt = self.sim.settings.dt_s
+        # the row the station records: the vehicle file's log row (its rotors), telemetry fields mapped by name
+        self.log_layout = log_layout(self.sim.vehicle.n_rotors)
+        self.columns = self.log_layout.names()
+        self._col = col = {n: i for i, n in enumerate(self.columns)}
         self.rate_factor = float(rate_factor)
         self.rx = Codec(cfg.qball_to_host, cfg.byte_order)
         self.tx = Codec(cfg.host_to_qball, cfg.byte_order)
@@ -203,9 +215,9 @@ class LinkVehicle:
         self._recorder = None
         # with its own Optitrack the station measures the pose columns; the vehicle's report of them is recorded
         own = STATION_COLUMNS + ((_MOCAP + ("flag_mocap_lost",)) if mocap is not None else ())
-        self._row_map = [(i, _COL[n]) for i, n in enumerate(self.rx.names) if n in _COL and n not in own]
-        self._record_extra = [(i, n if n not in _COL else f"rx_{n}") for i, n in enumerate(self.rx.names)
-                              if n not in _COL or n in own]
+        self._row_map = [(i, col[n]) for i, n in enumerate(self.rx.names) if n in col and n not in own]
+        self._record_extra = [(i, n if n not in col else f"rx_{n}") for i, n in enumerate(self.rx.names)
+                              if n not in col or n in own]
         try:
             self._open(role, record_path, meta)
         except BaseException:
@@ -217,7 +229,7 @@ class LinkVehicle:
     def _open(self, role: str, record_path, meta: dict | None) -> None:
         cfg = self.link
         if record_path is not None:
-            names = list(LOG_COLUMNS) + [n for _, n in self._record_extra] + [f"tx_{n}" for n in self.tx.names] \
+            names = list(self.columns) + [n for _, n in self._record_extra] + [f"tx_{n}" for n in self.tx.names] \
                 + list(LINK_COLUMNS)
             if len(set(names)) != len(names):
                 dup = sorted({n for n in names if names.count(n) > 1})
@@ -244,10 +256,6 @@ class LinkVehicle:
         if self.gate is not None and self.gate.diverged:
             self.gate.reset()            # a diverged track is acquired afresh, on the floor
             self._trusted = None
-
-    def set_waypoints(self, waypoints: list[Waypoint]) -> None:
-        self.wps = np.array([[w.x_m, w.y_m, w.height_m, w.heading_rad, w.wait_s] for w in waypoints],
-                            dtype=float).reshape(-1, 5)
 
     def _carried(self, gains) -> dict[str, float]:
         """Command field -> value of the gain it carries."""
@@ -301,19 +309,7 @@ class LinkVehicle:
             raise KeyError(f"unknown input '{name}': use one of {', '.join(INPUTS)} or a command field of "
                            f"layout '{self.link.name}' ({', '.join(self.tx.names)})")
 
-    def set_reference(self, pos, vel, acc, yaw: float) -> None:
-        """Trajectory reference for guidance source 1 (W frame, m, m/s, m/s^2, rad)."""
-        W.write_reference(self.inp, pos, vel, acc, yaw)
-
     # ------------------------------------------------------------------ stepping
-    @property
-    def t(self) -> float:
-        return float(self.fm[W.FM_T])
-
-    @property
-    def state(self) -> int:
-        return int(self.fm[W.FM_STATE])
-
     @property
     def port(self) -> int:
         """The bound port (a server given port 0 gets a free one) or the port connected to."""
@@ -409,7 +405,7 @@ class LinkVehicle:
     def tick(self) -> np.ndarray:
         """One station period: read the latest telemetry, step the state machine, queue the commands.
 
-        Returns the row (LOG_COLUMNS order, NaN where the vehicle sends nothing); never blocks.
+        Returns the row (`columns` order, NaN where the vehicle sends nothing); never blocks.
         """
         new, link_ok = self._take_telemetry()
         inp = self.inp
@@ -428,26 +424,27 @@ class LinkVehicle:
         self._last_tx = txv
         self._ticks += 1
 
-        row = np.full(NLOG, math.nan)
+        row = np.full(len(self.columns), math.nan)
+        col = self._col
         tm = self._telemetry
         for i, j in self._row_map:
             row[j] = tm[i]
         if self.mocap is not None:
             # the station's own measurement, not the vehicle's echo of it (NaN while not tracked)
             for k, name in enumerate(_MOCAP):
-                row[_COL[name]] = self._mocap_pose[k] if self._mocap_valid else math.nan
-            row[_COL["flag_mocap_lost"]] = 0.0 if self._mocap_valid else 1.0
+                row[col[name]] = self._mocap_pose[k] if self._mocap_valid else math.nan
+            row[col["flag_mocap_lost"]] = 0.0 if self._mocap_valid else 1.0
         fo = self.fo
-        row[_COL["t"]] = self.fm[W.FM_T] - self.dt
-        row[_COL["cmd_x"]], row[_COL["cmd_y"]] = fo[W.FO_CMD_X], fo[W.FO_CMD_Y]
-        row[_COL["cmd_z"]], row[_COL["cmd_yaw"]] = fo[W.FO_CMD_H], fo[W.FO_CMD_YAW]
-        row[_COL["throttle_stick"]] = throttle
-        row[_COL["fsm_state"]] = st
-        row[_COL["wp_index"]] = self.fm[W.FM_WP]
-        row[_COL["guidance"]] = inp[W.IN_GUIDANCE]
-        row[_COL["flag_link_timeout"]] = inp[W.IN_LINK_TIMEOUT]
-        row[_COL["flag_land"]] = 1.0 if st in (W.ST_LANDING, W.ST_LANDED) else 0.0
-        row[_COL["land_reason"]] = self.fm[W.FM_LAND_REASON]
+        row[col["t"]] = self.fm[W.FM_T] - self.dt
+        row[col["cmd_x"]], row[col["cmd_y"]] = fo[W.FO_CMD_X], fo[W.FO_CMD_Y]
+        row[col["cmd_z"]], row[col["cmd_yaw"]] = fo[W.FO_CMD_H], fo[W.FO_CMD_YAW]
+        row[col["throttle_stick"]] = throttle
+        row[col["fsm_state"]] = st
+        row[col["wp_index"]] = self.fm[W.FM_WP]
+        row[col["guidance"]] = inp[W.IN_GUIDANCE]
+        row[col["flag_link_timeout"]] = inp[W.IN_LINK_TIMEOUT]
+        row[col["flag_land"]] = 1.0 if st in (W.ST_LANDING, W.ST_LANDED) else 0.0
+        row[col["land_reason"]] = self.fm[W.FM_LAND_REASON]
         if self._recorder is not None:
             seq, _, at = self._endpoint.latest()
             age = time.monotonic() - at if at is not None else math.nan
@@ -582,6 +579,10 @@ class LinkVehicle:
                          "replaced_by_land": self._cmd_landed, "last_refusal": self._cmd_refusal,
                          "safety_sent": self._safety_sent, "stale_withheld": h.get("tx_stale_withheld", 0)}
         return h
+
+    def measured(self) -> None:
+        """The vehicle's onboard estimates are not on the link: the planner's update switch uses its own."""
+        return None
 
     def wait_for(self, predicate, timeout_s: float) -> bool:
         """Wait (in a test or a console command, never in the 200 Hz loop) until predicate() holds."""
