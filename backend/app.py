@@ -47,10 +47,15 @@ def create_app(state: ServerState) -> FastAPI:
 
     @app.get("/api/config", tags=["system"])
     def client_config(request: Request, st: StateDep):
-        """What the console needs to know: the 3D view's port (the one it really runs on), the flyable zone, ..."""
+        """What the console needs to know: the 3D view's port (the one it really runs on), the flyable zone, ...,
+        and each vehicle's motors from its vehicle file (`motors`: airframe, command unit, each rotor's telemetry
+        column and label, in the file's rotor order)."""
+        from sim.flight import rotor_labels
         return {"viser_port": st.view.port if st.view else None, "flyable_zone": st.settings.flyable_zone.model_dump(),
                 "telemetry_rate_hz": st.settings.telemetry_rate_hz, "vehicle": st.session.kind,
-                "vehicles": list(st.sessions)}
+                "vehicles": list(st.sessions),
+                "motors": {name: {"airframe": c.vehicle.name, "unit": c.vehicle.command_unit,
+                                  "rotors": rotor_labels(c.vehicle)} for name, c in st.sims.items()}}
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException):

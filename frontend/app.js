@@ -302,7 +302,22 @@ const num = (v, k = 1) => (v == null ? null : v * k);
 let chartSource = null, lastPose = null;   // "sim" | "link" (telemetry source); the last tracked pose
 // the simulator's truth, drawn thin and grey beside the measurement, only when the vehicle is simulated
 const truth = (label, get) => (chartSource === "sim" ? [{ label: label + " true (sim)", color: "#9e9e9e", width: 0.8, get }] : []);
-function liveSeries() {
+// the motors of the vehicle shown, from its vehicle file (GET /api/config `motors`): each rotor's telemetry column
+// and label in the file's rotor order, and the command unit
+const ROTOR_COLORS = [C.k, C.y, C.x, C.z, C.p, C.o, "#00838f", "#ef6c00"];
+function vehicleMotors() {
+  const all = cfg.motors || {};
+  return all[vehicle] || Object.values(all)[0] || null;
+}
+// a recording's motors: its own pwm columns, labelled as the vehicle shown when it is the same airframe
+function recordingMotors(series, meta) {
+  const cols = Object.keys(series).filter((k) => /^pwm\d+$/.test(k)).sort((a, b) => +a.slice(3) - +b.slice(3));
+  const m = vehicleMotors();
+  const same = m && meta && meta.vehicle === m.airframe && m.rotors.length === cols.length;
+  return { unit: same ? m.unit : "command", rotors: cols.map((c, k) => ({ column: c, label: same ? m.rotors[k].label : `rotor ${k + 1}` })) };
+}
+function liveSeries(motors = vehicleMotors()) {
+  const rotors = motors ? motors.rotors : [];
   return [
     { title: "Position", unit: "m", series: [
       { label: "x North", color: C.x, get: (f) => f.mocap_x }, { label: "x cmd", color: C.x, dash: true, get: (f) => f.cmd_x },
@@ -318,8 +333,8 @@ function liveSeries() {
     { title: "Heading", unit: "deg", minSpan: 2, series: [
       { label: "yaw (mocap)", color: C.p, get: (f) => num(f.mocap_yaw, DEG) }, { label: "cmd", color: C.p, dash: true, get: (f) => num(f.cmd_yaw, DEG) },
       ...truth("yaw", (f) => num(f.true_yaw, DEG))] },
-    { title: "Motor commands", unit: "PWM duty", minSpan: 0.005, series: [1, 2, 3, 4].map((i) => ({
-      label: ["1 rear", "2 front", "3 left", "4 right"][i - 1], color: [C.k, C.y, C.x, C.z][i - 1], get: (f) => f["pwm" + i] })) },
+    { title: "Motor commands", unit: motors ? motors.unit : "command", minSpan: 0.005, series: rotors.map((r, i) => ({
+      label: r.label, color: ROTOR_COLORS[i % ROTOR_COLORS.length], get: (f) => f[r.column] })) },
     { title: "Battery", unit: "V", minSpan: 0.2, series: [{ label: "voltage", color: C.o, get: (f) => f.battery_v }] },
   ];
 }
@@ -782,7 +797,7 @@ async function showRecording(name) {
     m.controller ? `controller ${m.controller}` : null, m.started ? `started ${m.started}` : null].filter(Boolean);
   box.innerHTML = `<h3 id="rec-title">${d.name}</h3><div class="rec-summary">${items.map((x) => `<span>${x}</span>`).join("")}</div>` +
     `<div class="rec-plots"><div><canvas id="rec-map" class="square" aria-label="ground track"></canvas></div><div id="rec-charts"></div></div>`;
-  const charts = liveSeries().map((o) => new QChart.TimeChart($("rec-charts"), o));
+  const charts = liveSeries(recordingMotors(s, m)).map((o) => new QChart.TimeChart($("rec-charts"), o));
   const t0 = n ? frames[0].t : 0, t1 = n ? frames[n - 1].t : 1;
   const draw = () => {
     for (const ch of charts) ch.draw(frames, t0, t1 > t0 ? t1 : t0 + 1);
@@ -936,6 +951,7 @@ async function selectVehicle(name) {
   buf.length = 0; track.length = 0; missWindow.length = 0;
   currentRecording = null; overview = null; lowBatteryTold = 0; lastFrame = null; lastPose = null;
   if (ws) { ws.onclose = null; ws.close(); }
+  buildLiveCharts();           // its own motors (another airframe may have other rotors)
   connect();
   log(`The console shows and commands ${name}.`);
   await Promise.all([refreshOverview(), refreshFleet(), restoreHistory(), api("GET", "/api/params").then(renderGains).catch(() => {}),
@@ -1077,6 +1093,7 @@ async function init() {
     vehicle = names.includes(keep) ? keep : names[0];
     $("vehicle-select").value = vehicle;
   }
+  buildLiveCharts();           // the vehicle's own motors, now that the station has said them
   if (cfg.viser_port) viewUrl = `${location.protocol}//${location.hostname}:${cfg.viser_port}/`;
   else { $("view").querySelector("h2").textContent = "3D view (not started)"; $("view-mode").disabled = true; }
   setViewMode(store.get("viewMode", "low"));

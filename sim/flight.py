@@ -84,6 +84,13 @@ def log_columns(n_rotors: int = 4) -> list[str]:
     return log_layout(n_rotors).names()
 
 
+def rotor_labels(vehicle) -> list[dict]:
+    """Each rotor's motor-command column and its label for a console (sim.config.VehicleConfig): the vehicle
+    file's rotor names in its rotor order (`rotor K` where it names none)."""
+    cols = [n for n in log_columns(vehicle.n_rotors) if n.startswith("pwm")]
+    return [{"column": c, "label": r.name or f"rotor {k + 1}"} for k, (c, r) in enumerate(zip(cols, vehicle.rotors))]
+
+
 LOG_COLUMNS = tuple(log_columns(4))   # the Qball-X4's (the QuaRC link layouts are written for it)
 NLOG = len(LOG_COLUMNS)
 

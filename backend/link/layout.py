@@ -37,6 +37,7 @@ from pydantic import Field, field_validator, model_validator
 
 from sim.config import CONFIG_DIR, ConfigError, SimConfig, _Strict, read_yaml, validate
 from sim.control.gains import GainsConfig
+from sim.flight import LOG_ROW, log_columns
 
 LINK_DIR = CONFIG_DIR / "link"
 DEFAULT_LINK = LINK_DIR / "default.yaml"
@@ -315,12 +316,15 @@ def check_vehicle(cfg: LinkConfig, sim: SimConfig, source: str | Path = "<link c
     problems = []
     v, s = sim.vehicle, sim.sensors
     n_rotors = v.n_rotors
+    # a field named like a log row's rotor column (pwmK, true_vK: sim.flight.LOG_ROW) must be one of this vehicle's
+    row = set(log_columns(n_rotors))
+    rotor_field = re.compile(rf"(?:{'|'.join(LOG_ROW.rotor_slots())})(\d+)")
     for direction in ("host_to_qball", "qball_to_host"):
         layout: MessageLayout = getattr(cfg, direction)
         for f in layout.fields:
             where = f"{direction}.{f.name}"
-            m = re.fullmatch(r"(?:pwm|true_v)(\d+)", f.name)
-            if m and not 1 <= int(m.group(1)) <= n_rotors:
+            m = rotor_field.fullmatch(f.name)
+            if m and f.name not in row:
                 problems.append(f"field '{where}': the vehicle has rotors 1..{n_rotors}, no rotor {m.group(1)}")
             if f.name.startswith(_SENSOR_PREFIXES) and f.name not in _KNOWN_SENSOR_FIELDS:
                 problems.append(f"field '{where}': no such sensor signal (known: {', '.join(sorted(_KNOWN_SENSOR_FIELDS))})")
