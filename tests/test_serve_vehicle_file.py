@@ -32,20 +32,12 @@ def test_server_flies_the_crazyflie_hover(tmp_path):
 
 
 def test_server_flies_and_records_a_hexarotor(tmp_path):
-    """Six rotors through the console's loop: the session's log row and recording follow the airframe."""
-    import math
-
-    import yaml
+    """Six rotors through the console's loop (configs/vehicle/hexarotor.yaml): the session's log row, telemetry,
+    the console's motors and the recording follow the airframe."""
     from fastapi.testclient import TestClient
     from sim.recording import read_recording
-    from test_airframe import HEX
 
-    rotors = [{"name": f"R{k + 1}", "position_m": [round(0.25 * math.cos(math.radians(30 + 60 * k)), 6),
-                                                  round(0.25 * math.sin(math.radians(30 + 60 * k)), 6), 0.0],
-               "spin": "ccw" if k % 2 == 0 else "cw", "thrust_n": [0.0, 80.0], "torque_nm": [0.0, 2.7],
-               "bandwidth_rad_s": 15.0} for k in range(6)]
-    hexfile = tmp_path / "hex.yaml"
-    hexfile.write_text(HEX.format(cfg=CONFIG_DIR) + yaml.safe_dump(rotors))
+    hexfile = CONFIG_DIR / "vehicle" / "hexarotor.yaml"
     args = argparse.Namespace(settings=None, host=None, port=None, viser_port=None, data_dir=tmp_path / "data",
                               token=TOKEN, config=None, gains=None, seed=0, speed=100.0, vehicle="sim", link=None,
                               link_role="server", link_layout=None, vehicle_file=hexfile)
@@ -61,6 +53,10 @@ def test_server_flies_and_records_a_hexarotor(tmp_path):
             tel = lambda: c.get("/api/status").json()["telemetry"] or {}   # noqa: E731
             wait_for(lambda: tel().get("fsm_state") == 4, timeout=120)
             wait_for(lambda: abs((tel().get("mocap_z") or 0.0) - 0.5) < 0.05, timeout=60)
+            # one motor per rotor in the telemetry, named as the file names them for the console
+            assert [k for k in tel() if k.startswith("pwm")] == [f"pwm{i}" for i in range(1, 7)]
+            motors = c.get("/api/config").json()["motors"][state.session.name]
+            assert [m["label"] for m in motors["rotors"]][::5] == ["R1 front-left", "R6 front-right"]
             assert c.post("/api/vehicle/land", headers=h).status_code == 200
             wait_for(lambda: tel().get("fsm_state") == 6, timeout=120)
         rec = read_recording(tmp_path / "data" / "recordings" / name)
