@@ -1,6 +1,5 @@
 """The log row declared once (sim.flight.LOG_ROW): its columns, the compiled writer that fills it, the telemetry
 frame and the link's rotor fields all follow the vehicle file's rotors."""
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,7 +12,6 @@ from sim.guidance import waypoints as W
 from sim.guidance.waypoints import Waypoint
 from sim.layout import ROTORS, RotorLayout
 
-ROOT = Path(__file__).resolve().parent.parent
 VEHICLES = {"qball_x4": 4, "crazyflie21": 4, "hexarotor": 6}
 SENTINEL = 1.2345e300          # no value the writer could produce
 

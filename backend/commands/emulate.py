@@ -77,9 +77,11 @@ def run(args) -> int:
     if args.natnet_out is not None:
         from backend.emulator.natnet_out import natnet_out
         from backend.natnet.config import load_natnet_config
-        from sim.flight import LOG_COLUMNS
+        from sim.flight import log_columns
         try:
-            mocap_out = natnet_out(args.natnet_out, load_natnet_config(args.natnet_config), sim, LOG_COLUMNS,
+            # the onboard model's row: the vehicle file's (its rotors shift the truth columns NatNet streams)
+            mocap_out = natnet_out(args.natnet_out, load_natnet_config(args.natnet_config), sim,
+                                   log_columns(sim.vehicle.n_rotors),
                                    args.seed, args.rate_factor, args.natnet_multicast)
         except (ValueError, OSError) as e:
             raise UserError(str(e)) from None
