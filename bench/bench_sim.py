@@ -10,7 +10,8 @@ environment, never a project dependency).  Prints ratios against RotorPy and
 against real time.  With --baseline REV (a git revision, e.g. HEAD~1) the
 closed loop of that revision's source (exported with `git archive`) and of this
 tree are measured alike, each in a fresh process with an empty numba cache:
-the cold-start compile time and the steps/s, side by side, with their ratio.
+the cold-start compile time, the steps/s and the per-tick Flight.tick() time,
+side by side, with their ratio.
 First of all, one RK4 plant step against a C reference of the same maths
 (bench/rk4_ref.c, built with the system compiler at -O3 and called through
 ctypes; skipped with a message where no compiler exists): the two are checked
@@ -158,7 +159,16 @@ for _ in range(3):
     t0 = time.perf_counter()
     f.run(seconds)
     best = min(best, time.perf_counter() - t0)
-print(json.dumps({"compile_s": compile_s, "steps_per_s": seconds / 0.005 / best}))
+# the server's path: one Flight.tick() at a time (Python around the compiled tick), best of many short runs
+for _ in range(100):
+    f.tick()
+tick_best = float("inf")
+for _ in range(20):
+    t0 = time.perf_counter()
+    for _ in range(1000):
+        f.tick()
+    tick_best = min(tick_best, time.perf_counter() - t0)
+print(json.dumps({"compile_s": compile_s, "steps_per_s": seconds / 0.005 / best, "tick_us": tick_best / 1000 * 1e6}))
 """
 
 
@@ -184,12 +194,13 @@ def against_baseline(rev: str, seconds: float) -> None:
             runs["this tree"].append(closed_loop_of_tree(ROOT, seconds))
     best = {k: max(r["steps_per_s"] for r in v) for k, v in runs.items()}
     comp = {k: min(r["compile_s"] for r in v) for k, v in runs.items()}
+    tick = {k: min(r.get("tick_us", float("nan")) for r in v) for k, v in runs.items()}
     print(f"closed loop + sensors + flight software, against {rev} (fresh process, empty numba cache)")
-    print(f"{'':24s} {'steps/s':>12s} {'cold compile s':>15s}")
+    print(f"{'':24s} {'steps/s':>12s} {'cold compile s':>15s} {'per-tick us':>12s}")
     for k in runs:
-        print(f"{k:24s} {best[k]:12.0f} {comp[k]:15.1f}")
+        print(f"{k:24s} {best[k]:12.0f} {comp[k]:15.1f} {tick[k]:12.1f}")
     print(f"{'ratio this / baseline':24s} {best['this tree'] / best['baseline']:12.2f} "
-          f"{comp['this tree'] / comp['baseline']:15.2f}")
+          f"{comp['this tree'] / comp['baseline']:15.2f} {tick['this tree'] / tick['baseline']:12.2f}")
     print()
 
 
