@@ -1,7 +1,8 @@
 """A vehicle session: the 200 Hz loop on its own thread, commands applied between ticks, every flight recorded.
 
 The loop owns the vehicle: anything of the `sim.vehicle_protocol.Vehicle` surface (the embedded
-simulator `sim.flight.Flight`, a link to the real Qball, the emulated Qball's onboard model).  Everything else talks to it through `submit`, which
+simulator `sim.flight.Flight`, a link to the real Qball, the emulated Qball's onboard model).
+Everything else talks to it through `submit`, which
 queues a function to run at the next tick boundary, so a command or a gain
 change is never applied mid-tick.  Readers get `snapshot()` (the latest
 telemetry) and `history()` (a decimated ring of recent rows); neither ever

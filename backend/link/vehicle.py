@@ -1,4 +1,4 @@
-"""`LinkVehicle`: a real (or emulated) Qball-X4 over its QuaRC stream, with the surface of `sim.flight.Flight`.
+"""`LinkVehicle`: a real (or emulated) Qball-X4 over its QuaRC stream, a `sim.vehicle_protocol.Vehicle` as `Flight` is.
 
 The server's 200 Hz loop drives a vehicle through `tick()`, `set_input`,
 `set_waypoints`, `set_gains`, `set_reference`, `t`, `state`; this class gives
