@@ -303,8 +303,8 @@ class Codec:
 
 # --------------------------------------------------------------------------- vehicle agreement
 _SENSOR_PREFIXES = ("gyro_", "acc_", "mocap_")
-_KNOWN_SENSOR_FIELDS = {"gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z", "mocap_x", "mocap_y", "mocap_z",
-                        "mocap_roll", "mocap_pitch", "mocap_yaw", "mocap_valid"}
+# the sensor signals of the log row (sim.flight.LOG_ROW), and the tracker's valid flag the station sends up
+_KNOWN_SENSOR_FIELDS = {n for n in LOG_ROW.places if n.startswith(_SENSOR_PREFIXES)} | {"mocap_valid"}
 
 
 def _admits(spec: FieldSpec, lo: float, hi: float) -> bool:
