@@ -89,6 +89,7 @@ nav:                            # one tab per top-level entry; the command pages
       - A hidden-physics effect: extending/effect.md
       - An airframe: extending/airframe.md
       - A mission kind: extending/mission-kind.md
+      - A vehicle: extending/vehicle.md
   - Specifications:
       - Vehicle model: spec/model.md
       - Guidance, navigation and control: spec/gnc.md
