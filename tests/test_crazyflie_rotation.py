@@ -160,3 +160,47 @@ def test_nanobench_inertia_is_foersters_and_on_no_bound(tmp_path):
     old = calibrate([r1], _vehicle_file(tmp_path, drag_height_m=0.0), validate=[r2], settings=_settings(0.0))
     assert cal.validation[0]["calibrated_on_others"]["ang_acc_rmse"] < old.validation[0]["calibrated_on_others"][
         "ang_acc_rmse"]
+
+
+# ------------------------------------------------------------------ the trim at a replay's start (replay.py)
+def _replays(rec, trim_window_s):
+    from sim.diagnosis.pipeline import Context
+    from sim.diagnosis.replay import run_replays
+    from sim.diagnosis.settings import load_settings
+    st = load_settings()
+    st = st.model_copy(update={"replay": st.replay.model_copy(update={"trim_window_s": trim_window_s})})
+    ctx = Context(rec.without_truth(), load_sim_config(vehicle=CF), st)
+    r = run_replays(ctx.model, ctx.vocab, lambda t: ctx.vocab.nominal, [], st.replay)
+    return r["with_trim"] if trim_window_s else r
+
+
+def _with_constant_moment(rec: Recording, counts: float) -> Recording:
+    """The recorded commands carry a roll moment the vehicle did not fly: +counts on the left rotors (M3, M4),
+    -counts on the right (M1, M2), from the start; 200 counts at hover are about 4 rad/s^2 at the file's inertia
+    (see _with_slow_moment), 0.5 * 4 * 0.5^2 = 0.5 rad = 29 deg over a 0.5 s replay."""
+    cols = {k: np.asarray(v, float).copy() for k, v in rec.columns.items()}
+    for i, sign in zip((1, 2, 3, 4), (-1.0, -1.0, 1.0, 1.0)):
+        cols[f"pwm{i}"] = cols[f"pwm{i}"] + sign * counts
+    return Recording(cols, dict(rec.meta))
+
+
+def test_a_clean_flight_has_no_trim_to_take():
+    """A simulated Crazyflie flown by the file's own model: the trim taken before each start is near zero, so
+    the replays with it are as good as without (within 0.5 deg RMSE, both small)."""
+    rec = _fly_crazyflie(CF, (3,))[0]
+    plain, trimmed = _replays(rec, 0.0), _replays(rec, 1.0)
+    assert plain["replays"] >= 5
+    assert plain["attitude_rmse_deg"] < 3.0
+    assert abs(trimmed["attitude_rmse_deg"] - plain["attitude_rmse_deg"]) < 0.5
+
+
+def test_a_moment_the_commands_carry_is_taken_as_the_start_trim():
+    """Commands that carry a constant roll moment the vehicle never flew (a trim the model lacks): the plain
+    replay integrates it (29 deg by hand, _with_constant_moment), the replay that takes the trim over the second
+    before each start flies within 1.5 deg of the clean flight's replay."""
+    rec = _fly_crazyflie(CF, (3,))[0]
+    clean = _replays(rec, 1.0)["attitude_rmse_deg"]
+    biased = _with_constant_moment(rec, 200.0)
+    plain, trimmed = _replays(biased, 0.0)["attitude_rmse_deg"], _replays(biased, 1.0)["attitude_rmse_deg"]
+    assert 20.0 < plain < 40.0
+    assert trimmed < clean + 1.5

@@ -41,6 +41,10 @@ locate:
 replay:
   horizon_s: 0.5              # short-horizon open-loop replays of the recorded PWM
   every_s: 1.0
+  trim_window_s: 1.0          # replay.with_trim: the vehicle's trim at each start, a state like its rates, from the
+                              # model's roll/pitch angular-acceleration residual over the 1 s before it (never after):
+                              # half the calibration's trim block, so the estimate is never staler than the slow
+                              # moment the calibration is blind to; reported beside the plain replay, not instead
 calibration:
   trim_block_s: 2.0           # qball calibrate: inertia, motor lag and drag fitted blind to a moment slower than this
 

@@ -233,7 +233,7 @@ def _group_rms(ctx: Context, theta: np.ndarray) -> dict:
 def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None = None, effects=CALIBRATED,
               settings: DiagnosisSettings | None = None, progress=None, validate: list[Recording] | None = None,
               validate_names: list[str] | None = None, mass_kg: float | None = None,
-              single_flight: bool = False) -> Calibration:
+              single_flight: bool = False, leave_one_out: bool = True) -> Calibration:
     """Fit the vehicle's own parameters on all flights together, then validate held out.
 
     With several flights, each is left out once (fitted on the others, evaluated on it).  `validate`: other
@@ -241,6 +241,8 @@ def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None =
     mass_kg: the weighed mass (kg), held; default the vehicle file's (see GAUGE).
     single_flight: allow one flight and nothing to validate on (`qball tune` from one flight; its report says
     the identification is not validated out of sample).
+    leave_one_out: False skips the refit per left-out flight (a caller that holds flights out itself, as
+    bench/crazyflie_rotation_loo.py does; `validate` flights are still evaluated).
     """
     say = progress or (lambda frac, msg: None)
     validate = validate or []
@@ -298,7 +300,7 @@ def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None =
     if st.discovery.enabled:      # physics the vocabulary lacks, on the calibrated residual (discovery.py)
         say(0.45, "discovering terms outside the vocabulary")
         out.discovered = merge_discoveries(first, calibration_discovery(ctxs, theta, st.discovery))
-    if len(ctxs) > 1:
+    if len(ctxs) > 1 and leave_one_out:
         for k, (name, ctx) in enumerate(zip(names, ctxs)):
             say(0.5 + 0.5 * k / len(ctxs), f"validating on {name} (fitted on the others)")
             others = [c for j, c in enumerate(ctxs) if j != k]

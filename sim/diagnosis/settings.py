@@ -64,6 +64,10 @@ class Locate(_Strict):
 class Replay(_Strict):
     horizon_s: float = Field(gt=0)
     every_s: float = Field(gt=0)
+    trim_window_s: float = Field(0.0, ge=0, description=(
+        "the vehicle's trim at each replay start, a state like its rates: the model's mean roll/pitch angular-"
+        "acceleration residual over this window before the start, flown as a CG offset and reported beside the "
+        "plain replay as `with_trim` (replay.py); 0: not computed"))
 
 
 class Calibration(_Strict):
