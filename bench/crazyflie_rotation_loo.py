@@ -59,11 +59,15 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, help="write the per-flight results here")
     ap.add_argument("--trim-windows-s", nargs="*", type=float, default=[1.0],
                     help="also replay with the vehicle's trim at each start taken over these windows (replay.py)")
+    ap.add_argument("--trim-block-s", type=float, default=None,
+                    help="calibration.trim_block_s for the calibrations (default the settings file's)")
     args = ap.parse_args(argv)
     if not NANOBENCH.is_dir():
         print(f"real flights not found at {NANOBENCH}", file=sys.stderr)
         return 2
     st = load_settings()
+    if args.trim_block_s is not None:
+        st = st.model_copy(update={"calibration": st.calibration.model_copy(update={"trim_block_s": args.trim_block_s})})
     veh = load_vehicle(CF)
     recs = {n: read_any(NANOBENCH / f"{n}.csv.gz", veh) for n in FLIGHTS}
     base = load_vehicle_config(CF)

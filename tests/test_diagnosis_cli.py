@@ -51,6 +51,9 @@ def test_cli_prints_json_without_json_option(wind_csv, capsys):
     assert main(["diagnose", str(wind_csv), "--quiet"]) == 0
     res = json.loads(capsys.readouterr().out)
     assert {"recording", "nominal", "mismatches", "findings", "unexplained_rmse"} <= set(res)
+    # the replays with the vehicle's trim at each start, beside the plain ones (diagnosis.md)
+    trim = res["nominal"]["replay"]["with_trim"]
+    assert trim["window_s"] == 1.0 and trim["replays"] > 0 and trim["attitude_rmse_deg"] >= 0.0
 
 
 def test_cli_shows_progress_on_stderr(wind_csv, capsys):
