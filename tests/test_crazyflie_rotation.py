@@ -184,23 +184,52 @@ def _with_constant_moment(rec: Recording, counts: float) -> Recording:
     return Recording(cols, dict(rec.meta))
 
 
-def test_a_clean_flight_has_no_trim_to_take():
+@pytest.fixture(scope="module")
+def cf_flight():
+    return _fly_crazyflie(CF, (3,))[0]
+
+
+def test_a_clean_flight_has_no_trim_to_take(cf_flight):
     """A simulated Crazyflie flown by the file's own model: the trim taken before each start is near zero, so
     the replays with it are as good as without (within 0.5 deg RMSE, both small)."""
-    rec = _fly_crazyflie(CF, (3,))[0]
+    rec = cf_flight
     plain, trimmed = _replays(rec, 0.0), _replays(rec, 1.0)
     assert plain["replays"] >= 5
     assert plain["attitude_rmse_deg"] < 3.0
     assert abs(trimmed["attitude_rmse_deg"] - plain["attitude_rmse_deg"]) < 0.5
 
 
-def test_a_moment_the_commands_carry_is_taken_as_the_start_trim():
+def test_a_moment_the_commands_carry_is_taken_as_the_start_trim(cf_flight):
     """Commands that carry a constant roll moment the vehicle never flew (a trim the model lacks): the plain
     replay integrates it (29 deg by hand, _with_constant_moment), the replay that takes the trim over the second
     before each start flies within 1.5 deg of the clean flight's replay."""
-    rec = _fly_crazyflie(CF, (3,))[0]
+    rec = cf_flight
     clean = _replays(rec, 1.0)["attitude_rmse_deg"]
     biased = _with_constant_moment(rec, 200.0)
     plain, trimmed = _replays(biased, 0.0)["attitude_rmse_deg"], _replays(biased, 1.0)["attitude_rmse_deg"]
     assert 20.0 < plain < 40.0
     assert trimmed < clean + 1.5
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not NANOBENCH.is_dir(), reason=f"real flights not found at {NANOBENCH}")
+def test_nanobench_held_out_replay_with_the_trim(tmp_path):
+    """Calibrated on the B2 circles (reps 1 and 2), the helix B5 held out: taking the vehicle's trim at each start
+    removes at least a quarter of the plain replay's attitude error (leave-one-out on five flights: 17.9 -> 8.6 deg,
+    EXPERIMENTS "Crazyflie rotation")."""
+    from sim.config import load_vehicle
+    from sim.diagnosis.calibrate import calibrate, calibrated_vehicle
+    from sim.diagnosis.pipeline import Context, load_vehicle_config
+    from sim.diagnosis.replay import run_replays
+    from sim.diagnosis.settings import load_settings
+    from sim.readers import read_any
+    veh = load_vehicle(CF)
+    train = [read_any(NANOBENCH / f"B2_circle_slow_rep{k}.csv.gz", veh) for k in (1, 2)]
+    cal = calibrate(train, CF, leave_one_out=False)
+    out = tmp_path / "cf.yaml"
+    calibrated_vehicle(cal, CF, out)
+    st = load_settings()
+    ctx = Context(read_any(NANOBENCH / "B5_helix_rep1.csv.gz", veh).without_truth(), load_vehicle_config(out), st)
+    rep = run_replays(ctx.model, ctx.vocab, lambda t: ctx.vocab.nominal, [], st.replay)
+    assert rep["with_trim"]["replays"] >= 0.9 * rep["replays"]
+    assert rep["with_trim"]["attitude_rmse_deg"] < 0.75 * rep["attitude_rmse_deg"]
