@@ -18,15 +18,13 @@ import sys
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
+from backend.errors import UserError  # noqa: E402,F401  (the commands' error; also importable from here)
 from sim.config import ConfigError  # noqa: E402
 
 # Order is the order shown by `qball --help`.
 COMMAND_MODULES = ["sim", "plan", "dop", "diagnose", "calibrate", "tune", "convert", "serve", "emulate", "mission",
                    "export", "campaign"]
 
-
-class UserError(Exception):
-    """An error caused by the user's input; printed as a single line."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -96,6 +94,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    # run through the imported module, so the command modules' `backend.cli.UserError` is the one caught here
+    # run through the imported module (python -m backend.cli runs a second copy named __main__)
     from backend.cli import main as _main
     sys.exit(_main())

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.recording import Recording, RecordingError, read_recording
+from sim.recording import Recording, RecordingError
+from sim.readers import read_recording
 
 PWM_MARGIN = 0.5        # of the command span, each side
 
@@ -32,12 +33,9 @@ def check_inputs(rec: Recording, vehicle, source: str) -> None:
 
 def read_for_diagnosis(path, vehicle, source: str, **budget) -> tuple[Recording, str]:
     """(the recording to diagnose, a note: '' or which flight of several). Errors name `source`, not path."""
-    from sim.readers import detect_format, read_any
-
     try:
-        fmt = detect_format(path)
-        # our own CSV with the budgets of this entry point; other logs through their reader (sim/readers/)
-        rec = read_recording(path, **budget) if fmt == "ours" else read_any(path, vehicle, fmt)
+        # any format (sim/readers/), within the budgets of this entry point
+        rec = read_recording(path, vehicle, **budget)
     except RecordingError as e:
         raise RecordingError(str(e).replace(str(path), source)) from None
     note = ""
@@ -48,3 +46,13 @@ def read_for_diagnosis(path, vehicle, source: str, **budget) -> tuple[Recording,
         note = f"{len(flights)} flights in the file (time restarts); diagnosing the longest, flight {k + 1}"
     check_inputs(rec, vehicle, source)
     return rec, note
+
+
+def vehicle_of_format(path):
+    """(vehicle file, sentence) of a log format only one vehicle writes (a Crazyflie's); None otherwise, or when
+    the file cannot be read (the read that follows says why)."""
+    from sim.readers import ReaderError, format_vehicle
+    try:
+        return format_vehicle(path)
+    except ReaderError:
+        return None

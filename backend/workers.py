@@ -254,7 +254,7 @@ def plot_job(path: str, points: int) -> dict:
     import math
 
     import numpy as np
-    from sim.recording import read_recording
+    from sim.readers import read_recording
 
     rec = read_recording(path)
     n = len(rec)
@@ -286,7 +286,7 @@ def plot_json_job(path: str, points: int) -> bytes:
 def mcap_job(path: str, out: str, rate_hz: float | None) -> None:
     """A recording as MCAP (backend/formats/mcap_export.py) into `out`; RecordingError if unreadable."""
     from backend.formats.mcap_export import export_mcap
-    from sim.recording import read_recording
+    from sim.readers import read_recording
     export_mcap(read_recording(path), out, rate_hz)
 
 
@@ -324,7 +324,7 @@ def step_response_job(path: str, sim_cfg, gains) -> dict:
     import tempfile
 
     from sim.analysis.step_response import predicted_steps, step_figure, step_responses
-    from sim.recording import read_recording
+    from sim.readers import read_recording
 
     rec = read_recording(path)
     flown = step_responses(rec)

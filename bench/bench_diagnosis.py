@@ -28,7 +28,8 @@ from sim.diagnosis.canonical import apply_effects  # noqa: E402
 from sim.diagnosis.generate import fly, load_generator_config  # noqa: E402
 from sim.mission import load_waypoint_mission  # noqa: E402
 from sim.config import apply_overrides  # noqa: E402
-from sim.recording import read_recording, write_recording  # noqa: E402
+from sim.readers import read_recording  # noqa: E402
+from sim.recording import write_recording  # noqa: E402
 
 TARGET_S = 30.0
 

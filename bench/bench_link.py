@@ -45,7 +45,7 @@ from backend.link.layout import load_link_config  # noqa: E402
 from backend.link.pacing import PacedLoop  # noqa: E402
 from backend.link.vehicle import LinkVehicle  # noqa: E402
 from sim.mission import load_waypoint_mission  # noqa: E402
-from sim.recording import read_recording  # noqa: E402
+from sim.readers import read_recording  # noqa: E402
 
 START_WAIT_S = 60.0   # emulator start-up (imports, compiled code)
 STOP_WAIT_S = 30.0

@@ -80,7 +80,7 @@ def _clean(obj, drop: set[str]):
 
 def recording_fingerprint(path: Path, path_xy=None) -> dict:
     """A recording's fingerprint (see the module docstring)."""
-    from sim.recording import read_recording
+    from sim.readers import read_recording
 
     rec = read_recording(path)
     cols = list(rec.columns)

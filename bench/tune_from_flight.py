@@ -84,7 +84,7 @@ def _tracks(out: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from sim.recording import read_recording
+    from sim.readers import read_recording
 
     fig, ax = plt.subplots(figsize=(5, 5))
     for name, style, label in (("case1_shipped", "C3-", "shipped gains"), ("case1_tuned", "C0-", "tuned gains")):

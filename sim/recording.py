@@ -20,6 +20,7 @@ from typing import Iterable
 import numpy as np
 
 REQUIRED = ["t", "pwm1", "pwm2", "pwm3", "pwm4"]
+GZIP_MAGIC = b"\x1f\x8b"
 
 
 class RecordingError(ValueError):
@@ -208,9 +209,11 @@ class _Reader:
         self.path, self.max_bytes, self.text_bytes = path, max_bytes, 0
         self.raw = open(path, "rb")
         self.counter = None
-        if path.suffix == ".gz":
+        if self.raw.read(2) == GZIP_MAGIC:      # by content, not by name: a .csv that is gzip reads too
+            self.raw.seek(0)
             self.counter = self.stream = _GzipLines(self.raw)
         else:
+            self.raw.seek(0)
             self.stream = self.raw
 
     def close(self):
@@ -331,28 +334,21 @@ def _read_lines(r: _Reader, path: Path, max_rows: int) -> Recording:
     return Recording({n: np.ascontiguousarray(rows[:, i]) for i, n in enumerate(names)}, meta)
 
 
-def read_recording(path: str | Path, require: list[str] | None = None, max_rows: int = MAX_ROWS,
-                   max_bytes: int = MAX_TEXT_BYTES) -> Recording:
-    """Read a recording file (.csv, .csv.gz, or a thesis .mat through `sim.matimport`), streaming.
+def read_csv(path: str | Path, require: list[str] | None = None, max_rows: int = MAX_ROWS,
+             max_bytes: int = MAX_TEXT_BYTES) -> Recording:
+    """Read our own recording CSV (plain or gzip, told apart by content), streaming.
 
-    Memory is the rows (at most max_rows) and one chunk of text; max_bytes bounds the text read (and
-    the file), and a gzip stream that inflates more than GZIP_MAX_RATIO times is refused.  A file of
-    several flights (time restarting, as `qball emulate --record` writes one per flight) is read
-    whole: `rec.flight_starts` gives where each begins, `rec.flights()` splits it; within a flight
-    time must strictly increase.
+    The parser of the `ours` format; every caller reads through the one door,
+    `sim.readers.read_recording`, which picks the format.  Memory is the rows (at most max_rows) and
+    one chunk of text; max_bytes bounds the text read (and the file), and a gzip stream that inflates
+    more than GZIP_MAX_RATIO times is refused.  A file of several flights (time restarting, as
+    `qball emulate --record` writes one per flight) is read whole: `rec.flight_starts` gives where
+    each begins, `rec.flights()` splits it; within a flight time must strictly increase.
     """
     path = Path(path)
     if not path.exists():
         raise RecordingError(f"{path}: no such file")
-    if path.suffix == ".mat":
-        if path.stat().st_size > max_bytes:
-            raise RecordingError(f"{path}: larger than {max_bytes} bytes")
-        from sim.matimport import import_thesis_mat
-        rec = import_thesis_mat(path)
-    elif path.suffix == ".parquet":
-        raise RecordingError(f"{path}: Parquet needs pyarrow, which this installation does not include; convert to CSV")
-    else:
-        rec = _read_csv(path, max_rows, max_bytes)
+    rec = _read_csv(path, max_rows, max_bytes)
     missing = [c for c in (require if require is not None else REQUIRED) if c not in rec]
     if missing:
         raise RecordingError(f"{path}: missing required column(s): {', '.join(missing)}")

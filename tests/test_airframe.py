@@ -159,7 +159,7 @@ def test_a_hexarotor_file_flies_a_hover(tmp_path):
 def test_a_hexarotor_mission_is_recorded_with_its_six_motor_columns(tmp_path):
     """`qball sim`'s path (sim/scenario.py fly_mission): the recording has the vehicle's own columns."""
     from sim.mission import load_waypoint_mission
-    from sim.recording import read_recording
+    from sim.readers import read_recording
     from sim.scenario import fly_mission
     sim = load_sim_config(vehicle=_hex_file(tmp_path))
     res = fly_mission(load_waypoint_mission("hover"), sim, seed=1, duration_s=12.0, out_csv=tmp_path / "hex.csv")

@@ -1,7 +1,7 @@
 """The REST API with the real app: health, token and control rules, every mission rule, live gains, recordings."""
 import pytest
 
-from sim.recording import read_recording
+from sim.readers import read_recording
 
 from server_fixtures import auth, client_for, control, make_state, wait_for
 

@@ -66,7 +66,7 @@ def test_calibrate_then_diagnose_names_only_what_changed(flights):
         assert v["calibrated_on_others"]["acc_rmse"] < 0.6 * v["nominal"]["acc_rmse"]
         assert v["calibrated_on_others"]["ang_acc_rmse"] < 0.2 * v["nominal"]["ang_acc_rmse"]
     # the calibrated file is a vehicle file the diagnosis takes
-    res = diagnose(__import__("sim.recording", fromlist=["read_recording"]).read_recording(bad), out)
+    res = diagnose(__import__("sim.readers", fromlist=["read_recording"]).read_recording(bad), out)
     assert [f["effect"] for f in res["findings"]] == ["motor_gain_mismatch"], res["findings"]
     p = res["findings"][0]["parameters"]
     assert p["d3"] == pytest.approx(-0.08, abs=0.015)
@@ -86,7 +86,7 @@ def test_unweighed_the_thrust_gains_and_inertia_carry_the_mass(flights):
     """Gauge: with the mass held at the file's 1.4 kg for a 1.5 kg vehicle, every (1 + d_i) and the inertia
     come out x 1.4 / 1.5 (specific force (1 + d) F / m and angular acceleration (1 + d) M / J unchanged)."""
     from sim.diagnosis.calibrate import calibrate
-    from sim.recording import read_recording
+    from sim.readers import read_recording
     _, paths, _ = flights
     v0 = load_sim_config().vehicle
     cal = calibrate([read_recording(p) for p in paths[:2]], CONFIG_DIR / "vehicle" / "qball_x4.yaml",
@@ -123,11 +123,11 @@ def test_nanobench_calibration_on_one_flight_fits_every_other_better(tmp_path):
     # repeatability: the rotors' differences from their mean, from each repetition alone
     from sim.config import load_vehicle
     from sim.diagnosis.calibrate import calibrate
-    from sim.readers import read_any
-    helix = read_any(NANOBENCH / "B5_helix_rep1.csv.gz", load_vehicle(cf))
+    from sim.readers import read_recording
+    helix = read_recording(NANOBENCH / "B5_helix_rep1.csv.gz", load_vehicle(cf))
     rel = []
     for r in (1, 2, 3):
-        rec = read_any(NANOBENCH / f"B2_circle_slow_rep{r}.csv.gz", load_vehicle(cf))
+        rec = read_recording(NANOBENCH / f"B2_circle_slow_rep{r}.csv.gz", load_vehicle(cf))
         c = calibrate([rec], cf, validate=[helix], effects=("motor_gain_mismatch", "inertia_error", "gyro_bias"))
         d = np.array([c.values["motor_gain_mismatch"][f"d{i}"] for i in range(1, 5)])
         rel.append(d - d.mean())

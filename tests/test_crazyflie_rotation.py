@@ -150,8 +150,8 @@ def test_nanobench_inertia_is_foersters_and_on_no_bound(tmp_path):
     the drag 1-6 cm above the CG; the held-out angular-acceleration residual below the full-band fit's."""
     from sim.config import load_vehicle
     from sim.diagnosis.calibrate import calibrate
-    from sim.readers import read_any
-    r1, r2 = (read_any(NANOBENCH / f"B2_circle_slow_rep{k}.csv.gz", load_vehicle(CF)) for k in (1, 2))
+    from sim.readers import read_recording
+    r1, r2 = (read_recording(NANOBENCH / f"B2_circle_slow_rep{k}.csv.gz", load_vehicle(CF)) for k in (1, 2))
     cal = calibrate([r1], CF, validate=[r2])
     for a, j in zip(("jxx", "jyy", "jzz"), J_FOERSTER):
         assert 0.5 * j <= cal.values["inertia_error"][a] <= 2.0 * j, a

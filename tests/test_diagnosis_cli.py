@@ -13,7 +13,8 @@ from sim.diagnosis.canonical import apply_effects
 from sim.diagnosis.generate import fly, generate_cases
 from sim.matimport import load_layout
 from sim.mission import WaypointMission, WaypointSpec
-from sim.recording import Recording, read_recording, write_recording
+from sim.recording import Recording, write_recording
+from sim.readers import read_recording
 
 pytestmark = pytest.mark.slow       # the diagnose command on generated flights
 

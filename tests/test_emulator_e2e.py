@@ -42,7 +42,7 @@ from backend.link.compare import by_segment, transitions
 from backend.link.pacing import PacedLoop
 from backend.link.vehicle import LinkVehicle
 from sim.mission import load_waypoint_mission
-from sim.recording import read_recording
+from sim.readers import read_recording
 from sim.scenario import fly_mission
 
 from conftest import link_layout_file

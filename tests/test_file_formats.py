@@ -12,7 +12,8 @@ import yaml
 from backend.cli import main
 from backend.formats.qgc_plan import PlanError, mission_to_plan, plan_to_mission
 from sim.mission import MISSION_DIR
-from sim.recording import Recording, RecordingWriter, read_recording, write_recording
+from sim.recording import Recording, RecordingWriter, write_recording
+from sim.readers import read_recording
 
 
 def waypoint_missions():

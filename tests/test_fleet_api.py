@@ -11,7 +11,7 @@ from backend.state import build_state
 from backend.commands.serve import seed_missions
 from backend.settings import load_settings
 from server_fixtures import TOKEN, client_for, control, wait_for
-from sim.recording import read_recording
+from sim.readers import read_recording
 
 QB2_HOME = (0.0, -1.0, 0.0)        # configs/server.yaml
 
@@ -161,7 +161,7 @@ def test_serve_vehicles_from_the_settings_each_with_its_vehicle_file(tmp_path):
     import yaml
     from fastapi.testclient import TestClient
 
-    from backend.cli import UserError
+    from backend.errors import UserError
     from backend.commands.serve import build
     from sim.config import CONFIG_DIR, ConfigError
 

@@ -164,7 +164,7 @@ def diag_state(tmp_path, monkeypatch):
     def slow(*a, **k):
         release.wait(30)
         return {"status": "failed", "error": "stopped by the test"}
-    monkeypatch.setattr(D.analysis, "submit", lambda settings, fn, *args: pool.submit(slow, *args))
+    monkeypatch.setattr(D.workers, "submit", lambda settings, fn, *args: pool.submit(slow, *args))
     s = make_state(tmp_path, start=False)
     yield s, release
     release.set()

@@ -6,7 +6,7 @@ import pytest
 
 from backend.cli import main
 from sim.flight import LOG_COLUMNS
-from sim.recording import read_recording
+from sim.readers import read_recording
 
 pytestmark = pytest.mark.slow       # planned flights flown end to end
 

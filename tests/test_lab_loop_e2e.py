@@ -28,7 +28,7 @@ from backend.natnet.client import NatNetClient
 from backend.natnet.config import load_natnet_config
 from sim.guidance import waypoints as W
 from sim.mission import FLY_THROTTLE, load_waypoint_mission
-from sim.recording import read_recording
+from sim.readers import read_recording
 from sim.scenario import mission_metrics
 
 from conftest import link_layout_file

@@ -20,7 +20,7 @@ from backend.link.vehicle import LinkVehicle
 from sim.flight import LOG_COLUMNS
 from sim.guidance import waypoints as W
 from sim.mission import load_waypoint_mission
-from sim.recording import read_recording
+from sim.readers import read_recording
 
 WAIT_S = 10.0          # deadline of every wait: far beyond what loopback needs
 COL = {n: i for i, n in enumerate(LOG_COLUMNS)}

@@ -12,7 +12,7 @@ from backend.link.vehicle import LinkVehicle
 from sim.config import ConfigError
 from sim.flight import LOG_COLUMNS
 from sim.guidance import waypoints as W
-from sim.recording import read_recording
+from sim.readers import read_recording
 
 WAIT_S = 10.0
 COL = {n: i for i, n in enumerate(LOG_COLUMNS)}

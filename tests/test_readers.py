@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 import scipy.io
 
-from sim.readers import ReaderError, detect_format, read_any
+from sim.readers import ReaderError, detect_format, read_recording
 from sim.readers.parquet import write_parquet
-from sim.recording import Recording, read_recording, write_recording
+from sim.recording import Recording, write_recording
 
 REPO = Path(__file__).resolve().parents[1]
 REAL = REPO.parent / "shared" / "data" / "real"
@@ -36,7 +36,7 @@ real = pytest.mark.skipif(not (MOTOR.is_file() and NANO.is_file()),
 # --------------------------------------------------------------------------- Crazyflie usdlog
 @real
 def test_usdlog_motor_layout_first_record_and_counts():
-    rec = read_any(MOTOR, vehicle=CF)
+    rec = read_recording(MOTOR, vehicle=CF)
     assert rec.meta["source_format"] == "crazyflie_usdlog" and rec.meta["crc_ok"] == "True"
     # 88-byte records (2 id + 8 us + 8 x uint32 + uint16 + 11 x float) after a 397-byte header:
     # (229553 - 397 - 4 CRC) / 88 = 2604
@@ -63,7 +63,7 @@ def test_usdlog_motor_layout_first_record_and_counts():
 
 @real
 def test_usdlog_controller_layout_has_gyro_no_motors():
-    rec = read_any(CTRL, vehicle=CF)
+    rec = read_recording(CTRL, vehicle=CF)
     assert len(rec) == 2606
     # no motor.mK: rebuilt with the firmware's mixer, m1 = thrust - roll/2 + pitch/2 + yaw (0..65535)
     c = {k: rec[f"log_controller_cmd_{k}"] for k in ("thrust", "roll", "pitch", "yaw")}
@@ -84,10 +84,10 @@ def test_usdlog_controller_layout_has_gyro_no_motors():
 @real
 def test_misfiled_controller_log_is_read_by_its_content():
     # the dataset's motor_data/cut_propeller_M3_2mm/E9_log00 holds the controller layout
-    rec = read_any(MISFILED, vehicle=CF)
+    rec = read_recording(MISFILED, vehicle=CF)
     assert rec.meta["pwm_source"] == "mixer request (motor.mK)"
     # and without a vehicle file that declares the firmware's mixer, the pwm columns stay blank, and say so
-    bare = read_any(MISFILED)
+    bare = read_recording(MISFILED)
     assert "no motor commands in this log: pwm columns are blank" in bare.meta["notes"]
     assert np.all(np.isnan(bare["pwm1"]))
 
@@ -95,12 +95,12 @@ def test_misfiled_controller_log_is_read_by_its_content():
 @real
 def test_usdlog_needs_the_vehicle_mapping(tmp_path):
     with pytest.raises(ReaderError, match="--vehicle"):
-        read_any(MOTOR)
+        read_recording(MOTOR)
     text = CF.read_text().replace(", log_name: m3}", "}")
     (tmp_path / "cf_nolog.yaml").write_text(text)
     with pytest.raises(ReaderError, match=r"vehicle file cf_nolog.yaml: rotors.2.log_name missing: cannot tell "
                                           r"which log column drives rotor 3"):
-        read_any(MOTOR, vehicle=tmp_path / "cf_nolog.yaml")
+        read_recording(MOTOR, vehicle=tmp_path / "cf_nolog.yaml")
 
 
 @real
@@ -108,7 +108,7 @@ def test_usdlog_rotor_order_follows_the_vehicle_file(tmp_path):
     text = CF.read_text().replace("log_name: m1}", "log_name: mX}").replace("log_name: m2}", "log_name: m1}")
     text = text.replace("log_name: mX}", "log_name: m2}")
     (tmp_path / "swapped.yaml").write_text(text)
-    a, b = read_any(MOTOR, vehicle=CF), read_any(MOTOR, vehicle=tmp_path / "swapped.yaml")
+    a, b = read_recording(MOTOR, vehicle=CF), read_recording(MOTOR, vehicle=tmp_path / "swapped.yaml")
     np.testing.assert_array_equal(a["pwm1"], b["pwm2"])
     np.testing.assert_array_equal(a["pwm3"], b["pwm3"])
 
@@ -118,7 +118,7 @@ def test_usdlog_cut_short_reads_what_was_written(tmp_path):
     data = MOTOR.read_bytes()
     cut = tmp_path / "cut"
     cut.write_bytes(data[:200_000 + 17])                   # ends inside a record, no CRC
-    rec = read_any(cut, vehicle=CF)
+    rec = read_recording(cut, vehicle=CF)
     assert len(rec) == (200_000 + 17 - 397) // 88
     assert any("no valid CRC" in n for n in rec.meta["notes"])
 
@@ -128,14 +128,14 @@ def test_usdlog_cut_short_reads_what_was_written(tmp_path):
 def test_nanobench_cut_short_reads_the_rows_before_the_cut(tmp_path):
     raw = NANO.read_bytes()
     (tmp_path / "cut.csv.gz").write_bytes(raw[: len(raw) // 2])
-    rec = read_any(tmp_path / "cut.csv.gz", vehicle=CF)
+    rec = read_recording(tmp_path / "cut.csv.gz", vehicle=CF)
     assert 1000 < len(rec) < 2728
     assert "the gzip stream is cut short: the rows before the cut are read" in rec.meta["notes"]
 
 
 @real
 def test_nanobench_values_units_and_notes():
-    rec = read_any(NANO, vehicle=CF)
+    rec = read_recording(NANO, vehicle=CF)
     assert rec.meta["source_format"] == "nanobench_csv"
     assert len(rec) == 2728                                # zcat | wc -l = 2729 with the header
     assert rec.meta["start_time_unix_s"] == "1772422003.762882"
@@ -170,12 +170,12 @@ def _sample(n=50):
 def test_round_trip_ours_parquet_ours(tmp_path):
     rec = _sample()
     write_recording(tmp_path / "a.csv", rec)
-    first = read_any(tmp_path / "a.csv")
+    first = read_recording(tmp_path / "a.csv")
     write_parquet(tmp_path / "b.parquet", Recording(first.columns, {**first.meta, "notes": ["a note"]}))
-    mid = read_any(tmp_path / "b.parquet")
+    mid = read_recording(tmp_path / "b.parquet")
     assert mid.meta["source_format"] == "parquet" and mid.meta["notes"] == ["a note"]
     write_recording(tmp_path / "c.csv", Recording(mid.columns, {"vehicle": mid.meta["vehicle"]}))
-    back = read_any(tmp_path / "c.csv")
+    back = read_recording(tmp_path / "c.csv")
     for k, v in rec.columns.items():
         np.testing.assert_array_equal(back[k], v)
 
@@ -227,7 +227,7 @@ def test_px4_ulog_frames_and_held_streams(tmp_path):
     f = tmp_path / "flight.bin"                              # not .ulg: found by its magic bytes
     _make_ulog(f)
     assert detect_format(f) == "px4_ulog"
-    rec = read_any(f, vehicle=_px4_vehicle(tmp_path))
+    rec = read_recording(f, vehicle=_px4_vehicle(tmp_path))
     assert len(rec) == 10 and rec["t"][1] == pytest.approx(0.01)
     np.testing.assert_allclose(rec["pwm4"], 0.4 + 0.01 * np.arange(10), rtol=1e-6)
     # NED (1, 2, -3) is 1 m North, 2 m East, 3 m up: W (1, -2, 3); FRD gyro (0.1, 0.2, 0.3) -> FLU (0.1, -0.2, -0.3)
@@ -246,7 +246,7 @@ def test_px4_ulog_log_names_must_be_px4_motors(tmp_path):
     pytest.importorskip("pyulog")
     _make_ulog(tmp_path / "f.ulg")
     with pytest.raises(ReaderError, match=r"rotors.0.log_name 'm1': a PX4 log names a motor 'motorN'"):
-        read_any(tmp_path / "f.ulg", vehicle=CF)
+        read_recording(tmp_path / "f.ulg", vehicle=CF)
 
 
 # --------------------------------------------------------------------------- detection
@@ -265,10 +265,10 @@ def test_detection_from_content_not_name(tmp_path):
     assert detect_format(tmp_path / "text.parquet") == "ours"
     assert detect_format(tmp_path / "m.dat") == "thesis_mat"
     for name in ("looks_plain.csv", "p.csv", "text.parquet"):
-        np.testing.assert_array_equal(read_any(tmp_path / name)["gyro_z"], rec["gyro_z"])
+        np.testing.assert_array_equal(read_recording(tmp_path / name)["gyro_z"], rec["gyro_z"])
     # --format forces a reader: our CSV forced through the NanoBench reader is refused by it
     with pytest.raises(ReaderError, match="not a NanoBench CSV"):
-        read_any(tmp_path / "text.parquet", format="nanobench_csv")
+        read_recording(tmp_path / "text.parquet", format="nanobench_csv")
 
 
 @real
@@ -308,7 +308,7 @@ def test_bad_files_give_one_clear_error(tmp_path):
     for name, path in _bad_files(tmp_path).items():
         start = time.process_time()     # CPU of this process: bounded work, whatever else loads the machine
         with pytest.raises(ReaderError) as err:
-            read_any(path, vehicle={"ulog": px4, "mat_": None}.get(name[:4], CF))
+            read_recording(path, vehicle={"ulog": px4, "mat_": None}.get(name[:4], CF))
         msg = str(err.value)
         assert str(path) in msg and "\n" not in msg, (name, msg)
         assert time.process_time() - start < 5, name
@@ -332,10 +332,10 @@ def test_convert_cli_writes_a_recording_and_refuses_bad_input(tmp_path):
 def test_convert_real_usdlog_reads_back(tmp_path):
     from backend.cli import main
     assert main(["convert", str(MOTOR), "--out", str(tmp_path / "e8.csv"), "--vehicle", str(CF)]) == 0
-    back = read_any(tmp_path / "e8.csv")
+    back = read_recording(tmp_path / "e8.csv")
     assert len(back) == 2604 and back.meta["vehicle"] == "crazyflie21"
     assert "no pitch in this log" in back.meta["notes"]
-    np.testing.assert_array_equal(back["pwm3"], read_any(MOTOR, vehicle=CF)["pwm3"])
+    np.testing.assert_array_equal(back["pwm3"], read_recording(MOTOR, vehicle=CF)["pwm3"])
 
 
 @real
@@ -344,7 +344,7 @@ def test_a_crazyflie_log_without_vehicle_is_read_as_the_crazyflie_and_says_so(tm
     from backend.cli import main
     assert main(["convert", str(MOTOR), "--out", str(tmp_path / "m.csv")]) == 0
     assert "no --vehicle given, using configs/vehicle/crazyflie21.yaml" in capsys.readouterr().err
-    assert np.nanmax(read_any(tmp_path / "m.csv")["pwm1"]) > 30000
+    assert np.nanmax(read_recording(tmp_path / "m.csv")["pwm1"]) > 30000
     # a diagnosis of the same log: no motion data to fit, and the one line says what it can still do
     assert main(["diagnose", str(MOTOR), "--json", str(tmp_path / "d.json")]) == 2
     err = capsys.readouterr().err

@@ -12,7 +12,7 @@ from backend import workers
 from backend.broadcast import TelemetryHub
 from backend.recorder import BackgroundRecorder
 from backend.settings import load_settings
-from sim.recording import read_recording
+from sim.readers import read_recording
 from server_fixtures import auth, client_for, make_state, wait_for
 
 

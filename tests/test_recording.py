@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 import scipy.io
 
-from sim.recording import Recording, RecordingError, RecordingWriter, read_recording, write_recording
+from sim.recording import Recording, RecordingError, RecordingWriter, write_recording
+from sim.readers import read_recording
 
 
 def sample_rec():
@@ -20,7 +21,8 @@ def test_round_trip(tmp_path, name):
     rec = sample_rec()
     write_recording(tmp_path / name, rec)
     back = read_recording(tmp_path / name)
-    assert back.meta == rec.meta
+    # the file's metadata, and what the door adds to every recording it reads (sim/readers)
+    assert back.meta == {**rec.meta, "source_format": "ours", "file": name, "notes": []}
     for k, v in rec.columns.items():
         np.testing.assert_array_equal(back[k], v)     # repr() keeps every float bit, blanks are NaN
 

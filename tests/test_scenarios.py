@@ -66,7 +66,7 @@ def test_scenario4_sweep_one_figure_per_vlimit(tmp_path):
 
 def test_hover_command_writes_recording_with_truth(tmp_path):
     assert qball("sim", "hover", "--duration", 8, "--out", tmp_path, "--seed", 5) == 0
-    from sim.recording import read_recording
+    from sim.readers import read_recording
     rec = read_recording(tmp_path / "recording.csv")
     assert rec["t"][-1] == pytest.approx(8.0 - 0.005)
     assert {"true_x", "true_z", "true_roll", "true_p"} <= set(rec.names)

@@ -9,7 +9,7 @@ import time
 import httpx
 import pytest
 
-from sim.recording import read_recording
+from sim.readers import read_recording
 
 pytestmark = pytest.mark.e2e       # `qball serve` as a process, killed
 

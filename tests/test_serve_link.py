@@ -16,7 +16,7 @@ import yaml
 
 from backend.commands.serve import build
 from sim.config import CONFIG_DIR
-from sim.recording import read_recording
+from sim.readers import read_recording
 
 from server_fixtures import TOKEN, auth, wait_for
 

@@ -37,7 +37,7 @@ def test_server_flies_and_records_a_hexarotor(tmp_path):
 
     import yaml
     from fastapi.testclient import TestClient
-    from sim.recording import read_recording
+    from sim.readers import read_recording
     from test_airframe import HEX
 
     rotors = [{"name": f"R{k + 1}", "position_m": [round(0.25 * math.cos(math.radians(30 + 60 * k)), 6),

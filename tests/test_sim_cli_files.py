@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from backend.cli import main
-from sim.recording import read_recording
+from sim.readers import read_recording
 
 GZIP_MAGIC = b"\x1f\x8b"
 

@@ -42,8 +42,8 @@ def test_a_weak_rotor_is_named_from_the_hover_commands():
 
 
 def _trims(folder: str, unit: str, v):
-    from sim.readers import read_any
-    return [hover_trim(read_any(f, v), v, f.name) for f in sorted((REAL.parent / folder).glob(unit + "_log*"))]
+    from sim.readers import read_recording
+    return [hover_trim(read_recording(f, v), v, f.name) for f in sorted((REAL.parent / folder).glob(unit + "_log*"))]
 
 
 @pytest.mark.skipif(not REAL.is_dir(), reason=f"real flights not found at {REAL}")
@@ -114,11 +114,11 @@ def test_a_trim_compares_like_with_like():
 
 @pytest.mark.skipif(not REAL.is_dir(), reason=f"real flights not found at {REAL}")
 def test_crazypad_trims_move_as_the_labelled_defects_say():
-    from sim.readers import read_any
+    from sim.readers import read_recording
     v = load_vehicle(CF)
 
     def trims(folder):
-        return [hover_trim(read_any(f, v), v, f.name) for f in sorted((REAL / folder).glob("E8_log*"))]
+        return [hover_trim(read_recording(f, v), v, f.name) for f in sorted((REAL / folder).glob("E8_log*"))]
     normal = trims("normal_flight")
     assert len(normal) == 7
     for i, n in enumerate(normal):          # leave one out: a good flight is within the others' spread

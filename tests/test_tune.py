@@ -106,7 +106,7 @@ def test_bad_targets_name_the_field(tmp_path):
 def test_hover_gives_no_position_proposal_and_says_why(tmp_path):
     """A hover flight does not move the position set point: the position and heading loops are named and kept."""
     from sim.control.tuning import excitation_problems, load_targets
-    from sim.recording import read_recording
+    from sim.readers import read_recording
 
     out = tmp_path / "hover.csv.gz"
     assert qball("sim", "hover", "--out", out, "--seed", 3, "--duration", 20).returncode == 0

@@ -18,7 +18,7 @@ def flight(tmp_path_factory):
 
 def test_recording_carries_its_gains(flight):
     from sim.control.gains import GainsConfig, load_gains
-    from sim.recording import read_recording
+    from sim.readers import read_recording
 
     rec = read_recording(flight)
     assert GainsConfig.model_validate_json(rec.meta["gains"]) == load_gains()

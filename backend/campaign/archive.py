@@ -1,7 +1,7 @@
-"""`qball diagnose --batch DIR_OR_GLOB --out DIR`: a whole archive of recordings diagnosed on a Dask cluster.
+"""A whole archive of recordings diagnosed on a Dask cluster (what `qball diagnose --batch DIR_OR_GLOB --out DIR` runs).
 
 Every file of the folder (recursively; not our own JSON, HTML, YAML, Markdown or images) or of the glob
-is one task: `qball diagnose`'s own path (backend/commands/diagnose.py `diagnose_file`), so any format
+is one task: `qball diagnose`'s own path (backend/diagnose_service.py `diagnose_file`), so any format
 it reads is read here.  The driver writes DIR/reports/NAME.json and NAME.html as each finishes, then its
 row (DIR/parts/, as a campaign's); a file that cannot be diagnosed is a row with its one-line error.
 The id of a file is the hash of its contents and of the nominal vehicle (and the baseline flights): a
@@ -87,9 +87,9 @@ def _recorded_utc(meta: dict, path: Path) -> str:
 
 def diagnose_items(batch: list[dict], vehicle: str | None, baseline: list[str]) -> list[dict]:
     """Worker task: diagnose each file; its row, with the JSON and HTML texts for the driver to write."""
-    from backend.cli import UserError
     from backend.campaign.flights import diagnosis_columns
-    from backend.commands.diagnose import diagnose_file
+    from backend.diagnose_service import diagnose_file
+    from backend.errors import UserError
 
     rows = []
     for item in batch:
@@ -132,73 +132,6 @@ def _changes(table):
                      f"gone {', '.join(sorted(before - now))}" if before - now else ""]
             out.append("; ".join(p for p in parts if p) or "unchanged")
     return out
-
-
-def run_batch(args) -> int:
-    import pyarrow as pa
-
-    from backend.cli import UserError
-    from backend.campaign.engine import ClusterError, dask_client, run_tasks
-    from backend.commands.campaign import check_cluster_options
-    from backend.commands.common import first_of
-
-    check_cluster_options(args)
-    if args.out is None:
-        raise UserError("--batch needs --out DIR")
-    for name in ("json", "report"):
-        if getattr(args, name):
-            raise UserError(f"--{name} belongs to 'qball diagnose RECORDING'; --batch writes DIR/reports/")
-    if args.seed != "0" or args.cases is not None:
-        raise UserError("--seed and --cases belong to 'qball diagnose generate'")
-    files, root = find_recordings(args.batch, Path(args.out))
-    if not files:
-        raise UserError(f"--batch {args.batch}: no files")
-    from sim.config import ConfigError
-    from sim.diagnosis.pipeline import load_vehicle_config
-
-    try:
-        load_vehicle_config(args.vehicle)        # a bad vehicle is one error, not one per file
-    except ConfigError as e:
-        raise UserError(first_of(e)) from None
-    out = Path(args.out)
-    reports = out / "reports"
-    reports.mkdir(parents=True, exist_ok=True)
-    store = ResultStore(out, "summary.parquet")
-    todo_all = items(files, root, args.vehicle, args.baseline)
-    done = store.done_ids()
-    todo = [i for i in todo_all if i["flight_id"] not in done]
-
-    def write(rows):
-        for r in rows:
-            text, html = r.pop("_json", None), r.pop("_html", None)
-            if text is not None:
-                (reports / f"{r['name']}.json").write_text(text)
-            if html is not None:
-                (reports / f"{r['name']}.html").write_text(html)
-        store.write(rows)
-
-    failed = []
-    if todo:
-        if not args.quiet:
-            print(f"diagnose --batch: {len(todo_all)} files, {len(todo_all) - len(todo)} done before, "
-                  f"diagnosing {len(todo)}", file=sys.stderr, flush=True)
-        try:
-            with dask_client(args.scheduler, args.workers) as client:
-                failed = run_tasks(client, diagnose_items, [[i] for i in todo], (args.vehicle, list(args.baseline)),
-                                   write, len(todo), "diagnose", args.quiet)
-        except ClusterError as e:
-            raise UserError(str(e)) from None
-    table, _ = store.gather([i["flight_id"] for i in todo_all])
-    if "recorded_utc" in table.column_names:
-        table = table.sort_by([("recorded_utc", "ascending")])
-    table = table.append_column("change_since_previous", pa.array(_changes(table), pa.string()))
-    store.save(table)
-    print_summary(table)
-    bad = sum(1 for e in table.column("error").to_pylist() if e) if "error" in table.column_names else 0
-    print(f"{table.num_rows} files: reports in {reports}, table {store.table_path}"
-          + (f"; {bad} could not be diagnosed (their error is in the table)" if bad else "")
-          + (f"; {sum(len(b) for b, _ in failed)} not run by the cluster (re-run to retry)" if failed else ""))
-    return 1 if failed else 0
 
 
 def print_summary(table) -> None:

@@ -35,7 +35,7 @@ def add_cluster_options(p) -> None:
 
 
 def check_cluster_options(args) -> None:
-    from backend.cli import UserError
+    from backend.errors import UserError
 
     if args.workers is not None and args.scheduler:
         raise UserError("--workers sizes the local cluster; a --scheduler's cluster keeps its own workers")
@@ -46,10 +46,10 @@ def check_cluster_options(args) -> None:
 
 
 def run(args) -> int:
-    from backend.cli import UserError
+    from backend.errors import UserError
     from backend.campaign.engine import ClusterError
     from backend.campaign.run import run_campaign
-    from backend.commands.common import first_of
+    from backend.errors import first_of
     from sim.config import ConfigError
 
     check_cluster_options(args)

@@ -33,7 +33,7 @@ def load_sim(args):
 
 def check_zone(args, mission, path=None, what: str = "mission") -> None:
     """UserError (one line) when the mission leaves the flyable zone: the station's check, before flying."""
-    from backend.cli import UserError
+    from backend.errors import UserError
     from backend.interlocks import mission_zone_errors, path_zone_errors
     from backend.settings import load_settings
     from sim.guidance.waypoints import load_fsm_config
@@ -45,19 +45,3 @@ def check_zone(args, mission, path=None, what: str = "mission") -> None:
         where = lambda loc: ".".join(str(p) for p in loc)  # noqa: E731
         raise UserError(f"{what} '{mission.name}' leaves the flyable zone: "
                         + "; ".join(f"{where(e['loc'])}: {e['msg']}" for e in errors[:5]))
-
-
-def first_of(e: Exception) -> str:
-    """An error of several lines (one per problem) as its first line and how many more: one line for the user."""
-    lines = str(e).splitlines() or [type(e).__name__]
-    return lines[0] + (f" (and {len(lines) - 1} more)" if len(lines) > 1 else "")
-
-
-def vehicle_of_format(path):
-    """(vehicle file, sentence) of a log format only one vehicle writes (a Crazyflie's); None otherwise, or when
-    the file cannot be read (the read that follows says why)."""
-    from sim.readers import ReaderError, format_vehicle
-    try:
-        return format_vehicle(path)
-    except ReaderError:
-        return None

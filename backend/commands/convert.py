@@ -14,7 +14,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from backend.commands.common import first_of, vehicle_of_format
+from backend.errors import first_of
+from backend.recording_input import vehicle_of_format
 
 
 def register(subparsers) -> None:
@@ -32,9 +33,9 @@ def register(subparsers) -> None:
 def run(args) -> int:
     import numpy as np
 
-    from backend.cli import UserError
+    from backend.errors import UserError
     from sim.config import ConfigError
-    from sim.readers import FORMATS, read_any
+    from sim.readers import FORMATS, read_recording
     from sim.readers.parquet import flat_meta, write_parquet
     from sim.recording import Recording, RecordingError, write_recording
 
@@ -43,7 +44,7 @@ def run(args) -> int:
     from_format = vehicle_of_format(Path(args.input)) if args.vehicle is None and args.format is None else None
     vehicle = from_format[0] if from_format else args.vehicle
     try:
-        rec = read_any(args.input, vehicle=vehicle, format=args.format)
+        rec = read_recording(args.input, vehicle=vehicle, format=args.format)
     except ConfigError as e:
         raise UserError(first_of(e)) from None
     except (RecordingError, OSError) as e:

@@ -25,6 +25,8 @@ import json
 import sys
 from pathlib import Path
 
+from backend.errors import UserError, first_of
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -56,7 +58,6 @@ def register(subparsers) -> None:
 
 
 def check_not_batch(args) -> None:
-    from backend.cli import UserError
 
     if args.scheduler is not None or args.workers is not None:
         raise UserError("--scheduler and --workers belong to --batch")
@@ -84,7 +85,6 @@ class _Progress:
 
 
 def _generate(args) -> int:
-    from backend.cli import UserError
     from sim.diagnosis.generate import write_proof_set
 
     if args.out is None:
@@ -115,78 +115,79 @@ def _generate(args) -> int:
     return 0
 
 
-def diagnose_file(path: Path, vehicle: str | None = None, baseline: list[str] = (), report: bool = False,
-                  progress=None, on_note=None, discovery: bool = True) -> tuple[dict, str | None, dict]:
-    """Diagnose one recording file as `qball diagnose` does: (result JSON, HTML report or None, its meta).
+def run_batch(args) -> int:
+    """`--batch`: diagnose every file of an archive on a Dask cluster (backend/campaign/archive.py)."""
+    import pyarrow as pa
 
-    Any problem with the file, the vehicle or the fit is a UserError of one line naming the file
-    (also what `qball diagnose --batch` records in its table for a bad file).
-    """
-    from backend.cli import UserError
-    from backend.commands.common import first_of
-    from backend.recording_input import read_for_diagnosis
+    from backend.campaign.archive import ResultStore, _changes, diagnose_items, find_recordings, items, print_summary
+    from backend.campaign.engine import ClusterError, dask_client, run_tasks
+    from backend.commands.campaign import check_cluster_options
+
+    check_cluster_options(args)
+    if args.out is None:
+        raise UserError("--batch needs --out DIR")
+    for name in ("json", "report"):
+        if getattr(args, name):
+            raise UserError(f"--{name} belongs to 'qball diagnose RECORDING'; --batch writes DIR/reports/")
+    if args.seed != "0" or args.cases is not None:
+        raise UserError("--seed and --cases belong to 'qball diagnose generate'")
+    files, root = find_recordings(args.batch, Path(args.out))
+    if not files:
+        raise UserError(f"--batch {args.batch}: no files")
     from sim.config import ConfigError
-    from sim.recording import RecordingError
+    from sim.diagnosis.pipeline import load_vehicle_config
 
-    path = Path(path)
     try:
-        from sim.diagnosis import DiagnosisError, diagnose, render_report
-        from sim.diagnosis.pipeline import load_vehicle_config
-
-        from backend.commands.common import vehicle_of_format
-
-        from_format = vehicle_of_format(path) if vehicle is None else None
-        if from_format:
-            vehicle = from_format[0]
-        cfg = load_vehicle_config(vehicle)
-        rec, note = read_for_diagnosis(path, cfg.vehicle, str(path))
-        if from_format and on_note:       # said once the file has read (a bad file's error stays one line)
-            on_note(f"{path}: {from_format[1]}")
-        if note and on_note:
-            on_note(f"{path}: {note}")
-        trim = _trim(rec, path, cfg, list(baseline)) if baseline else None
-        try:
-            from sim.diagnosis.settings import load_settings, without_discovery
-            st = load_settings() if discovery else without_discovery(load_settings())
-            result = diagnose(rec.without_truth(), cfg, progress=progress, name=path.name, settings=st)
-        except DiagnosisError as e:
-            if trim is None:
-                import numpy as np
-                has_pwm = "pwm1" in rec and np.isfinite(np.asarray(rec["pwm1"], float)).any()
-                if has_pwm:      # what this log can still show: the commands of steady hover
-                    raise DiagnosisError(f"{str(e).splitlines()[0]}; its motor commands can still be compared with "
-                                         f"the same vehicle's good flights: add --baseline GOOD...") from None
-                raise
-            # no motion data to fit the model to (e.g. no IMU, no pitch): the trim is what can be said
-            result = {"recording": path.name, "findings": [], "verdict": "trim only",
-                      "selection": {"untestable": {"model fit": str(e).splitlines()[0]}}}
-        if trim is not None:
-            result["hover_trim"] = trim
-        if from_format:
-            result["vehicle_file"] = str(from_format[0])
-        html = render_report(result, rec.without_truth(), cfg) if report and "data" in result else None
-        return result, html, dict(rec.meta)
-    except ConfigError as e:      # names its own file
+        load_vehicle_config(args.vehicle)        # a bad vehicle is one error, not one per file
+    except ConfigError as e:
         raise UserError(first_of(e)) from None
-    except (RecordingError, DiagnosisError) as e:
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise UserError(msg if str(path) in msg else f"{path}: {msg}") from None
-    except (OSError, MemoryError) as e:
-        raise UserError(f"{path}: {e}") from None
-    except UserError:
-        raise
-    except Exception as e:  # noqa: BLE001 - a file must never end in a traceback (diagnosis.md)
-        raise UserError(f"{path}: cannot diagnose this recording ({type(e).__name__}: {e})".splitlines()[0]) from None
+    out = Path(args.out)
+    reports = out / "reports"
+    reports.mkdir(parents=True, exist_ok=True)
+    store = ResultStore(out, "summary.parquet")
+    todo_all = items(files, root, args.vehicle, args.baseline)
+    done = store.done_ids()
+    todo = [i for i in todo_all if i["flight_id"] not in done]
+
+    def write(rows):
+        for r in rows:
+            text, html = r.pop("_json", None), r.pop("_html", None)
+            if text is not None:
+                (reports / f"{r['name']}.json").write_text(text)
+            if html is not None:
+                (reports / f"{r['name']}.html").write_text(html)
+        store.write(rows)
+
+    failed = []
+    if todo:
+        if not args.quiet:
+            print(f"diagnose --batch: {len(todo_all)} files, {len(todo_all) - len(todo)} done before, "
+                  f"diagnosing {len(todo)}", file=sys.stderr, flush=True)
+        try:
+            with dask_client(args.scheduler, args.workers) as client:
+                failed = run_tasks(client, diagnose_items, [[i] for i in todo], (args.vehicle, list(args.baseline)),
+                                   write, len(todo), "diagnose", args.quiet)
+        except ClusterError as e:
+            raise UserError(str(e)) from None
+    table, _ = store.gather([i["flight_id"] for i in todo_all])
+    if "recorded_utc" in table.column_names:
+        table = table.sort_by([("recorded_utc", "ascending")])
+    table = table.append_column("change_since_previous", pa.array(_changes(table), pa.string()))
+    store.save(table)
+    print_summary(table)
+    bad = sum(1 for e in table.column("error").to_pylist() if e) if "error" in table.column_names else 0
+    print(f"{table.num_rows} files: reports in {reports}, table {store.table_path}"
+          + (f"; {bad} could not be diagnosed (their error is in the table)" if bad else "")
+          + (f"; {sum(len(b) for b, _ in failed)} not run by the cluster (re-run to retry)" if failed else ""))
+    return 1 if failed else 0
 
 
 def run(args) -> int:
-    from backend.cli import UserError
+    from backend.diagnose_service import diagnose_file     # the diagnosis' imports only when it runs
 
     if args.batch is not None:
         if args.recording is not None:
             raise UserError("give either RECORDING or --batch DIR_OR_GLOB, not both")
-        from backend.campaign.archive import run_batch
-
         return run_batch(args)
     if args.recording is None:
         raise UserError("give a RECORDING, 'generate', or --batch DIR_OR_GLOB")
@@ -215,20 +216,6 @@ def run(args) -> int:
     else:
         print(text)
     return 0
-
-
-def _trim(rec, path: Path, cfg, baseline: list[str]) -> dict:
-    from backend.recording_input import read_for_diagnosis
-    from sim.diagnosis.trim import compare, hover_trim
-    from sim.recording import RecordingError
-
-    try:
-        good = [hover_trim(read_for_diagnosis(Path(b), cfg.vehicle, b)[0], cfg.vehicle, Path(b).name) for b in baseline]
-        flight = hover_trim(rec, cfg.vehicle, path.name)
-        out = compare(flight, good, cfg.vehicle)
-    except ValueError as e:       # RecordingError is one: each says which file and why
-        raise RecordingError(str(e)) from None
-    return {k: (v.tolist() if hasattr(v, "tolist") else v) for k, v in out.items()}
 
 
 def _print_summary(result: dict) -> None:

@@ -45,7 +45,7 @@ def register(subparsers) -> None:
 
 
 def _floats(text: str, what: str) -> list[float]:
-    from backend.cli import UserError
+    from backend.errors import UserError
 
     try:
         vals = [float(v) for v in text.split(",") if v.strip()]
@@ -57,7 +57,7 @@ def _floats(text: str, what: str) -> list[float]:
 
 
 def _positive_int(text: str, what: str) -> int:
-    from backend.cli import UserError
+    from backend.errors import UserError
 
     try:
         v = int(text)
@@ -73,7 +73,7 @@ def _progress(msg: str) -> None:
 
 
 def run(args) -> int:
-    from backend.cli import UserError
+    from backend.errors import UserError
     from sim.config import ConfigError
     from sim.dop import analysis
     from sim.dop.cameras import CameraArray

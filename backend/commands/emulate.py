@@ -15,7 +15,7 @@ import sys
 import threading
 from pathlib import Path
 
-from backend.cli import UserError
+from backend.errors import UserError
 from backend.commands.common import add_vehicle_options, add_zone_option, load_sim
 
 

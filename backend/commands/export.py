@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from backend.cli import UserError
+from backend.errors import UserError
 
 
 def register(sub) -> None:
@@ -24,7 +24,8 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from backend.formats.mcap_export import export_mcap
-    from sim.recording import RecordingError, read_recording
+    from sim.recording import RecordingError
+    from sim.readers import read_recording
 
     if args.rate is not None and not args.rate > 0:
         raise UserError(f"--rate must be > 0 (got {args.rate})")

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import yaml
 
-from backend.cli import UserError
+from backend.errors import UserError
 
 FRAME_CHOICES = {"ned": 1, "enu": 4}
 

@@ -5,7 +5,7 @@ import os
 import sys
 from pathlib import Path
 
-from backend.cli import UserError
+from backend.errors import UserError
 from backend.commands.common import add_vehicle_options, load_sim
 
 

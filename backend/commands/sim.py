@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from backend.cli import UserError
+from backend.errors import UserError
 from backend.commands.common import add_vehicle_options, add_zone_option, check_zone, load_sim
 
 

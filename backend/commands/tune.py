@@ -14,7 +14,7 @@ import json
 import sys
 from pathlib import Path
 
-from backend.cli import UserError
+from backend.errors import UserError
 
 
 def register(subparsers) -> None:

@@ -132,8 +132,7 @@ def step_responses(rec, st: StepResponseSettings | None = None) -> dict[str, dic
 
 def predicted_steps(gains, vehicle, plant, st: StepResponseSettings | None = None) -> dict[str, dict]:
     """Axis -> {t, step} of the design's linearized closed loop (sim/control/stability.py) for that axis."""
-    from sim.control.stability import flight_loops
-    from sim.control.tuning import step_figures
+    from sim.control.stability import flight_loops, step_figures
 
     st = st or load_step_settings()
     loops = {lp.name: lp for lp in flight_loops(gains, vehicle, plant)}

@@ -280,3 +280,29 @@ def flight_loops(g: GainsConfig, vehicle: VehicleConfig, plant: VehicleConfig | 
 
 def loop_margins(g: GainsConfig, vehicle: VehicleConfig, plant: VehicleConfig | None = None) -> list[Margins]:
     return [margins(loop) for loop in flight_loops(g, vehicle, plant)]
+
+
+# ------------------------------------------------------------------ predicted step response
+def step_figures(loop: Loop, band: float = 0.05) -> dict | None:
+    """Rise (10-90 %), overshoot and settling (within `band` of the final value) of the loop's set-point step."""
+    from scipy.signal import step
+
+    cl = loop.closed_loop()
+    if cl is None:
+        return None
+    num, den = cl
+    poles = loop.poles()
+    if not len(poles) or np.max(poles.real) >= 0:
+        return {"rise_s": None, "overshoot_pct": None, "settling_s": None, "stable": False}
+    slow = float(np.min(np.abs(poles.real[poles.real < 0])))
+    t = np.linspace(0.0, min(12.0 / slow, 120.0), 6000)
+    _, y = step((np.trim_zeros(num[::-1], "f"), np.trim_zeros(den[::-1], "f")), T=t)
+    final = float(y[-1])
+    if not abs(final) > 1e-9:
+        return {"rise_s": None, "overshoot_pct": None, "settling_s": None, "stable": True}
+    yn = y / final
+    i10, i90 = np.argmax(yn >= 0.1), np.argmax(yn >= 0.9)
+    out_of_band = np.flatnonzero(np.abs(yn - 1.0) > band)
+    settle = float(t[out_of_band[-1] + 1]) if out_of_band.size and out_of_band[-1] + 1 < len(t) else 0.0
+    return {"rise_s": float(t[i90] - t[i10]), "overshoot_pct": float(max(0.0, 100 * (yn.max() - 1.0))),
+            "settling_s": settle, "stable": True, "t": t, "y": y}

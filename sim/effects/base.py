@@ -14,12 +14,20 @@ never disagree on what an effect does.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from sim.config import SimConfig
+
+class ConfigLike(Protocol):
+    """What an effect reads of a simulator config (sim/config.py `SimConfig` is one): the vehicle and sensors.
+
+    Declared here, not imported from sim.config, because sim.config builds its environment from this
+    package's registry: the effects sit below the config.
+    """
+
+    vehicle: Any
+    sensors: Any
 
 # residual channels (sim/diagnosis/model.py): physics (equation error) and consistency (sensor against sensor)
 PHYSICS = ("acc_x", "acc_y", "acc_z", "ang_acc_x", "ang_acc_y", "ang_acc_z")
@@ -69,7 +77,7 @@ class Quantities:
                  "rate_damp", "flap_damp", "tv_drag", "vel_drag_b")
 
     @classmethod
-    def nominal(cls, cfg: "SimConfig") -> "Quantities":
+    def nominal(cls, cfg: ConfigLike) -> "Quantities":
         """The vehicle file and sensor config as they are: every effect off."""
         v, s = cfg.vehicle, cfg.sensors
         q = cls()

@@ -1,82 +1,96 @@
-"""Flight logs of any supported kind as a Recording (docs/spec/recording.md columns).
+"""Flight logs of any supported kind as a Recording (docs/spec/recording.md columns): the one door.
 
-    rec = read_any("E8_log00", vehicle="configs/vehicle/crazyflie21.yaml")
+    rec = read_recording("E8_log00", vehicle="configs/vehicle/crazyflie21.yaml")
 
-The format is chosen from the file's content (magic bytes, else the CSV header line), never
-from its name; `format=` forces one.  Motor numbering comes from the vehicle file's
-`rotors[i].log_name`; a reader that needs it and does not find it raises `ReaderError` naming
-the field.  `rec.meta["notes"]` lists, once each, what the file lacks and how it was mapped.
+Every reader is a module of this package that declares `READER` (sim/readers/common.py `Reader`):
+its format name, suffixes, content sniffing (on the bounded `Head` of the file), detection
+priority and the vehicle its logs imply.  The registry below discovers them by import, as
+sim/effects/ does effects, so a new format is one module and its test (docs/extending/reader.md).
 
-Formats: ours (CSV / CSV.gz), parquet, thesis_mat, crazyflie_usdlog, nanobench_csv, px4_ulog.
+The format is chosen from the file's content (magic bytes, else the CSV header line), never from
+its name; `format=` forces one.  Motor numbering comes from the vehicle file's
+`rotors[i].log_name`; a reader that needs it and does not find it raises `ReaderError` naming the
+field.  `rec.meta["notes"]` lists, once each, what the file lacks and how it was mapped.
 """
 from __future__ import annotations
 
+import importlib
+import pkgutil
 import zlib
 from pathlib import Path
 
-from sim.readers import crazyflie_usdlog, nanobench_csv, ours, parquet, px4_ulog, thesis_mat
-from sim.readers.common import ReaderError, Vehicle
-from sim.recording import Recording
+from sim.readers.common import HEAD_BYTES, Head, Limits, Reader, ReaderError, Vehicle
+from sim.recording import MAX_ROWS, MAX_TEXT_BYTES, Recording
 
-FORMATS = {m.FORMAT: m for m in (ours, parquet, thesis_mat, crazyflie_usdlog, nanobench_csv, px4_ulog)}
-_HEAD_BYTES = 4096
-_GZ_HEAD_BYTES = 1 << 16
-
-__all__ = ["FORMATS", "ReaderError", "detect_format", "format_vehicle", "read_any"]
+_NOT_READERS = {"common", "usdlog_format"}     # shared helpers of the readers, not formats
 
 
-def _header_names(text: str) -> list[str] | None:
-    """The column names of a CSV text's header (after `#` metadata lines), or None."""
-    lines = text.splitlines()
-    for i, line in enumerate(lines):
-        if line.startswith("#") or not line.strip():
+def discover(package: str = __name__, path=None) -> dict[str, Reader]:
+    """Every `READER` of the modules in `package`, in sniffing order (priority, then name)."""
+    found = []
+    for m in pkgutil.iter_modules(path if path is not None else __path__):
+        if m.name in _NOT_READERS or m.name.startswith("_"):
             continue
-        # a header line cut by the sample size is not a header we can judge
-        if i == len(lines) - 1 and not text.endswith("\n"):
-            return None
-        return [n.strip() for n in line.split(",")]
-    return None
+        mod = importlib.import_module(f"{package}.{m.name}")
+        r = getattr(mod, "READER", None)
+        if not isinstance(r, Reader):
+            raise ImportError(f"{package}.{m.name} declares no READER (sim/readers/common.py Reader)")
+        if r.name != m.name:
+            raise ImportError(f"{package}.{m.name} declares reader '{r.name}': name it after its file")
+        found.append(r)
+    found.sort(key=lambda r: (r.priority, r.name))
+    return {r.name: r for r in found}
+
+
+FORMATS: dict[str, Reader] = discover()
+
+__all__ = ["FORMATS", "Reader", "ReaderError", "detect_format", "discover", "format_vehicle", "read_recording",
+           "register"]
+
+
+def register(reader: Reader) -> None:
+    """Add a reader defined outside this package (a plug-in, a test); it is sniffed in priority order."""
+    if not isinstance(reader, Reader):
+        raise TypeError(f"not a Reader: {reader!r}")
+    FORMATS[reader.name] = reader
+    ordered = sorted(FORMATS.values(), key=lambda r: (r.priority, r.name))
+    FORMATS.clear()
+    FORMATS.update((r.name, r) for r in ordered)
+
+
+def unregister(name: str) -> None:
+    FORMATS.pop(name, None)
+
+
+def _tried() -> str:
+    return ", ".join(f"{r.name} ({' '.join(r.suffixes)})" if r.suffixes else r.name for r in FORMATS.values())
 
 
 def detect_format(path: str | Path) -> str:
-    """The format name of a file, from its first bytes (and its decompressed start for gzip)."""
+    """The format name of a file, from its first bytes (a gzip file's decompressed start for text formats)."""
     path = Path(path)
     try:
         with open(path, "rb") as f:
-            head = f.read(_HEAD_BYTES)
+            raw = f.read(HEAD_BYTES)
     except IsADirectoryError:
         raise ReaderError(f"{path}: a directory, not a log file") from None
     except OSError as e:
         raise ReaderError(f"{path}: cannot read: {e.strerror or e}") from None
-    if not head:
+    if not raw:
         raise ReaderError(f"{path}: empty file")
-    for name in ("parquet", "thesis_mat", "crazyflie_usdlog", "px4_ulog"):
-        if FORMATS[name].detect(head):
-            return name
-    text_head = head
-    if head[:2] == b"\x1f\x8b":
-        # a decompressor, not gzip.open: a stream cut short still shows its header line
+    head = Head(path, raw)
+    why = None
+    for r in FORMATS.values():
         try:
-            with open(path, "rb") as f:
-                text_head = zlib.decompressobj(16 + zlib.MAX_WBITS).decompress(f.read(_GZ_HEAD_BYTES), _GZ_HEAD_BYTES)
-        except zlib.error as e:
-            raise ReaderError(f"{path}: a gzip file that cannot be decompressed: {e}") from None
-    try:
-        text = text_head.decode("utf-8")
-    except UnicodeDecodeError as e:
-        if e.start < len(text_head) - 4:         # not just a multi-byte character cut by the sample
-            raise ReaderError(f"{path}: not a log format we read (binary, no known magic bytes)") from None
-        text = text_head[:e.start].decode("utf-8")
-    names = _header_names(text)
-    if names is None:
-        where = " after decompression" if text_head is not head else ""
-        raise ReaderError(f"{path}: no complete CSV header line in its first {len(text_head)} bytes{where}")
-    if nanobench_csv.detect_header(names):
-        return "nanobench_csv"
-    if ours.detect_header(names):
-        return "ours"
-    raise ReaderError(f"{path}: a CSV whose header ({', '.join(names[:6])}{', ...' if len(names) > 6 else ''}) "
-                      f"is neither a recording (t, pwm1..) nor a NanoBench log (t, px.., qx.., motor_motor_..)")
+            if r.sniff(head):
+                return r.name
+        except ReaderError as e:          # the start is not text, or has no header: says why if nothing claims it
+            why = why or str(e)
+    if why is None:
+        names = head.names
+        why = (f"{path}: a CSV whose header ({', '.join(names[:6])}{', ...' if len(names) > 6 else ''}) "
+               f"is not one a reader knows")
+    raise ReaderError(f"{why}; formats tried: {_tried()}")
 
 
 def format_vehicle(path: str | Path) -> tuple[Path, str] | None:
@@ -86,9 +100,9 @@ def format_vehicle(path: str | Path) -> tuple[Path, str] | None:
     """
     from sim.config import CONFIG_DIR
     fmt = FORMATS[detect_format(path)]
-    if fmt.VEHICLE is None:
+    if fmt.vehicle is None:
         return None
-    return CONFIG_DIR / "vehicle" / fmt.VEHICLE, f"{fmt.WHAT}: no --vehicle given, using configs/vehicle/{fmt.VEHICLE}"
+    return CONFIG_DIR / "vehicle" / fmt.vehicle, f"{fmt.what}: no --vehicle given, using configs/vehicle/{fmt.vehicle}"
 
 
 def _vehicle(vehicle) -> Vehicle | None:
@@ -100,11 +114,23 @@ def _vehicle(vehicle) -> Vehicle | None:
     return Vehicle(vehicle)
 
 
-def read_any(path: str | Path, vehicle=None, format: str | None = None) -> Recording:
-    """Read a flight log of any supported format as a Recording.
+def read_recording(path: str | Path, vehicle=None, format: str | None = None, *, require: list[str] | None = None,
+                   max_rows: int = MAX_ROWS, max_bytes: int = MAX_TEXT_BYTES) -> Recording:
+    """Read a flight log of any supported format as a Recording: the one door every caller uses.
 
-    vehicle: a VehicleConfig, a vehicle YAML path, or None (enough for our own formats; logs with
-    motor commands need the vehicle file's rotor log names).  format: force a reader by name.
+    Parameters
+    ----------
+    path : the file.
+    vehicle : a VehicleConfig, a vehicle YAML path, or None (enough for our own formats; logs with motor
+        commands need the vehicle file's rotor log names).
+    format : force a reader by name (default: detected from the content).
+    require : columns that must be present (default: recording.md's t, pwm1..pwm4; our CSV only).
+    max_rows, max_bytes : budgets; a streaming reader enforces them as it reads, for the others the file
+        size and the row count are checked.
+
+    Raises
+    ------
+    ReaderError (a RecordingError) : one line naming the file and the reason.
     """
     path = Path(path)
     if not path.exists():
@@ -113,9 +139,18 @@ def read_any(path: str | Path, vehicle=None, format: str | None = None) -> Recor
         format = detect_format(path)
     elif format not in FORMATS:
         raise ReaderError(f"--format {format!r}: unknown; known: {', '.join(FORMATS)}")
+    reader = FORMATS[format]
     veh = _vehicle(vehicle)         # a bad vehicle file is its own ConfigError, raised before the log is read
     try:
-        return FORMATS[format].read(path, veh)
+        if reader.limits:
+            rec = reader.read(path, veh, Limits(max_rows, max_bytes, require))
+        else:
+            size = path.stat().st_size
+            if size > max_bytes:
+                raise ReaderError(f"{path}: {size} bytes; at most {max_bytes}")
+            rec = reader.read(path, veh)
+            if len(rec) > max_rows:
+                raise ReaderError(f"{path}: more than {max_rows} rows; split the recording")
     except ReaderError:
         raise
     except MemoryError:
@@ -124,3 +159,11 @@ def read_any(path: str | Path, vehicle=None, format: str | None = None) -> Recor
         # a malformed file past what the reader checks: one line, not a traceback
         raise ReaderError(f"{path}: not a readable {format} file ({type(e).__name__}: "
                           f"{str(e).splitlines()[0] if str(e) else ''})") from None
+    return rec
+
+
+def read_any(path: str | Path, vehicle=None, format: str | None = None) -> Recording:
+    """Deprecated name of `read_recording` (kept for code written before the one door); use read_recording."""
+    import warnings
+    warnings.warn("sim.readers.read_any is read_recording now", DeprecationWarning, stacklevel=2)
+    return read_recording(path, vehicle, format)

@@ -8,11 +8,15 @@ convention (positive roll right side down, pitch nose down, yaw nose left); `bat
 from __future__ import annotations
 
 import math
+import zlib
+from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
-from sim.recording import Recording, RecordingError
+from sim.recording import GZIP_MAGIC, MAX_ROWS, MAX_TEXT_BYTES, Recording, RecordingError
 
 G0_M_S2 = 9.80665      # the "g" of accelerometer logs: standard gravity, the sensor's unit, not local gravity
 
@@ -23,6 +27,98 @@ STANDARD_ORDER = ["t", "gyro_x", "gyro_y", "gyro_z", "acc_x", "acc_y", "acc_z", 
 
 class ReaderError(RecordingError):
     """A file a reader cannot turn into a recording, or a mapping the vehicle file does not give."""
+
+
+HEAD_BYTES = 4096            # what a reader's sniff sees of the file ...
+GZ_HEAD_BYTES = 1 << 16      # ... and of a gzip file's start, decompressed (at most this many bytes in and out)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The budgets of one read: rows, bytes of text, and the columns the caller requires (None: recording.md's)."""
+
+    max_rows: int = MAX_ROWS
+    max_bytes: int = MAX_TEXT_BYTES
+    require: list[str] | None = None
+
+
+class Head:
+    """The start of a file, as every reader's `sniff` sees it: bounded, read once, decoded once.
+
+    `raw` is the first HEAD_BYTES bytes; `text` the start as UTF-8 (a gzip file's decompressed start);
+    `names` the CSV header's column names after `#` metadata lines.  `text` and `names` raise
+    ReaderError with the reason when the start is not text or has no complete header line: the
+    door reports it when no reader claims the file.
+    """
+
+    def __init__(self, path: Path, raw: bytes):
+        self.path, self.raw = path, raw
+
+    @property
+    def gzip(self) -> bool:
+        return self.raw[:2] == GZIP_MAGIC
+
+    @cached_property
+    def _text_bytes(self) -> bytes:
+        if not self.gzip:
+            return self.raw
+        # a decompressor, not gzip.open: a stream cut short still shows its header line
+        try:
+            with open(self.path, "rb") as f:
+                return zlib.decompressobj(16 + zlib.MAX_WBITS).decompress(f.read(GZ_HEAD_BYTES), GZ_HEAD_BYTES)
+        except zlib.error as e:
+            raise ReaderError(f"{self.path}: a gzip file that cannot be decompressed: {e}") from None
+
+    @cached_property
+    def text(self) -> str:
+        b = self._text_bytes
+        try:
+            return b.decode("utf-8")
+        except UnicodeDecodeError as e:
+            if e.start < len(b) - 4:         # not just a multi-byte character cut by the sample
+                raise ReaderError(f"{self.path}: not a log format we read (binary, no known magic bytes)") from None
+            return b[:e.start].decode("utf-8")
+
+    @cached_property
+    def names(self) -> list[str]:
+        text = self.text
+        lines = text.splitlines()
+        for i, line in enumerate(lines):
+            if line.startswith("#") or not line.strip():
+                continue
+            # a header line cut by the sample size is not a header we can judge
+            if i == len(lines) - 1 and not text.endswith("\n"):
+                break
+            return [n.strip() for n in line.split(",")]
+        where = " after decompression" if self.gzip else ""
+        raise ReaderError(f"{self.path}: no complete CSV header line in its first {len(self._text_bytes)} bytes{where}")
+
+
+@dataclass(frozen=True)
+class Reader:
+    """What a reader module declares as `READER`; `sim.readers` discovers them (one module per format).
+
+    name: the format's name (`--format`, `rec.meta["source_format"]`), the module's file name.
+    what: the format in words, for messages ("a NanoBench log (a Crazyflie 2.1)").
+    read: `read(path, vehicle)` -> Recording, or `read(path, vehicle, limits)` when `limits` is True.
+    sniff: `sniff(head)` -> bool: is this file of this format?  From the bounded `Head` only.
+    suffixes: the names its files usually end in (lower case): listed in messages, and a hint that
+        orders the sniffing (a file is still read by its content, never by its name).
+    priority: lower is sniffed first among readers of the same suffix rank; binary magic before text.
+    vehicle: the vehicle file (configs/vehicle/) this format's logs always come from, or None.
+    limits: whether `read` takes the row/byte budgets (a streaming reader); the door checks the
+        others' file size and row count against them.
+    """
+
+    name: str
+    what: str
+    read: Callable[..., Recording]
+    sniff: Callable[["Head"], bool]
+    suffixes: tuple[str, ...] = ()
+    priority: int = 50
+    vehicle: str | None = None
+    limits: bool = False
+    doc: str = field(default="", compare=False)
 
 
 class Notes:

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.readers.common import (G0_M_S2, Notes, ReaderError, Vehicle, build, euler_from_rotation, n_rotors,
-                                rotation_from_quaternion, rotor_log_names)
+from sim.readers.common import (G0_M_S2, Notes, Reader, ReaderError, Vehicle, build, euler_from_rotation,
+                                n_rotors, rotation_from_quaternion, rotor_log_names)
 from sim.readers.usdlog_format import UsdlogError, decode_usdlog, looks_like_usdlog
 
 FORMAT = "crazyflie_usdlog"
@@ -182,3 +182,6 @@ def read(path: Path, vehicle: Vehicle | None = None):
             "start_time_s": f"{ts[0]:.6f}", "rate_hz": f"{rate:.2f}", "usdlog_version": log.version,
             "crc_ok": log.crc_ok}
     return build(path, FORMAT, cols, n_rotors(vehicle), notes, meta, vehicle)
+
+
+READER = Reader(FORMAT, WHAT, read, lambda head: detect(head.raw), suffixes=(), priority=20, vehicle=VEHICLE)

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.readers.common import (G0_M_S2, Notes, ReaderError, Vehicle, build, euler_from_rotation, n_rotors,
-                                rotation_from_quaternion, rotor_log_names)
+from sim.readers.common import (G0_M_S2, Notes, Reader, ReaderError, Vehicle, build, euler_from_rotation,
+                                n_rotors, rotation_from_quaternion, rotor_log_names)
 
 FORMAT = "nanobench_csv"
 VEHICLE = "crazyflie21.yaml"        # what flies these logs (configs/vehicle/): taken, and said, without --vehicle
@@ -204,3 +204,7 @@ def read(path: Path, vehicle: Vehicle | None = None):
         if k in md:
             meta[k] = md[k]
     return build(path, FORMAT, cols, n_rotors(vehicle), notes, meta, vehicle)
+
+
+READER = Reader(FORMAT, WHAT, read, lambda head: detect_header(head.names), suffixes=(".csv", ".csv.gz"),
+                priority=60, vehicle=VEHICLE)

@@ -1,12 +1,10 @@
-"""Our own recording CSV / CSV.gz (docs/spec/recording.md), read by `sim.recording.read_recording`."""
+"""Our own recording CSV / CSV.gz (docs/spec/recording.md), parsed by `sim.recording.read_csv`."""
 from __future__ import annotations
 
-import shutil
-import tempfile
 from pathlib import Path
 
-from sim.readers.common import Notes, ReaderError, Vehicle
-from sim.recording import RecordingError, read_recording
+from sim.readers.common import Limits, Notes, Reader, ReaderError, Vehicle
+from sim.recording import RecordingError, read_csv
 
 FORMAT = "ours"
 VEHICLE = None           # any vehicle: the one --vehicle names
@@ -22,21 +20,10 @@ def notes_from_meta(meta: dict) -> list[str]:
     return [meta[k] for k in keys]
 
 
-def read(path: Path, vehicle: Vehicle | None = None):
-    with open(path, "rb") as f:
-        gz = f.read(2) == b"\x1f\x8b"
+def read(path: Path, vehicle: Vehicle | None = None, limits: Limits = Limits()):
     try:
-        if gz == (path.suffix == ".gz") and path.suffix not in (".mat", ".parquet"):
-            rec = read_recording(path)
-        else:
-            # read_recording goes by the suffix; give it one that says what the bytes are
-            with tempfile.TemporaryDirectory() as d:
-                tmp = Path(d) / ("r.csv.gz" if gz else "r.csv")
-                shutil.copyfile(path, tmp)
-                try:
-                    rec = read_recording(tmp)
-                except RecordingError as e:
-                    raise RecordingError(str(e).replace(str(tmp), str(path))) from None
+        # plain or gzip told apart by content: the file's name does not matter
+        rec = read_csv(path, limits.require, limits.max_rows, limits.max_bytes)
     except RecordingError as e:
         raise ReaderError(str(e)) from None
     notes = Notes()
@@ -52,3 +39,7 @@ def read(path: Path, vehicle: Vehicle | None = None):
     rec.meta.setdefault("file", path.name)
     rec.meta["notes"] = notes.list()
     return rec
+
+
+READER = Reader(FORMAT, "a recording (recording.md CSV)", read, lambda head: detect_header(head.names),
+                suffixes=(".csv", ".csv.gz"), priority=90, vehicle=VEHICLE, limits=True)

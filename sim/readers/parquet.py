@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.readers.common import Notes, ReaderError, Vehicle
+from sim.readers.common import Notes, Reader, ReaderError, Vehicle
 from sim.readers.ours import notes_from_meta
 from sim.recording import REQUIRED, Recording
 
@@ -72,3 +72,7 @@ def read(path: Path, vehicle: Vehicle | None = None):
     rec.meta.setdefault("file", path.name)
     rec.meta["notes"] = notes.list()
     return rec
+
+
+READER = Reader(FORMAT, "a recording stored as Parquet", read, lambda head: detect(head.raw),
+                suffixes=(".parquet",), priority=10, vehicle=VEHICLE)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.readers.common import (Notes, ReaderError, Vehicle, build, euler_from_rotation, hold_on_grid, n_rotors,
+from sim.readers.common import (Notes, Reader, ReaderError, Vehicle, build, euler_from_rotation, hold_on_grid, n_rotors,
                                 rotation_from_quaternion, rotor_log_names, stream_rate_hz)
 
 FORMAT = "px4_ulog"
@@ -141,3 +141,7 @@ def read(path: Path, vehicle: Vehicle | None = None):
     meta = {"clock": "PX4 boot clock", "start_time_s": f"{t0 * 1e-6:.6f}",
             "log_start_time_s": f"{ulog.start_timestamp * 1e-6:.6f}", "rate_hz": f"{stream_rate_hz(t):.2f}"}
     return build(path, FORMAT, cols, n_rotors(vehicle), notes, meta, vehicle)
+
+
+READER = Reader(FORMAT, "a PX4 ULog", read, lambda head: detect(head.raw), suffixes=(".ulg",), priority=10,
+                vehicle=VEHICLE)

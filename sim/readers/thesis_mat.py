@@ -3,7 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from sim.readers.common import Notes, ReaderError, Vehicle
+from sim.matimport import import_thesis_mat
+from sim.readers.common import Notes, Reader, ReaderError, Vehicle
 from sim.recording import RecordingError
 
 FORMAT = "thesis_mat"
@@ -15,8 +16,6 @@ def detect(head: bytes) -> bool:
 
 
 def read(path: Path, vehicle: Vehicle | None = None):
-    from sim.matimport import import_thesis_mat
-
     if path.read_bytes()[:19] == b"MATLAB 7.3 MAT-file":
         raise ReaderError(f"{path}: a MATLAB v7.3 (HDF5) file; save it with -v7 to read it")
     if vehicle is not None and vehicle.config.name != "qball_x4":
@@ -30,3 +29,7 @@ def read(path: Path, vehicle: Vehicle | None = None):
               "throttle-up to touch-down")
     rec.meta.update({"source_format": FORMAT, "vehicle": "qball_x4", "notes": notes.list()})
     return rec
+
+
+READER = Reader(FORMAT, "a thesis Qball-X4 .mat log", read, lambda head: detect(head.raw),
+                suffixes=(".mat",), priority=10, vehicle=VEHICLE)
