@@ -51,7 +51,7 @@ class VehicleSlot(_Strict):
                       description="the name the routes take (?vehicle=NAME) and its recordings carry")
     start_position_m: tuple[float, float, float] = Field((0.0, 0.0, 0.0),
                                                          description="where it stands before its first flight, W")
-    vehicle_file: Path | None = Field(None, description="its vehicle file (default: the station's, --vehicle-file)")
+    vehicle_file: Path | None = Field(None, description="its vehicle file (default: the station's, --vehicle)")
 
 
 class Interlocks(_Strict):

@@ -1,6 +1,7 @@
 """`qball serve`: the ground control station on the embedded simulator (or the real Qball over QuaRC)."""
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 from pathlib import Path
@@ -22,15 +23,17 @@ def register(sub) -> None:
     p.add_argument("--token", default=os.environ.get("QBALL_TOKEN"),
                    help="operator token (default: $QBALL_TOKEN, then configs/server.yaml, else generated and printed)")
     p.add_argument("--settings", type=Path, default=None, help="server settings YAML")
-    add_vehicle_options(p, "--vehicle-file")
+    add_vehicle_options(p)
+    p.add_argument("--vehicle-file", dest="vehicle_file", type=Path, default=None, help=argparse.SUPPRESS)  # old name
     p.add_argument("--seed", type=int, default=0, help="seed of the simulator's noise")
     p.add_argument("--speed", type=float, default=1.0,
                    help="simulated seconds per wall second (training and tests; the real Qball is always 1)")
     p.add_argument("--vehicles", type=int, default=1, metavar="N",
                    help="fly N simulated vehicles (the first N of `vehicles:` in the server settings: names, "
                         "start positions, vehicle files); the console chooses among them and shows their separation")
-    p.add_argument("--vehicle", choices=["sim", "qball"], default="sim",
-                   help="sim: the embedded simulator; qball: the real vehicle (or `qball emulate`) over --link")
+    p.add_argument("--vehicle-kind", choices=VEHICLE_KINDS, default=None,
+                   help="sim (default): the embedded simulator; qball: the real vehicle (or `qball emulate`) over "
+                        "--link")
     p.add_argument("--link", default=None,
                    help="QuaRC URI, e.g. tcpip://localhost:18005 (loopback only: `qball emulate` on this machine); "
                         "the Qball over Wi-Fi: tcpip://0.0.0.0:18005 --link-peer ITS_ADDRESS")
@@ -42,7 +45,7 @@ def register(sub) -> None:
                         "listens beyond loopback, e.g. tcpip://0.0.0.0:18005)")
     p.add_argument("--natnet", metavar="HOST[:PORT]", default=None,
                    help="the lab's Optitrack: Motive's NatNet command port (default port 1510); the station sends "
-                        "its pose up the link (with --vehicle qball)")
+                        "its pose up the link (with --vehicle-kind qball)")
     p.add_argument("--natnet-config", type=Path, default=None,
                    help="the lab's NatNet/frame config (default configs/natnet/default.yaml)")
     p.add_argument("--natnet-body", default=None, metavar="NAME|ID",
@@ -50,6 +53,27 @@ def register(sub) -> None:
     p.add_argument("--natnet-multicast", action="store_true", default=None,
                    help="receive frames on the multicast group (default: the config's stream.multicast)")
     p.set_defaults(func=run)
+
+
+VEHICLE_KINDS = ("sim", "qball")
+
+
+def vehicle_kind(args) -> str:
+    """What the station flies: `--vehicle-kind`; `--vehicle sim|qball` (its meaning before `--vehicle` named a
+    vehicle file, as in `qball sim`) still works, with a deprecation message."""
+    kind = getattr(args, "vehicle_kind", None)
+    old = getattr(args, "vehicle_file", None)
+    if old is not None and str(old) in VEHICLE_KINDS and not Path(old).is_file():
+        print(f"qball serve: --vehicle {old} is deprecated: say --vehicle-kind {old} (--vehicle names a vehicle "
+              f"file, as in qball sim)", file=sys.stderr)
+        if kind is not None and kind != str(old):
+            raise UserError(f"--vehicle {old} and --vehicle-kind {kind} disagree")
+        kind, args.vehicle_file = str(old), None
+    legacy = getattr(args, "vehicle", None)          # a Namespace built by code written before --vehicle-kind
+    if kind is None and legacy in VEHICLE_KINDS:
+        kind = legacy
+    args.vehicle_kind = kind or "sim"
+    return args.vehicle_kind
 
 
 def build(args):
@@ -65,13 +89,15 @@ def build(args):
                               ("data_dir", args.data_dir), ("operator_token", args.token)) if v is not None}
     if over:
         settings = validate(ServerSettings, {**settings.model_dump(), **over}, "command line")
+    kind = vehicle_kind(args)
     sim, gains = load_sim(args)
     session = None
-    if getattr(args, "natnet", None) and args.vehicle != "qball":
-        raise UserError("--natnet is the lab's Optitrack for a real vehicle: use it with --vehicle qball --link ...")
-    if args.vehicle == "qball":
+    if getattr(args, "natnet", None) and kind != "qball":
+        raise UserError("--natnet is the lab's Optitrack for a real vehicle: use it with --vehicle-kind qball "
+                        "--link ...")
+    if kind == "qball":
         if not args.link:
-            raise UserError("--vehicle qball needs --link tcpip://HOST:PORT")
+            raise UserError("--vehicle-kind qball needs --link tcpip://HOST:PORT")
         session = _link_session(args, settings, sim, gains)
     if not 0 < args.speed <= 100:
         raise UserError(f"--speed must be in (0, 100] (got {args.speed})")
@@ -80,7 +106,7 @@ def build(args):
         raise UserError(f"--vehicles {n}: the server settings name {len(settings.vehicles)} vehicles "
                         f"({', '.join(v.name for v in settings.vehicles)}); list more under `vehicles:` (--settings)")
     if session is not None and n > 1:
-        raise UserError("--vehicles N flies simulated vehicles; with --vehicle qball the station flies one link")
+        raise UserError("--vehicles N flies simulated vehicles; with --vehicle-kind qball the station flies one link")
     state = build_state(settings, sim=sim, gains=gains, session=session, seed=args.seed, speed=args.speed,
                         vehicles=n)
     seed_missions(state)

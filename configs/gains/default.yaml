@@ -1,4 +1,4 @@
-# Flight controller gains and limits. Table 8 of the thesis (shared/spec/gnc.md) where it gives them;
+# Flight controller gains and limits. Table 8 of the thesis (docs/spec/gnc.md) where it gives them;
 # the rest are this project's design choices, documented beside each value.
 controller: quanser          # quanser (default Quanser structure) | pid (the thesis' proposed cascade)
 limits:

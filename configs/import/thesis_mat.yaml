@@ -1,4 +1,4 @@
-# Rows of the thesis' `qball_data` (1-based, appendix B; shared/spec/model.md) -> recording columns.
+# Rows of the thesis' `qball_data` (1-based, appendix B; docs/spec/model.md) -> recording columns.
 # scale converts the frame: Optitrack O (x East, y Up, z South) to W (x North, y West, z Up):
 # x_W = -z_O, y_W = -x_O, z_W = y_O.  The logged Optitrack roll has its sign flipped.
 variable: qball_data

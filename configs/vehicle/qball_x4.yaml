@@ -1,4 +1,4 @@
-# Quanser Qball-X4, Table 4 of the thesis (from the Quanser manual); see shared/spec/model.md.
+# Quanser Qball-X4, Table 4 of the thesis (from the Quanser manual); see docs/spec/model.md.
 name: qball_x4
 mass_kg: 1.4
 jxx_kgm2: 0.03
