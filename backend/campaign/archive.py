@@ -21,7 +21,7 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-from backend.campaign.store import ResultStore
+from backend.campaign.results import ResultStore
 
 NOT_LOGS = {".json", ".html", ".htm", ".md", ".txt", ".yaml", ".yml", ".png", ".jpg", ".svg", ".py"}
 HASH_CHUNK = 1 << 20

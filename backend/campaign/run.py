@@ -9,7 +9,7 @@ from pathlib import Path
 from backend.campaign.engine import dask_client, run_tasks
 from backend.campaign.flights import flight_spec, run_flights
 from backend.campaign.spec import expand, load_campaign
-from backend.campaign.store import ResultStore
+from backend.campaign.results import ResultStore
 from sim.config import ConfigError
 
 TASKS_PER_WORKER = 4       # fly-only chunks: enough tasks that every worker stays busy to the end

@@ -119,7 +119,8 @@ def run_batch(args) -> int:
     """`--batch`: diagnose every file of an archive on a Dask cluster (backend/campaign/archive.py)."""
     import pyarrow as pa
 
-    from backend.campaign.archive import ResultStore, _changes, diagnose_items, find_recordings, items, print_summary
+    from backend.campaign.archive import _changes, diagnose_items, find_recordings, items, print_summary
+    from backend.campaign.results import ResultStore
     from backend.campaign.engine import ClusterError, dask_client, run_tasks
     from backend.commands.campaign import check_cluster_options
 
