@@ -1,9 +1,9 @@
 """No import cycles among the project's modules (backend/, sim/): the layers import downwards only.
 
 The graph is built with `ast` from every import statement: module-level imports (what runs when a
-module is imported, and typing-only ones under `if TYPE_CHECKING`) must form no cycle at all; imports inside functions are counted too, and the
-cycles they would close are reported (a function-level import can hide a cycle, so they are held to
-a ceiling that may only go down).
+module is imported, and typing-only ones under `if TYPE_CHECKING`) must form no cycle at all;
+imports inside functions are counted too (a function-level import can hide a cycle), held to a
+ceiling of cycles that may only go down: 0 now.
 """
 from __future__ import annotations
 

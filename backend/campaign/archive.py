@@ -113,7 +113,7 @@ def diagnose_items(batch: list[dict], vehicle: str | None, baseline: list[str]) 
     return rows
 
 
-def _changes(table):
+def changes_since_previous(table):
     """Per row: the effects found that the same vehicle's previous flight (in time order) did not have, and back."""
     cols = table.to_pydict()
     last: dict = {}

@@ -119,7 +119,7 @@ def run_batch(args) -> int:
     """`--batch`: diagnose every file of an archive on a Dask cluster (backend/campaign/archive.py)."""
     import pyarrow as pa
 
-    from backend.campaign.archive import _changes, diagnose_items, find_recordings, items, print_summary
+    from backend.campaign.archive import changes_since_previous, diagnose_items, find_recordings, items, print_summary
     from backend.campaign.results import ResultStore
     from backend.campaign.engine import ClusterError, dask_client, run_tasks
     from backend.commands.campaign import check_cluster_options
@@ -173,7 +173,7 @@ def run_batch(args) -> int:
     table, _ = store.gather([i["flight_id"] for i in todo_all])
     if "recorded_utc" in table.column_names:
         table = table.sort_by([("recorded_utc", "ascending")])
-    table = table.append_column("change_since_previous", pa.array(_changes(table), pa.string()))
+    table = table.append_column("change_since_previous", pa.array(changes_since_previous(table), pa.string()))
     store.save(table)
     print_summary(table)
     bad = sum(1 for e in table.column("error").to_pylist() if e) if "error" in table.column_names else 0

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.readers.common import (Notes, Reader, ReaderError, Vehicle, build, euler_from_rotation, hold_on_grid, n_rotors,
-                                rotation_from_quaternion, rotor_log_names, stream_rate_hz)
+from sim.readers.common import (Notes, Reader, ReaderError, Vehicle, build, euler_from_rotation, hold_on_grid,
+                                n_rotors, rotation_from_quaternion, rotor_log_names, stream_rate_hz)
 
 FORMAT = "px4_ulog"
 VEHICLE = None           # any vehicle: the one --vehicle names
