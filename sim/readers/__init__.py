@@ -63,7 +63,10 @@ def unregister(name: str) -> None:
 
 
 def _tried() -> str:
-    return ", ".join(f"{r.name} ({' '.join(r.suffixes)})" if r.suffixes else r.name for r in FORMATS.values())
+    def one(r: Reader) -> str:
+        said = "; ".join(x for x in (" ".join(r.suffixes), r.signature) if x)
+        return f"{r.name} ({said})" if said else r.name
+    return ", ".join(one(r) for r in FORMATS.values())
 
 
 def detect_format(path: str | Path) -> str:

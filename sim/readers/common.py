@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
 from typing import Callable
@@ -108,6 +108,7 @@ class Reader:
     vehicle: the vehicle file (configs/vehicle/) this format's logs always come from, or None.
     limits: whether `read` takes the row/byte budgets (a streaming reader); the door checks the
         others' file size and row count against them.
+    signature: what the sniff looks for ("header t, pwm1.."), said when no reader claims a file.
     """
 
     name: str
@@ -118,7 +119,7 @@ class Reader:
     priority: int = 50
     vehicle: str | None = None
     limits: bool = False
-    doc: str = field(default="", compare=False)
+    signature: str = ""       # what the sniff looks for, in words (named when no reader claims a file)
 
 
 class Notes:

@@ -184,4 +184,5 @@ def read(path: Path, vehicle: Vehicle | None = None):
     return build(path, FORMAT, cols, n_rotors(vehicle), notes, meta, vehicle)
 
 
-READER = Reader(FORMAT, WHAT, read, lambda head: detect(head.raw), suffixes=(), priority=20, vehicle=VEHICLE)
+READER = Reader(FORMAT, WHAT, read, lambda head: detect(head.raw), suffixes=(), priority=20, vehicle=VEHICLE,
+                signature="usdlog header")

@@ -207,4 +207,4 @@ def read(path: Path, vehicle: Vehicle | None = None):
 
 
 READER = Reader(FORMAT, WHAT, read, lambda head: detect_header(head.names), suffixes=(".csv", ".csv.gz"),
-                priority=60, vehicle=VEHICLE)
+                priority=60, vehicle=VEHICLE, signature="header t, px.., qx.., motor_motor_.. or imu_..")

@@ -42,4 +42,5 @@ def read(path: Path, vehicle: Vehicle | None = None, limits: Limits = Limits()):
 
 
 READER = Reader(FORMAT, "a recording (recording.md CSV)", read, lambda head: detect_header(head.names),
-                suffixes=(".csv", ".csv.gz"), priority=90, vehicle=VEHICLE, limits=True)
+                suffixes=(".csv", ".csv.gz"), priority=90, vehicle=VEHICLE, limits=True,
+                signature="header t, pwm1..")

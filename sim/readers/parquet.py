@@ -75,4 +75,4 @@ def read(path: Path, vehicle: Vehicle | None = None):
 
 
 READER = Reader(FORMAT, "a recording stored as Parquet", read, lambda head: detect(head.raw),
-                suffixes=(".parquet",), priority=10, vehicle=VEHICLE)
+                suffixes=(".parquet",), priority=10, vehicle=VEHICLE, signature="magic PAR1")

@@ -144,4 +144,4 @@ def read(path: Path, vehicle: Vehicle | None = None):
 
 
 READER = Reader(FORMAT, "a PX4 ULog", read, lambda head: detect(head.raw), suffixes=(".ulg",), priority=10,
-                vehicle=VEHICLE)
+                vehicle=VEHICLE, signature="ULog magic")

@@ -32,4 +32,4 @@ def read(path: Path, vehicle: Vehicle | None = None):
 
 
 READER = Reader(FORMAT, "a thesis Qball-X4 .mat log", read, lambda head: detect(head.raw),
-                suffixes=(".mat",), priority=10, vehicle=VEHICLE)
+                suffixes=(".mat",), priority=10, vehicle=VEHICLE, signature="MATLAB MAT-file header")
