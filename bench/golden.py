@@ -137,11 +137,19 @@ def _plan(name: str, work: Path) -> dict:
     return {"command": f"qball plan {name}", "report": _clean(sample(report), WALL_CLOCK_KEYS)}
 
 
+def _portable(arg: str) -> str:
+    """An argument as the reference stores it: paths relative to the checkout or the shared data, not absolute."""
+    for root, name in ((REAL, "shared/data/real"), (ROOT, ".")):
+        if arg.startswith(str(root)):
+            return name + arg[len(str(root)):]
+    return arg
+
+
 def _diagnose(path: Path, work: Path, *extra: str) -> dict:
     js = work / f"diag_{path.name}.json"
     qball("diagnose", str(path), "--json", str(js), "--quiet", *extra)
     res = json.loads(js.read_text())
-    return {"command": f"qball diagnose {path.name} {' '.join(extra)}".strip(),
+    return {"command": " ".join(["qball diagnose", path.name, *map(_portable, extra)]),
             "result": _clean(res, DIAGNOSIS_DROP_KEYS | WALL_CLOCK_KEYS)}
 
 
