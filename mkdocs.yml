@@ -90,6 +90,7 @@ nav:                            # one tab per top-level entry; the command pages
       - An airframe: extending/airframe.md
       - A mission kind: extending/mission-kind.md
       - A vehicle: extending/vehicle.md
+      - A flight-log reader: extending/reader.md
   - Specifications:
       - Vehicle model: spec/model.md
       - Guidance, navigation and control: spec/gnc.md

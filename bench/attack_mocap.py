@@ -2,7 +2,7 @@
 
     python bench/attack_mocap.py [--attack foreign|motive|range] [--seconds 6]
 
-The station is built as `qball serve --vehicle qball --link ... --natnet ...` builds it; `qball emulate`'s
+The station is built as `qball serve --vehicle-kind qball --link ... --natnet ...` builds it; `qball emulate`'s
 vehicle and Optitrack run in this process.  The vehicle hovers at 0.5 m, then:
 - foreign: forged NatNet frames at 500 Hz from 127.0.0.2 (another address than Motive's) to the station's
   NatNet socket, a pose walking from 0.3 m beside the vehicle to (-2.4, 2.3) m away in 3 s;

@@ -3,7 +3,7 @@
     python bench/bench_server.py [--seconds 30] [--clients 100] [--stalled 30] [--diagnosis-jobs 2]
                                  [--soak-s 600] [--embedded]
 
-The station (`qball serve --vehicle qball --link ...`, the layout's own 200 ms watchdog) flies `qball emulate`
+The station (`qball serve --vehicle-kind qball --link ...`, the layout's own 200 ms watchdog) flies `qball emulate`
 over loopback TCP, as in the lab; --embedded flies the embedded simulator instead.  A long waypoint mission is
 armed and flown with its recording open.  Phase 1 (baseline): nothing else.  Phase 2 (loaded): --diagnosis-jobs
 diagnosis jobs kept running (resubmitted as each finishes), --clients telemetry WebSocket clients of which

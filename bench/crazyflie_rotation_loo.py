@@ -29,7 +29,7 @@ from sim.diagnosis.calibrate import calibrate, calibrated_vehicle  # noqa: E402
 from sim.diagnosis.pipeline import Context, load_vehicle_config  # noqa: E402
 from sim.diagnosis.replay import run_replays  # noqa: E402
 from sim.diagnosis.settings import load_settings  # noqa: E402
-from sim.readers import read_any  # noqa: E402
+from sim.readers import read_recording  # noqa: E402
 
 CF = CONFIG_DIR / "vehicle" / "crazyflie21.yaml"
 NANOBENCH = ROOT.parent / "shared" / "data" / "real" / "nanobench"
@@ -69,7 +69,7 @@ def main(argv=None) -> int:
     if args.trim_block_s is not None:
         st = st.model_copy(update={"calibration": st.calibration.model_copy(update={"trim_block_s": args.trim_block_s})})
     veh = load_vehicle(CF)
-    recs = {n: read_any(NANOBENCH / f"{n}.csv.gz", veh) for n in FLIGHTS}
+    recs = {n: read_recording(NANOBENCH / f"{n}.csv.gz", veh) for n in FLIGHTS}
     base = load_vehicle_config(CF)
     J0 = np.array([base.vehicle.jxx_kgm2, base.vehicle.jyy_kgm2, base.vehicle.jzz_kgm2])
     rows = []

@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from sim.config import CONFIG_DIR, load_vehicle  # noqa: E402
-from sim.readers import read_any  # noqa: E402
+from sim.readers import read_recording  # noqa: E402
 from sim.rotation import rotmat_from_quat, quat_from_euler  # noqa: E402
 
 CF = CONFIG_DIR / "vehicle" / "crazyflie21.yaml"
@@ -50,7 +50,7 @@ def _lag(u, tau, dt):
 
 
 def _flight(name, veh):
-    rec = read_any(NANOBENCH / f"{name}.csv.gz", veh)
+    rec = read_recording(NANOBENCH / f"{name}.csv.gz", veh)
     t = np.asarray(rec["t"], float)
     dt = float(np.median(np.diff(t)))
     U = np.column_stack([np.asarray(rec[f"pwm{i}"], float) for i in range(1, 5)])

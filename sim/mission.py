@@ -99,9 +99,8 @@ def resolve_mission_path(name_or_path: str) -> Path:
 def load_waypoint_mission(name_or_path: str) -> WaypointMission:
     path = resolve_mission_path(name_or_path)
     data = read_yaml(path)
-    from sim.missions import is_kind
-    from sim.missions.waypoints import KIND
-    if not is_kind(data, KIND):
+    kind = WaypointMission.model_fields["kind"].default    # the model declares its kind (sim/missions/waypoints.py)
+    if isinstance(data, dict) and data.get("kind") not in (None, kind):     # no kind: the default kind, waypoints
         raise ConfigError(f"{path}: field 'kind': '{data.get('kind')}' is not a waypoint mission")
     return validate(WaypointMission, data, path)
 

@@ -150,8 +150,8 @@ def test_nanobench_inertia_is_foersters_and_on_no_bound(tmp_path):
     the drag 1-6 cm above the CG; the held-out angular-acceleration residual below the full-band fit's."""
     from sim.config import load_vehicle
     from sim.diagnosis.calibrate import calibrate
-    from sim.readers import read_any
-    r1, r2 = (read_any(NANOBENCH / f"B2_circle_slow_rep{k}.csv.gz", load_vehicle(CF)) for k in (1, 2))
+    from sim.readers import read_recording
+    r1, r2 = (read_recording(NANOBENCH / f"B2_circle_slow_rep{k}.csv.gz", load_vehicle(CF)) for k in (1, 2))
     cal = calibrate([r1], CF, validate=[r2])
     for a, j in zip(("jxx", "jyy", "jzz"), J_FOERSTER):
         assert 0.5 * j <= cal.values["inertia_error"][a] <= 2.0 * j, a
@@ -222,14 +222,14 @@ def test_nanobench_held_out_replay_with_the_trim(tmp_path):
     from sim.diagnosis.pipeline import Context, load_vehicle_config
     from sim.diagnosis.replay import run_replays
     from sim.diagnosis.settings import load_settings
-    from sim.readers import read_any
+    from sim.readers import read_recording
     veh = load_vehicle(CF)
-    train = [read_any(NANOBENCH / f"B2_circle_slow_rep{k}.csv.gz", veh) for k in (1, 2)]
+    train = [read_recording(NANOBENCH / f"B2_circle_slow_rep{k}.csv.gz", veh) for k in (1, 2)]
     cal = calibrate(train, CF, leave_one_out=False)
     out = tmp_path / "cf.yaml"
     calibrated_vehicle(cal, CF, out)
     st = load_settings()
-    ctx = Context(read_any(NANOBENCH / "B5_helix_rep1.csv.gz", veh).without_truth(), load_vehicle_config(out), st)
+    ctx = Context(read_recording(NANOBENCH / "B5_helix_rep1.csv.gz", veh).without_truth(), load_vehicle_config(out), st)
     rep = run_replays(ctx.model, ctx.vocab, lambda t: ctx.vocab.nominal, [], st.replay)
     assert rep["with_trim"]["replays"] >= 0.9 * rep["replays"]
     assert rep["with_trim"]["attitude_rmse_deg"] < 0.75 * rep["attitude_rmse_deg"]

@@ -1,5 +1,5 @@
 """Issue 21's attacks, flown against the emulated Qball as the lab flies it (the station built as `qball serve
---vehicle qball --link ... --natnet ...` builds it, the emulator's Optitrack streaming NatNet; the fixture is
+--vehicle-kind qball --link ... --natnet ...` builds it, the emulator's Optitrack streaming NatNet; the fixture is
 tests/test_lab_station.py's): after each one the vehicle is where it should be, or has landed (the onboard
 state machine landed, on the floor, motors at idle), and /health says why.
 

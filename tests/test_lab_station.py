@@ -1,4 +1,4 @@
-"""The station as a lab flies it: `qball serve --vehicle qball --link ... --natnet HOST:PORT` (built here as the
+"""The station as a lab flies it: `qball serve --vehicle-kind qball --link ... --natnet HOST:PORT` (built here as the
 command builds it) against an emulated Qball whose Optitrack streams NatNet (run in this process so the test
 can stop its parts one at a time and see what the vehicle itself does).
 

@@ -26,7 +26,8 @@ from sim.control.gains import gains_for
 from sim.guidance.waypoints import load_fsm_config
 from sim.missions import kind_named
 from sim.missions.orbit import OrbitMission, orbit_reference, plan_orbit
-from sim.missions.qgc_plan import FRAME_LOCAL_ENU, FRAME_LOCAL_NED, PlanError, convert_plan, mission_to_plan
+from sim.missions.qgc_plan import FRAME_LOCAL_ENU, FRAME_LOCAL_NED, PlanError
+from sim.missions import convert_plan, mission_to_plan
 from server_fixtures import auth, client_for, control, make_state, wait_for
 
 G = 9.81
@@ -178,7 +179,7 @@ def test_qball_sim_flies_the_orbit(tmp_path, direction):
 @pytest.mark.slow
 def test_fly_the_orbit_from_the_console(tmp_path):
     """Upload, arm and take off like any mission: take-off to the start on the circle, hover, the orbit, land."""
-    from sim.recording import read_recording
+    from sim.readers import read_recording
 
     radius_tol, height_tol = _tolerances()
     s = make_state(tmp_path, realtime=False)

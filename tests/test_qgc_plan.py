@@ -10,8 +10,8 @@ import yaml
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from backend.cli import main
-from sim.missions.qgc_plan import (CMD_NAV_LAND, CMD_NAV_LOITER_UNLIM, CMD_NAV_TAKEOFF, WGS84_A_M, PlanError,
-                                      convert_plan, mission_to_plan, plan_to_mission)
+from sim.missions import convert_plan, mission_to_plan, plan_to_mission
+from sim.missions.qgc_plan import CMD_NAV_LAND, CMD_NAV_LOITER_UNLIM, CMD_NAV_TAKEOFF, WGS84_A_M, PlanError
 from sim.config import validate
 from sim.mission import WaypointMission, load_waypoint_mission
 

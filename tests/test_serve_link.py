@@ -1,4 +1,4 @@
-"""`qball serve --vehicle qball --link ...` flies `qball emulate` over loopback TCP, through the same REST API.
+"""`qball serve --vehicle-kind qball --link ...` flies `qball emulate` over loopback TCP, through the same REST API.
 
 Two flights in a row (the emulator restarts its onboard side when the station arms again), the link's
 health in the status, and both recordings: the session's per flight and the link's both-directions one.
@@ -16,7 +16,7 @@ import yaml
 
 from backend.commands.serve import build
 from sim.config import CONFIG_DIR
-from sim.recording import read_recording
+from sim.readers import read_recording
 
 from server_fixtures import TOKEN, auth, wait_for
 

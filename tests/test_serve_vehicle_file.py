@@ -1,4 +1,4 @@
-"""`qball serve --vehicle-file configs/vehicle/crazyflie21.yaml` flies the Crazyflie in the console's loop."""
+"""`qball serve --vehicle configs/vehicle/crazyflie21.yaml` flies the Crazyflie in the console's loop."""
 import argparse
 
 from backend.commands.serve import build
@@ -35,7 +35,7 @@ def test_server_flies_and_records_a_hexarotor(tmp_path):
     """Six rotors through the console's loop (configs/vehicle/hexarotor.yaml): the session's log row, telemetry,
     the console's motors and the recording follow the airframe."""
     from fastapi.testclient import TestClient
-    from sim.recording import read_recording
+    from sim.readers import read_recording
 
     hexfile = CONFIG_DIR / "vehicle" / "hexarotor.yaml"
     args = argparse.Namespace(settings=None, host=None, port=None, viser_port=None, data_dir=tmp_path / "data",

@@ -257,7 +257,8 @@ PLAN_FILE_SCHEMA = {"type": "object", "required": ["fileType", "mission"], "prop
 def mission_plan(name: str, state: StateDep, frame: Literal["ned", "enu"] = "ned"):
     """A stored mission as a QGroundControl .plan (local NED or ENU frame), as its kind maps it (422 with the
     kind's reason when it does not: an IDVD mission is a goal, not a list of points)."""
-    from sim.missions.qgc_plan import FRAME_LOCAL_ENU, FRAME_LOCAL_NED, PlanError, mission_to_plan
+    from sim.missions.qgc_plan import FRAME_LOCAL_ENU, FRAME_LOCAL_NED, PlanError
+    from sim.missions import mission_to_plan
 
     try:
         doc = state.missions.load(name)
@@ -304,7 +305,8 @@ async def import_plan(request: Request, state: StateDep, name: str = Query(..., 
 def _plan_mission(body: bytes, name: str, duration_s: float | None, origin: str | None, state: ServerState):
     """A QGroundControl .plan body as (a validated mission, the items dropped), or a 422 naming the
     item and field."""
-    from sim.missions.qgc_plan import PlanError, convert_plan, parse_plan_text
+    from sim.missions.qgc_plan import PlanError, parse_plan_text
+    from sim.missions import convert_plan
     try:
         check_name(name, "name")
         where = None

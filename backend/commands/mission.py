@@ -21,7 +21,7 @@ from pathlib import Path
 
 import yaml
 
-from backend.cli import UserError
+from backend.errors import UserError
 
 FRAME_CHOICES = {"ned": 1, "enu": 4}
 
@@ -70,7 +70,8 @@ def _load_mission_doc(name_or_file: str) -> dict:
 
 
 def run_export(args) -> int:
-    from sim.missions.qgc_plan import PlanError, mission_to_plan
+    from sim.missions.qgc_plan import PlanError
+    from sim.missions import mission_to_plan
 
     doc = _load_mission_doc(args.mission)
     try:
@@ -83,9 +84,10 @@ def run_export(args) -> int:
 
 
 def run_import(args) -> int:
-    from sim.missions.qgc_plan import PlanError, convert_plan, parse_plan_text
+    from sim.missions.qgc_plan import PlanError, parse_plan_text
+    from sim.missions import convert_plan
     from sim.config import validate
-    from sim.missions.qgc_plan import plan_kind
+    from sim.missions import plan_kind
 
     if args.duration is not None and not args.duration > 0:
         raise UserError(f"--duration must be > 0 (got {args.duration})")

@@ -12,7 +12,10 @@ from __future__ import annotations
 import importlib
 import pkgutil
 
-from sim.missions.base import MissionKind, describe
+from typing import Any
+
+from sim.missions.base import MissionKind, PlanError, describe
+from sim.missions.qgc_plan import FRAME_LOCAL_NED, FRAMES
 
 _SKIP = {"base", "qgc_plan"}    # the kind's base class; the .plan format the kinds map to
 
@@ -91,3 +94,40 @@ def kinds() -> list[dict]:
 
 __all__ = ["REGISTRY", "MissionKind", "UnknownKind", "default_kind", "is_kind", "kind_named", "kind_of", "kinds", "names",
            "register", "unregister"]
+
+
+# ---------------------------------------------------------------- QGroundControl .plan, by kind
+def plan_kind(plan: Any):
+    """The mission kind a parsed .plan reads as: its `qball.kind`, else the first kind claiming it, else the default."""
+    extra = plan.get("qball") if isinstance(plan, dict) and isinstance(plan.get("qball"), dict) else {}
+    if "kind" in extra:
+        try:
+            return kind_named(extra["kind"])
+        except UnknownKind as e:
+            raise PlanError(f"qball.kind: {e}") from None
+    if isinstance(plan, dict):
+        for kind in REGISTRY.values():
+            if kind.claims_plan(plan):
+                return kind
+    return default_kind()
+
+def convert_plan(plan: Any, name: str, duration_s: float | None = None, origin=None) -> tuple[dict, list[str]]:
+    """(mission document of the plan's kind, notes naming each dropped item); raises PlanError (one line
+    naming the item and the field) for what the lab cannot fly as written."""
+    return plan_kind(plan).from_plan(plan, name, duration_s, origin)
+
+def plan_to_mission(plan: Any, name: str, duration_s: float | None = None, origin=None) -> dict:
+    """A waypoint-mission document (configs/missions layout) from a parsed .plan; raises PlanError.
+
+    Dropped items (DO_* commands) are dropped silently here: `convert_plan` names them."""
+    return convert_plan(plan, name, duration_s, origin)[0]
+
+def mission_to_plan(mission: dict, frame: int = FRAME_LOCAL_NED) -> dict:
+    """A QGroundControl plan of a mission document, as its kind maps it (PlanError: the kind's reason if not)."""
+    if frame not in FRAMES:
+        raise PlanError(f"frame: {frame} is not a local frame (1 LOCAL_NED or 4 LOCAL_ENU)")
+    try:
+        kind = kind_of(mission)
+    except UnknownKind as e:
+        raise PlanError(f"kind: {e}") from None
+    return kind.to_plan(mission, frame)

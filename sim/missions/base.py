@@ -37,6 +37,11 @@ from typing import Any, ClassVar, Literal
 VIEW_LAYERS = ("waypoints", "plan", "obstacles", "circle")
 
 
+class PlanError(ValueError):
+    """A .plan that does not map to a lab mission; the message is one line naming item and field."""
+
+
+
 def zone_error(loc, msg: str) -> dict:
     return {"loc": list(loc), "msg": msg, "type": "value_error"}
 
@@ -130,11 +135,9 @@ class MissionKind:
         return False
 
     def to_plan(self, doc: dict, frame: int) -> dict:
-        from sim.missions.qgc_plan import PlanError
         raise PlanError(f"kind: '{self.name}' does not map to a .plan: {self.no_plan}")
 
     def from_plan(self, plan: dict, name: str, duration_s: float | None, origin) -> tuple[dict, list[str]]:
-        from sim.missions.qgc_plan import PlanError
         raise PlanError(f"kind: '{self.name}' does not map from a .plan: {self.no_plan}")
 
     # ---- the console

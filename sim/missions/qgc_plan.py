@@ -1,10 +1,11 @@
 """QGroundControl `.plan` missions <-> this lab's missions: the format, and the waypoint kind's mapping.
 
 Each mission kind declares its own mapping (sim/missions/<kind>.py `to_plan`,
-`from_plan`, or why it has none); `mission_to_plan` and `convert_plan` ask the
-kind of the document (a plan's `qball.kind`, else the kind that claims one of
-its commands, else the default kind: waypoints).  What follows is the format and
-the waypoint kind's mapping.
+`from_plan`, or why it has none); the registry's `mission_to_plan` and
+`convert_plan` (sim/missions/__init__.py) ask the kind of the document (a plan's
+`qball.kind`, else the kind that claims one of its commands, else the default
+kind: waypoints).  What follows is the format and the waypoint kind's mapping;
+it imports no kind and not the registry.
 
 A .plan is JSON (`fileType: "Plan"`) whose `mission.items` are `SimpleItem`s
 with a MAVLink command, a frame and seven params
@@ -85,13 +86,13 @@ VEHICLE_TYPE_QUADROTOR = 2
 FIRMWARE_GENERIC = 0
 DEFAULT_TRAVEL_SPEED_M_S = 0.3     # the Table 8 vlimit: used to estimate a mission duration
 # WGS84, for a declared origin: the local tangent plane is exact to well under a millimetre over a lab
+from sim.missions.base import PlanError  # noqa: F401  (the format's error; declared with the kinds)
+
 WGS84_A_M = 6378137.0
 WGS84_E2 = 6.69437999014e-3
 EXTRA_KEYS = ("name", "description", "duration_s", "throttle_up_s")
 
 
-class PlanError(ValueError):
-    """A .plan that does not map to a lab mission; the message is one line naming item and field."""
 
 
 def _is_blank(v) -> bool:
@@ -224,27 +225,8 @@ def item_params(it: dict, where: str) -> list:
     return params
 
 
-def plan_kind(plan: Any):
-    """The mission kind a parsed .plan reads as: its `qball.kind`, else the first kind claiming it, else the default."""
-    from sim.missions import REGISTRY, UnknownKind, default_kind, kind_named
-
-    extra = plan.get("qball") if isinstance(plan, dict) and isinstance(plan.get("qball"), dict) else {}
-    if "kind" in extra:
-        try:
-            return kind_named(extra["kind"])
-        except UnknownKind as e:
-            raise PlanError(f"qball.kind: {e}") from None
-    if isinstance(plan, dict):
-        for kind in REGISTRY.values():
-            if kind.claims_plan(plan):
-                return kind
-    return default_kind()
 
 
-def convert_plan(plan: Any, name: str, duration_s: float | None = None, origin=None) -> tuple[dict, list[str]]:
-    """(mission document of the plan's kind, notes naming each dropped item); raises PlanError (one line
-    naming the item and the field) for what the lab cannot fly as written."""
-    return plan_kind(plan).from_plan(plan, name, duration_s, origin)
 
 
 def waypoints_from_plan(plan: Any, name: str, duration_s: float | None = None, origin=None) -> tuple[dict, list[str]]:
@@ -345,11 +327,6 @@ def waypoints_from_plan(plan: Any, name: str, duration_s: float | None = None, o
     return doc, notes
 
 
-def plan_to_mission(plan: Any, name: str, duration_s: float | None = None, origin=None) -> dict:
-    """A waypoint-mission document (configs/missions layout) from a parsed .plan; raises PlanError.
-
-    Dropped items (DO_* commands) are dropped silently here: `convert_plan` names them."""
-    return convert_plan(plan, name, duration_s, origin)[0]
 
 
 def estimate_duration(waypoints: list[dict], speed=None) -> float:
@@ -366,17 +343,6 @@ def plan_item(cmd: int, frame: int, n: int, params: list, height: float) -> dict
             "params": params, "Altitude": height, "AltitudeMode": 1, "AMSLAltAboveTerrain": None}
 
 
-def mission_to_plan(mission: dict, frame: int = FRAME_LOCAL_NED) -> dict:
-    """A QGroundControl plan of a mission document, as its kind maps it (PlanError: the kind's reason if not)."""
-    from sim.missions import UnknownKind, kind_of
-
-    if frame not in FRAMES:
-        raise PlanError(f"frame: {frame} is not a local frame (1 LOCAL_NED or 4 LOCAL_ENU)")
-    try:
-        kind = kind_of(mission)
-    except UnknownKind as e:
-        raise PlanError(f"kind: {e}") from None
-    return kind.to_plan(mission, frame)
 
 
 def plan_document(items: list[dict], extra: dict, cruise_speed_m_s: float = None) -> dict:

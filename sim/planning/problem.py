@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal, Union, get_args
 
 import numpy as np
 import yaml
@@ -250,9 +250,7 @@ def load_mission(mission: str | Path) -> IdvdMission:
     path = resolve_mission_path(mission)
     data = _read_mission_yaml(path)
     kind = data.get("kind")
-    from sim.missions import is_kind
-    from sim.missions.idvd import KIND
-    if kind is None or not is_kind(data, KIND):
+    if kind not in get_args(IdvdMission.model_fields["kind"].annotation):    # the model declares its kind
         raise ConfigError(f"{path}: field 'kind': {kind!r} is not an IDVD mission (expected 'idvd')")
     return validate(IdvdMission, data, path)
 
