@@ -1,3 +1,19 @@
+"""Fixtures shared by the tests, and the hooks that let pytest-xdist run them on every core.
+
+The README's `pytest` runs on `-n auto` workers (pyproject.toml `addopts`; `-n 0` runs in one process, e.g.
+for `--pdb`).  Three things make that safe and fast:
+
+- a cold numba cache is filled once, in the controller, before the workers start (`pytest_sessionstart`):
+  otherwise every worker compiles the same flight loop at the same time (numba's cache writes are atomic,
+  a temporary file then `os.replace`, so two compiles of one function are safe, only wasted);
+- a test that uses a module- or class-scoped fixture of its own module runs on the same worker as every
+  other user of it (an `xdist_group` per module, `--dist loadgroup`): the fixture (a server, a browser,
+  a simulated flight) is built once, not once per worker;
+- the modules that hold slow tests are handed out first (the longest work first, so that the last
+  minute is not one worker finishing a slow module while the other idles).
+
+Every test binds its ports to port 0 (or asks the kernel for a free one) and writes under `tmp_path`.
+"""
 import numpy as np
 import pytest
 
@@ -43,3 +59,49 @@ def command(codec, **fields):
     for k, x in fields.items():
         v[codec.index[k]] = x
     return v
+
+
+# ------------------------------------------------------------------ pytest-xdist
+def _xdist_workers(config) -> int:
+    """How many xdist workers this run uses (0: no xdist, or this process is a worker)."""
+    if hasattr(config, "workerinput"):
+        return 0
+    n = getattr(config.option, "numprocesses", None) or 0
+    return n if isinstance(n, int) else 0
+
+
+def pytest_sessionstart(session):
+    """In the xdist controller, before the workers start: compile the flight loop into numba's cache if it is
+    cold (a fresh clone, or sim/ changed: the cache is per digest of the sources), so that the workers load
+    it instead of compiling it side by side."""
+    if _xdist_workers(session.config) < 2:
+        return
+    from backend.firstrun import modules_to_compile
+    if not modules_to_compile():
+        return
+    from sim.flight import Flight
+    print("\nconftest: compiling the flight loop once for the workers (cold numba cache)...", flush=True)
+    f = Flight(seed=0)
+    f.tick()
+    f.run(0.01)
+    f.run_reference(np.zeros((2, 10)))
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(session, config, items):
+    """On an xdist worker (before xdist reads the marks): group the users of a module's own module- or
+    class-scoped fixtures, and put the modules with slow tests first (order within a module kept)."""
+    if not hasattr(config, "workerinput"):
+        return
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        if info is None or item.get_closest_marker("xdist_group"):
+            continue
+        module = item.nodeid.split("::", 1)[0]
+        for name in info.names_closure:
+            defs = info.name2fixturedefs.get(name) or ()
+            if any(d.scope in ("module", "class") and d.baseid == module for d in defs):
+                item.add_marker(pytest.mark.xdist_group(module))
+                break
+    slow_modules = {i.nodeid.split("::", 1)[0] for i in items if i.get_closest_marker("slow")}
+    items.sort(key=lambda i: i.nodeid.split("::", 1)[0] not in slow_modules)
