@@ -14,6 +14,8 @@ for `--pdb`).  Three things make that safe and fast:
 
 Every test binds its ports to port 0 (or asks the kernel for a free one) and writes under `tmp_path`.
 """
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -70,21 +72,47 @@ def _xdist_workers(config) -> int:
     return n if isinstance(n, int) else 0
 
 
-def pytest_sessionstart(session):
-    """In the xdist controller, before the workers start: compile the flight loop into numba's cache if it is
-    cold (a fresh clone, or sim/ changed: the cache is per digest of the sources), so that the workers load
-    it instead of compiling it side by side."""
-    if _xdist_workers(session.config) < 2:
-        return
-    from backend.firstrun import modules_to_compile
-    if not modules_to_compile():
-        return
+def _cold_compiled_modules() -> list[Path]:
+    """The modules of `sim` that numba caches (`cache=True`) with no index file newer than their source in
+    `sim.NUMBA_CACHE` (backend/firstrun.py's test, over every cached module, not only the flight loop's)."""
+    import sim
+    if sim.NUMBA_CACHE is None:
+        return []
+    cold = []
+    for src in sorted(sim.PACKAGE.rglob("*.py")):
+        if "__pycache__" in src.parts or "cache=True" not in src.read_text(encoding="utf-8"):
+            continue
+        stamp = src.stat().st_mtime
+        if not any(f.stat().st_mtime >= stamp for f in sim.NUMBA_CACHE.rglob(f"{src.stem}.*.nbi")):
+            cold.append(src)
+    return cold
+
+
+def warm_numba_cache() -> None:
+    """Compile (or load) every cached kernel the tests call with more than one worker: the flight loop
+    (tick, run, run_reference), the lockstep batch and the planner's kernels."""
     from sim.flight import Flight
-    print("\nconftest: compiling the flight loop once for the workers (cold numba cache)...", flush=True)
+    from sim.lockstep import Lockstep
+    from sim.planning import kernel
     f = Flight(seed=0)
     f.tick()
     f.run(0.01)
     f.run_reference(np.zeros((2, 10)))
+    Lockstep([Flight(seed=1), Flight(seed=2)], [4, 4]).run()
+    kernel.warm_up()
+
+
+def pytest_sessionstart(session):
+    """In the xdist controller, before the workers start: compile into numba's cache what is cold there
+    (a fresh clone, or sim/ changed: the cache is per digest of the sources), so that the workers load it
+    instead of each compiling the same functions side by side."""
+    if _xdist_workers(session.config) < 2:
+        return
+    cold = _cold_compiled_modules()
+    if not cold:
+        return
+    print(f"\nconftest: compiling {len(cold)} cold numba modules once for the workers...", flush=True)
+    warm_numba_cache()
 
 
 @pytest.hookimpl(tryfirst=True)

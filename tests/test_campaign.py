@@ -259,14 +259,18 @@ def test_local_cluster_and_loopback_scheduler_give_identical_tables(tmp_path, ca
         assert len(c.scheduler_info()["workers"]) == 2
 
 
-KILL = """
+# 8 flights, one part each (fly_and_diagnose: one flight per task): the command is killed once 3 parts are
+# written (polled every 50 ms, a flight and its diagnosis take seconds), so 3..7 are done and the rest is not
+# (16 flew twice as many flights for the same three checks: resumed, untouched parts, identical to a fresh run)
+KILL_FLIGHTS = 8
+KILL = f"""
 name: kill
 action: fly_and_diagnose
 missions: [hover]
 groups:
   - name: clean
-    fixed: {duration_s: 10}
-    replicates: 16
+    fixed: {{duration_s: 10}}
+    replicates: {KILL_FLIGHTS}
 """
 
 
@@ -285,15 +289,15 @@ def test_killed_campaign_resumes_without_reflying(tmp_path, capsys):
     os.killpg(proc.pid, signal.SIGKILL)          # the command and its local cluster's worker, mid-run
     proc.wait()
     before = {p.name: p.stat().st_mtime_ns for p in parts.glob("*.parquet")}
-    assert 3 <= len(before) < 16, "the campaign was not interrupted mid-run"
+    assert 3 <= len(before) < KILL_FLIGHTS, "the campaign was not interrupted mid-run"
     assert not (out / "results.parquet").exists()
 
     assert main(["campaign", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary["done_before"] == len(before) and summary["flown"] == 16 - len(before)
+    assert summary["done_before"] == len(before) and summary["flown"] == KILL_FLIGHTS - len(before)
     assert {p.name: p.stat().st_mtime_ns for p in parts.glob("*.parquet") if p.name in before} == before
     resumed = table(out)
-    assert len(resumed["flight_id"]) == 16 == len(set(resumed["flight_id"]))
+    assert len(resumed["flight_id"]) == KILL_FLIGHTS == len(set(resumed["flight_id"]))
 
     fresh = tmp_path / "fresh"
     assert main(["campaign", str(path), "--out", str(fresh), "--workers", "1", "--quiet", "--no-figures"]) == 0
