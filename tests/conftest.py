@@ -1,7 +1,7 @@
 """Fixtures shared by the tests, and the hooks that let pytest-xdist run them on every core.
 
-The README's `pytest` runs on `-n auto` workers (pyproject.toml `addopts`; `-n 0` runs in one process, e.g.
-for `--pdb`).  Three things make that safe and fast:
+`pytest -n auto` runs the tests on one pytest-xdist worker per core (`--dist loadgroup` is in pyproject.toml's
+`addopts`).  Three things make that safe and fast:
 
 - a cold numba cache is filled once, in the controller, before the workers start (`pytest_sessionstart`):
   otherwise every worker compiles the same flight loop at the same time (numba's cache writes are atomic,
