@@ -37,6 +37,7 @@ class ServerState:
     separation: Any = None        # backend.fleet.SeparationMonitor when there are two or more vehicles
     events: Any = None            # backend.station_log.EventLog: the consoles' message log
     watcher: Any = None           # backend.station_log.StationWatcher: the last minutes of telemetry
+    warmup: Any = None            # backend.firstrun.Warmup while a first run compiles the simulator (qball serve)
 
     def __post_init__(self):
         if not self.sessions:

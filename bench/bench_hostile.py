@@ -171,7 +171,8 @@ def main() -> int:
         deadline = time.monotonic() + 300
         while True:
             try:
-                if c.get("/health").status_code == 200:
+                h = c.get("/health")
+                if h.status_code == 200 and h.json().get("preparing") is None:   # ready, not still compiling
                     break
             except httpx.HTTPError:
                 pass

@@ -1,6 +1,6 @@
 """Simulator speed: simulated seconds per wall second, and vehicle-steps per second.
 
-    python bench/bench_sim.py [--seconds 60] [--no-rotorpy] [--baseline REV] [--c-steps N] [--c-only]
+    python bench/bench_sim.py [--seconds 60] [--no-rotorpy] [--baseline REV] [--c-steps N] [--c-only] [--cold]
 
 Measures, in one run: the open-loop 6DOF (RK4 and Euler), the closed loop with
 sensors and the full flight software (compiled loop, and the per-tick path the
@@ -17,6 +17,10 @@ ctypes; skipped with a message where no compiler exists): the two are checked
 to agree on hover, tilted, spinning and all-aero states, then N steps are timed
 in a loop inside each language, best of 5, and the ratio numba / C printed
 (--c-only: that and nothing else).
+--cold: only a first run's compile, in a fresh process with an empty numba cache (QBALL_NUMBA_CACHE), per
+group in the order a user meets them: the flight loop (what `qball serve` and `qball sim` compile first),
+the IDVD planner, DOP, diagnosis (each on its first use); wall and CPU seconds and the compiled functions,
+with the load average (a loaded machine inflates wall time far more than CPU time).
 Timings are wall clock: nothing here is asserted.
 """
 from __future__ import annotations
@@ -193,6 +197,71 @@ def against_baseline(rev: str, seconds: float) -> None:
     print()
 
 
+# A fresh process: an empty numba cache, then each group's first use, timed (wall and CPU) and counted.
+_COLD_WORKER = r"""
+import json, sys, time
+t00, c00 = time.perf_counter(), time.process_time()
+import numpy as np
+from numba.core import event
+compiled = [0]
+class Count(event.Listener):
+    def on_start(self, e): pass
+    def on_end(self, e): compiled[0] += 1
+event.register("numba:compile", Count())
+rows = []
+def group(name, fn):
+    n0, t0, c0 = compiled[0], time.perf_counter(), time.process_time()
+    fn()
+    rows.append({"group": name, "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
+                 "functions": compiled[0] - n0})
+def imports():
+    import sim, sim.flight  # noqa: F401
+def flight():
+    from backend.firstrun import compile_flight
+    compile_flight()
+def planner():
+    from sim.planning import kernel
+    kernel.warm_up()
+def dop():
+    from sim.dop.cameras import CameraArray
+    from sim.dop.config import load_camera_file
+    from sim.dop.dop import pseudorange_dop
+    from sim.dop.maps import grid_points
+    cfg = load_camera_file()
+    pseudorange_dop(grid_points(np.linspace(*cfg.room.x_m, 20), np.linspace(*cfg.room.y_m, 20), 1.0),
+                    CameraArray.from_config(cfg))
+def diagnosis():
+    import sim.diagnosis.pipeline  # noqa: F401
+group("imports (numpy, numba, sim)", imports)
+group("flight loop", flight)
+group("IDVD planner", planner)
+group("DOP", dop)
+group("diagnosis", diagnosis)
+print(json.dumps({"rows": rows, "total_wall_s": time.perf_counter() - t00, "total_cpu_s": time.process_time() - c00}))
+"""
+
+
+def cold(runs: int = 1) -> None:
+    """A first run's compile per group, in fresh processes with empty caches (the best of `runs`)."""
+    import tempfile
+    load0 = os.getloadavg()
+    results = []
+    for _ in range(runs):
+        with tempfile.TemporaryDirectory() as cache:
+            out = subprocess.run([sys.executable, "-c", _COLD_WORKER], capture_output=True, text=True, check=True,
+                                 cwd=ROOT, env={**os.environ, "QBALL_NUMBA_CACHE": cache,
+                                                "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])})
+        results.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    load1 = os.getloadavg()
+    best = min(results, key=lambda r: r["total_cpu_s"])
+    print(f"first-run compile, fresh process, empty numba cache ({os.cpu_count()} cores, load average "
+          f"{load0[0]:.1f} before, {load1[0]:.1f} after; best of {runs} by CPU time)")
+    print(f"{'group':32s} {'wall s':>8s} {'CPU s':>8s} {'functions':>10s}")
+    for r in best["rows"]:
+        print(f"{r['group']:32s} {r['wall_s']:8.1f} {r['cpu_s']:8.1f} {r['functions']:10d}")
+    print(f"{'whole process':32s} {best['total_wall_s']:8.1f} {best['total_cpu_s']:8.1f}")
+
+
 def rotorpy(steps):
     env = ROOT / "bench" / ".venv-rotorpy"
     py = env / "bin" / "python"
@@ -213,7 +282,13 @@ def main():
                     help="also time the closed loop of this git revision (e.g. HEAD~1) against this tree")
     ap.add_argument("--c-steps", type=int, default=1_000_000, help="RK4 steps per timing of numba against C")
     ap.add_argument("--c-only", action="store_true", help="only the RK4 step against the C reference")
+    ap.add_argument("--cold", action="store_true",
+                    help="only a first run's compile per group (fresh process, empty numba cache)")
+    ap.add_argument("--cold-runs", type=int, default=1, help="fresh processes for --cold (the best is printed)")
     a = ap.parse_args()
+    if a.cold:
+        cold(a.cold_runs)
+        return
     rk4_against_c(a.c_steps)
     if a.c_only:
         return

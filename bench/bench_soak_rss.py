@@ -56,7 +56,8 @@ def main() -> int:
         end = time.monotonic() + 300
         while time.monotonic() < end:
             try:
-                if c.get("/health").status_code == 200:
+                h = c.get("/health")
+                if h.status_code == 200 and h.json().get("preparing") is None:   # ready, not still compiling
                     break
             except httpx.HTTPError:
                 pass

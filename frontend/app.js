@@ -400,8 +400,8 @@ function armWords(r) {
 const COMMAND_WORDS = {
   arm: armWords,
   takeoff: (r) => `Taking off: throttle stick at ${Math.round(100 * r.throttle)} %; the state machine initialises for 3 s, then climbs.`,
-  land: (r) => (r.disarmed ? `On the ground: disarmed${r.recording ? `, recording ${r.recording} closed` : ""}.` : "Landing at the current position."),
-  abort: () => "Abort: motors stopped.",
+  land: (r) => (r.note ? `Land: ${r.note}.` : r.disarmed ? `On the ground: disarmed${r.recording ? `, recording ${r.recording} closed` : ""}.` : "Landing at the current position."),
+  abort: (r) => (r.note ? `Abort: ${r.note}.` : "Abort: motors stopped."),
   disarm: (r) => `Disarmed${r.recording ? `: recording ${r.recording} closed` : ""}; Arm a mission to fly again.`,
   guidance: (r) => `Guidance: ${r.guidance ? "planned trajectory" : "waypoint state machine"}.`,
 };
@@ -961,9 +961,27 @@ $("abort-all").onclick = () => everyVehicle("abort");
 
 // ---------------------------------------------------------------- status, layout, tabs
 const missWindow = [];
+// A first run compiles the simulator while the console already answers: the loop light says how far, and Arm
+// and Take off stay disabled (with the reason on hover) until the loop runs; Land and Abort always work.
+const NEEDS_LOOP = ["arm", "takeoff"];
+let wasPreparing = false;
+function preparingShown(p) {
+  for (const id of NEEDS_LOOP) {
+    $(id).disabled = !!p;
+    $(id).title = p ? `${p.text}: ${id === "arm" ? "Arm" : "Take off"} waits for the control loop` : "";
+  }
+  if (p) {
+    pill("loop", p.text, "warn");
+    $("loop").title = "the flight loop compiles once, on a first run (cached for the next); the console works meanwhile";
+    if (!wasPreparing) log(`${p.text}: Arm is enabled once the control loop runs`);
+  } else if (wasPreparing) log("the simulator is ready: Arm a mission to fly");
+  wasPreparing = !!p;
+  return !!p;
+}
 async function refreshStatus() {
   try {
     const s = await api("GET", "/api/status");
+    if (preparingShown(s.preparing)) return;
     const l = s.loop;
     const now = performance.now();
     missWindow.push([now, l.deadline_misses, l.ticks]);
@@ -1040,7 +1058,7 @@ $("view-size").onchange = () => setViewSize($("view-size").value);
 // when it changes, so the rate the station sends at is what the page pays; one scene serves every console,
 // so the rate is the one chosen last.  The choice is this browser's (remembered).
 let viewUrl = "";
-async function setViewMode(mode) {
+async function setViewMode(mode, onLoad = false) {
   if (!["off", "low", "full"].includes(mode)) mode = "low";
   $("view-mode").value = mode;
   store.set("viewMode", mode);
@@ -1049,7 +1067,11 @@ async function setViewMode(mode) {
   frame.hidden = mode === "off" && !!viewUrl;
   if (mode === "off") { if (frame.getAttribute("src")) frame.removeAttribute("src"); document.body.dataset.view = "off"; return; }
   if (!viewUrl) return;
-  try { await api("POST", "/api/view", { mode }, { vehicle: "" }); } catch (e) { say("command-status", "3D view: " + e.message, false); }
+  // the rate is the station's (it costs its CPU): a page loaded without the token shows the view at the rate
+  // in force and asks for nothing (a refused request on every load would only be noise)
+  if (!(onLoad && !$("token").value.trim())) {
+    try { await api("POST", "/api/view", { mode }, { vehicle: "" }); } catch (e) { say("command-status", "3D view: " + e.message, false); }
+  }
   if (frame.getAttribute("src") !== viewUrl) frame.src = viewUrl;
   document.body.dataset.view = mode;
 }
@@ -1079,7 +1101,7 @@ async function init() {
   }
   if (cfg.viser_port) viewUrl = `${location.protocol}//${location.hostname}:${cfg.viser_port}/`;
   else { $("view").querySelector("h2").textContent = "3D view (not started)"; $("view-mode").disabled = true; }
-  setViewMode(store.get("viewMode", "low"));
+  setViewMode(store.get("viewMode", "low"), true);
   // telemetry, the station's memory and control first: the gains' metadata (slider ranges checked for
   // stability) can take seconds on a loaded station
   const remembered = Promise.all([restoreHistory(), pollEvents()]);

@@ -23,7 +23,7 @@ def free_port():
 
 
 def _serve(data_dir, wait_s: float):
-    """`qball serve` as a subprocess on a free port; (process, base URL) once /health answers, or after wait_s."""
+    """`qball serve` as a subprocess on a free port; (process, base URL) once /health answers ready, or after wait_s."""
     port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "backend.cli", "serve", "--no-view", "--port", str(port),
                              "--data-dir", str(data_dir), "--token", TOKEN],
@@ -32,7 +32,8 @@ def _serve(data_dir, wait_s: float):
     end = time.monotonic() + wait_s
     while time.monotonic() < end:
         try:
-            if httpx.get(base + "/health", timeout=1).status_code == 200:
+            r = httpx.get(base + "/health", timeout=1)
+            if r.status_code == 200 and r.json().get("preparing") is None:   # a first run answers while it compiles
                 break
         except httpx.HTTPError:
             pass

@@ -7,7 +7,7 @@ from fastapi import APIRouter, Depends, Header, HTTPException, Request
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 
-from backend import deadlines
+from backend import deadlines, firstrun
 from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, StateDep
 from backend.security import AUTH_RESPONSES, CONTROL_RESPONSES, Lease, require_control, require_token
 from backend.state import ServerState
@@ -34,6 +34,8 @@ class Health(BaseModel):
                          "Optitrack frames refused and why, the commands refused or replaced by the land command")
     problems: list[str] = Field(default_factory=list, description="what makes the status 'error' (red: act now) or "
                                 "'warning' (amber), in words")
+    preparing: dict | None = Field(None, description="while a first run compiles the simulator (status 'starting', "
+                                   "answered 200: nothing is wrong, Arm waits): progress_pct, phase, text")
 
 
 @router.get("/health", response_model=Health, dependencies=[VEHICLE],
@@ -47,12 +49,14 @@ def health(state: StateDep):
     running, failed = all(v.running.is_set() for v in loops), any(v.error for v in loops)
     safety, red, amber = _link_safety(state.sessions)
     failed = failed or bool(red)
+    preparing = firstrun.preparing(state)
     body = {"status": "error" if failed or storage else "warning" if amber and running else
-            "ok" if running else "starting", "safety": safety, "problems": red + amber,
+            "ok" if running else "starting", "safety": safety, "problems": red + amber, "preparing": preparing,
             "loop_running": s.running.is_set(), "vehicle": s.kind, "loop": {**s.timing.stats(), "priority": s.priority},
             "error": s.error, "storage_error": storage, "collector": deadlines.stats(),
             "vehicles": {n: v.error or ("running" if v.running.is_set() else "starting") for n, v in state.sessions.items()}}
-    return JSONResponse(body, status_code=200 if running and not failed and not storage else 503)
+    healthy = (running or preparing is not None) and not failed and not storage
+    return JSONResponse(body, status_code=200 if healthy else 503)
 
 
 def _link_safety(sessions) -> tuple[dict, list[str], list[str]]:
@@ -90,7 +94,8 @@ def status(state: StateDep):
     s = state.session
     return {"telemetry": s.snapshot(), "loop": s.timing.stats(), "mission": s.mission_name,
             "recording": s.recording_name, "control": state.authority.holder(), "vehicle": s.kind,
-            "error": s.error, "storage_error": s.probe_storage(), "gains_controller": s.gains.controller}
+            "error": s.error, "storage_error": s.probe_storage(), "gains_controller": s.gains.controller,
+            "preparing": firstrun.preparing(state)}
 
 
 class AcquireRequest(BaseModel):

@@ -14,7 +14,7 @@ from typing import Literal
 from fastapi import APIRouter, Depends, HTTPException, Request, Response
 from pydantic import BaseModel, Field
 
-from backend import interlocks, lanes
+from backend import firstrun, interlocks, lanes
 from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, StateDep
 from backend.security import AUTH_RESPONSES, CONTROL_RESPONSES, require_control, require_token
 from backend.session import StorageError
@@ -53,7 +53,9 @@ def arm(req: ArmRequest, request: Request, state: StateDep):
 
     The recordings folder is checked first: when it cannot take the flight the answer is 507/503 naming
     it, and the vehicle is left as it was.  A refused arm leaves nothing armed: take-off is refused until
-    an arm succeeds (the operator meant this mission, not the one armed before)."""
+    an arm succeeds (the operator meant this mission, not the one armed before).  While a first run still
+    prepares the simulator the answer is 409, saying how far it is."""
+    firstrun.refuse_while_preparing(state)
     try:
         out = _arm(req, request, state)
     except HTTPException as e:
@@ -119,6 +121,7 @@ def _arm_idvd(m, state: ServerState) -> dict:
                                                                    "refused, or the last flight has ended"}})
 def takeoff(request: Request, state: StateDep):
     """Raise the throttle: the state machine takes off (after its 3 s initialise) and flies the mission."""
+    firstrun.refuse_while_preparing(state)
     s = state.session
     if s.mission_name is None:
         raise HTTPException(409, "no mission armed: Arm a mission first (POST /api/vehicle/arm)")
@@ -168,7 +171,7 @@ async def land(request: Request, response: Response, state: StateDep):
             pass
     await lanes.safety(response, state.session.set_input, "land", 1)
     log_event(state, f"{state.vehicle_name}: land", request)
-    return {"land": True, "disarmed": False}
+    return {"land": True, "disarmed": False, **_nothing_flies(state)}
 
 
 @safety_router.post("/abort")
@@ -176,7 +179,14 @@ async def abort(request: Request, response: Response, state: StateDep):
     """Motors off now (operator token; no lease needed; on the safety lane, as Land)."""
     await lanes.safety(response, state.session.set_input, "abort", 1)
     log_event(state, f"{state.vehicle_name}: abort, motors off", request, "warn")
-    return {"abort": True}
+    return {"abort": True, **_nothing_flies(state)}
+
+
+def _nothing_flies(state: ServerState) -> dict:
+    """Land and Abort while the simulator is still being prepared: taken as always, and the answer says that
+    nothing flies yet (no vehicle can have been armed)."""
+    prep = firstrun.preparing(state)
+    return {"note": f"nothing flies: {prep['text']}"} if prep else {}
 
 
 @safety_router.post("/disarm", responses={409: {"description": "the vehicle is flying: land or abort first"}})

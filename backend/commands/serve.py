@@ -178,9 +178,8 @@ def _check_port_free(host: str, port: int, what: str) -> None:
 def run(args) -> int:
     import uvicorn
 
-    from backend.firstrun import notice_if_compiling
+    from backend.firstrun import Warmup, modules_to_compile
 
-    notice_if_compiling("qball serve")
     state, app = build(args)
     s = state.settings
     _check_port_free(s.host, s.port, "console")
@@ -191,7 +190,13 @@ def run(args) -> int:
     from backend import workers, deadlines
     deadlines.apply_settings(state)
     workers.start()           # the workers' forkserver, from this (main) thread: it dies with the server
-    state.start()
+    if state.session.kind == "sim" and modules_to_compile():
+        # a first run: the console answers now and says how far the compile is; Arm waits for the loop
+        print("qball serve: preparing the simulator in the background (first run: compiling the flight loop, "
+              "cached after); the console answers now, Arm once it is ready", file=sys.stderr, flush=True)
+        state.warmup = Warmup(state.start, lambda: all(v.running.is_set() for v in state.sessions.values())).start()
+    else:
+        state.start()
     from backend.compression import Archiver
     archiver = Archiver(state.recordings_dir, state.active_recordings).start()
     if not args.no_view:
@@ -213,6 +218,8 @@ def run(args) -> int:
     try:
         uvicorn.run(app, host=s.host, port=s.port, log_level="warning")
     finally:
+        if state.warmup is not None:
+            state.warmup.stop()
         archiver.stop()
         if state.view:
             state.view.stop()

@@ -92,9 +92,9 @@ def _fly(args, out: Path, figures: bool, quiet: bool = False) -> int:
 
     if args.duration is not None and not args.duration > 0:
         raise UserError(f"--duration must be > 0 (got {args.duration})")
-    from backend.firstrun import notice_if_compiling
+    from backend.firstrun import compile_with_progress
 
-    notice_if_compiling("qball sim")
+    compile_with_progress("qball sim")     # a first run: one progress line while the flight loop compiles
     sim, gains = load_sim(args)
     if args.controller:
         gains = apply_overrides(gains, {"controller": args.controller}, "--controller")
