@@ -137,23 +137,19 @@ def legend(layer: str, cfg: DopLayerConfig) -> list[tuple[str, str]]:
             for k in range(n - 1, -1, -1)]
 
 
-def legend_image(layer: str, cfg: DopLayerConfig) -> np.ndarray:
-    """The legend as an RGB image (swatches and labels, matplotlib) for viser's GUI."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib.patches import Patch
+def legend_html(layer: str, cfg: DopLayerConfig) -> str:
+    """The legend as HTML (a swatch and its meaning per line) for viser's GUI.
 
-    items = legend(layer, cfg)
-    fig = plt.figure(figsize=(3.2, 0.22 * len(items) + 0.3), dpi=100)
-    try:
-        fig.legend(handles=[Patch(facecolor=c, edgecolor="#333", label=t) for c, t in items], loc="center",
-                   frameon=False, fontsize=9, title=layer + (" (dimensionless)" if layer in DOP_FIELDS else ""),
-                   title_fontsize=9)
-        fig.canvas.draw()
-        return np.asarray(fig.canvas.buffer_rgba())[:, :, :3].copy()
-    finally:
-        plt.close(fig)
+    HTML, not an image: viser's client shows a panel image through a blob URL that it revokes when the image
+    unmounts, and the panel (minimized at start) unmounted it before it loaded, so every page that opened the
+    3D view logged "Failed to load resource: net::ERR_FILE_NOT_FOUND" for a blob."""
+    from html import escape
+
+    title = escape(layer + (" (dimensionless)" if layer in DOP_FIELDS else ""))
+    rows = "".join(f'<div><span style="display:inline-block;width:1.4em;height:0.9em;margin-right:0.5em;'
+                   f'vertical-align:middle;border:1px solid #333;background:{escape(c)}"></span>{escape(t)}</div>'
+                   for c, t in legend(layer, cfg))
+    return f'<div style="font-size:0.8em;line-height:1.5"><b>{title}</b>{rows}</div>'
 
 
 def _exit_with_parent(parent_pid: int) -> None:

@@ -1,4 +1,8 @@
-"""The one-line notice before numba compiles the simulator (a first run is otherwise silent for tens of seconds).
+"""A first run: what numba has to compile, and how the commands say so while it does.
+
+`qball serve` compiles the flight loop in a child process (`Warmup`: the console and /health answer at once,
+Arm and Take off wait for the loop), `qball sim` behind one progress line (`compile_with_progress`), other
+commands print a one-line notice (`notice_if_compiling`).  The planner, DOP and diagnosis compile on first use.
 
 Numba caches compiled functions as `<module>.<fn>-<line>.pyXY.nbi` index files, for this package in
 `sim.NUMBA_CACHE` (a folder per digest of the package's sources: sim/__init__.py), and recompiles a

@@ -306,7 +306,7 @@ class View3D:
         self._layer_handles = []
 
     def _draw_layer(self, layer: str, g) -> None:
-        from backend.dop_layer import DOP_FIELDS, colors_for, legend_image, rgb
+        from backend.dop_layer import DOP_FIELDS, colors_for, rgb
         from sim.dop.maps import grid_points
 
         c = self.layers.cfg
@@ -323,8 +323,7 @@ class View3D:
                     p3 = np.concatenate([segs, np.full((len(segs), 2, 1), g.height_m)], axis=2)
                     self._layer_handles.append(sc.add_line_segments(
                         f"/dop/iso{k}", points=p3, colors=rgb(c.dop_colors[k + 1]), thickness=c.isoline_thickness))
-        if self.layer_shown is None or self.layer_shown["layer"] != layer:
-            self.layer_legend.image = legend_image(layer, c)
+        self._show_legend(layer)
         tracked = np.isfinite(g.pdop)
         v = values[tracked] if layer in DOP_FIELDS else values
         what = (f"median {np.median(v):.2f} over the whole lab's tracked points ({100 * tracked.mean():.0f} % of it; "
@@ -336,9 +335,16 @@ class View3D:
         self.layer_shown = {"layer": layer, "height_m": g.height_m, "ideal": g.ideal, "grids": g,
                             "points": pts, "colors": colors}
 
+    def _show_legend(self, layer: str) -> None:
+        from backend.dop_layer import legend_html
+
+        if layer != self._legend_layer:
+            self.layer_legend.content = legend_html(layer, self.layers.cfg)
+            self._legend_layer = layer
+
     # ------------------------------------------------------------ GUI
     def _build_gui(self):
-        from backend.dop_layer import LAYERS, legend_image
+        from backend.dop_layer import LAYERS, legend_html
 
         gui = self.server.gui
         gui.main_panel.minimize()          # the view first: the operator opens the panel when wanted
@@ -351,7 +357,8 @@ class View3D:
                                                step=c.height_step_m, initial_value=c.default_height_m)
             self.layer_ideal = gui.add_checkbox("ignore FOV (ideal)", False)
             self.layer_note = gui.add_markdown("")
-            self.layer_legend = gui.add_image(legend_image(c.default_layer, c), label="legend", format="png")
+            self.layer_legend = gui.add_html(legend_html(c.default_layer, c))
+            self._legend_layer = c.default_layer
             for h in (self.layer_choice, self.layer_height, self.layer_ideal):
                 h.on_update(self._on_layer)
         with gui.add_folder("Gains (in force)", expand_by_default=False):
