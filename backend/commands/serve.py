@@ -190,8 +190,10 @@ def run(args) -> int:
     from backend import workers, deadlines
     deadlines.apply_settings(state)
     workers.start()           # the workers' forkserver, from this (main) thread: it dies with the server
-    if state.session.kind == "sim" and modules_to_compile():
+    import sim as sim_package
+    if state.session.kind == "sim" and sim_package.NUMBA_CACHE is not None and modules_to_compile():
         # a first run: the console answers now and says how far the compile is; Arm waits for the loop
+        # (with no writable cache folder a child's compile would be lost: the loop compiles here, as before)
         print("qball serve: preparing the simulator in the background (first run: compiling the flight loop, "
               "cached after); the console answers now, Arm once it is ready", file=sys.stderr, flush=True)
         state.warmup = Warmup(state.start, lambda: all(v.running.is_set() for v in state.sessions.values())).start()
