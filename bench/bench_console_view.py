@@ -2,7 +2,8 @@
 
     python bench/bench_console_view.py [--seconds 20] [--vehicles 2] [--chromium /usr/bin/chromium]
 
-A station on the embedded simulator at real speed (in this process, as docs/screenshots.py starts it), two
+A station on the embedded simulator at real speed (in this process, as docs/screenshots.py starts it, with the
+loops' deadlines kept as `qball serve` keeps them: backend/deadlines.py), two
 vehicles hovering on a long mission, and a console page in headless Chromium with software WebGL
 (SwiftShader: no GPU) that loads the 3D view.  For each view mode (off, low rate, full), after a settling
 second: every loop's deadline misses over `--seconds`, and the click-to-feedback of a tab switch and of a
@@ -49,7 +50,7 @@ def main(argv=None) -> int:
     from test_e2e_console_day import CLICK_TO_FEEDBACK
 
     with tempfile.TemporaryDirectory(prefix="bench-view-") as tmp:
-        state, url, stop = start_server(Path(tmp), speed=1.0, view=True, vehicles=args.vehicles)
+        state, url, stop = start_server(Path(tmp), speed=1.0, view=True, vehicles=args.vehicles, served=True)
         try:
             state.missions.save("bench_hover", {"name": "bench_hover", "kind": "waypoints", "duration_s": 3600.0,
                                                 "land_at_end": False, "waypoints": [
@@ -89,6 +90,7 @@ def main(argv=None) -> int:
                     med = [sorted(c[i] for c in clicks)[len(clicks) // 2] for i in range(3)]
                     rows.append((mode, misses, state.view.updates - u0, med, len(clicks)))
                 browser.close()
+            print("loops: " + "; ".join(f"{n} {s.priority}" for n, s in state.sessions.items()))
             print(f"{'mode':5} {'late ticks per vehicle':34} {'scene updates':>13} {'tab ms':>7} {'ack ms':>7} "
                   f"{'answer ms':>9} (medians of n clicks)")
             for mode, misses, updates, med, n in rows:

@@ -33,8 +33,11 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_server(data_dir: Path, speed: float = SPEED, view: bool = True, vehicles: int = 1):
-    """The console on the embedded simulator in this process (`vehicles` of configs/server.yaml's): (state, url, stop())."""
+def start_server(data_dir: Path, speed: float = SPEED, view: bool = True, vehicles: int = 1, served: bool = False):
+    """The console on the embedded simulator in this process (`vehicles` of configs/server.yaml's): (state, url, stop()).
+
+    served: keep the loops' deadlines as `qball serve` does (real-time priority where permitted, full collections
+    between ticks: backend/deadlines.py), for a benchmark standing in for the server."""
     import uvicorn
 
     from backend.app import create_app
@@ -52,6 +55,9 @@ def start_server(data_dir: Path, speed: float = SPEED, view: bool = True, vehicl
                              dt=sim.settings.dt_s, record_tail_s=settings.record_tail_s, speed=speed)
     state = build_state(settings, sim=sim, session=session, speed=speed, vehicles=vehicles, seed=1)
     seed_missions(state)
+    if served:
+        from backend import deadlines
+        deadlines.apply_settings(state)
     state.start()
     for s in state.sessions.values():
         if not s.running.wait(120):
