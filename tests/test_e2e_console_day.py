@@ -212,12 +212,18 @@ def test_a_reload_restores_log_charts_and_track_and_other_operators_appear(brows
     page.click("#takeoff")
     expect(page.locator("#fsm")).to_have_attribute("data-state", "hover_at_waypoint", timeout=TIMEOUT_MS)
     wait_for(lambda: page.evaluate("track.length") > 20, timeout=120)
+    # the station's memory samples at its own rate (history_rate_hz, below the live frames'): wait until it
+    # holds more of this flight than the page will be asked to show, so the check below is the restore's
+    remembered = ("api('GET', '/api/telemetry/recent?seconds=300')"
+                  ".then((r) => r.recording.filter((x) => x && x === trackRecording).length)")
+    wait_for(lambda: page.evaluate(remembered) > 30, timeout=120)
     page.reload()
     expect(page.locator("#conn")).to_have_text("telemetry: live", timeout=60000)
     # the log came back from the station, with who did what; the charts and the track from its memory
+    # (the log and the memory are fetched side by side: either may come first)
     expect(page.locator("#messages")).to_contain_text("qb1: take off (long_hover) (pilot)")
     expect(page.locator("#messages")).to_contain_text("qb1: taking off (long_hover)")
-    assert page.evaluate("buf.length") > 20 and page.evaluate("track.length") > 20
+    wait_for(lambda: page.evaluate("buf.length") > 20 and page.evaluate("track.length") > 20, timeout=30)
     assert page.evaluate("buf[buf.length - 1].t - buf[0].t") > 1.0
     expect(page.locator("#control-status")).to_contain_text("control held by pilot again")
     # another operator, in another tab, lands it: the pilot's console says so, naming them
