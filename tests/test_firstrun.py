@@ -85,9 +85,11 @@ def test_serve_answers_while_the_simulator_compiles_then_arms(tmp_path):
         h = _poll(ready, "the loop running after the compile")
         assert h["preparing"] is None and h["loop_running"]
         assert seen == sorted(seen)
-        # the lease may have lapsed during a long compile (nothing kept it alive): take control again
-        lease = httpx.post(base + "/api/control/acquire", json={"operator": "first run"}, headers=auth,
-                           timeout=10).json()["lease"]
+        # the lease may have lapsed during a long compile (nothing kept it alive), or not (a short one): take
+        # control again with it, which renews it when it still holds and gives a new one when it lapsed
+        r = httpx.post(base + "/api/control/acquire", json={"operator": "first run"}, headers=control, timeout=10)
+        assert r.status_code == 200, r.text
+        lease = r.json()["lease"]
         control = {**auth, "X-Control-Lease": lease}
         r = httpx.post(base + "/api/vehicle/arm", json={"mission": "hover"}, headers=control, timeout=30)
         assert r.status_code == 200, r.text
