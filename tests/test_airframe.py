@@ -200,3 +200,25 @@ def test_a_firmware_mixer_must_have_a_row_per_rotor(tmp_path):
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(ConfigError, match=r"field 'log_mixer.rotors.0': 3 coefficients for 4 inputs"):
         load_vehicle(path)
+
+
+def test_a_hexarotor_flies_an_idvd_plan_judged_on_its_own_columns(tmp_path):
+    """The IDVD flight (sim/planning/fly.py) reads each vehicle's own log row: on six rotors every column after
+    the rotor block sits two pwm and two true_v places later than on the Qball, so the Qball's columns would
+    record a wrong header and judge the flight on other signals."""
+    from sim.planning.fly import run_idvd_scenario
+    from sim.planning.problem import load_mission
+    from sim.readers import read_recording
+    sim = load_sim_config(vehicle=CONFIG_DIR / "vehicle" / "hexarotor.yaml")
+    assert sim.vehicle.n_rotors == 6
+    m = run_idvd_scenario("idvd_obstacle", tmp_path, sim=sim, seed=3, figures=False)
+    rec = read_recording(tmp_path / "recording.csv")
+    assert [n for n in rec.names if n.startswith("pwm")] == [f"pwm{i}" for i in range(1, 7)]
+    mission = load_mission("idvd_obstacle")
+    v = m["vehicles"][mission.vehicles[0].name]
+    goal = np.array(mission.vehicles[0].goal.position_m)
+    last = np.array([rec["true_x"][-1], rec["true_y"][-1], rec["true_z"][-1]])
+    # the metric is the recorded truth's distance from the goal (1 mm: the CSV's printed digits)
+    assert v["final_position_error_m"] == pytest.approx(float(np.linalg.norm(last - goal)), abs=1e-3)
+    assert v["final_position_error_m"] < 0.05 and m["tracking_rms_m"] < 0.05     # it flew the plan
+    assert m["min_clearance_m"] >= 0.0

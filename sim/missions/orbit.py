@@ -244,7 +244,7 @@ def orbit_metrics(m: OrbitMission, t: np.ndarray, pos: np.ndarray, t_start: floa
 def fly_orbit(m: OrbitMission, out: Path, seed: int, sim, gains, figures: bool = False) -> dict:
     """Fly the orbit in the simulator (sim/planning/fly.py, without re-planning); recording.csv, metrics.json."""
     from sim.config import apply_overrides
-    from sim.planning.fly import C, HOVER_AFTER_S, fly_plans
+    from sim.planning.fly import HOVER_AFTER_S, fly_plans
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -258,7 +258,7 @@ def fly_orbit(m: OrbitMission, out: Path, seed: int, sim, gains, figures: bool =
     t0 = time.perf_counter()
     vehicles, t_start = fly_plans(result.plans, m.hover_before_s, sim, no_replan, seed, out, meta)
     wall = time.perf_counter() - t0
-    rows = np.vstack(vehicles[0].rows)
+    rows, C = np.vstack(vehicles[0].rows), vehicles[0].col
     t = rows[:, C["t"]]
     pos = rows[:, [C["true_x"], C["true_y"], C["true_z"]]]
     refs = np.vstack(vehicles[0].refs)
@@ -272,14 +272,14 @@ def fly_orbit(m: OrbitMission, out: Path, seed: int, sim, gains, figures: bool =
                "aborted": vehicles[0].aborted, "duration_s": duration, "wall_time_s": wall,
                "realtime_factor": duration / wall if wall > 0 else math.inf}
     if figures:
-        metrics["figures"] = [_ground_track(m, rows, out / "ground_track.png").name]
+        metrics["figures"] = [_ground_track(m, rows, C, out / "ground_track.png").name]
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     return metrics
 
 
-def _ground_track(m: OrbitMission, rows: np.ndarray, path: Path) -> Path:
+def _ground_track(m: OrbitMission, rows: np.ndarray, C, path: Path) -> Path:
+    """C: the column of a log row by name (the vehicle's LOG_ROW layout)."""
     from sim.figures import ground_track
-    from sim.planning.fly import C
 
     a = np.linspace(0, 2 * math.pi, 73)
     circle = np.column_stack([m.center_m[0] + m.radius_m * np.cos(a), m.center_m[1] + m.radius_m * np.sin(a)])

@@ -33,7 +33,7 @@ import numpy as np
 from sim.config import SimConfig, load_sim_config
 from sim.control import memory as M
 from sim.control.gains import GainsConfig, gains_for
-from sim.flight import LOG_COLUMNS, Flight
+from sim.flight import Flight
 from sim.guidance.waypoints import Waypoint
 from sim.guidance import waypoints as W
 from sim.mission import FLY_THROTTLE
@@ -60,9 +60,6 @@ ARRIVAL_RADIUS_M = 0.05
 #: no re-plan in the reference's last this many seconds: too little left to plan (the vehicle is nearly at rest)
 REPLAN_END_GUARD_S = 0.5
 
-C = {n: i for i, n in enumerate(LOG_COLUMNS)}
-
-
 @dataclass
 class VehicleFlight:
     """One vehicle's flight: its simulator, the plan in force, what it was fed and what it logged."""
@@ -78,6 +75,11 @@ class VehicleFlight:
     last_replan_s: float = -math.inf
     aborted: str | None = None
     writer: RecordingWriter | None = None
+
+    @property
+    def col(self):
+        """The column of a log row by name (this vehicle's own row, its rotors' included: sim.flight.LOG_ROW)."""
+        return self.flight.log_layout
 
     @property
     def arrival_s(self) -> float:
@@ -163,7 +165,7 @@ def fly_plans(plans: list[Plan], hover_before_s: float, sim: SimConfig, gains: G
         v = VehicleFlight(p.problem.name, f, p, p)
         if out is not None:
             name = "recording.csv" if i == 0 else f"recording_{v.name}.csv"
-            v.writer = RecordingWriter(out / name, LOG_COLUMNS, dict(meta or {}, vehicle_name=v.name, seed=seed + i))
+            v.writer = RecordingWriter(out / name, f.columns, dict(meta or {}, vehicle_name=v.name, seed=seed + i))
         vehicles.append(v)
     try:
         t_start = _fly_all(vehicles, hover_before_s, gains)
@@ -262,6 +264,7 @@ def vehicle_metrics(v: VehicleFlight) -> dict:
     |roll|, |pitch| from the start of the manoeuvre on; replans: re-plans flown.
     """
     rows, refs, tau = _stack(v)
+    C = v.col
     pb = v.first_plan.problem
     true = rows[:, [C["true_x"], C["true_y"], C["true_z"]]]
     t_f = v.arrival_s
@@ -310,7 +313,7 @@ def vehicle_metrics(v: VehicleFlight) -> dict:
 def _separation(vehicles: list[VehicleFlight]) -> float | None:
     if len(vehicles) < 2:
         return None
-    pos = [np.vstack(v.rows)[:, [C["true_x"], C["true_y"], C["true_z"]]] for v in vehicles]
+    pos = [np.vstack(v.rows)[:, [v.col["true_x"], v.col["true_y"], v.col["true_z"]]] for v in vehicles]
     n = min(len(p) for p in pos)
     return float(min(np.linalg.norm(a[:n] - b[:n], axis=1).min()
                      for i, a in enumerate(pos) for b in pos[i + 1:]))
@@ -370,7 +373,7 @@ def run_idvd_scenario(path: str | Path, out: str | Path, seed: int = 0, sim: Sim
     vehicles, t_start = fly_plans(result.plans, mission.hover_before_s, sim, gains, seed, out, meta)
     wall = time.perf_counter() - t0
     metrics = flight_metrics(result, vehicles, t_start, gains.trajectory.follower)
-    duration = len(vehicles[0].rows) and float(np.vstack(vehicles[0].rows)[-1, C["t"]])
+    duration = len(vehicles[0].rows) and float(np.vstack(vehicles[0].rows)[-1, vehicles[0].col["t"]])
     metrics.update(seed=seed, controller=gains.controller, duration_s=duration, wall_time_s=wall,
                    realtime_factor=duration * len(vehicles) / wall if wall > 0 else math.inf,
                    recordings={v.name: ("recording.csv" if i == 0 else f"recording_{v.name}.csv")
@@ -395,7 +398,7 @@ def flown_figures(result: PlanResult, vehicles: list[VehicleFlight], t_start: fl
     data = []
     for v in vehicles:
         rows, refs, tau = _stack(v)
-        t = rows[:, C["t"]] - t_start
+        t = rows[:, v.col["t"]] - t_start
         data.append((v, rows, refs, t))
     files = []
 
@@ -409,6 +412,7 @@ def flown_figures(result: PlanResult, vehicles: list[VehicleFlight], t_start: fl
     fig, ax = plt.subplots(figsize=(7, 5))
     _draw_obstacles(ax, result)
     for i, (v, rows, refs, t) in enumerate(data):
+        C = v.col
         c = _COLORS[i % len(_COLORS)]
         pl = v.first_plan.reference.position
         ax.plot(pl[:, 0], pl[:, 1], "--", color=c, lw=1.2, label=f"{v.name} planned")
@@ -428,6 +432,7 @@ def flown_figures(result: PlanResult, vehicles: list[VehicleFlight], t_start: fl
     # position vs time, planned vs flown, and the tracking error
     fig, axs = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
     for i, (v, rows, refs, t) in enumerate(data):
+        C = v.col
         c = _COLORS[i % len(_COLORS)]
         for k, ax in enumerate(axs[:3]):
             ax.plot(t, refs[:, k], "k--", lw=1, label="reference" if i == 0 else None)
@@ -444,6 +449,7 @@ def flown_figures(result: PlanResult, vehicles: list[VehicleFlight], t_start: fl
     # height: reference, sonar, true
     fig, ax = plt.subplots(figsize=(9, 4))
     for i, (v, rows, refs, t) in enumerate(data):
+        C = v.col
         c = _COLORS[i % len(_COLORS)]
         ax.plot(t, rows[:, C["cmd_z_sigmoid"]], "k--", lw=1, label="height command" if i == 0 else None)
         ax.plot(t, rows[:, C["sonar"]], color=c, lw=0.6, alpha=0.5, label=f"{v.name} sonar")
@@ -457,6 +463,7 @@ def flown_figures(result: PlanResult, vehicles: list[VehicleFlight], t_start: fl
     # attitude commanded vs actual (and the planned flatness attitude)
     fig, axs = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for i, (v, rows, refs, t) in enumerate(data):
+        C = v.col
         c = _COLORS[i % len(_COLORS)]
         pl = v.first_plan.reference
         for k, (ax, name) in enumerate(zip(axs, ("roll", "pitch"))):
@@ -489,6 +496,7 @@ def flown_figures(result: PlanResult, vehicles: list[VehicleFlight], t_start: fl
                 ax.plot_surface(row[1] + row[4] * np.cos(u) * np.sin(w), row[2] + row[4] * np.sin(u) * np.sin(w),
                                 row[3] + row[4] * np.cos(w), color="0.5", alpha=0.4)
     for i, (v, rows, refs, t) in enumerate(data):
+        C = v.col
         c = _COLORS[i % len(_COLORS)]
         pl = v.first_plan.reference.position
         ax.plot(pl[:, 0], pl[:, 1], pl[:, 2], "--", color=c, lw=1)
