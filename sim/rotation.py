@@ -120,3 +120,10 @@ def wrap_angle(a):
     if -math.pi < a <= math.pi:
         return a
     return math.atan2(math.sin(a), math.cos(a))
+
+
+@njit(cache=True, error_model="numpy")
+def cross(a, b):
+    """a x b of two 3-vectors (what `np.cross` computes, term for term, without compiling its shape checks and
+    their error messages: about a sixth of the flight loop's first-run compile)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])

@@ -30,7 +30,7 @@ from numba import njit
 from sim import sensors as S
 from sim.control import gains as G
 from sim.control import memory as M
-from sim.rotation import euler_from_rotmat, rotmat_from_euler
+from sim.rotation import cross, euler_from_rotmat, rotmat_from_euler
 
 
 @njit(cache=True, error_model="numpy")
@@ -65,9 +65,9 @@ def desired_attitude(fx, fy, fz, psi_d):
     n = math.sqrt(fx * fx + fy * fy + fz * fz)
     b3 = np.array([fx / n, fy / n, fz / n])
     h2 = np.array([-math.sin(psi_d), math.cos(psi_d), 0.0])
-    b1 = np.cross(h2, b3)
+    b1 = cross(h2, b3)
     b1 /= math.sqrt(b1[0] ** 2 + b1[1] ** 2 + b1[2] ** 2)
-    b2 = np.cross(b3, b1)
+    b2 = cross(b3, b1)
     Rd = np.empty((3, 3))
     for i in range(3):
         Rd[i, 0] = b1[i]
@@ -79,8 +79,12 @@ def desired_attitude(fx, fy, fz, psi_d):
 @njit(cache=True, error_model="numpy")
 def attitude_error(R, Rd):
     """e_R = 1/2 vee(R_d^T R - R^T R_d) (rad, body frame)."""
-    E = Rd.T @ R - R.T @ Rd
-    return np.array([0.5 * E[2, 1], 0.5 * E[0, 2], 0.5 * E[1, 0]])
+    e = np.zeros(3)
+    for k in range(3):      # the three entries of the skew matrix R_d^T R - R^T R_d that vee reads
+        e[0] += Rd[k, 2] * R[k, 1] - R[k, 2] * Rd[k, 1]
+        e[1] += Rd[k, 0] * R[k, 2] - R[k, 0] * Rd[k, 2]
+        e[2] += Rd[k, 1] * R[k, 0] - R[k, 1] * Rd[k, 0]
+    return 0.5 * e
 
 
 @njit(cache=True, error_model="numpy")
@@ -115,7 +119,7 @@ def so3_control(pos, vel, pos_d, vel_d, acc_d, psi_d, phi, theta, psi, rates, gr
     eR = attitude_error(R, Rd)
     J = np.array([g[G.G_VEH_JXX], g[G.G_VEH_JYY], g[G.G_VEH_JZZ]])
     JW = J * rates
-    gyro = np.cross(rates, JW)   # W x J W cancels the rigid body's own coupling
+    gyro = cross(rates, JW)   # W x J W cancels the rigid body's own coupling
     Mb = np.empty(3)
     for i in range(3):
         Mb[i] = -g[G.G_SO3_KR + i] * eR[i] - g[G.G_SO3_KW + i] * rates[i] + gyro[i]
