@@ -39,9 +39,8 @@ import numpy as np
 from sim.guidance.waypoints import Waypoint
 from sim.rotation import quat_from_euler, quat_from_rotmat
 
-CAGE_RADIUS_M = 0.3
-ROTOR_RADIUS_M = 0.1
-ARM_M = 0.2
+ROTOR_DISC_FILL = 0.45    # a rotor's disc: this fraction of the distance to the nearest other hub
+ROTOR_DISC_LIFT_M = 0.02  # drawn this far above its hub, clear of the cage's equator
 PLOT_POINTS = 500       # the last 10 s of the 50 Hz history
 VIEW_MODES = ("low", "full")     # the console's third mode, "off", does not load the view at all
 IDLE_POLL_S = 0.25      # with no browser connected: how often the view looks again
@@ -50,6 +49,15 @@ TRAIL_COLORS = ((20, 160, 160), (200, 60, 200), (40, 140, 40), (200, 120, 0))
 READ_ONLY = "read-only here: change gains and guidance in the console (token and control lease)"
 MEASURED_POSE = ("mocap_x", "mocap_y", "mocap_z", "mocap_roll", "mocap_pitch", "mocap_yaw")
 TRUE_POSE = ("true_x", "true_y", "true_z", "true_roll", "true_pitch", "true_yaw")
+
+
+def rotor_discs(hubs: np.ndarray) -> tuple[float, np.ndarray]:
+    """The drawn rotors of a vehicle whose hubs (N, 3) are in B (x forward): the discs' radius (m, apart from
+    each other) and which rotors are at the front (the farthest forward, drawn red)."""
+    gaps = np.linalg.norm(hubs[:, None, :2] - hubs[None, :, :2], axis=-1)
+    radius = ROTOR_DISC_FILL * float(gaps[~np.eye(len(hubs), dtype=bool)].min())
+    front = hubs[:, 0] >= hubs[:, 0].max() - 0.1 * radius
+    return radius, front
 
 
 def pose_of(snap: dict, names=MEASURED_POSE):
@@ -158,18 +166,24 @@ class View3D:
         sc.add_box("/lab/flyable_zone", color=(40, 170, 80), wireframe=True,
                    dimensions=(z.x_m[1] - z.x_m[0], z.y_m[1] - z.y_m[0], z.height_m[1] - z.height_m[0]),
                    position=((z.x_m[0] + z.x_m[1]) / 2, (z.y_m[0] + z.y_m[1]) / 2, (z.height_m[0] + z.height_m[1]) / 2))
-        # each vehicle: a frame carrying the cage and four rotors (1 rear, 2 front, 3 left, 4 right), named
-        self.vehicles = {}
+        # each vehicle: a frame carrying its cage and its rotors, as its vehicle file places them (the front
+        # ones red), named rotor1..N in the file's order
+        self.vehicles, self.rotors = {}, {}
         for k, name in enumerate(self.state.sessions):
             node = f"/vehicles/{name}"
+            vehicle = self.state.sims[name].vehicle
             self.vehicles[name] = sc.add_frame(node, axes_length=0.25, axes_radius=0.01)
-            sc.add_icosphere(f"{node}/cage", radius=CAGE_RADIUS_M, color=VEHICLE_COLORS[k % len(VEHICLE_COLORS)],
+            sc.add_icosphere(f"{node}/cage", radius=vehicle.radius_m, color=VEHICLE_COLORS[k % len(VEHICLE_COLORS)],
                              wireframe=True, subdivisions=2)
-            for i, (x, y) in enumerate(((-ARM_M, 0), (ARM_M, 0), (0, ARM_M), (0, -ARM_M)), start=1):
-                sc.add_cylinder(f"{node}/rotor{i}", radius=ROTOR_RADIUS_M, height=0.01,
-                                color=(220, 60, 60) if i == 2 else (60, 60, 60), position=(x, y, 0.02))
+            hubs = np.array([r.position_m for r in vehicle.rotors], float)
+            radius, front = rotor_discs(hubs)
+            self.rotors[name] = [
+                sc.add_cylinder(f"{node}/rotor{i}", radius=radius, height=0.01,
+                                color=(220, 60, 60) if is_front else (60, 60, 60),
+                                position=(float(x), float(y), float(z) + ROTOR_DISC_LIFT_M))
+                for i, ((x, y, z), is_front) in enumerate(zip(hubs, front), start=1)]
             if len(self.state.sessions) > 1:
-                sc.add_label(f"{node}/label", name, position=(0.0, 0.0, CAGE_RADIUS_M + 0.1))
+                sc.add_label(f"{node}/label", name, position=(0.0, 0.0, vehicle.radius_m + 0.1))
         self._cameras()
 
     def _cameras(self):

@@ -115,3 +115,32 @@ def test_two_vehicles_each_drawn_with_its_own_plan(tmp_path):
         v.server.stop()
         v.layers.close()
         state.stop()
+
+
+def test_each_vehicle_is_drawn_with_the_rotors_of_its_own_file(tmp_path):
+    """The view draws the rotors where each vehicle file puts them: the Qball's four on 0.2 m arms (discs 0.45 x
+    the 0.283 m between neighbouring hubs = 0.127 m, rotor 2 at the front), a hexarotor's six on a 0.25 m circle
+    (neighbours 0.25 m apart: 0.1125 m; R1 and R6 at the front)."""
+    from backend.settings import VehicleSlot, load_settings
+    from backend.state import build_state
+    from backend.view3d import View3D
+    from sim.config import CONFIG_DIR
+
+    base = load_settings()
+    slots = [base.vehicles[0], VehicleSlot(name="hex", start_position_m=(0.0, -1.0, 0.0),
+                                           vehicle_file=CONFIG_DIR / "vehicle" / "hexarotor.yaml")]
+    settings = base.model_copy(update={"data_dir": tmp_path, "operator_token": "x" * 12, "vehicles": slots})
+    state = build_state(settings, vehicles=2)
+    v = View3D(state, port=_free_port())
+    try:
+        qb, hexa = v.rotors[slots[0].name], v.rotors["hex"]
+        assert len(qb) == 4 and len(hexa) == 6
+        assert [tuple(np.round(h.position[:2], 6)) for h in qb] == [(-0.2, 0.0), (0.2, 0.0), (0.0, 0.2), (0.0, -0.2)]
+        assert qb[0].radius == pytest.approx(0.45 * 0.2 * np.sqrt(2)) and hexa[0].radius == pytest.approx(0.1125, rel=1e-5)   # the file: 0.216506 for 0.25 cos 30
+        red = (220, 60, 60)
+        assert [tuple(h.color) == red for h in qb] == [False, True, False, False]
+        assert [tuple(h.color) == red for h in hexa] == [True, False, False, False, False, True]
+    finally:
+        v.server.stop()
+        v.layers.close()
+        state.stop()
