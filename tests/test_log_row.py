@@ -85,3 +85,11 @@ def test_the_links_rotor_fields_follow_the_vehicles_log_row():
     check_vehicle(six, _sim("hexarotor"))                 # a hexarotor's link carries its six motors
     with pytest.raises(ConfigError, match="no rotor 5"):
         check_vehicle(six, _sim("qball_x4"))
+    with pytest.raises(ConfigError, match=r"missing pwm5, pwm6: the station records the motor command of each "
+                                          r"of the vehicle's 6 rotors"):
+        check_vehicle(load_link_config(), _sim("hexarotor"))   # the Qball's four-motor link for six rotors
+    d = load_link_config().model_dump()
+    d["qball_to_host"]["message_bytes"] = None
+    d["qball_to_host"]["fields"] = [f for f in d["qball_to_host"]["fields"] if f["name"] != "pwm3"]
+    with pytest.raises(ConfigError, match="missing pwm3"):
+        check_vehicle(LinkConfig.model_validate(d), _sim("qball_x4"))

@@ -46,7 +46,8 @@ BYTES_PER_VALUE = 8   # float64, QuaRC's "double"
 # The contract of this design (backend/link/vehicle.py): the ground station runs the waypoint
 # state machine, so it must send commands and throttle, and receive what the machine reads.
 STATION_TX_REQUIRED = ("throttle_stick", "cmd_x", "cmd_y", "cmd_z", "cmd_yaw")
-STATION_RX_REQUIRED = ("pwm1", "pwm2", "pwm3", "pwm4", "mocap_x", "mocap_y", "mocap_yaw", "sonar")
+# ... and every rotor's motor command, pwm1..pwmN of the vehicle it flies (check_vehicle: N from its file)
+STATION_RX_REQUIRED = ("mocap_x", "mocap_y", "mocap_yaw", "sonar")
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 GAINS_VERSION = "gains_version"
 
@@ -319,6 +320,11 @@ def check_vehicle(cfg: LinkConfig, sim: SimConfig, source: str | Path = "<link c
     # a field named like a log row's rotor column (pwmK, true_vK: sim.flight.LOG_ROW) must be one of this vehicle's
     row = set(log_columns(n_rotors))
     rotor_field = re.compile(rf"(?:{'|'.join(LOG_ROW.rotor_slots())})(\d+)")
+    motors = [f"pwm{k}" for k in range(1, n_rotors + 1)]
+    missing = [n for n in motors if n not in cfg.qball_to_host.names]
+    if missing:
+        problems.append(f"field 'qball_to_host': missing {', '.join(missing)}: the station records the motor "
+                        f"command of each of the vehicle's {n_rotors} rotors")
     for direction in ("host_to_qball", "qball_to_host"):
         layout: MessageLayout = getattr(cfg, direction)
         for f in layout.fields:
