@@ -42,6 +42,14 @@ def register(sub) -> None:
     p.add_argument("--natnet-out", metavar="HOST:PORT", default=None,
                    help="play the lab's Optitrack: serve the vehicle's pose as NatNet frames (Motive's command port "
                         "on HOST:PORT, 0: any free port); the vehicle then flies on the pose the station sends back")
+    p.add_argument("--natnet-join", metavar="HOST:PORT", default=None,
+                   help="another vehicle in the same lab: stream this vehicle's rigid body through the Optitrack "
+                        "of the emulator that serves --natnet-out on HOST:PORT (this machine), as one Motive "
+                        "streams every body of the lab")
+    p.add_argument("--natnet-body-id", type=int, default=None, metavar="ID",
+                   help="this vehicle's rigid-body streaming id (default: the config's emulator.rigid_body_id)")
+    p.add_argument("--natnet-body-name", default=None, metavar="NAME",
+                   help="its name in the model list (default: the config's, with the id when not the config's)")
     p.add_argument("--natnet-config", type=Path, default=None,
                    help="the lab's NatNet/frame config (default configs/natnet/default.yaml)")
     p.add_argument("--natnet-multicast", action="store_true", default=None,
@@ -74,15 +82,25 @@ def run(args) -> int:
     if not (zone.x_m[0] <= x <= zone.x_m[1] and zone.y_m[0] <= y <= zone.y_m[1]):
         raise UserError(f"--start {x:g} {y:g}: outside the flyable zone x {list(zone.x_m)}, y {list(zone.y_m)} m")
     mocap_out = None
-    if args.natnet_out is not None:
-        from backend.emulator.natnet_out import natnet_out
+    join = getattr(args, "natnet_join", None)
+    if args.natnet_out is not None and join is not None:
+        raise UserError("--natnet-out and --natnet-join: serve the lab's Optitrack, or join another emulator's, "
+                        "not both")
+    body_id, body_name = getattr(args, "natnet_body_id", None), getattr(args, "natnet_body_name", None)
+    if body_id is not None and body_id < 0:
+        raise UserError(f"--natnet-body-id must be >= 0 (got {body_id})")
+    if args.natnet_out is None and join is None and (body_id is not None or body_name):
+        raise UserError("--natnet-body-id/--natnet-body-name name the rigid body of --natnet-out or --natnet-join")
+    if args.natnet_out is not None or join is not None:
+        from backend.emulator.natnet_out import natnet_out, rigid_body
         from backend.natnet.config import load_natnet_config
         from sim.flight import log_columns
+        cfg = load_natnet_config(args.natnet_config)
         try:
             # the onboard model's row: the vehicle file's (its rotors shift the truth columns NatNet streams)
-            mocap_out = natnet_out(args.natnet_out, load_natnet_config(args.natnet_config), sim,
-                                   log_columns(sim.vehicle.n_rotors),
-                                   args.seed, args.rate_factor, args.natnet_multicast)
+            mocap_out = natnet_out(join or args.natnet_out, cfg, sim, log_columns(sim.vehicle.n_rotors),
+                                   args.seed, args.rate_factor, args.natnet_multicast,
+                                   rigid_body(cfg, body_id, body_name), join is not None)
         except (ValueError, OSError) as e:
             raise UserError(str(e)) from None
     try:

@@ -18,7 +18,7 @@ import numpy as np
 
 from backend.natnet import protocol as P
 from backend.natnet.config import FrameConversion, parse_address
-from backend.natnet.server import NatNetServer
+from backend.natnet.server import NatNetJoin, NatNetServer
 from sim.config import MocapConfig
 
 POSE_COLUMNS = ("true_x", "true_y", "true_z", "true_roll", "true_pitch", "true_yaw")
@@ -71,10 +71,29 @@ class MocapOut:
         self.server.close()
 
 
+def rigid_body(natnet_cfg, body_id: int | None = None, name: str | None = None) -> P.RigidBodyDescription:
+    """The emulated vehicle's rigid body: the config's (emulator.rigid_body_name, rigid_body_id), or id `body_id`
+    named `name` (default: the config's name with the id, e.g. Qball2)."""
+    em = natnet_cfg.emulator
+    body_id = em.rigid_body_id if body_id is None else int(body_id)
+    if name is None:
+        name = em.rigid_body_name if body_id == em.rigid_body_id else f"{em.rigid_body_name}{body_id}"
+    return P.RigidBodyDescription(name, body_id)
+
+
 def natnet_out(host_port: str, natnet_cfg, sim, columns, seed: int, rate_factor: float,
-               multicast: bool | None = None) -> MocapOut:
-    """The tracker of `--natnet-out HOST:PORT` (port 0: any free port), its server started."""
-    host, port = parse_address(host_port, None, "--natnet-out")
-    server = NatNetServer(host, port, natnet_cfg, multicast).start()
+               multicast: bool | None = None, body: P.RigidBodyDescription | None = None,
+               join: bool = False) -> MocapOut:
+    """The tracker of `--natnet-out HOST:PORT` (port 0: any free port), its server started; with `join`, of
+    `--natnet-join HOST:PORT`: the body streamed through the server another emulator runs there."""
+    what = "--natnet-join" if join else "--natnet-out"
+    host, port = parse_address(host_port, None, what)
+    body = body or rigid_body(natnet_cfg)
+    if join:
+        if not port:
+            raise ValueError(f"{what} {host_port}: name the port of the emulator whose Optitrack to join")
+        server = NatNetJoin(host, port, natnet_cfg, body)
+    else:
+        server = NatNetServer(host, port, natnet_cfg, multicast, body).start()
     return MocapOut(server, FrameConversion(natnet_cfg.frame), sim.sensors.mocap, columns, sim.settings.dt_s,
                     noise=sim.sensors.noise, seed=seed, rate_factor=rate_factor)
