@@ -2,8 +2,9 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from sim.config import CONFIG_DIR, _Strict, load
 
@@ -45,13 +46,41 @@ class ConsoleMemory(_Strict):
     events_kept: int = Field(1000, ge=10, le=100_000, description="messages kept (every vehicle's)")
 
 
+class VehicleLink(_Strict):
+    """A real vehicle's QuaRC link (`qball serve --vehicle-kind qball`); the i-th `--link` (with `--link-role`,
+    `--link-peer`, `--link-layout`) fills or replaces the i-th vehicle's."""
+    uri: str = Field(description="QuaRC URI, e.g. tcpip://localhost:18005 (--link)")
+    role: Literal["server", "client"] = Field("server", description="server: listen for the vehicle (the thesis' "
+                                              "host model); client: connect to it (--link-role)")
+    peer: str | None = Field(None, description="the vehicle's address, the only client a server link accepts; "
+                                               "needed when it listens beyond loopback (--link-peer)")
+    layout: Path | None = Field(None, description="link layout YAML (default configs/link/; --link-layout)")
+
+    @field_validator("uri")
+    @classmethod
+    def _uri(cls, v):
+        from backend.link.uri import parse_uri
+        parse_uri(v, allow_port_zero=True)       # UriError is a ValueError: the field's message
+        return v
+
+    def endpoint(self) -> tuple[str, str, int]:
+        """What two vehicles may not share: a server's port (any address), a client's host and port."""
+        from backend.link.uri import parse_uri
+        u = parse_uri(self.uri, allow_port_zero=True)
+        return (self.role, "" if self.role == "server" else u.host, u.port)
+
+
 class VehicleSlot(_Strict):
-    """One simulated vehicle of the station (`qball serve --vehicles N` starts the first N)."""
+    """One vehicle of the station (`qball serve --vehicles N` starts the first N): simulated, or with
+    `--vehicle-kind qball` the real one at the end of its `link`, tracked as its `natnet_body`."""
     name: str = Field(pattern=r"^[A-Za-z][A-Za-z0-9_-]{0,31}$",
                       description="the name the routes take (?vehicle=NAME) and its recordings carry")
     start_position_m: tuple[float, float, float] = Field((0.0, 0.0, 0.0),
                                                          description="where it stands before its first flight, W")
     vehicle_file: Path | None = Field(None, description="its vehicle file (default: the station's, --vehicle)")
+    link: VehicleLink | None = Field(None, description="the real vehicle's QuaRC link (--link ...)")
+    natnet_body: int | str | None = Field(None, description="its rigid body in Motive, streaming id or name "
+                                          "(--natnet-body; default: the NatNet config's rigid_body, first vehicle only)")
 
 
 class Interlocks(_Strict):
@@ -108,7 +137,28 @@ class ServerSettings(_Strict):
         dup = sorted({n for n in names if names.count(n) > 1})
         if dup:
             raise ValueError(f"vehicles: the name {dup[0]} is used twice")
+        check_vehicle_links(self.vehicles)
         return self
+
+
+def check_vehicle_links(slots: list[VehicleSlot]) -> None:
+    """Two vehicles on the same link (a server port, or a client's host and port) or the same rigid body would
+    fly one vehicle's commands on the other: ValueError naming both, the field and its flag."""
+    seen_link, seen_body = {}, {}
+    for s in slots:
+        if s.link is not None:
+            key = s.link.endpoint()
+            if key[2] and key in seen_link:
+                raise ValueError(f"vehicles: {seen_link[key]} and {s.name} are both on link "
+                                 f"{'port ' + str(key[2]) if key[0] == 'server' else s.link.uri} "
+                                 f"(vehicles[].link.uri, --link): give each vehicle its own")
+            seen_link[key] = s.name
+        if s.natnet_body is not None:
+            body = str(s.natnet_body)
+            if body in seen_body:
+                raise ValueError(f"vehicles: {seen_body[body]} and {s.name} are both rigid body {body} "
+                                 f"(vehicles[].natnet_body, --natnet-body): give each vehicle its own")
+            seen_body[body] = s.name
 
 
 def load_settings(path: str | Path | None = None) -> ServerSettings:

@@ -108,12 +108,20 @@ class VehicleScope:
         setattr(self._state, key, value)
 
 
+def slot_configs(slot, sim: SimConfig, gains: GainsConfig) -> tuple[SimConfig, GainsConfig]:
+    """A vehicle slot's simulator config and gains: its vehicle file's, else the station's."""
+    v_sim = load_sim_config(vehicle=slot.vehicle_file) if slot.vehicle_file else sim
+    return v_sim, (gains if v_sim is sim else gains_for(v_sim.vehicle))
+
+
 def build_state(settings: ServerSettings, sim: SimConfig | None = None, gains: GainsConfig | None = None,
                 session: VehicleSession | None = None, seed: int = 0, speed: float = 1.0,
-                vehicles: int = 1, realtime: bool = True) -> ServerState:
+                vehicles: int = 1, realtime: bool = True,
+                sessions: list[tuple[VehicleSession, SimConfig]] | None = None) -> ServerState:
     """Everything but the threads: call `state.start()` to run the loops.
 
-    vehicles: how many of settings.vehicles fly (simulated; `session`, when given, is the first)."""
+    vehicles: how many of settings.vehicles fly; the first are `sessions` (each with its simulator config:
+    the real vehicles, `qball serve --vehicle-kind qball`), or `session` (with `sim`), the rest simulated."""
     sim = sim or load_sim_config()
     gains = gains or gains_for(sim.vehicle)
     fsm = load_fsm_config()
@@ -122,13 +130,15 @@ def build_state(settings: ServerSettings, sim: SimConfig | None = None, gains: G
     if not 1 <= vehicles <= len(settings.vehicles):
         raise ValueError(f"vehicles: {vehicles} asked, the server settings name {len(settings.vehicles)} "
                          f"({', '.join(v.name for v in settings.vehicles)}); add entries under `vehicles:`")
+    given = list(sessions or ([(session, sim)] if session is not None else []))
+    if len(given) > vehicles:
+        raise ValueError(f"vehicles: {vehicles} asked, {len(given)} sessions given")
     sessions, sims = {}, {}
     for i, slot in enumerate(settings.vehicles[:vehicles]):
-        if i == 0 and session is not None:
-            s, v_sim = session, sim
+        if i < len(given):
+            s, v_sim = given[i]
         else:
-            v_sim = load_sim_config(vehicle=slot.vehicle_file) if slot.vehicle_file else sim
-            v_gains = gains if v_sim is sim else gains_for(v_sim.vehicle)
+            v_sim, v_gains = slot_configs(slot, sim, gains)
             s = VehicleSession(sim_vehicle_factory(v_sim, fsm, seed + i), v_gains, rec_dir, dt=v_sim.settings.dt_s,
                                record_tail_s=settings.record_tail_s, speed=speed, realtime=realtime,
                                home_position=slot.start_position_m)

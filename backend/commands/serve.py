@@ -28,28 +28,34 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the simulator's noise")
     p.add_argument("--speed", type=float, default=1.0,
                    help="simulated seconds per wall second (training and tests; the real Qball is always 1)")
-    p.add_argument("--vehicles", type=int, default=1, metavar="N",
-                   help="fly N simulated vehicles (the first N of `vehicles:` in the server settings: names, "
-                        "start positions, vehicle files); the console chooses among them and shows their separation")
+    p.add_argument("--vehicles", type=int, default=None, metavar="N",
+                   help="fly N vehicles, the first N of `vehicles:` in the server settings (names, start positions, "
+                        "vehicle files, links, rigid bodies): simulated, or with --vehicle-kind qball real ones, one "
+                        "--link each (default: one, or as many as --link is given); the console chooses among them "
+                        "and shows their separation")
     p.add_argument("--vehicle-kind", choices=VEHICLE_KINDS, default=None,
-                   help="sim (default): the embedded simulator; qball: the real vehicle (or `qball emulate`) over "
-                        "--link")
-    p.add_argument("--link", default=None,
+                   help="sim (default): the embedded simulator; qball: the real vehicles (or `qball emulate`) over "
+                        "their links")
+    p.add_argument("--link", action="append", default=None, metavar="URI",
                    help="QuaRC URI, e.g. tcpip://localhost:18005 (loopback only: `qball emulate` on this machine); "
-                        "the Qball over Wi-Fi: tcpip://0.0.0.0:18005 --link-peer ITS_ADDRESS")
-    p.add_argument("--link-role", choices=["server", "client"], default="server",
-                   help="server: listen for the vehicle (the thesis' host model); client: connect to it")
-    p.add_argument("--link-layout", type=Path, default=None, help="link layout YAML (default configs/link/)")
-    p.add_argument("--link-peer", default=None, metavar="ADDRESS",
+                        "the Qball over Wi-Fi: tcpip://0.0.0.0:18005 --link-peer ITS_ADDRESS.  Once per vehicle: "
+                        "the i-th --link is the i-th vehicle's (default: each vehicle's `link:` in the settings)")
+    p.add_argument("--link-role", choices=["server", "client"], default=None,
+                   help="server (default): listen for the vehicle (the thesis' host model); client: connect to it "
+                        "(every --link)")
+    p.add_argument("--link-layout", type=Path, default=None, help="link layout YAML (default configs/link/; "
+                                                                  "every --link)")
+    p.add_argument("--link-peer", action="append", default=None, metavar="ADDRESS",
                    help="the vehicle's address: the only client the link server accepts (needed when the link "
-                        "listens beyond loopback, e.g. tcpip://0.0.0.0:18005)")
+                        "listens beyond loopback, e.g. tcpip://0.0.0.0:18005); once per --link, or once for all")
     p.add_argument("--natnet", metavar="HOST[:PORT]", default=None,
-                   help="the lab's Optitrack: Motive's NatNet command port (default port 1510); the station sends "
-                        "its pose up the link (with --vehicle-kind qball)")
+                   help="the lab's Optitrack: Motive's NatNet command port (default port 1510), one stream for "
+                        "every vehicle; the station sends each vehicle its pose up its link (--vehicle-kind qball)")
     p.add_argument("--natnet-config", type=Path, default=None,
                    help="the lab's NatNet/frame config (default configs/natnet/default.yaml)")
-    p.add_argument("--natnet-body", default=None, metavar="NAME|ID",
-                   help="the vehicle's rigid body in Motive, by streaming id or name (default: the config's)")
+    p.add_argument("--natnet-body", action="append", default=None, metavar="NAME|ID",
+                   help="the vehicle's rigid body in Motive, by streaming id or name, once per vehicle (default: "
+                        "each vehicle's natnet_body in the settings; the first's: the config's rigid_body)")
     p.add_argument("--natnet-multicast", action="store_true", default=None,
                    help="receive frames on the multicast group (default: the config's stream.multicast)")
     p.set_defaults(func=run)
@@ -91,68 +97,139 @@ def build(args):
         settings = validate(ServerSettings, {**settings.model_dump(), **over}, "command line")
     kind = vehicle_kind(args)
     sim, gains = load_sim(args)
-    session = None
     if getattr(args, "natnet", None) and kind != "qball":
         raise UserError("--natnet is the lab's Optitrack for a real vehicle: use it with --vehicle-kind qball "
                         "--link ...")
-    if kind == "qball":
-        if not args.link:
-            raise UserError("--vehicle-kind qball needs --link tcpip://HOST:PORT")
-        session = _link_session(args, settings, sim, gains)
     if not 0 < args.speed <= 100:
         raise UserError(f"--speed must be in (0, 100] (got {args.speed})")
-    n = getattr(args, "vehicles", 1)
+    links = _listed(getattr(args, "link", None))
+    n = getattr(args, "vehicles", None) or max(1, len(links))
     if not 1 <= n <= len(settings.vehicles):
         raise UserError(f"--vehicles {n}: the server settings name {len(settings.vehicles)} vehicles "
                         f"({', '.join(v.name for v in settings.vehicles)}); list more under `vehicles:` (--settings)")
-    if session is not None and n > 1:
-        raise UserError("--vehicles N flies simulated vehicles; with --vehicle-kind qball the station flies one link")
-    state = build_state(settings, sim=sim, gains=gains, session=session, seed=args.seed, speed=args.speed,
+    given = []
+    if kind == "qball":
+        settings = vehicle_links(args, settings, n)
+        given = _link_sessions(args, settings, n, sim, gains)
+    elif links:
+        raise UserError("--link is a real vehicle's: use it with --vehicle-kind qball")
+    state = build_state(settings, sim=sim, gains=gains, sessions=given, seed=args.seed, speed=args.speed,
                         vehicles=n)
     seed_missions(state)
     return state, create_app(state)
 
 
-def _link_session(args, settings, sim, gains):
+def _listed(value) -> list:
+    """A repeatable flag's values (a Namespace built in code may give one value, not a list)."""
+    return [] if value is None else [value] if isinstance(value, str) else list(value)
+
+
+def vehicle_links(args, settings, n: int):
+    """The settings with the first n vehicles' links and rigid bodies as the command line gives them: the i-th
+    --link (with --link-role, --link-layout, the i-th or the only --link-peer) replaces the i-th vehicle's
+    `link:`, the i-th --natnet-body its `natnet_body`.  UserError naming the flag on a count that does not
+    fit, a vehicle without a link, two vehicles on one link or one rigid body."""
+    from backend.link.uri import UriError, parse_uri
+    from backend.settings import ServerSettings, VehicleLink
+    from sim.config import ConfigError, validate
+
+    links, peers = _listed(getattr(args, "link", None)), _listed(getattr(args, "link_peer", None))
+    bodies = [int(b) if str(b).isdigit() else b for b in _listed(getattr(args, "natnet_body", None))]
+    role, layout = getattr(args, "link_role", None), getattr(args, "link_layout", None)
+    if links and len(links) != n:
+        raise UserError(f"--vehicles {n} with {len(links)} --link: give one --link per vehicle (the i-th is the "
+                        f"i-th of `vehicles:`, {', '.join(v.name for v in settings.vehicles[:n])})")
+    if len(peers) not in (0, 1, n):
+        raise UserError(f"{len(peers)} --link-peer for {n} vehicles: one per --link, or one for all")
+    if bodies and len(bodies) != n:
+        raise UserError(f"{len(bodies)} --natnet-body for {n} vehicles: one per vehicle, in --link order")
+    slots = []
+    for i, slot in enumerate(settings.vehicles[:n]):
+        link = slot.link
+        if links:
+            try:
+                parse_uri(links[i], allow_port_zero=True)
+            except UriError as e:
+                raise UserError(f"--link {links[i]}: {e}") from None
+            link = VehicleLink(uri=links[i], role=role or "server", layout=layout)
+        elif link is not None and (role or layout):
+            link = link.model_copy(update={k: v for k, v in (("role", role), ("layout", layout)) if v})
+        if link is None:
+            raise UserError(f"--vehicle-kind qball: vehicle {slot.name} has no link: give --link tcpip://HOST:PORT "
+                            f"(once per vehicle) or its `link:` under `vehicles:` in the settings")
+        if peers:
+            link = link.model_copy(update={"peer": peers[i] if len(peers) == n else peers[0]})
+        slots.append(slot.model_copy(update={"link": link, "natnet_body": bodies[i] if bodies else slot.natnet_body}))
     try:
-        from backend.link.vehicle import LinkVehicle
+        return validate(ServerSettings, {**settings.model_dump(),
+                                         "vehicles": [s.model_dump() for s in slots] + [
+                                             s.model_dump() for s in settings.vehicles[n:]]}, "command line")
+    except ConfigError as e:
+        raise UserError(str(e)) from None
+
+
+def _link_sessions(args, settings, n: int, sim, gains) -> list:
+    """The first n vehicles' sessions over their links, each with its simulator config; one NatNet client for
+    the lab (--natnet) with a feed of each vehicle's rigid body.  On an error, what was opened is closed."""
+    try:
+        from backend.link.vehicle import LinkVehicle  # noqa: F401
     except ImportError:
         raise UserError("the QuaRC link is not installed in this build") from None
+    slots = settings.vehicles[:n]
+    mocap = _natnet_client(args, settings, slots)
+    out = []
+    try:
+        for i, slot in enumerate(slots):
+            out.append(_link_session(slot, settings, sim, gains, None if mocap is None else mocap[i],
+                                     tag=n > 1))
+    except BaseException:
+        for session, _ in out:
+            session.vehicle.close()
+        if mocap:
+            mocap[0].client.close()
+        raise
+    if mocap:
+        mocap[0].client.start()
+    return out
+
+
+def _link_session(slot, settings, sim, gains, mocap, tag: bool):
+    """One real vehicle's session: a LinkVehicle over `slot.link`, its rigid body's feed `mocap` (or None)."""
+    from backend.link.vehicle import LinkVehicle
+    from backend.link.uri import UriError, parse_uri
     from backend.session import VehicleSession
+    from backend.state import slot_configs
 
     import datetime as _dt
 
+    link = slot.link
+    v_sim, v_gains = slot_configs(slot, sim, gains)
     rec_dir = Path(settings.data_dir) / "recordings"
     rec_dir.mkdir(parents=True, exist_ok=True)
     # the session records each flight as the station sees it; the link's own recording keeps both
     # directions (every telemetry and command field, link state) for the whole connection
-    link_rec = rec_dir / f"{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}_link.csv"
-    from backend.link.uri import UriError, parse_uri
+    link_rec = rec_dir / f"{_dt.datetime.now().strftime('%Y%m%d-%H%M%S')}_{slot.name + '_' if tag else ''}link.csv"
     try:
-        uri = parse_uri(args.link, allow_port_zero=args.link_role == "server")
+        uri = parse_uri(link.uri, allow_port_zero=link.role == "server")
     except UriError as e:
-        raise UserError(f"--link: {e}") from None
+        raise UserError(f"{slot.name}: --link {link.uri}: {e}") from None
     loopback = uri.host in ("localhost", "127.0.0.1", "::1")
-    if args.link_role == "server" and not loopback and not getattr(args, "link_peer", None):
-        raise UserError(f"--link {args.link} listens beyond loopback: name the vehicle with --link-peer ADDRESS, "
-                        "or the first machine to connect would be flown as the vehicle")
-    mocap = _natnet_client(args)
+    if link.role == "server" and not loopback and not link.peer:
+        raise UserError(f"{slot.name}: --link {link.uri} listens beyond loopback: name the vehicle with --link-peer "
+                        "ADDRESS, or the first machine to connect would be flown as the vehicle")
     try:
-        vehicle = LinkVehicle(role=args.link_role, uri=args.link, link=args.link_layout, sim=sim, gains=gains,
-                              record_path=link_rec, peer=getattr(args, "link_peer", None), mocap=mocap,
-                              mocap_bounds=settings.view.lab_bounds_m)
+        vehicle = LinkVehicle(role=link.role, uri=link.uri, link=link.layout, sim=v_sim, gains=v_gains,
+                              record_path=link_rec, peer=link.peer, mocap=mocap,
+                              mocap_bounds=settings.view.lab_bounds_m, meta={"vehicle_name": slot.name})
     except (ValueError, OSError) as e:
-        if mocap is not None:
-            mocap.close()
-        raise UserError(f"--link {args.link}: {e}") from None
-    if mocap is not None:
-        mocap.start()
-    return VehicleSession(lambda *_: vehicle, gains, rec_dir,
-                          dt=sim.settings.dt_s, record_tail_s=settings.record_tail_s, kind="qball")
+        raise UserError(f"{slot.name}: --link {link.uri}: {e}") from None
+    return VehicleSession(lambda *_: vehicle, v_gains, rec_dir, dt=v_sim.settings.dt_s,
+                          record_tail_s=settings.record_tail_s, kind="qball"), v_sim
 
 
-def _natnet_client(args):
-    """The station's Optitrack for --natnet HOST[:PORT] (not started), or None."""
+def _natnet_client(args, settings, slots) -> list | None:
+    """The lab's Optitrack for --natnet HOST[:PORT] (one client, not started) as each vehicle's rigid-body feed,
+    or None.  Every vehicle after the first names its rigid body (--natnet-body or natnet_body)."""
     if not getattr(args, "natnet", None):
         return None
     from backend.natnet.client import NatNetClient
@@ -162,13 +239,20 @@ def _natnet_client(args):
         host, port = parse_address(args.natnet, cfg.stream.command_port, "--natnet")
     except ValueError as e:
         raise UserError(str(e)) from None
-    body = args.natnet_body
-    if body is not None and body.isdigit():
-        body = int(body)
+    unnamed = [s.name for s in slots[1:] if s.natnet_body is None]
+    if unnamed:
+        raise UserError(f"--natnet with {len(slots)} vehicles: name each vehicle's rigid body (--natnet-body, once "
+                        f"per vehicle, or natnet_body under `vehicles:`); {', '.join(unnamed)} has none")
+    bodies = [cfg.rigid_body if slots[0].natnet_body is None else slots[0].natnet_body] + \
+        [s.natnet_body for s in slots[1:]]
+    if len({str(b) for b in bodies}) < len(bodies):
+        raise UserError(f"--natnet-body: the NatNet config's rigid body {cfg.rigid_body} is {slots[0].name}'s (the "
+                        f"first vehicle's); give each vehicle its own")
     try:
-        return NatNetClient(host, cfg, port, body, args.natnet_multicast)
+        client = NatNetClient(host, cfg, port, bodies[0], args.natnet_multicast)
     except OSError as e:
         raise UserError(str(e)) from None
+    return [client.feed(b) for b in bodies]
 
 
 def seed_missions(state) -> None:
@@ -217,7 +301,7 @@ def run(args) -> int:
     deadlines.apply_settings(state)
     workers.start()           # the workers' forkserver, from this (main) thread: it dies with the server
     import sim as sim_package
-    if state.session.kind == "sim" and sim_package.NUMBA_CACHE is not None and modules_to_compile():
+    if any(v.kind == "sim" for v in state.sessions.values()) and sim_package.NUMBA_CACHE is not None and modules_to_compile():
         # a first run: the console answers now and says how far the compile is; Arm waits for the loop
         # (with no writable cache folder a child's compile would be lost: the loop compiles here, as before)
         print("qball serve: preparing the simulator in the background (first run: compiling the flight loop, "
@@ -240,8 +324,9 @@ def run(args) -> int:
     print(f"console: http://{s.host}:{s.port}/   3D view: "
           f"{'off' if args.no_view else f'http://{s.host}:{state.view.port}/'}   vehicle: {state.session.kind}"
           + (f" x {len(state.sessions)} ({', '.join(state.sessions)})" if len(state.sessions) > 1 else "")
-          + (f"   Optitrack: NatNet {mocap.server[0]}:{mocap.server[1]}, rigid body {mocap.body}"
-             if (mocap := state.session.vehicle.mocap) is not None else ""),
+          + "".join(f"   {n}: {v.vehicle.uri}" + (f" (Optitrack: NatNet {m.server[0]}:{m.server[1]}, rigid body "
+                                                           f"{m.body})" if (m := v.vehicle.mocap) is not None else "")
+                    for n, v in state.sessions.items() if v.kind == "qball"),
           file=sys.stderr, flush=True)
     try:
         uvicorn.run(app, host=s.host, port=s.port, log_level="warning")

@@ -311,6 +311,11 @@ class LinkVehicle(MachineArrays, Vehicle):
 
     # ------------------------------------------------------------------ stepping
     @property
+    def uri(self) -> str:
+        """The link's URI (its bound port when it listens on port 0)."""
+        return f"tcpip://{self._endpoint.uri.host}:{self.port}"
+
+    @property
     def port(self) -> int:
         """The bound port (a server given port 0 gets a free one) or the port connected to."""
         return self._endpoint.port
