@@ -34,6 +34,9 @@ console:                    # what the station keeps for its consoles (a reloade
   history_s: 300            # the last minutes of telemetry: charts and ground track
   history_rate_hz: 10
   events_kept: 1000         # the message log, every vehicle's, with who did what
-vehicles:                   # the simulated vehicles; `qball serve --vehicles N` starts the first N (default 1)
+vehicles:                   # the vehicles; `qball serve --vehicles N` starts the first N (default 1); with
+                            # --vehicle-kind qball each is a real one: add its link and rigid body here, e.g.
+                            # link: {uri: "tcpip://0.0.0.0:18005", peer: 192.168.1.65}, natnet_body: 1
+                            # (or the i-th --link / --link-peer / --natnet-body; docs/lab.md)
   - {name: qb1, start_position_m: [0.0, 0.0, 0.0]}
   - {name: qb2, start_position_m: [0.0, -1.0, 0.0]}     # 1 m East of qb1 (y is West)

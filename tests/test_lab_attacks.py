@@ -75,7 +75,7 @@ def test_forged_frames_from_another_address_are_dropped_and_land_still_lands(lab
     h = _hover(c)
     f = emu.onboard.flight
     start = f.x[:3].copy()
-    target = state.session.vehicle.mocap._cmd.getsockname()
+    target = state.session.vehicle.mocap.client._cmd.getsockname()     # the lab's one NatNet client
     stop, worst = threading.Event(), [0.0]
 
     def watch():

@@ -54,7 +54,7 @@ def test_counts_that_do_not_fit_name_the_flag(tmp_path, capsys):
     assert "1 --natnet-body for 2 vehicles" in _serve(tmp_path, capsys, *qb, "--link", a, "--link", b,
                                                       "--natnet-body", "1")
     err = _serve(tmp_path, capsys, *qb, "--vehicles", "2")
-    assert "vehicle qb1 has no link" in err and "--link" in err and "`link:`" in err
+    assert "--vehicle-kind qball needs --link tcpip://HOST:PORT for vehicle qb1" in err and "`link:`" in err
     assert "--link is a real vehicle's" in _serve(tmp_path, capsys, "--link", a)
     assert "--link tcpip:/x" in _serve(tmp_path, capsys, *qb, "--link", a, "--link", "tcpip:/x")
 

@@ -155,8 +155,8 @@ def vehicle_links(args, settings, n: int):
         elif link is not None and (role or layout):
             link = link.model_copy(update={k: v for k, v in (("role", role), ("layout", layout)) if v})
         if link is None:
-            raise UserError(f"--vehicle-kind qball: vehicle {slot.name} has no link: give --link tcpip://HOST:PORT "
-                            f"(once per vehicle) or its `link:` under `vehicles:` in the settings")
+            raise UserError(f"--vehicle-kind qball needs --link tcpip://HOST:PORT for vehicle {slot.name} (once per "
+                            f"vehicle), or its `link:` under `vehicles:` in the settings")
         if peers:
             link = link.model_copy(update={"peer": peers[i] if len(peers) == n else peers[0]})
         slots.append(slot.model_copy(update={"link": link, "natnet_body": bodies[i] if bodies else slot.natnet_body}))
