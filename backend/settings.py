@@ -80,7 +80,8 @@ class VehicleSlot(_Strict):
     vehicle_file: Path | None = Field(None, description="its vehicle file (default: the station's, --vehicle)")
     link: VehicleLink | None = Field(None, description="the real vehicle's QuaRC link (--link ...)")
     natnet_body: int | str | None = Field(None, description="its rigid body in Motive, streaming id or name "
-                                          "(--natnet-body; default: the NatNet config's rigid_body, first vehicle only)")
+                                          "(--natnet-body; default: the NatNet config's rigid_body, first "
+                                          "vehicle only)")
 
 
 class Interlocks(_Strict):

@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 import yaml
 
-from backend.cli import main
+from backend.cli import build_parser, main
 from backend.commands.serve import build
-from backend.cli import build_parser
 from backend.natnet import protocol as P
 from backend.natnet.client import NatNetClient
 from backend.natnet.config import FrameConversion, load_natnet_config
@@ -68,7 +67,8 @@ def test_two_vehicles_on_one_link_or_one_rigid_body_are_refused(tmp_path, capsys
     err = _serve(tmp_path, capsys, *qb, "--link", a, "--link", b, "--natnet-body", "2", "--natnet-body", "2")
     assert "qb1 and qb2 are both rigid body 2" in err and "--natnet-body" in err
     # the first vehicle takes the NatNet config's rigid body (1) when it names none: the second may not
-    err = _serve(tmp_path, capsys, *qb, "--link", a, "--link", b, "--natnet", f"127.0.0.1:{free_port(socket.SOCK_DGRAM)}")
+    natnet = f"127.0.0.1:{free_port(socket.SOCK_DGRAM)}"
+    err = _serve(tmp_path, capsys, *qb, "--link", a, "--link", b, "--natnet", natnet)
     assert "name each vehicle's rigid body" in err and "qb2 has none" in err and "--natnet-body" in err
     # two clients of one vehicle's address and port: the same vehicle twice
     err = _serve(tmp_path, capsys, *qb, "--link-role", "client", "--link", "tcpip://10.0.0.5:18005",

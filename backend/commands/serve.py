@@ -176,7 +176,7 @@ def _link_sessions(args, settings, n: int, sim, gains) -> list:
     except ImportError:
         raise UserError("the QuaRC link is not installed in this build") from None
     slots = settings.vehicles[:n]
-    mocap = _natnet_client(args, settings, slots)
+    mocap = _natnet_client(args, slots)
     out = []
     try:
         for i, slot in enumerate(slots):
@@ -227,7 +227,7 @@ def _link_session(slot, settings, sim, gains, mocap, tag: bool):
                           record_tail_s=settings.record_tail_s, kind="qball"), v_sim
 
 
-def _natnet_client(args, settings, slots) -> list | None:
+def _natnet_client(args, slots) -> list | None:
     """The lab's Optitrack for --natnet HOST[:PORT] (one client, not started) as each vehicle's rigid-body feed,
     or None.  Every vehicle after the first names its rigid body (--natnet-body or natnet_body)."""
     if not getattr(args, "natnet", None):
@@ -301,7 +301,8 @@ def run(args) -> int:
     deadlines.apply_settings(state)
     workers.start()           # the workers' forkserver, from this (main) thread: it dies with the server
     import sim as sim_package
-    if any(v.kind == "sim" for v in state.sessions.values()) and sim_package.NUMBA_CACHE is not None and modules_to_compile():
+    simulated = any(v.kind == "sim" for v in state.sessions.values())
+    if simulated and sim_package.NUMBA_CACHE is not None and modules_to_compile():
         # a first run: the console answers now and says how far the compile is; Arm waits for the loop
         # (with no writable cache folder a child's compile would be lost: the loop compiles here, as before)
         print("qball serve: preparing the simulator in the background (first run: compiling the flight loop, "

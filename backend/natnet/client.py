@@ -80,7 +80,7 @@ class RigidBodyFeed:
         self._last_valid: MocapSample | None = None
         self._arrivals: collections.deque = collections.deque(maxlen=RATE_WINDOW)
         self._queue: collections.deque = collections.deque(maxlen=QUEUE_FRAMES)
-        self.frames_without_body = 0
+        self.frames_without_body = 0     # the stream's frames without this body (a joined emulator's hold one each)
         self.closed = False
 
     @property
