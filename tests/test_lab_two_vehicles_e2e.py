@@ -38,7 +38,11 @@ from server_fixtures import TOKEN, auth, client_for, wait_for
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 WAIT_S = 120.0
-STARTS = {"qb1": (-1.5, 0.6), "qb2": (1.5, -0.6)}          # the exchange's starts (qball_a, qball_b)
+# where the emulated vehicles stand: near the exchange's starts (qball_a's (-1.5, 0.6), qball_b's (1.5, -0.6)), qb1
+# 5 cm inside the flyable zone's edge (x -1.5): standing on it, the station's take-off set-point (the measured
+# position, with the Optitrack's noise) is outside half the time, the onboard geofence refuses it and the vehicle
+# stays on the ground in take_off (2 runs of 5 before this)
+STARTS = {"qb1": (-1.45, 0.6), "qb2": (1.5, -0.6)}
 CLOSE_M = 0.45                                             # the forced case: qb2 this far from qb1
 HEIGHT_M = 0.7
 
@@ -91,9 +95,12 @@ def flown(tmp_path_factory):
              "0", "--record", str(tmp / f"emulator_{name}.csv"), "--status-every", "0", *natnet_arg],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     out = {"tmp": tmp, "state": state}
+    failed = None
     try:
         with client_for(state) as c:
             out.update(_fly(c, state))
+    except AssertionError as e:
+        failed = e
     finally:
         for p in emus.values():
             p.send_signal(subprocess.signal.SIGINT)
@@ -101,10 +108,15 @@ def flown(tmp_path_factory):
         for n, p in emus.items():
             o, e = p.communicate(timeout=60)
             out["emulators"][n] = json.loads(o.splitlines()[-1]) if o.strip() else {"stderr": e}
+            out["emulators"][n]["stderr"] = e[-2000:]
         state.stop()
         for s in state.sessions.values():
             s.vehicle.close()
         mp.undo()
+    if failed is not None:
+        emu = {n: {k: v.get(k) for k in ("state", "commands_outside_zone", "link_lost_events", "stderr")}
+               for n, v in out["emulators"].items()}
+        raise AssertionError(f"{failed}; emulators: {emu}") from None
     out["vehicle"] = {n: read_recording(tmp / f"emulator_{n}.csv") for n in STARTS}
     out["station"] = {n: read_recording(tmp / "data" / "recordings" / r) for n, r in out["recordings"].items()}
     return out
