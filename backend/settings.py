@@ -94,6 +94,9 @@ class Interlocks(_Strict):
     mission_end_hover_s: float = Field(ge=0, le=600, description="hover this long at an IDVD goal before landing, s")
     low_battery_land: bool = Field(description="land when the battery stays below the critical level "
                                                "(configs/console/health.yaml battery.critical_fraction)")
+    zone_edge_tolerance_m: float = Field(0.05, ge=0, le=0.5, description=(
+        "a real vehicle's set-point at most this far outside the flyable zone goes up on its edge (a vehicle "
+        "standing on the edge holds its measured position, noise included, at take-off), m"))
 
 
 class ServerSettings(_Strict):

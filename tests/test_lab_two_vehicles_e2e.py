@@ -38,11 +38,11 @@ from server_fixtures import TOKEN, auth, client_for, wait_for
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 WAIT_S = 120.0
-# where the emulated vehicles stand: near the exchange's starts (qball_a's (-1.5, 0.6), qball_b's (1.5, -0.6)), qb1
-# 5 cm inside the flyable zone's edge (x -1.5): standing on it, the station's take-off set-point (the measured
-# position, with the Optitrack's noise) is outside half the time, the onboard geofence refuses it and the vehicle
-# stays on the ground in take_off (2 runs of 5 before this)
-STARTS = {"qb1": (-1.45, 0.6), "qb2": (1.5, -0.6)}
+# where the emulated vehicles stand: at the exchange's starts (qball_a's (-1.5, 0.6), qball_b's (1.5, -0.6)); qb1 on
+# the flyable zone's edge (x -1.5), where the station's take-off set-point (the measured position, with the
+# Optitrack's noise) is outside half the time: the station sends it on the edge (interlocks.zone_edge_tolerance_m),
+# which the onboard geofence takes (before that, 2 runs of 7 stayed on the ground in take_off)
+STARTS = {"qb1": (-1.5, 0.6), "qb2": (1.5, -0.6)}
 CLOSE_M = 0.45                                             # the forced case: qb2 this far from qb1
 HEIGHT_M = 0.7
 

@@ -144,3 +144,34 @@ def test_tick_never_waits_for_the_network(tmp_path):
         assert not th.is_alive() and len(done) == 500
         assert done[-1][COL["flag_link_timeout"]] == 1.0          # silent peer: the watchdog says so
         peer.close()
+
+def test_a_setpoint_just_outside_the_zone_goes_up_on_its_edge(tmp_path):
+    """A vehicle standing on the flyable zone's edge holds its measured position, Optitrack noise included, as its
+    take-off point: 50 um outside, the vehicle's geofence refused it and it never left the floor (two of seven
+    runs of tests/test_lab_two_vehicles_e2e.py).  Within the tolerance the set-point goes up on the edge, which
+    the geofence takes; farther out it goes as it is, for the vehicle to refuse."""
+    from types import SimpleNamespace
+
+    from backend.emulator.onboard import EmulatedQball
+    from backend.settings import load_settings
+
+    s = load_settings()
+    zone, tol = s.flyable_zone, s.interlocks.zone_edge_tolerance_m
+    with LinkVehicle("server", "tcpip://127.0.0.1:0", record_path=tmp_path / "station.csv", zone=zone,
+                     zone_edge_m=tol) as v:
+        ix, iy, iz = (v.tx.index[n] for n in ("cmd_x", "cmd_y", "cmd_z"))
+
+        def sent(x, y, h):
+            v.fo[W.FO_CMD_X], v.fo[W.FO_CMD_Y], v.fo[W.FO_CMD_H] = x, y, h
+            c = v._commands(0.0, W.ST_TAKEOFF)
+            return c[ix], c[iy], c[iz]
+
+        lo_x, hi_y, top = zone.x_m[0], zone.y_m[1], zone.height_m[1]
+        edge = sent(lo_x - 5e-5, hi_y + 0.5 * tol, top + 0.5 * tol)
+        assert edge == (lo_x, hi_y, top)
+        assert EmulatedQball._in_zone(SimpleNamespace(zone=zone), edge)        # the geofence takes it
+        assert v.health()["setpoints_onto_zone_edge"] == 1
+        far = sent(lo_x - 2 * tol, 0.0, 0.5)
+        assert far == (lo_x - 2 * tol, 0.0, 0.5)                                   # not moved: refused onboard
+        assert sent(0.1, -0.2, 0.0) == (0.1, -0.2, 0.0)                           # inside (landing's 0 m) as it is
+        assert v.health()["setpoints_onto_zone_edge"] == 1

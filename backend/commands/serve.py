@@ -220,7 +220,8 @@ def _link_session(slot, settings, sim, gains, mocap, tag: bool):
     try:
         vehicle = LinkVehicle(role=link.role, uri=link.uri, link=link.layout, sim=v_sim, gains=v_gains,
                               record_path=link_rec, peer=link.peer, mocap=mocap,
-                              mocap_bounds=settings.view.lab_bounds_m, meta={"vehicle_name": slot.name})
+                              mocap_bounds=settings.view.lab_bounds_m, meta={"vehicle_name": slot.name},
+                              zone=settings.flyable_zone, zone_edge_m=settings.interlocks.zone_edge_tolerance_m)
     except (ValueError, OSError) as e:
         raise UserError(f"{slot.name}: --link {link.uri}: {e}") from None
     return VehicleSession(lambda *_: vehicle, v_gains, rec_dir, dt=v_sim.settings.dt_s,

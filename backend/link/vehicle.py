@@ -121,7 +121,7 @@ class LinkVehicle(MachineArrays, Vehicle):
                  sim: SimConfig | None = None, waypoints: list[Waypoint] | None = None, fsm=None,
                  land_at_end: bool = False, record_path: str | Path | None = None, rate_factor: float = 1.0,
                  byte_order: str | None = None, gains=None, meta: dict | None = None, peer: str | None = None,
-                 mocap=None, mocap_bounds=None):
+                 mocap=None, mocap_bounds=None, zone=None, zone_edge_m: float = 0.0):
         if not rate_factor > 0:
             raise ValueError(f"rate_factor must be > 0 (got {rate_factor})")
         cfg = link if isinstance(link, LinkConfig) else load_link_config(link)
@@ -163,6 +163,9 @@ class LinkVehicle(MachineArrays, Vehicle):
         self._superseded = 0
         self._tx_rejected = 0
         self._gains_ignored = 0
+        # the flyable zone (backend.settings.Zone, or None) and how far outside it a set-point is put on its edge
+        self.zone, self.zone_edge_m = zone, zone_edge_m
+        self._onto_edge = 0
         self._closed = False
         # gains over the link (layout.py): the carried paths, the version sent and the one the vehicle reports
         self.gain_fields = cfg.gain_fields
@@ -546,7 +549,26 @@ class LinkVehicle(MachineArrays, Vehicle):
                 v[i] = self.inp[W.IN_REF + 5] if following else 0.0
             else:
                 v[i] = self._extra[name]
+        self._onto_zone_edge(v)
         return v
+
+    def _onto_zone_edge(self, v: np.ndarray) -> None:
+        """A set-point just outside the flyable zone (at most `zone_edge_m`: the measured position of a vehicle
+        standing on the edge, noise included, held as its take-off point) goes up on the edge, which the
+        vehicle's geofence accepts; farther out it goes as it is (the vehicle refuses it and holds)."""
+        z = self.zone
+        if z is None:
+            return
+        changed = False
+        for name, (lo, hi) in (("cmd_x", z.x_m), ("cmd_y", z.y_m), ("cmd_z", (-math.inf, z.height_m[1]))):
+            i = self.tx.index.get(name)
+            if i is None or not math.isfinite(v[i]):
+                continue
+            x = v[i]
+            if lo - self.zone_edge_m <= x < lo or hi < x <= hi + self.zone_edge_m:
+                v[i] = min(max(x, lo), hi)
+                changed = True
+        self._onto_edge += changed
 
     # ------------------------------------------------------------------ health and lifecycle
     def health(self) -> dict:
@@ -556,6 +578,7 @@ class LinkVehicle(MachineArrays, Vehicle):
         h.update(link_ok=age is not None and age <= self._watchdog.timeout_s,
                  watchdog_s=self._watchdog.timeout_s, link_lost_events=self._watchdog.lost_events,
                  ticks=self._ticks, rx_superseded=self._superseded, tx_invalid=self._tx_rejected,
+                 setpoints_onto_zone_edge=self._onto_edge,
                  state=self.state, t=self.t, layout=self.link.name, byte_order=self.link.byte_order,
                  emulated=(bool(self._telemetry[self._i_emulated] > 0.5)
                            if self._i_emulated is not None and self._have_telemetry else None),
