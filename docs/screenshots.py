@@ -23,6 +23,7 @@ sys.path.insert(0, str(ROOT))
 
 TOKEN = "screenshot-token"
 SPEED = 8.0
+FLEET_SPEED = 2.0
 ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
         "--disable-sync", "--no-first-run"]
 
@@ -37,7 +38,8 @@ def start_server(data_dir: Path, speed: float = SPEED, view: bool = True, vehicl
     """The console on the embedded simulator in this process (`vehicles` of configs/server.yaml's): (state, url, stop()).
 
     served: keep the loops' deadlines as `qball serve` does (real-time priority where permitted, full collections
-    between ticks: backend/deadlines.py), for a benchmark standing in for the server."""
+    between ticks: backend/deadlines.py), for a benchmark standing in for the server (not for a test process:
+    backend/deadlines.apply_settings)."""
     import uvicorn
 
     from backend.app import create_app
@@ -96,13 +98,13 @@ def operator_login(page, url: str, operator: str = "lab") -> None:
 
 
 @contextlib.contextmanager
-def console_page(args, prefix: str, vehicles: int = 1):
+def console_page(args, prefix: str, vehicles: int = 1, speed: float = SPEED):
     """A station in a temporary folder and a 1280 x 800 console page with control taken:
     (state, url, browser, page); the browser and the station stop on leaving."""
     from playwright.sync_api import sync_playwright
 
     with tempfile.TemporaryDirectory(prefix=prefix) as tmp:
-        state, url, stop = start_server(Path(tmp), vehicles=vehicles)
+        state, url, stop = start_server(Path(tmp), speed=speed, vehicles=vehicles)
         try:
             with sync_playwright() as p:
                 browser = p.chromium.launch(executable_path=args.chromium, args=ARGS)
@@ -196,7 +198,8 @@ def fleet_shots(args) -> None:
     """Two vehicles flying the exchange (console_fleet.png) and the 3D view with its DOP layer (view_dop.png)."""
     from playwright.sync_api import expect
 
-    with console_page(args, "qball-shots-fleet-", vehicles=2) as (state, url, browser, page):
+    # at 2 x real time: the exchange lasts long enough on a loaded machine to be shot mid-flight
+    with console_page(args, "qball-shots-fleet-", vehicles=2, speed=FLEET_SPEED) as (state, url, browser, page):
         page.select_option("#mission-list", "idvd_exchange")
         page.click("#arm")
         expect(page.locator("#command-status")).to_contain_text("Armed idvd_exchange on", timeout=180000)
@@ -205,7 +208,9 @@ def fleet_shots(args) -> None:
         expect(page.locator("#vehicle-kind")).to_contain_text("qb2:")
         page.click("#takeoff")
         expect(page.locator("#progress-text")).to_contain_text("plan time", timeout=180000)
-        page.wait_for_function("Number(document.querySelector('#separation').dataset.nowM) < 1.6", timeout=120000)
+        # just after the pass (the least separation so far stays; the pass itself is shorter than the console's
+        # fleet poll on a loaded machine), both still flying
+        page.wait_for_function("Number(document.querySelector('#separation').dataset.minM) < 1.6", timeout=120000)
         page.screenshot(path=str(args.out / "console_fleet.png"))
         state.view.server.gui.main_panel.expand()     # minimised at start; open here to show the legend
         view = browser.new_page(viewport={"width": 1280, "height": 800})
