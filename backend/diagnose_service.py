@@ -20,11 +20,12 @@ from sim.recording import RecordingError
 
 
 def diagnose_file(path: Path, vehicle: str | None = None, baseline: list[str] = (), report: bool = False,
-                  progress=None, on_note=None, discovery: bool = True) -> tuple[dict, str | None, dict]:
+                  progress=None, on_note=None, discovery: bool = True, pool=None) -> tuple[dict, str | None, dict]:
     """Diagnose one recording file as `qball diagnose` does: (result JSON, HTML report or None, its meta).
 
     Any problem with the file, the vehicle or the fit is a UserError of one line naming the file
     (also what `qball diagnose --batch` records in its table for a bad file).
+    pool: a sim.diagnosis.parallel.FitPool for the fits (`qball diagnose --jobs`); None: in this process.
     """
     path = Path(path)
     try:
@@ -40,7 +41,7 @@ def diagnose_file(path: Path, vehicle: str | None = None, baseline: list[str] = 
         trim = hover_trim_against(rec, path, cfg, list(baseline)) if baseline else None
         try:
             st = load_settings() if discovery else without_discovery(load_settings())
-            result = diagnose(rec.without_truth(), cfg, progress=progress, name=path.name, settings=st)
+            result = diagnose(rec.without_truth(), cfg, progress=progress, name=path.name, settings=st, pool=pool)
         except DiagnosisError as e:
             if trim is None:
                 has_pwm = "pwm1" in rec and np.isfinite(np.asarray(rec["pwm1"], float)).any()

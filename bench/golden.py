@@ -31,11 +31,18 @@ import hashlib
 import io
 import json
 import math
+import os
 import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
+# one BLAS thread, as `qball` itself runs (backend/cli.py, before numpy imports): this module imports numpy
+# before it calls backend.cli.main, and a threaded BLAS rounds J^T J differently in the last bits (the
+# diagnose_scenario2 reference, written with two BLAS threads, held a parameter_z 1e-7 off the command's own)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:

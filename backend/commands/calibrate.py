@@ -29,6 +29,9 @@ def register(subparsers) -> None:
                    help="the vehicle's weighed mass, held in the fit (default the vehicle file's): flights measure "
                         "thrust / mass, not each alone")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    from backend.commands.diagnose import add_jobs_option
+
+    add_jobs_option(p)
     p.set_defaults(func=run)
 
 
@@ -47,17 +50,18 @@ def run(args) -> int:
     from sim.diagnosis.signals import DiagnosisError
     from sim.recording import RecordingError
 
-    from backend.commands.diagnose import _Progress
+    from backend.commands.diagnose import _Progress, fit_pool
 
     paths = [Path(r) for r in args.recordings]
     if args.out.suffix not in (".yaml", ".yml"):
         raise UserError(f"--out {args.out}: expected a .yaml file name")
     show = _Progress(args.quiet, "calibrate")
     try:
-        recs = [_read(p, args.vehicle) for p in paths]
-        held = [_read(p, args.vehicle) for p in args.validate]
-        cal = calibrate(recs, args.vehicle, names=[p.name for p in paths], progress=show, validate=held,
-                        validate_names=[p.name for p in args.validate], mass_kg=args.mass_kg)
+        with fit_pool(args) as pool:      # its workers start while the flights read
+            recs = [_read(p, args.vehicle) for p in paths]
+            held = [_read(p, args.vehicle) for p in args.validate]
+            cal = calibrate(recs, args.vehicle, names=[p.name for p in paths], progress=show, validate=held,
+                            validate_names=[p.name for p in args.validate], mass_kg=args.mass_kg, pool=pool)
     except (RecordingError, DiagnosisError, ConfigError) as e:
         raise UserError(str(e).splitlines()[0]) from None
     finally:

@@ -51,10 +51,33 @@ def register(subparsers) -> None:
     p.add_argument("--no-discovery", action="store_true",
                    help="skip the discovery stage (terms, transients and sensor lags outside the vocabulary)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    add_jobs_option(p)
     from backend.commands.campaign import add_cluster_options
 
     add_cluster_options(p)
     p.set_defaults(func=run)
+
+
+def add_jobs_option(p) -> None:
+    """--jobs N: processes for the independent fits (sim/diagnosis/parallel.py); also `qball calibrate`'s."""
+    p.add_argument("--jobs", type=int, default=None, metavar="N",
+                   help="processes for the independent fits (candidates, cross-validation folds, left-out flights): "
+                        "1 runs all in this process; default: configs/diagnosis/diagnosis.yaml "
+                        "parallel.cli_worker_processes (0 = one per core); the result is the same at any N")
+
+
+def fit_pool(args):
+    """The command's FitPool from --jobs or the setting, its workers started (they come up while the files read)."""
+    from sim.diagnosis.parallel import FitPool, resolve_jobs
+    from sim.diagnosis.settings import load_settings
+
+    if args.jobs is not None and args.jobs < 1:
+        raise UserError(f"--jobs must be >= 1, got {args.jobs}")
+    try:
+        n = resolve_jobs(args.jobs, load_settings().parallel.cli_worker_processes)
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    return FitPool(n).start()
 
 
 def check_not_batch(args) -> None:
@@ -184,8 +207,6 @@ def run_batch(args) -> int:
 
 
 def run(args) -> int:
-    from backend.diagnose_service import diagnose_file     # the diagnosis' imports only when it runs
-
     if args.batch is not None:
         if args.recording is not None:
             raise UserError("give either RECORDING or --batch DIR_OR_GLOB, not both")
@@ -201,8 +222,11 @@ def run(args) -> int:
     show = _Progress(args.quiet, "diagnose")
     note = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     try:
-        result, html, _ = diagnose_file(path, args.vehicle, args.baseline, bool(args.report), show, note,
-                                        discovery=not getattr(args, "no_discovery", False))
+        with fit_pool(args) as pool:      # its workers start while the diagnosis' modules import
+            from backend.diagnose_service import diagnose_file     # the diagnosis' imports only when it runs
+
+            result, html, _ = diagnose_file(path, args.vehicle, args.baseline, bool(args.report), show, note,
+                                            discovery=not getattr(args, "no_discovery", False), pool=pool)
     finally:
         show.close()
     text = json.dumps(result, indent=2)

@@ -47,6 +47,9 @@ replay:
                               # moment the calibration is blind to; reported beside the plain replay, not instead
 calibration:
   trim_block_s: 2.0           # qball calibrate: inertia, motor lag and drag fitted blind to a moment slower than this
+parallel:                     # processes for the independent fits (sim/diagnosis/parallel.py); same results at any count
+  cli_worker_processes: 0     # qball diagnose/calibrate --jobs default: 0 = one per core, 1 = in process (no pool)
+  station_worker_processes: 1 # a diagnosis in the station's (niced) analysis worker starts no pool of its own
 
 discovery:                    # physics the vocabulary lacks (sim/diagnosis/discovery.py, features.py)
   enabled: true               # false: the stage is skipped (qball diagnose --no-discovery)

@@ -26,6 +26,7 @@ import yaml
 from sim.config import CONFIG_DIR, SimConfig, apply_overrides, read_vehicle_yaml
 from sim.diagnosis.fitting import levenberg_marquardt
 from sim.diagnosis.discovery import DRAG_FAMILIES, calibration_discovery, merge_discoveries, with_terms
+from sim.diagnosis.parallel import IN_PROCESS, FitPool
 from sim.diagnosis.pipeline import GROUPS, Context, load_vehicle_config
 from sim.diagnosis.settings import DiagnosisSettings, load_settings
 from sim.diagnosis.signals import DiagnosisError
@@ -214,6 +215,12 @@ def _joint_fit(ctxs: list[Context], effects: list[str], theta0: np.ndarray, trim
     return theta, 0.5 * float(r @ r), h
 
 
+def _joint_fit_task(ctxs: list[Context], flights: list[int], effects: list[str], theta0: np.ndarray,
+                    trim_block_s: float, drag_height_m: float | None):
+    """A task of the fit pool (parallel.py): `_joint_fit` on the flights of these indices of the shared contexts."""
+    return _joint_fit([ctxs[j] for j in flights], effects, theta0, trim_block_s, drag_height_m)
+
+
 def _at_bound(vb, theta: np.ndarray, effects: list[str]) -> list[str]:
     """Parameters the fit pushed onto a search bound: the data want more than the effect's range allows."""
     out = []
@@ -233,7 +240,7 @@ def _group_rms(ctx: Context, theta: np.ndarray) -> dict:
 def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None = None, effects=CALIBRATED,
               settings: DiagnosisSettings | None = None, progress=None, validate: list[Recording] | None = None,
               validate_names: list[str] | None = None, mass_kg: float | None = None,
-              single_flight: bool = False, leave_one_out: bool = True) -> Calibration:
+              single_flight: bool = False, leave_one_out: bool = True, pool: FitPool | None = None) -> Calibration:
     """Fit the vehicle's own parameters on all flights together, then validate held out.
 
     With several flights, each is left out once (fitted on the others, evaluated on it).  `validate`: other
@@ -243,6 +250,8 @@ def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None =
     the identification is not validated out of sample).
     leave_one_out: False skips the refit per left-out flight (a caller that holds flights out itself, as
     bench/crazyflie_rotation_loo.py does; `validate` flights are still evaluated).
+    pool: a FitPool (parallel.py) for the joint fit on all flights and the one per left-out flight, which are
+    independent (each starts from the same point); None: one after the other in this process.  Same result.
     """
     say = progress or (lambda frac, msg: None)
     validate = validate or []
@@ -285,11 +294,19 @@ def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None =
     if k is not None:
         sl = vb.slices["motor_gain_mismatch"]
         th0[sl] = np.clip(k - 1.0, vb.lo[sl], vb.hi[sl])
-    say(0.35, f"fitting {len(chosen)} effects on {len(ctxs)} flights")
+    say(0.35, f"fitting {len(chosen)} effects on {len(ctxs)} flights" + (", and on each set of the others" if
+                                                                          len(ctxs) > 1 and leave_one_out else ""))
     tb = st.calibration.trim_block_s
     # a vehicle whose file puts its drag above the CG (a rotor plane) has that height calibrated with the dynamics
     h0 = cfg.vehicle.drag_height_m if (cfg.vehicle.drag_height_m > 0 and tb > 0 and "body_drag" in chosen) else None
-    theta, cost, h = _joint_fit(ctxs, chosen, th0, tb, h0)
+    loo = len(ctxs) > 1 and leave_one_out
+    subsets = [list(range(len(ctxs)))] + ([[j for j in range(len(ctxs)) if j != k] for k in range(len(ctxs))]
+                                          if loo else [])
+    pool = pool or IN_PROCESS
+    fits = pool.map(_joint_fit_task, pool.share(ctxs), [(sub, chosen, th0, tb, h0) for sub in subsets])
+    theta, cost, h = fits[0]
+    if h is not None:         # the models as the fit on all flights left them (the left-out fits moved theirs)
+        set_drag_height(ctxs, h)
     out = Calibration(chosen, skipped, {e: vb.get(theta, e) for e in chosen}, names, cost=cost,
                       held={} if "mass_error" in chosen else {"mass_kg": cfg.vehicle.mass_kg, "why": GAUGE},
                       at_bound=_at_bound(vb, theta, chosen))
@@ -300,11 +317,10 @@ def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None =
     if st.discovery.enabled:      # physics the vocabulary lacks, on the calibrated residual (discovery.py)
         say(0.45, "discovering terms outside the vocabulary")
         out.discovered = merge_discoveries(first, calibration_discovery(ctxs, theta, st.discovery))
-    if len(ctxs) > 1 and leave_one_out:
+    if loo:
         for k, (name, ctx) in enumerate(zip(names, ctxs)):
             say(0.5 + 0.5 * k / len(ctxs), f"validating on {name} (fitted on the others)")
-            others = [c for j, c in enumerate(ctxs) if j != k]
-            th_k, _, h_k = _joint_fit(others, chosen, th0, tb, h0)
+            th_k, _, h_k = fits[k + 1]
             set_drag_height([ctx], cfg.vehicle.drag_height_m)
             nom = _group_rms(ctx, vb.nominal)
             set_drag_height([ctx], h_k if h_k is not None else cfg.vehicle.drag_height_m)

@@ -27,7 +27,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from sklearn.linear_model import LinearRegression, OrthogonalMatchingPursuitCV
 
 from sim.diagnosis.effects import PHYSICS
 from sim.diagnosis.features import AXIS_WORD, Library, Reading, build_library, candidates, family, reading_of
@@ -94,6 +93,8 @@ class Discoverer:
         return out
 
     def _heldout(self, X: np.ndarray, y: np.ndarray, splits) -> tuple[np.ndarray, list[np.ndarray]]:
+        from sklearn.linear_model import LinearRegression     # 1-2 s of imports, paid when the stage runs
+
         pred = np.zeros(len(y))
         coefs = []
         for tr, te in splits:
@@ -113,6 +114,8 @@ class Discoverer:
 
     def fit_signal(self, c: str, resid: np.ndarray, allowed=None) -> SignalFit | None:
         """Sparse regression of one signal's held-out residual, validated on held-out blocks; None: nothing kept."""
+        from sklearn.linear_model import LinearRegression, OrthogonalMatchingPursuitCV
+
         st = self.st
         v = self._rows(c)
         if v.sum() < 50:

@@ -337,8 +337,8 @@ class Model:
                           self.airframe, q.cg_xy_m, (q.drag_xy, q.drag_z), q.force_xy_n, q.mocap_scale,
                           drag_height_m=self.drag_height_m, aero=(q.rate_damp, q.flap_damp, q.tv_drag, q.vel_drag_b))
 
-    def physics(self, theta: np.ndarray) -> dict[str, np.ndarray]:
-        q = self.vocab.quantities(theta)
+    def physics(self, theta: np.ndarray, q: Quantities | None = None) -> dict[str, np.ndarray]:
+        q = q if q is not None else self.vocab.quantities(theta)
         F, tau, _ = self.thrusts(q)
         R, vel, _ = self.pose(q.mocap_delay_s)
         f, wd = self._rigid_body(q, F, tau, R, vel)
@@ -350,8 +350,8 @@ class Model:
         return {"acc_x": r[:, 0], "acc_y": r[:, 1], "acc_z": r[:, 2],
                 "ang_acc_x": a[:, 0], "ang_acc_y": a[:, 1], "ang_acc_z": a[:, 2]}
 
-    def consistency(self, theta: np.ndarray) -> dict[str, np.ndarray]:
-        q = self.vocab.quantities(theta)
+    def consistency(self, theta: np.ndarray, q: Quantities | None = None) -> dict[str, np.ndarray]:
+        q = q if q is not None else self.vocab.quantities(theta)
         g, a, son = self._imu_at_mocap(q.mocap_delay_s)
         out = {}
         rg = g - q.gyro_bias_rad_s - self.c_rates
@@ -373,8 +373,11 @@ class Model:
     def residuals(self, theta: np.ndarray, channels=CHANNELS) -> dict[str, np.ndarray]:
         """Residual (measured minus model) of each requested channel on all its rows (use self.valid)."""
         out = {}
-        if any(c in PHYSICS for c in channels) and len(self.p_rows):
-            out.update(self.physics(theta))
-        if any(c in CONSISTENCY for c in channels) and len(self.c_t):
-            out.update(self.consistency(theta))
+        phys = any(c in PHYSICS for c in channels) and len(self.p_rows)
+        cons = any(c in CONSISTENCY for c in channels) and len(self.c_t)
+        q = self.vocab.quantities(theta) if (phys or cons) else None     # once for both groups
+        if phys:
+            out.update(self.physics(theta, q))
+        if cons:
+            out.update(self.consistency(theta, q))
         return {c: out[c] for c in channels if c in out}

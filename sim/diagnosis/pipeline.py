@@ -30,6 +30,7 @@ from sim.diagnosis.fitting import Fitter, noise_scales
 from sim.diagnosis.heightmap import height_mapping
 from sim.diagnosis.locate import find_mismatches
 from sim.diagnosis.model import Model, _dilate
+from sim.diagnosis.parallel import IN_PROCESS, FitPool
 from sim.diagnosis.regimes import regime_variables
 from sim.diagnosis.replay import run_replays
 from sim.diagnosis.selection import CrossValidation, CVResult, ForwardSelection
@@ -276,7 +277,7 @@ def replay_fitted(model: Model, vb: Vocabulary, theta_for_start, names, st) -> d
 
 # ------------------------------------------------------------------------------------------ entry
 def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: DiagnosisSettings | None = None,
-             name: str | None = None) -> dict:
+             name: str | None = None, pool: FitPool | None = None) -> dict:
     """Diagnose one recording against the nominal model; the JSON of diagnosis.md as a dict.
 
     Parameters
@@ -291,6 +292,9 @@ def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: Di
         The diagnosis' settings; None reads `configs/diagnosis/diagnosis.yaml`.
     name : str, optional
         The result's `recording` (default: the recording's `file` or `mission` metadata).
+    pool : FitPool, optional
+        Worker processes for the forward selection's candidate and fold fits (sim/diagnosis/parallel.py);
+        None: all in this process (what the station's own analysis workers do).  The result is the same.
 
     Returns
     -------
@@ -313,7 +317,7 @@ def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: Di
     vb, model = ctx.vocab, ctx.model
 
     fs = ForwardSelection(model, vb, ctx.fitter, ctx.cv, st.selection, ctx.available,
-                          progress=lambda f, m: say(0.05 + 0.8 * f, m))
+                          progress=lambda f, m: say(0.05 + 0.8 * f, m), pool=pool or IN_PROCESS)
     chosen, nominal_cv, final_cv = fs.run()
     say(0.86, "locating mismatches")
 

@@ -15,8 +15,6 @@ import html
 import io
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from sim.diagnosis.pipeline import Context, load_vehicle_config, replay_fitted
 from sim.diagnosis.effects import CHANNEL_INFO
@@ -30,7 +28,15 @@ text-align:left}th{background:#f3f3f3}.act{background:#fff8e0;border-left:4px so
 .ok{background:#eef8ee;border-left:4px solid #3a3;padding:.5em 1em}img{max-width:100%}.small{color:#666;font-size:.9em}"""
 
 
-def _png(fig: Figure) -> str:
+def _figure(**kw):
+    from matplotlib.figure import Figure       # matplotlib loads when a report is drawn, not with the diagnosis
+
+    return Figure(**kw)
+
+
+def _png(fig) -> str:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
     FigureCanvasAgg(fig)
     buf = io.BytesIO()
     fig.tight_layout()
@@ -69,7 +75,7 @@ def _nominal_figure(ctx: Context, nominal: dict, result: dict) -> str:
     if not chans:
         chans = [c for c in ("acc_z", "ang_acc_x", "gyro_vs_mocap_x", "mocap_z_vs_sonar") if c in nominal]
     chans = chans[:6]
-    fig = Figure(figsize=(10, 1.9 * len(chans) + 0.5))
+    fig = _figure(figsize=(10, 1.9 * len(chans) + 0.5))
     for i, c in enumerate(chans):
         ax = fig.add_subplot(len(chans), 1, i + 1)
         t, r = _series(ctx, nominal, c)
@@ -87,7 +93,7 @@ def _nominal_figure(ctx: Context, nominal: dict, result: dict) -> str:
 def _finding_figure(ctx: Context, c: str, before: dict, after: dict, effect: str) -> str:
     t, rb = _series(ctx, before, c)
     _, ra = _series(ctx, after, c)
-    fig = Figure(figsize=(10, 2.8))
+    fig = _figure(figsize=(10, 2.8))
     ax = fig.add_subplot(1, 1, 1)
     ax.plot(t, rb, lw=0.7, color="#999", label=f"before (RMSE {np.sqrt(np.mean(rb ** 2)):.3g})")
     ax.plot(t, ra, lw=0.7, color="#1f6fb4", label=f"with {effect} (RMSE {np.sqrt(np.mean(ra ** 2)):.3g})")
@@ -103,7 +109,7 @@ def _height_figure(mapping: dict) -> str | None:
     bands = mapping.get("by_height_command") or mapping.get("bands")
     if not bands:
         return None
-    fig = Figure(figsize=(6, 3.2))
+    fig = _figure(figsize=(6, 3.2))
     ax = fig.add_subplot(1, 1, 1)
     h = np.array([b["sonar_mean_m"] for b in bands])
     k = np.array([b["k_map"] for b in bands])
@@ -123,7 +129,7 @@ def _height_figure(mapping: dict) -> str | None:
 def _replay_figure(nom: dict, fit: dict) -> str | None:
     if not nom or "_t" not in nom:
         return None
-    fig = Figure(figsize=(10, 2.6))
+    fig = _figure(figsize=(10, 2.6))
     ax = fig.add_subplot(1, 1, 1)
     ax.plot(nom["_t"], nom["_attitude_deg"], "o-", ms=3, lw=0.7, color="#999", label="nominal")
     if fit and "_t" in fit and fit is not nom:
@@ -139,7 +145,7 @@ def _replay_figure(nom: dict, fit: dict) -> str | None:
 
 def _discovered_figure(e: dict) -> str:
     p = e["plot"]
-    fig = Figure(figsize=(10, 2.6))
+    fig = _figure(figsize=(10, 2.6))
     ax = fig.add_subplot(111)
     ax.plot(p["t"], p["before"], lw=0.7, color="#c0392b", label="held-out residual before")
     ax.plot(p["t"], p["after"], lw=0.7, color="#1f6fb4", label="after the discovered " +

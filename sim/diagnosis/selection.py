@@ -29,6 +29,7 @@ import numpy as np
 from sim.diagnosis.effects import Vocabulary
 from sim.diagnosis.fitting import Fit, Fitter
 from sim.diagnosis.model import Model
+from sim.diagnosis.parallel import IN_PROCESS, FitPool, Shared
 from sim.diagnosis.settings import Selection
 
 
@@ -124,16 +125,39 @@ class CrossValidation:
         return CVResult([], fit, [theta.copy()] * self.sel.folds, res, self.block_sse(res))
 
     def run(self, effects: list[str], theta_start: np.ndarray) -> CVResult:
-        fit = self.fitter.fit(effects, theta_start, covariance=True)
-        held = {c: np.zeros(len(self.model.times[c])) for c in self.channels}
-        thetas = []
-        for f in range(self.sel.folds):
-            ff = self.fitter.fit(effects, fit.theta, masks=self.train[f], covariance=False)
-            thetas.append(ff.theta)
-            res = self.model.residuals(ff.theta, self.channels)
-            for c in self.channels:
-                held[c][self.test[f][c]] = res[c][self.test[f][c]]
-        return CVResult(list(effects), fit, thetas, held, self.block_sse(held))
+        return self.run_many([(effects, theta_start)])[0]
+
+    def run_many(self, jobs: list[tuple[list[str], np.ndarray]], pool: FitPool = IN_PROCESS,
+                 shared: Shared | None = None) -> list[CVResult]:
+        """`run` for several (effects, start) at once: the fits on all rows, then every fold of every one, each
+        a task of `pool` (shared: this CrossValidation as `pool.share` gave it; None shares it now)."""
+        shared = shared or pool.share(self)
+        fits = pool.map(_full_fit, shared, [(list(e), th) for e, th in jobs])
+        thetas = pool.map(_fold_fit, shared, [(list(e), fit.theta, f) for (e, _), fit in zip(jobs, fits)
+                                              for f in range(self.sel.folds)])
+        out = []
+        for k, ((effects, _), fit) in enumerate(zip(jobs, fits)):
+            held = {c: np.zeros(len(self.model.times[c])) for c in self.channels}
+            fold_thetas = thetas[k * self.sel.folds:(k + 1) * self.sel.folds]
+            for f, th in enumerate(fold_thetas):
+                res = self.model.residuals(th, self.channels)
+                for c in self.channels:
+                    held[c][self.test[f][c]] = res[c][self.test[f][c]]
+            out.append(CVResult(list(effects), fit, fold_thetas, held, self.block_sse(held)))
+        return out
+
+
+# the pool's tasks (module level: a worker finds them by name); cv is the shared CrossValidation
+def _full_fit(cv: CrossValidation, effects: list[str], theta_start: np.ndarray) -> Fit:
+    return cv.fitter.fit(effects, theta_start, covariance=True)
+
+
+def _fold_fit(cv: CrossValidation, effects: list[str], theta: np.ndarray, fold: int) -> np.ndarray:
+    return cv.fitter.fit(effects, theta, masks=cv.train[fold], covariance=False).theta
+
+
+def _screen_fit(cv: CrossValidation, effects: list[str], theta0: np.ndarray) -> Fit:
+    return cv.fitter.fit(effects, theta0, covariance=False)
 
 
 def _paired_z(a: np.ndarray, b: np.ndarray) -> float:
@@ -171,8 +195,9 @@ class ForwardSelection:
     """Greedy forward selection over the vocabulary with blocked-CV acceptance (module doc)."""
 
     def __init__(self, model: Model, vocab: Vocabulary, fitter: Fitter, cv: CrossValidation, sel: Selection,
-                 available: list[str], progress=None):
+                 available: list[str], progress=None, pool: FitPool = IN_PROCESS):
         self.model, self.vocab, self.fitter, self.cv, self.sel = model, vocab, fitter, cv, sel
+        self.pool = pool
         self.available = available
         self.progress = progress or (lambda frac, msg: None)
         self.ch_index = {c: j for j, c in enumerate(cv.channels)}
@@ -242,28 +267,31 @@ class ForwardSelection:
         n_steps = self.sel.max_findings
         s_min_gain = self.sel.min_relative_gain
         self.outside: list[dict] = []
+        shared = self.pool.share(self.cv)       # the model goes to the workers once for all the steps
         for step in range(n_steps):
             cands = [e for e in self.available if e not in selected]
             if not cands:
                 break
-            ranked = []
-            for i, e in enumerate(cands):
-                self.progress((step + i / len(cands) * 0.5) / n_steps, f"step {step + 1}: screening {e}")
+            self.progress(step / n_steps, f"step {step + 1}: screening {len(cands)} effects")
+            starts, gains0 = [], []
+            for e in cands:
                 th0 = base.theta.copy()
                 th0[vb.slices[e]] = vb.start[vb.slices[e]]
                 chans = [c for c in vb.channels(selected + [e]) if c in self.fitter.sigma]
                 masks = {c: self.model.valid[c] for c in chans}
                 r0 = self.fitter.vector(base.theta, chans, masks)
-                f = self.fitter.fit(selected + [e], th0, covariance=False)
-                ranked.append((0.5 * float(r0 @ r0) - f.cost, e, f))
+                starts.append((selected + [e], th0))
+                gains0.append(0.5 * float(r0 @ r0))
+            fits = self.pool.map(_screen_fit, shared, starts)
+            ranked = [(g0 - f.cost, e, f) for g0, e, f in zip(gains0, cands, fits)]
             ranked.sort(key=lambda x: -x[0])
             record = {"step": step + 1, "screened": {e: g for g, e, _ in ranked}, "cross_validated": {}}
             evaluated: list[Candidate] = []
             flagged: list[Candidate] = []
             top = [r for r in ranked[:self.sel.prescreen] if r[0] > 0]
-            for j, (g, e, f) in enumerate(top):
-                self.progress((step + 0.5 + 0.5 * j / max(len(top), 1)) / n_steps, f"step {step + 1}: cross-validating {e}")
-                cvr = self.cv.run(selected + [e], f.theta)
+            self.progress((step + 0.5) / n_steps, f"step {step + 1}: cross-validating {len(top)} effects")
+            cvrs = self.cv.run_many([(selected + [e], f.theta) for _, e, f in top], self.pool, shared)
+            for (g, e, f), cvr in zip(top, cvrs):
                 c = self.evaluate(e, cvr, base)
                 self._accept(c)
                 evaluated.append(c)

@@ -102,6 +102,16 @@ class Discovery(_Strict):
     transients: Transients
 
 
+class Parallel(_Strict):
+    cli_worker_processes: int = Field(0, ge=0, description=(
+        "processes of `qball diagnose` / `qball calibrate` for the independent fits (candidates of a forward "
+        "step, cross-validation folds, left-out flights), the default of their --jobs; 0: one per core, 1: "
+        "all in the command's own process (no pool)"))
+    station_worker_processes: int = Field(1, ge=1, description=(
+        "processes a diagnosis run by the station's analysis worker (backend/workers.py, already one process "
+        "per analysis, niced) may start for its fits; 1: none, the fits run in that worker"))
+
+
 class DiagnosisSettings(_Strict):
     filters: Filters
     guards: Guards
@@ -109,6 +119,7 @@ class DiagnosisSettings(_Strict):
     locate: Locate
     replay: Replay
     calibration: Calibration = Calibration()
+    parallel: Parallel = Parallel()
 
     discovery: Discovery
 
