@@ -219,7 +219,12 @@ def diagnosis_job(path: str, sim_cfg, recording: str, budget: dict, ch: JobChann
         rec, note = read_for_diagnosis(p, sim_cfg.vehicle, recording, **budget)
         if note:
             ch.report(0.0, note)
-        result = diagnose(rec, sim_cfg, progress=ch.report, name=recording)
+        from sim.diagnosis.parallel import FitPool
+        from sim.diagnosis.settings import load_settings
+
+        # this worker is already one (niced) process per analysis: a pool of its own only when the setting says
+        with FitPool(load_settings().parallel.station_worker_processes) as pool:
+            result = diagnose(rec, sim_cfg, progress=ch.report, name=recording, pool=pool)
         if note:
             result["note"] = note
         ch.report(0.99, "writing the report")

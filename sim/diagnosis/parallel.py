@@ -18,6 +18,7 @@ inside a Model hold exact values), so jobs=1 and jobs=N give the same numbers bi
 """
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 import pickle
@@ -49,6 +50,17 @@ def resolve_jobs(jobs: int | None, setting: int = 0) -> int:
     if n < 0:
         raise ValueError(f"jobs must be >= 0 (0: one per core), got {n}")
     return default_jobs() if n == 0 else int(n)
+
+
+def one_blas_thread():
+    """A context with one BLAS thread, as in a worker: a threaded BLAS rounds J^T J of a long fit differently in
+    the last bits, and a fit amplifies them; `qball` pins one thread anyway (backend/cli.py), a library caller
+    that imported numpy first gets the workers' numbers too."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return contextlib.nullcontext()
+    return threadpool_limits(1, user_api="blas")
 
 
 def _init_worker() -> None:
@@ -125,7 +137,8 @@ class FitPool:
         """[fn(shared object, *args) for args in arglist], on the workers when there are two tasks or more."""
         arglist = [tuple(a) for a in arglist]
         if not self.parallel or len(arglist) < 2 or shared.path is None:
-            return [fn(shared.obj, *a) for a in arglist]
+            with one_blas_thread():
+                return [fn(shared.obj, *a) for a in arglist]
         self.start()
         futures = [self._ex.submit(_run, fn, shared.path, shared.key, a) for a in arglist]
         return [f.result() for f in futures]
