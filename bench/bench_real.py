@@ -2,8 +2,8 @@
 
     python bench/bench_real.py [--data ../shared/data/real] [--repeat 2] [--jobs N] [--root CHECKOUT]
 
-Times `qball diagnose` on every NanoBench flight and on the CrazyPAD flights with their unit's good
-flights as --baseline, and `qball calibrate` on five NanoBench flights, each as its own process (start-up,
+Times `qball diagnose` on every NanoBench flight, on the CrazyPAD flights with their unit's good
+flights as --baseline and on a 120 s simulated Qball-X4 flight, and `qball calibrate` on five NanoBench flights, each as its own process (start-up,
 imports, reading the file and the numba cache included).  The first call of the run is reported apart: it
 may compile (an empty numba cache).  The baseline, in the same run, is `qball --help` (the process start
 and imports every command pays).  Targets (issue 25 item 3): 5 s per diagnosed flight, 12 s for a five-flight
@@ -141,6 +141,16 @@ def main(argv=None) -> int:
         worst = max(worst, t)
         label = f"CrazyPAD {folder.split('_')[0]}/{cls[:12]}/{f.name} +{len(good)} good"
         print(f"  {label:50s} {t:7.2f} {CPU[0]:6.2f} {t / base:10.1f} {t / TARGET_DIAGNOSE_S:9.0%}")
+    # a 120 s Qball-X4 flight (the simulator's; no Qball recording is public): scenario 2's height steps, seeded
+    q = tmp / "qball_120s.csv"
+    r = subprocess.run(QBALL + ["sim", "scenario2", "--duration", "120", "--seed", "1", "--out", str(q)], cwd=ROOT,
+                       capture_output=True, text=True)
+    if r.returncode != 0:
+        raise SystemExit(f"qball sim failed: {r.stderr.strip().splitlines()[-1:]}")
+    t = best(["diagnose", str(q), "--json", str(tmp / "q.json"), "--quiet", *EXTRA], a.repeat)
+    worst = max(worst, t)
+    print(f"  {'Qball-X4 120 s (qball sim scenario2 --duration 120)':50s} {t:7.2f} {CPU[0]:6.2f} {t / base:10.1f} "
+          f"{t / TARGET_DIAGNOSE_S:9.0%}")
     five = flights[:5]
     t = best(["calibrate", *map(str, five), "--vehicle", str(VEHICLE), "--out", str(tmp / "cal.yaml"), "--quiet",
              *EXTRA],

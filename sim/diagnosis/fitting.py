@@ -129,12 +129,15 @@ class Fitter:
     def __init__(self, model: Model, vocab: Vocabulary, sigma: dict[str, float]):
         self.model, self.vocab, self.sigma = model, vocab, sigma
         self.blocks = {c: np.floor((model.times[c] - model.sig.t[0]) / BLOCK_S).astype(int) for c in sigma}
+        self._unit = {c: bool(np.all(x == 1.0)) for c, x in model.weight.items()}
 
     def vector(self, theta: np.ndarray, channels, masks: dict[str, np.ndarray]) -> np.ndarray:
         r = self.model.residuals(theta, channels)
         w = self.model.weight
-        return np.concatenate([r[c][masks[c]] * w[c][masks[c]] / self.sigma[c] for c in channels if c in r]
-                              or [np.zeros(0)])
+        # a channel of unit weights (all but the sonar's) skips the multiplication by 1.0 (exact either way)
+        unit = self._unit
+        return np.concatenate([(r[c][masks[c]] if unit.get(c) else r[c][masks[c]] * w[c][masks[c]]) / self.sigma[c]
+                               for c in channels if c in r] or [np.zeros(0)])
 
     def fit(self, effects: list[str], theta0: np.ndarray, masks: dict[str, np.ndarray] | None = None,
             covariance: bool = True) -> Fit:

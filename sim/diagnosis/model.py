@@ -66,6 +66,18 @@ def ground_effect_factor(z: np.ndarray, radius_m: float, rotor_h: float) -> np.n
     return 1.0 / (1.0 - r * r)
 
 
+def rowsum(P: np.ndarray) -> np.ndarray:
+    """P.sum(axis=1) of a (n, k) array, bit for bit (numpy adds fewer than 8 terms in order), as k - 1 vector
+    additions: 4x faster than numpy's reduction over a short last axis."""
+    k = P.shape[1]
+    if k >= 8 or k == 0:
+        return P.sum(axis=1)
+    out = P[:, 0].copy()
+    for j in range(1, k):
+        out += P[:, j]
+    return out
+
+
 def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w: np.ndarray, mass: float,
                J, airframe: Airframe, cg, drag, wind, vz_scale: float = 1.0, *, drag_height_m: float = 0.0,
                aero=None):
@@ -76,7 +88,7 @@ def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w
     the drag acts drag_height_m above the CG (vehicle file), its moment (-h F_By, h F_Bx, 0);
     aero: (rate_damp, flap_damp, tv_drag, vel_drag_b) of the vehicle's discovered terms (sim/effects/discovered.py).
     """
-    T = F.sum(axis=1)
+    T = rowsum(F)
     kxy, kz = drag
     fx, fy = wind
     if kxy != 0.0 or kz != 0.0 or fx != 0.0 or fy != 0.0:
@@ -87,7 +99,9 @@ def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w
     f[:, 2] += T / mass
     dx, dy = cg
     jx, jy, jz = J
-    _, Mx, My, Mz = np.moveaxis(airframe.wrench(F, tau), -1, 0)
+    # airframe.wrench's moments, without stacking the four columns and the thrust again (the same sums)
+    x, y = airframe.position_m[:, 0], airframe.position_m[:, 1]
+    Mx, My, Mz = rowsum(F * y), -rowsum(F * x), -rowsum(tau * airframe.spin)
     Mx = Mx - dy * T
     My = My + dx * T
     if drag_height_m != 0.0 and (kxy != 0.0 or kz != 0.0):
@@ -318,7 +332,7 @@ class Model:
         n_exp = q.battery_exponent
         bat = (self.p_V / self.v_ref) ** n_exp if n_exp != 0.0 else np.ones(len(self.p_rows))
         F, tau = rotor_loads(F0, tau0, q.rotor_gain, bat, self.ground_factor(q))
-        return F, tau, F.sum(axis=1)
+        return F, tau, rowsum(F)
 
     def height(self, q: Quantities) -> np.ndarray:
         """Height above the floor at the physics rows, m, from the motion capture corrected by scale/offset."""

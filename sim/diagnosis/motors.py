@@ -52,6 +52,8 @@ class MotorBank:
         self.pwm_min, self.pwm_max, self.dt, self.euler = pwm_min, pwm_max, dt, euler
         self.n = pwm.shape[1]
         self._cache: list[OrderedDict] = [OrderedDict() for _ in range(self.n)]
+        self._loads: OrderedDict = OrderedDict()     # (omegas, idle, polynomials) -> (F, tau): most of a fit's
+        # evaluations move neither the motors' lag nor the idle, and get the sums of the last ones back
 
     def raw(self, i: int, omega: float, idle: float) -> np.ndarray:
         return motor_states(self.pwm[:, i], self.segments, omega, idle, self.pwm_min, self.pwm_max, self.dt, self.euler)
@@ -73,7 +75,14 @@ class MotorBank:
         return np.column_stack([self.smoothed(i, omegas[i], idle) for i in range(self.n)])
 
     def loads(self, omegas, idle: float, thrust_poly: np.ndarray, torque_poly: np.ndarray):
-        """Smoothed nominal thrusts (rows, N), N, and torques (rows, N), N m, for bandwidths omegas (N,)."""
+        """Smoothed nominal thrusts (rows, N), N, and torques (rows, N), N m, for bandwidths omegas (N,).
+
+        The arrays returned are cached: callers must not write into them."""
+        key = (tuple(float(w) for w in omegas), float(idle), thrust_poly.tobytes(), torque_poly.tobytes())
+        hit = self._loads.get(key)
+        if hit is not None:
+            self._loads.move_to_end(key)
+            return hit
         F = np.zeros((len(self.rows), self.n))
         tau = np.zeros((len(self.rows), self.n))
         for i in range(self.n):
@@ -83,4 +92,7 @@ class MotorBank:
                 sk = self.smoothed(i, omegas[i], idle, k)
                 F[:, i] += thrust_poly[i, k] * sk
                 tau[:, i] += torque_poly[i, k] * sk
+        self._loads[key] = (F, tau)
+        if len(self._loads) > CACHE_PER_MOTOR:
+            self._loads.popitem(last=False)
         return F, tau
