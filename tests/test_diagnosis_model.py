@@ -149,3 +149,37 @@ def test_config_patch_switches_every_effect_on():
     assert sim.sensors.mocap.latency_s == 0.03 and sim.sensors.mocap.height_scale == 1.2
     assert sim.sensors.imu.gyro_bias_rad_s[0] == 0.01 and env.wind.fx_n == 0.1
     assert "environment" in config_patch({"wind": {"fx": 0.0, "fy": 0.0}}, cfg)
+
+
+# ---------------------------------------------------------------------------- the speed-ups keep every bit
+def test_savgol_and_first_order_filter_are_scipys_bit_for_bit():
+    """kernels.py's own Savitzky-Golay weights and first-order filter (scipy.signal's import is not paid) give
+    scipy's numbers exactly, for the windows, orders, steps and lags the diagnosis uses and around them."""
+    from scipy.signal import lfilter, savgol_coeffs
+
+    from sim.diagnosis.kernels import first_order_filter, savgol_dot
+
+    for w in (4, 5, 7, 9, 11, 21, 31, 41):
+        for order in range(0, 4):
+            for deriv in range(0, 3):
+                for dt in (0.005, 0.01, 1 / 120):
+                    if order < w:
+                        assert np.array_equal(savgol_coeffs(w, order, deriv=deriv, delta=dt, use="dot"),
+                                              savgol_dot(w, order, deriv, dt)), (w, order, deriv, dt)
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        x = np.clip(rng.normal(3e4, 1e4, size=int(rng.integers(5, 2000))), 0, None)
+        a = float(np.exp(-rng.uniform(5, 60) * 0.01))
+        want, _ = lfilter([0.0, 1 - a], [1.0, -a], x, zi=[x[0]])
+        assert np.array_equal(want, first_order_filter(0.0, 1 - a, -a, x, x[0]))
+        want, _ = lfilter([1 - a], [1.0, -a], x, zi=[a * x[0]])        # b of one tap, as discovery's low-pass
+        assert np.array_equal(want, first_order_filter(1 - a, 0.0, -a, x, a * x[0]))
+
+
+def test_rowsum_is_numpys_sum_bit_for_bit():
+    from sim.diagnosis.model import rowsum
+
+    rng = np.random.default_rng(3)
+    for k in (1, 3, 4, 6, 8, 12):
+        P = rng.normal(size=(997, k)) * rng.uniform(0, 1e3, size=(997, 1))
+        assert np.array_equal(rowsum(P), P.sum(axis=1))

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sim.diagnosis.effects import PHYSICS
+from sim.diagnosis.kernels import first_order_filter
 from sim.diagnosis.features import AXIS_WORD, Library, Reading, build_library, candidates, family, reading_of
 from sim.diagnosis.selection import _consistency_z, _paired_z
 from sim.diagnosis.settings import Discovery
@@ -311,14 +312,13 @@ class Discoverer:
     st_lag_max = 0.1      # s: the plausible range of the lag readings (features.py)
 
     def _lp(self, x: np.ndarray, tau: float) -> np.ndarray:
-        from scipy.signal import lfilter
-
         sig = self.model.sig
         a = 1.0 - np.exp(-sig.dt / tau)
         out = np.empty_like(x)
         for i0, i1 in sig.grid.segments:
             seg = x[i0:i1]
-            out[i0:i1], _ = lfilter([a], [1.0, a - 1.0], seg, zi=[(1.0 - a) * seg[0]])
+            # lfilter([a], [1, a - 1], seg, zi=[(1 - a) seg[0]]): its b padded to [a, 0]
+            out[i0:i1] = first_order_filter(a, 0.0, a - 1.0, seg, (1.0 - a) * seg[0])
         return out
 
     def lowpass_prediction(self, sensor: str, tau: float) -> dict[str, np.ndarray]:

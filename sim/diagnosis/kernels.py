@@ -17,8 +17,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
+from scipy.linalg import lstsq
 from scipy.ndimage import correlate1d
-from scipy.signal import savgol_coeffs
 
 SUBSAMPLES = 64   # integration points per fine step when sampling the Peano kernel
 
@@ -30,10 +31,41 @@ def odd_window(duration_s: float, dt: float, minimum: int = 5) -> int:
     return n if n % 2 == 1 else n + 1
 
 
+def savgol_dot(window: int, order: int, deriv: int, delta: float) -> np.ndarray:
+    """scipy.signal.savgol_coeffs(window, order, deriv=deriv, delta=delta, use="dot"), the same arithmetic
+    (its least squares through scipy.linalg.lstsq at the same cutoff), bit for bit (tests/test_diagnosis_model.py):
+    importing scipy.signal costs 0.7 s of every process, the fit pool's forkserver included."""
+    if order >= window:
+        raise ValueError("polyorder must be less than window_length.")
+    halflen, rem = divmod(window, 2)
+    pos = halflen - 0.5 if rem == 0 else halflen
+    if deriv > order:
+        return np.zeros(window)
+    x = np.arange(-pos, window - pos, dtype=np.float64)
+    A = x ** np.arange(order + 1, dtype=np.float64).reshape(-1, 1)
+    y = np.zeros(order + 1)
+    y[deriv] = float(math.factorial(deriv)) / (delta ** deriv)
+    coeffs, _, _, _ = lstsq(A, y, cond=np.finfo(np.float64).eps * max(A.shape[-1], A.shape[-2]))
+    return coeffs
+
+
+@njit(cache=True)
+def first_order_filter(b0: float, b1: float, a1: float, x: np.ndarray, z0: float) -> np.ndarray:
+    """scipy.signal.lfilter([b0, b1], [1, a1], x, zi=[z0])[0] (its transposed direct form, the same products
+    and sums in the same order, bit for bit): y[n] = z + b0 x[n], then z = x[n] b1 - y[n] a1."""
+    y = np.empty_like(x)
+    z = z0
+    for n in range(len(x)):
+        yn = z + b0 * x[n]
+        z = x[n] * b1 - yn * a1
+        y[n] = yn
+    return y
+
+
 def sg_kernel(window: int, deriv: int, dt: float, order: int | None = None) -> np.ndarray:
     """SG weights in 'dot' orientation: y[c] = sum_j h[j] x[c - W + j] (W = window // 2)."""
     order = order if order is not None else max(2, deriv)
-    return savgol_coeffs(window, order, deriv=deriv, delta=dt, use="dot")
+    return savgol_dot(window, order, deriv, dt)
 
 
 def matched_kernel(h: np.ndarray, deriv: int, dt_coarse: float, dt_fine: float) -> np.ndarray:

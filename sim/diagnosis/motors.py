@@ -15,9 +15,7 @@ from __future__ import annotations
 from collections import OrderedDict
 
 import numpy as np
-from scipy.signal import lfilter
-
-from sim.diagnosis.kernels import apply_kernel
+from sim.diagnosis.kernels import apply_kernel, first_order_filter
 
 CACHE_PER_MOTOR = 48
 
@@ -32,7 +30,7 @@ def motor_states(u: np.ndarray, segments, omega: float, idle: float, pwm_min: fl
     for i0, i1 in segments:
         seg = c[i0:i1]
         # y[k] = a y[k-1] + (1 - a) x[k-1], y[0] = x[0]
-        y, _ = lfilter([0.0, 1.0 - a], [1.0, -a], seg, zi=[seg[0]])
+        y = first_order_filter(0.0, 1.0 - a, -a, seg, seg[0])      # lfilter([0, 1 - a], [1, -a], zi=[seg[0]])
         y[0] = seg[0]
         v[i0:i1] = y
     return v

@@ -24,13 +24,14 @@ import os
 import pickle
 import shutil
 import tempfile
+import threading
 import uuid
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 BLAS_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 KEEP = 6                       # shared objects a worker keeps (a calibration shares one per left-out flight set)
-PRELOAD = ["numpy", "scipy.signal", "scipy.ndimage", "sim.diagnosis.fitting", "sim.diagnosis.selection",
+PRELOAD = ["numpy", "scipy.ndimage", "sim.diagnosis.fitting", "sim.diagnosis.selection",
            "sim.diagnosis.calibrate"]
 
 _SHARED: dict[str, object] = {}     # in a worker: key -> the loaded object
@@ -118,9 +119,17 @@ class FitPool:
             ctx.set_forkserver_preload(PRELOAD)
             self._ex = ProcessPoolExecutor(self.jobs, mp_context=ctx, initializer=_init_worker)
             self._dir = Path(tempfile.mkdtemp(prefix="qball_fitpool_"))
-            for _ in range(self.jobs):      # each submit brings one worker up
-                self._ex.submit(os.getpid)
+            # each submit brings one worker up, and the first waits for the forkserver's imports: in a thread,
+            # so that this process goes on with its own imports and files meanwhile
+            threading.Thread(target=self._warm, args=(self._ex,), daemon=True).start()
         return self
+
+    def _warm(self, ex: ProcessPoolExecutor) -> None:
+        try:
+            for _ in range(self.jobs):
+                ex.submit(os.getpid)
+        except RuntimeError:        # closed before its workers came up
+            pass
 
     def share(self, obj) -> Shared:
         """A handle the tasks of `map` get their first argument from."""

@@ -15,7 +15,9 @@ The result is the JSON of diagnosis.md (keys `recording`, `nominal`,
 from __future__ import annotations
 
 import copy
+import importlib
 import math
+import threading
 import time
 from pathlib import Path
 
@@ -316,6 +318,10 @@ def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: Di
     ctx = Context(rec, cfg, st)
     vb, model = ctx.vocab, ctx.model
 
+    if pool is not None and pool.parallel and st.discovery.enabled:
+        # the discovery's regressions (sklearn, about a second of imports) load while this process only waits
+        # for the pool's fits
+        threading.Thread(target=importlib.import_module, args=("sklearn.linear_model",), daemon=True).start()
     fs = ForwardSelection(model, vb, ctx.fitter, ctx.cv, st.selection, ctx.available,
                           progress=lambda f, m: say(0.05 + 0.8 * f, m), pool=pool or IN_PROCESS)
     chosen, nominal_cv, final_cv = fs.run()
