@@ -183,3 +183,26 @@ def test_rowsum_is_numpys_sum_bit_for_bit():
     for k in (1, 3, 4, 6, 8, 12):
         P = rng.normal(size=(997, k)) * rng.uniform(0, 1e3, size=(997, 1))
         assert np.array_equal(rowsum(P), P.sum(axis=1))
+
+
+def test_quantities_skipping_nominal_effects_is_applying_them_all():
+    """Vocabulary.quantities leaves out effects at their nominal parameters (no-ops by construction): the
+    quantities are bit for bit those of applying every effect, for any mix of moved and nominal effects."""
+    from sim.config import CONFIG_DIR
+    from sim.diagnosis.pipeline import load_vehicle_config
+
+    rng = np.random.default_rng(5)
+    for cfg in (load_sim_config(), load_vehicle_config(str(CONFIG_DIR / "vehicle" / "crazyflie21.yaml"))):
+        vb = Vocabulary(cfg)
+        assert vb._skippable            # the registry's effects are no-ops at nominal and write apart
+        for _ in range(30):
+            th = vb.nominal.copy()
+            for name in rng.choice(list(vb.effects), size=int(rng.integers(0, 4)), replace=False):
+                sl = vb.slices[name]
+                th[sl] = rng.uniform(vb.lo[sl], vb.hi[sl])
+            q = vb.quantities(th)
+            full = vb._q0.copy()
+            for name, e in vb.effects.items():
+                vb._apply(e, th[vb.slices[name]], full)
+            for k in q.__slots__:
+                assert np.array_equal(np.asarray(getattr(q, k), float), np.asarray(getattr(full, k), float)), k

@@ -72,6 +72,36 @@ class Vocabulary:
         self.hi = np.array([p.hi for p in allp])
         self.scale = np.array([p.scale for p in allp])
         self.start = np.array([p.start if p.start is not None else p.nominal for p in allp])
+        self._owner = np.concatenate([np.full(len(e.params), k) for k, e in enumerate(self.effects.values())]
+                                     or [np.zeros(0, int)]).astype(int)
+        self._skippable = self._nominal_no_ops()
+
+    def _apply(self, e: VocabularyEntry, values: np.ndarray, q: Quantities) -> None:
+        e.spec.apply({p.name: float(x) for p, x in zip(e.params, values)}, q)
+
+    def _nominal_no_ops(self) -> set[int]:
+        """The effects `quantities` may leave out while their parameters are nominal: applied at nominal they leave
+        every quantity bit for bit as it was, and no other effect writes what they write (so the order of
+        application cannot matter).  Found by applying each, at nominal and moved off it, to the nominal q."""
+        def state(q):
+            return {k: np.array(getattr(q, k), dtype=float).tobytes() for k in q.__slots__}
+
+        base = state(self._q0)
+        writes, same = [], []
+        for name, e in self.effects.items():
+            sl = self.slices[name]
+            q = self._q0.copy()
+            self._apply(e, self.nominal[sl], q)
+            same.append(state(q) == base)
+            moved = np.clip(self.nominal[sl] + 0.37 * self.scale[sl], self.lo[sl], self.hi[sl])
+            q = self._q0.copy()
+            self._apply(e, np.where(moved == self.nominal[sl], self.lo[sl], moved), q)
+            writes.append({k for k, v in state(q).items() if v != base[k]})
+        out = set()
+        for k, w in enumerate(writes):
+            if same[k] and w and not any(w & o for j, o in enumerate(writes) if j != k):
+                out.add(k)
+        return out
 
     def __getitem__(self, name: str) -> VocabularyEntry:
         return self.effects[name]
@@ -86,8 +116,10 @@ class Vocabulary:
     def quantities(self, theta: np.ndarray) -> Quantities:
         """The model quantities with every effect's parameters from theta applied (nominal theta: nominal model)."""
         q = self._q0.copy()
-        for name, e in self.effects.items():
-            e.spec.apply({p.name: float(x) for p, x in zip(e.params, theta[self.slices[name]])}, q)
+        moved = set(self._owner[theta != self.nominal].tolist())     # an effect at nominal and a no-op: skipped
+        for k, (name, e) in enumerate(self.effects.items()):
+            if k in moved or k not in self._skippable:
+                self._apply(e, theta[self.slices[name]], q)
         return q
 
     def channels(self, names) -> tuple[str, ...]:
