@@ -108,7 +108,7 @@ def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w
         FdB = world_to_body(R, np.column_stack([-kxy * vel[:, 0], -kxy * vel[:, 1], -kz * vel[:, 2] / vz_scale]))
         Mx = Mx - drag_height_m * FdB[:, 1]
         My = My + drag_height_m * FdB[:, 0]
-    if aero is not None and any(np.any(a != 0.0) for a in aero):
+    if aero is not None and any(x != 0.0 for a in aero for x in np.asarray(a, float).tolist()):
         rate_damp, flap_damp, tv_drag, vel_drag_b = aero
         M = (rate_damp[None, :] + flap_damp[None, :] * T[:, None]) * w
         Mx, My, Mz = Mx + M[:, 0], My + M[:, 1], Mz + M[:, 2]
@@ -330,6 +330,9 @@ class Model:
         af = self.airframe
         F0, tau0 = (bank or self.bank).loads(q.rotor_bandwidth_rad_s, q.idle, af.thrust_poly, af.torque_poly)
         n_exp = q.battery_exponent
+        if n_exp == 0.0 and q.ge_radius_m <= 0.0:     # battery and ground factors of 1: x * 1.0 is x exactly
+            F, tau = F0 * q.rotor_gain, tau0 * q.rotor_gain
+            return F, tau, rowsum(F)
         bat = (self.p_V / self.v_ref) ** n_exp if n_exp != 0.0 else np.ones(len(self.p_rows))
         F, tau = rotor_loads(F0, tau0, q.rotor_gain, bat, self.ground_factor(q))
         return F, tau, rowsum(F)
@@ -364,15 +367,28 @@ class Model:
         return {"acc_x": r[:, 0], "acc_y": r[:, 1], "acc_z": r[:, 2],
                 "ang_acc_x": a[:, 0], "ang_acc_y": a[:, 1], "ang_acc_z": a[:, 2]}
 
+    def _mocap_specific_force(self, scale: float) -> np.ndarray:
+        """The motion capture's acceleration (its z read with height scale `scale`) plus gravity, in B: cached
+        per scale (every evaluation but the height scale's own Jacobian column has the same one)."""
+        cache = self.__dict__.setdefault("_fb_cache", OrderedDict())
+        key = float(scale)
+        if key in cache:
+            return cache[key]
+        aw = self.c_accW / np.array([1.0, 1.0, scale])
+        aw[:, 2] += self.g
+        out = world_to_body(self.c_R, aw)
+        cache[key] = out
+        if len(cache) > 16:
+            cache.popitem(last=False)
+        return out
+
     def consistency(self, theta: np.ndarray, q: Quantities | None = None) -> dict[str, np.ndarray]:
         q = q if q is not None else self.vocab.quantities(theta)
         g, a, son = self._imu_at_mocap(q.mocap_delay_s)
         out = {}
         rg = g - q.gyro_bias_rad_s - self.c_rates
         scale, offset = q.mocap_scale, q.mocap_offset_m
-        aw = self.c_accW / np.array([1.0, 1.0, scale])
-        aw[:, 2] += self.g
-        ra = a - q.accel_bias_m_s2 - world_to_body(self.c_R, aw)
+        ra = a - q.accel_bias_m_s2 - self._mocap_specific_force(scale)
         for i, ax in enumerate("xyz"):
             out[f"gyro_vs_mocap_{ax}"] = rg[:, i]
             out[f"acc_vs_mocap_{ax}"] = ra[:, i]
