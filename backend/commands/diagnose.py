@@ -210,6 +210,8 @@ def run(args) -> int:
     if args.batch is not None:
         if args.recording is not None:
             raise UserError("give either RECORDING or --batch DIR_OR_GLOB, not both")
+        if args.jobs is not None:
+            raise UserError("--jobs belongs to one RECORDING; --batch spreads its files with --workers N")
         return run_batch(args)
     if args.recording is None:
         raise UserError("give a RECORDING, 'generate', or --batch DIR_OR_GLOB")

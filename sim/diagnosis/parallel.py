@@ -30,7 +30,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 BLAS_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
-KEEP = 6                       # shared objects a worker keeps (a calibration shares one per left-out flight set)
+KEEP = 6                       # shared objects a worker keeps (a command shares one; a library caller may share more)
 PRELOAD = ["numpy", "scipy.ndimage", "sim.diagnosis.fitting", "sim.diagnosis.selection",
            "sim.diagnosis.calibrate"]
 
