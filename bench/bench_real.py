@@ -68,8 +68,13 @@ def _poll_tree(root: int, seen: dict[int, float]) -> None:
             seen[pid] = max(seen.get(pid, 0.0), table[pid][1])
 
 
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def wall(args: list[str]) -> float:
-    t0 = time.perf_counter()
+    c0, t0 = _children_cpu(), time.perf_counter()
     with tempfile.TemporaryFile("w+") as err:
         p = subprocess.Popen(QBALL + args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=err, text=True)
         seen: dict[int, float] = {}
@@ -77,10 +82,9 @@ def wall(args: list[str]) -> float:
             _poll_tree(p.pid, seen)
             time.sleep(POLL_S)
         dt = time.perf_counter() - t0
-        r = resource.getrusage(resource.RUSAGE_CHILDREN)
-        # the command's own CPU is exact from its rusage once it ended; the rest as last read
-        seen[p.pid] = max(seen.get(p.pid, 0.0), r.ru_utime + r.ru_stime - _REAPED[0])
-        _REAPED[0] = r.ru_utime + r.ru_stime
+        # the command's own CPU is exact from its rusage once it ended (with whatever it reaped); the rest as
+        # last read
+        seen[p.pid] = max(seen.get(p.pid, 0.0), _children_cpu() - c0)
         CPU[:] = [sum(seen.values())]
         if p.returncode != 0:
             err.seek(0)
@@ -88,7 +92,6 @@ def wall(args: list[str]) -> float:
     return dt
 
 
-_REAPED = [0.0]           # this process' children's CPU so far (rusage is cumulative)
 
 
 def best(args: list[str], repeat: int) -> float:
@@ -101,13 +104,13 @@ def best(args: list[str], repeat: int) -> float:
 
 
 def main(argv=None) -> int:
+    global ROOT, VEHICLE
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", type=Path, default=ROOT.parent / "shared" / "data" / "real")
     ap.add_argument("--repeat", type=int, default=2, help="runs per case; the best is reported")
     ap.add_argument("--jobs", type=int, default=None, help="--jobs N for diagnose and calibrate (default: theirs)")
     ap.add_argument("--root", type=Path, default=None, help="the checkout to time (default: this one)")
     a = ap.parse_args(argv)
-    global ROOT, VEHICLE
     if a.root is not None:
         ROOT = a.root.resolve()
         VEHICLE = ROOT / "configs" / "vehicle" / "crazyflie21.yaml"
