@@ -26,7 +26,7 @@ import yaml
 from sim.config import CONFIG_DIR, SimConfig, apply_overrides, read_vehicle_yaml
 from sim.diagnosis.fitting import levenberg_marquardt
 from sim.diagnosis.discovery import DRAG_FAMILIES, calibration_discovery, merge_discoveries, with_terms
-from sim.diagnosis.parallel import IN_PROCESS, FitPool
+from sim.diagnosis.parallel import IN_PROCESS, FitPool, with_one_blas_thread
 from sim.diagnosis.pipeline import GROUPS, Context, load_vehicle_config
 from sim.diagnosis.settings import DiagnosisSettings, load_settings
 from sim.diagnosis.signals import DiagnosisError
@@ -237,6 +237,7 @@ def _group_rms(ctx: Context, theta: np.ndarray) -> dict:
     return {g: v for g, v in ctx.group_rms(res).items() if g in GROUPS}
 
 
+@with_one_blas_thread      # as `qball` runs and as the pool's workers do, whatever BLAS the caller has
 def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None = None, effects=CALIBRATED,
               settings: DiagnosisSettings | None = None, progress=None, validate: list[Recording] | None = None,
               validate_names: list[str] | None = None, mass_kg: float | None = None,

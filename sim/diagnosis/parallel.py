@@ -19,6 +19,7 @@ inside a Model hold exact values), so jobs=1 and jobs=N give the same numbers bi
 from __future__ import annotations
 
 import contextlib
+import functools
 import multiprocessing as mp
 import os
 import pickle
@@ -62,6 +63,15 @@ def one_blas_thread():
     except ImportError:
         return contextlib.nullcontext()
     return threadpool_limits(1, user_api="blas")
+
+
+def with_one_blas_thread(fn):
+    """`fn` run inside `one_blas_thread` (diagnose, calibrate): the numbers do not depend on the caller's BLAS."""
+    @functools.wraps(fn)
+    def run(*args, **kwargs):
+        with one_blas_thread():
+            return fn(*args, **kwargs)
+    return run
 
 
 def _init_worker() -> None:

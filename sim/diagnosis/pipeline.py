@@ -32,7 +32,7 @@ from sim.diagnosis.fitting import Fitter, noise_scales
 from sim.diagnosis.heightmap import height_mapping
 from sim.diagnosis.locate import find_mismatches
 from sim.diagnosis.model import Model, _dilate
-from sim.diagnosis.parallel import IN_PROCESS, FitPool
+from sim.diagnosis.parallel import IN_PROCESS, FitPool, with_one_blas_thread
 from sim.diagnosis.regimes import regime_variables
 from sim.diagnosis.replay import run_replays
 from sim.diagnosis.selection import CrossValidation, CVResult, ForwardSelection
@@ -278,6 +278,7 @@ def replay_fitted(model: Model, vb: Vocabulary, theta_for_start, names, st) -> d
 
 
 # ------------------------------------------------------------------------------------------ entry
+@with_one_blas_thread      # as `qball` runs and as the pool's workers do, whatever BLAS the caller has
 def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: DiagnosisSettings | None = None,
              name: str | None = None, pool: FitPool | None = None) -> dict:
     """Diagnose one recording against the nominal model; the JSON of diagnosis.md as a dict.
