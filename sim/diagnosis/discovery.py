@@ -27,9 +27,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from sklearn.linear_model import LinearRegression, OrthogonalMatchingPursuitCV
 
 from sim.diagnosis.effects import PHYSICS
+from sim.diagnosis.kernels import first_order_filter
 from sim.diagnosis.features import AXIS_WORD, Library, Reading, build_library, candidates, family, reading_of
 from sim.diagnosis.selection import _consistency_z, _paired_z
 from sim.diagnosis.settings import Discovery
@@ -94,6 +94,8 @@ class Discoverer:
         return out
 
     def _heldout(self, X: np.ndarray, y: np.ndarray, splits) -> tuple[np.ndarray, list[np.ndarray]]:
+        from sklearn.linear_model import LinearRegression     # 1-2 s of imports, paid when the stage runs
+
         pred = np.zeros(len(y))
         coefs = []
         for tr, te in splits:
@@ -113,6 +115,8 @@ class Discoverer:
 
     def fit_signal(self, c: str, resid: np.ndarray, allowed=None) -> SignalFit | None:
         """Sparse regression of one signal's held-out residual, validated on held-out blocks; None: nothing kept."""
+        from sklearn.linear_model import LinearRegression, OrthogonalMatchingPursuitCV
+
         st = self.st
         v = self._rows(c)
         if v.sum() < 50:
@@ -308,14 +312,13 @@ class Discoverer:
     st_lag_max = 0.1      # s: the plausible range of the lag readings (features.py)
 
     def _lp(self, x: np.ndarray, tau: float) -> np.ndarray:
-        from scipy.signal import lfilter
-
         sig = self.model.sig
         a = 1.0 - np.exp(-sig.dt / tau)
         out = np.empty_like(x)
         for i0, i1 in sig.grid.segments:
             seg = x[i0:i1]
-            out[i0:i1], _ = lfilter([a], [1.0, a - 1.0], seg, zi=[(1.0 - a) * seg[0]])
+            # lfilter([a], [1, a - 1], seg, zi=[(1 - a) seg[0]]): its b padded to [a, 0]
+            out[i0:i1] = first_order_filter(a, 0.0, a - 1.0, seg, (1.0 - a) * seg[0])
         return out
 
     def lowpass_prediction(self, sensor: str, tau: float) -> dict[str, np.ndarray]:

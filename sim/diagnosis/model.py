@@ -66,6 +66,18 @@ def ground_effect_factor(z: np.ndarray, radius_m: float, rotor_h: float) -> np.n
     return 1.0 / (1.0 - r * r)
 
 
+def rowsum(P: np.ndarray) -> np.ndarray:
+    """P.sum(axis=1) of a (n, k) array, bit for bit (numpy adds fewer than 8 terms in order), as k - 1 vector
+    additions: 4x faster than numpy's reduction over a short last axis."""
+    k = P.shape[1]
+    if k >= 8 or k == 0:
+        return P.sum(axis=1)
+    out = P[:, 0].copy()
+    for j in range(1, k):
+        out += P[:, j]
+    return out
+
+
 def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w: np.ndarray, mass: float,
                J, airframe: Airframe, cg, drag, wind, vz_scale: float = 1.0, *, drag_height_m: float = 0.0,
                aero=None):
@@ -76,7 +88,7 @@ def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w
     the drag acts drag_height_m above the CG (vehicle file), its moment (-h F_By, h F_Bx, 0);
     aero: (rate_damp, flap_damp, tv_drag, vel_drag_b) of the vehicle's discovered terms (sim/effects/discovered.py).
     """
-    T = F.sum(axis=1)
+    T = rowsum(F)
     kxy, kz = drag
     fx, fy = wind
     if kxy != 0.0 or kz != 0.0 or fx != 0.0 or fy != 0.0:
@@ -87,14 +99,16 @@ def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w
     f[:, 2] += T / mass
     dx, dy = cg
     jx, jy, jz = J
-    _, Mx, My, Mz = np.moveaxis(airframe.wrench(F, tau), -1, 0)
+    # airframe.wrench's moments, without stacking the four columns and the thrust again (the same sums)
+    x, y = airframe.position_m[:, 0], airframe.position_m[:, 1]
+    Mx, My, Mz = rowsum(F * y), -rowsum(F * x), -rowsum(tau * airframe.spin)
     Mx = Mx - dy * T
     My = My + dx * T
     if drag_height_m != 0.0 and (kxy != 0.0 or kz != 0.0):
         FdB = world_to_body(R, np.column_stack([-kxy * vel[:, 0], -kxy * vel[:, 1], -kz * vel[:, 2] / vz_scale]))
         Mx = Mx - drag_height_m * FdB[:, 1]
         My = My + drag_height_m * FdB[:, 0]
-    if aero is not None and any(np.any(a != 0.0) for a in aero):
+    if aero is not None and any(x != 0.0 for a in aero for x in np.asarray(a, float).tolist()):
         rate_damp, flap_damp, tv_drag, vel_drag_b = aero
         M = (rate_damp[None, :] + flap_damp[None, :] * T[:, None]) * w
         Mx, My, Mz = Mx + M[:, 0], My + M[:, 1], Mz + M[:, 2]
@@ -316,9 +330,12 @@ class Model:
         af = self.airframe
         F0, tau0 = (bank or self.bank).loads(q.rotor_bandwidth_rad_s, q.idle, af.thrust_poly, af.torque_poly)
         n_exp = q.battery_exponent
+        if n_exp == 0.0 and q.ge_radius_m <= 0.0:     # battery and ground factors of 1: x * 1.0 is x exactly
+            F, tau = F0 * q.rotor_gain, tau0 * q.rotor_gain
+            return F, tau, rowsum(F)
         bat = (self.p_V / self.v_ref) ** n_exp if n_exp != 0.0 else np.ones(len(self.p_rows))
         F, tau = rotor_loads(F0, tau0, q.rotor_gain, bat, self.ground_factor(q))
-        return F, tau, F.sum(axis=1)
+        return F, tau, rowsum(F)
 
     def height(self, q: Quantities) -> np.ndarray:
         """Height above the floor at the physics rows, m, from the motion capture corrected by scale/offset."""
@@ -337,8 +354,8 @@ class Model:
                           self.airframe, q.cg_xy_m, (q.drag_xy, q.drag_z), q.force_xy_n, q.mocap_scale,
                           drag_height_m=self.drag_height_m, aero=(q.rate_damp, q.flap_damp, q.tv_drag, q.vel_drag_b))
 
-    def physics(self, theta: np.ndarray) -> dict[str, np.ndarray]:
-        q = self.vocab.quantities(theta)
+    def physics(self, theta: np.ndarray, q: Quantities | None = None) -> dict[str, np.ndarray]:
+        q = q if q is not None else self.vocab.quantities(theta)
         F, tau, _ = self.thrusts(q)
         R, vel, _ = self.pose(q.mocap_delay_s)
         f, wd = self._rigid_body(q, F, tau, R, vel)
@@ -350,15 +367,28 @@ class Model:
         return {"acc_x": r[:, 0], "acc_y": r[:, 1], "acc_z": r[:, 2],
                 "ang_acc_x": a[:, 0], "ang_acc_y": a[:, 1], "ang_acc_z": a[:, 2]}
 
-    def consistency(self, theta: np.ndarray) -> dict[str, np.ndarray]:
-        q = self.vocab.quantities(theta)
+    def _mocap_specific_force(self, scale: float) -> np.ndarray:
+        """The motion capture's acceleration (its z read with height scale `scale`) plus gravity, in B: cached
+        per scale (every evaluation but the height scale's own Jacobian column has the same one)."""
+        cache = self.__dict__.setdefault("_fb_cache", OrderedDict())
+        key = float(scale)
+        if key in cache:
+            return cache[key]
+        aw = self.c_accW / np.array([1.0, 1.0, scale])
+        aw[:, 2] += self.g
+        out = world_to_body(self.c_R, aw)
+        cache[key] = out
+        if len(cache) > 16:
+            cache.popitem(last=False)
+        return out
+
+    def consistency(self, theta: np.ndarray, q: Quantities | None = None) -> dict[str, np.ndarray]:
+        q = q if q is not None else self.vocab.quantities(theta)
         g, a, son = self._imu_at_mocap(q.mocap_delay_s)
         out = {}
         rg = g - q.gyro_bias_rad_s - self.c_rates
         scale, offset = q.mocap_scale, q.mocap_offset_m
-        aw = self.c_accW / np.array([1.0, 1.0, scale])
-        aw[:, 2] += self.g
-        ra = a - q.accel_bias_m_s2 - world_to_body(self.c_R, aw)
+        ra = a - q.accel_bias_m_s2 - self._mocap_specific_force(scale)
         for i, ax in enumerate("xyz"):
             out[f"gyro_vs_mocap_{ax}"] = rg[:, i]
             out[f"acc_vs_mocap_{ax}"] = ra[:, i]
@@ -373,8 +403,11 @@ class Model:
     def residuals(self, theta: np.ndarray, channels=CHANNELS) -> dict[str, np.ndarray]:
         """Residual (measured minus model) of each requested channel on all its rows (use self.valid)."""
         out = {}
-        if any(c in PHYSICS for c in channels) and len(self.p_rows):
-            out.update(self.physics(theta))
-        if any(c in CONSISTENCY for c in channels) and len(self.c_t):
-            out.update(self.consistency(theta))
+        phys = any(c in PHYSICS for c in channels) and len(self.p_rows)
+        cons = any(c in CONSISTENCY for c in channels) and len(self.c_t)
+        q = self.vocab.quantities(theta) if (phys or cons) else None     # once for both groups
+        if phys:
+            out.update(self.physics(theta, q))
+        if cons:
+            out.update(self.consistency(theta, q))
         return {c: out[c] for c in channels if c in out}

@@ -15,9 +15,7 @@ from __future__ import annotations
 from collections import OrderedDict
 
 import numpy as np
-from scipy.signal import lfilter
-
-from sim.diagnosis.kernels import apply_kernel
+from sim.diagnosis.kernels import apply_kernel, first_order_filter
 
 CACHE_PER_MOTOR = 48
 
@@ -32,7 +30,7 @@ def motor_states(u: np.ndarray, segments, omega: float, idle: float, pwm_min: fl
     for i0, i1 in segments:
         seg = c[i0:i1]
         # y[k] = a y[k-1] + (1 - a) x[k-1], y[0] = x[0]
-        y, _ = lfilter([0.0, 1.0 - a], [1.0, -a], seg, zi=[seg[0]])
+        y = first_order_filter(0.0, 1.0 - a, -a, seg, seg[0])      # lfilter([0, 1 - a], [1, -a], zi=[seg[0]])
         y[0] = seg[0]
         v[i0:i1] = y
     return v
@@ -52,6 +50,8 @@ class MotorBank:
         self.pwm_min, self.pwm_max, self.dt, self.euler = pwm_min, pwm_max, dt, euler
         self.n = pwm.shape[1]
         self._cache: list[OrderedDict] = [OrderedDict() for _ in range(self.n)]
+        self._loads: OrderedDict = OrderedDict()     # (omegas, idle, polynomials) -> (F, tau): most of a fit's
+        # evaluations move neither the motors' lag nor the idle, and get the sums of the last ones back
 
     def raw(self, i: int, omega: float, idle: float) -> np.ndarray:
         return motor_states(self.pwm[:, i], self.segments, omega, idle, self.pwm_min, self.pwm_max, self.dt, self.euler)
@@ -73,7 +73,14 @@ class MotorBank:
         return np.column_stack([self.smoothed(i, omegas[i], idle) for i in range(self.n)])
 
     def loads(self, omegas, idle: float, thrust_poly: np.ndarray, torque_poly: np.ndarray):
-        """Smoothed nominal thrusts (rows, N), N, and torques (rows, N), N m, for bandwidths omegas (N,)."""
+        """Smoothed nominal thrusts (rows, N), N, and torques (rows, N), N m, for bandwidths omegas (N,).
+
+        The arrays returned are cached: callers must not write into them."""
+        key = (tuple(float(w) for w in omegas), float(idle), thrust_poly.tobytes(), torque_poly.tobytes())
+        hit = self._loads.get(key)
+        if hit is not None:
+            self._loads.move_to_end(key)
+            return hit
         F = np.zeros((len(self.rows), self.n))
         tau = np.zeros((len(self.rows), self.n))
         for i in range(self.n):
@@ -83,4 +90,7 @@ class MotorBank:
                 sk = self.smoothed(i, omegas[i], idle, k)
                 F[:, i] += thrust_poly[i, k] * sk
                 tau[:, i] += torque_poly[i, k] * sk
+        self._loads[key] = (F, tau)
+        if len(self._loads) > CACHE_PER_MOTOR:
+            self._loads.popitem(last=False)
         return F, tau

@@ -15,7 +15,9 @@ The result is the JSON of diagnosis.md (keys `recording`, `nominal`,
 from __future__ import annotations
 
 import copy
+import importlib
 import math
+import threading
 import time
 from pathlib import Path
 
@@ -30,6 +32,7 @@ from sim.diagnosis.fitting import Fitter, noise_scales
 from sim.diagnosis.heightmap import height_mapping
 from sim.diagnosis.locate import find_mismatches
 from sim.diagnosis.model import Model, _dilate
+from sim.diagnosis.parallel import IN_PROCESS, FitPool, with_one_blas_thread
 from sim.diagnosis.regimes import regime_variables
 from sim.diagnosis.replay import run_replays
 from sim.diagnosis.selection import CrossValidation, CVResult, ForwardSelection
@@ -275,8 +278,9 @@ def replay_fitted(model: Model, vb: Vocabulary, theta_for_start, names, st) -> d
 
 
 # ------------------------------------------------------------------------------------------ entry
+@with_one_blas_thread      # as `qball` runs and as the pool's workers do, whatever BLAS the caller has
 def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: DiagnosisSettings | None = None,
-             name: str | None = None) -> dict:
+             name: str | None = None, pool: FitPool | None = None) -> dict:
     """Diagnose one recording against the nominal model; the JSON of diagnosis.md as a dict.
 
     Parameters
@@ -291,6 +295,9 @@ def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: Di
         The diagnosis' settings; None reads `configs/diagnosis/diagnosis.yaml`.
     name : str, optional
         The result's `recording` (default: the recording's `file` or `mission` metadata).
+    pool : FitPool, optional
+        Worker processes for the forward selection's candidate and fold fits (sim/diagnosis/parallel.py);
+        None: all in this process (what the station's own analysis workers do).  The result is the same.
 
     Returns
     -------
@@ -312,8 +319,12 @@ def diagnose(recording: Recording, vehicle_cfg=None, progress=None, settings: Di
     ctx = Context(rec, cfg, st)
     vb, model = ctx.vocab, ctx.model
 
+    if pool is not None and pool.parallel and st.discovery.enabled:
+        # the discovery's regressions (sklearn, about a second of imports) load while this process only waits
+        # for the pool's fits
+        threading.Thread(target=importlib.import_module, args=("sklearn.linear_model",), daemon=True).start()
     fs = ForwardSelection(model, vb, ctx.fitter, ctx.cv, st.selection, ctx.available,
-                          progress=lambda f, m: say(0.05 + 0.8 * f, m))
+                          progress=lambda f, m: say(0.05 + 0.8 * f, m), pool=pool or IN_PROCESS)
     chosen, nominal_cv, final_cv = fs.run()
     say(0.86, "locating mismatches")
 
