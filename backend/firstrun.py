@@ -201,8 +201,15 @@ class Warmup:
         # the last per cent is the loops loading the cache and ticking: 99 until they run
         return min(percent(self.done, self.total), 99)
 
+    def is_ready(self) -> bool:
+        """The loops run (asked of them directly: /health must not say "ok" beside a preparing 99 % while the
+        watcher below has not looked yet)."""
+        if not self.ready.is_set() and self.phase == "starting" and self.loops_running():
+            self.ready.set()
+        return self.ready.is_set()
+
     def status(self) -> dict | None:
-        if self.ready.is_set():
+        if self.is_ready():
             return None
         what = ("compiling the flight loop: first run only, cached for the next" if self.phase == "compiling"
                 else "starting the control loop")
@@ -211,7 +218,7 @@ class Warmup:
 
     def refuse(self) -> None:
         """Raise the 409 of a command that needs the loop, while the warm-up lasts."""
-        if not self.ready.is_set():
+        if not self.is_ready():
             from fastapi import HTTPException
             raise HTTPException(409, f"{PREPARING_WORDS}: {self.percent} % (compiling the flight loop, first run "
                                      "only): arm once it is ready; Land and Abort work meanwhile")

@@ -146,3 +146,17 @@ def test_the_flight_modules_define_what_the_loop_compiles():
     # every module of the 200 Hz tick is listed (a renamed one would stop the first-run notice and progress)
     names = {d.py_func.__module__ for d in firstrun.flight_dispatchers()}
     assert {firstrun._module_name(rel) for rel in firstrun.FLIGHT_MODULES} == names
+
+
+def test_the_warmup_is_over_as_soon_as_the_loops_run():
+    """/health said "ok" (the loops ran) beside "preparing: 99 % (starting the control loop)" until the warm-up's
+    watcher looked again (every 50 ms; the fresh-clone CI run caught it): the loops running ends it, whoever asks."""
+    running = []
+    w = firstrun.Warmup(on_ready=lambda: None, loops_running=lambda: bool(running))
+    w.done, w.phase = w.total, "starting"      # the compile is done, the loops are being started
+    assert w.status()["progress_pct"] == 99 and "starting the control loop" in w.status()["text"]
+    with pytest.raises(Exception, match="preparing the simulator"):
+        w.refuse()
+    running.append(True)
+    assert w.status() is None
+    w.refuse()                                 # Arm is no longer refused
