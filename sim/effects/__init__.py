@@ -10,28 +10,14 @@ new effect is one new module here (plus its test), found by import.
 """
 from __future__ import annotations
 
-import importlib
-import pkgutil
-
 from sim.effects.base import Effect, Param, ProofCase, Quantities
+from sim.registry import discover
 
 _SKIP = {"base", "text", "discovered"}   # discovered.py: the vehicle's own discovered terms, not a vocabulary effect
 
 
 def _discover() -> dict[str, Effect]:
-    found = []
-    for m in pkgutil.iter_modules(__path__):
-        if m.name in _SKIP or m.name.startswith("_"):
-            continue
-        mod = importlib.import_module(f"{__name__}.{m.name}")
-        eff = getattr(mod, "EFFECT", None)
-        if not isinstance(eff, Effect):
-            raise ImportError(f"sim/effects/{m.name}.py defines no EFFECT")
-        if eff.name != m.name:
-            raise ImportError(f"sim/effects/{m.name}.py declares effect '{eff.name}': name it after its file")
-        found.append(eff)
-    found.sort(key=lambda e: e.order)
-    return {e.name: e for e in found}
+    return discover(__name__, __path__, "EFFECT", Effect, _SKIP, order=lambda e: e.order)
 
 
 REGISTRY: dict[str, Effect] = _discover()

@@ -9,31 +9,17 @@ Found by import, as the effects are (sim/effects/__init__.py).
 """
 from __future__ import annotations
 
-import importlib
-import pkgutil
-
 from typing import Any
 
 from sim.missions.base import MissionKind, PlanError, describe
 from sim.missions.qgc_plan import FRAME_LOCAL_NED, FRAMES
+from sim.registry import discover
 
 _SKIP = {"base", "qgc_plan"}    # the kind's base class; the .plan format the kinds map to
 
 
 def _discover() -> dict[str, MissionKind]:
-    found = []
-    for m in pkgutil.iter_modules(__path__):
-        if m.name in _SKIP or m.name.startswith("_"):
-            continue
-        mod = importlib.import_module(f"{__name__}.{m.name}")
-        kind = getattr(mod, "KIND", None)
-        if not isinstance(kind, MissionKind):
-            raise ImportError(f"sim/missions/{m.name}.py defines no KIND")
-        if kind.name != m.name:
-            raise ImportError(f"sim/missions/{m.name}.py declares kind '{kind.name}': name it after its file")
-        found.append(kind)
-    found.sort(key=lambda k: (k.order, k.name))
-    return {k.name: k for k in found}
+    return discover(__name__, __path__, "KIND", MissionKind, _SKIP, order=lambda k: (k.order, k.name))
 
 
 REGISTRY: dict[str, MissionKind] = _discover()

@@ -14,32 +14,20 @@ field.  `rec.meta["notes"]` lists, once each, what the file lacks and how it was
 """
 from __future__ import annotations
 
-import importlib
-import pkgutil
 import zlib
 from pathlib import Path
 
 from sim.readers.common import HEAD_BYTES, Head, Limits, Reader, ReaderError, Vehicle
 from sim.recording import MAX_ROWS, MAX_TEXT_BYTES, Recording
+from sim.registry import discover as discover_entries
 
 _NOT_READERS = {"common", "usdlog_format"}     # shared helpers of the readers, not formats
 
 
 def discover(package: str = __name__, path=None) -> dict[str, Reader]:
     """Every `READER` of the modules in `package`, in sniffing order (priority, then name)."""
-    found = []
-    for m in pkgutil.iter_modules(path if path is not None else __path__):
-        if m.name in _NOT_READERS or m.name.startswith("_"):
-            continue
-        mod = importlib.import_module(f"{package}.{m.name}")
-        r = getattr(mod, "READER", None)
-        if not isinstance(r, Reader):
-            raise ImportError(f"{package}.{m.name} declares no READER (sim/readers/common.py Reader)")
-        if r.name != m.name:
-            raise ImportError(f"{package}.{m.name} declares reader '{r.name}': name it after its file")
-        found.append(r)
-    found.sort(key=lambda r: (r.priority, r.name))
-    return {r.name: r for r in found}
+    return discover_entries(package, path if path is not None else __path__, "READER", Reader, _NOT_READERS,
+                            order=lambda r: (r.priority, r.name))
 
 
 FORMATS: dict[str, Reader] = discover()
