@@ -364,3 +364,11 @@ def read_csv(path: str | Path, require: list[str] | None = None, max_rows: int =
                                  f"t = {t[i]:g}")
         rec.flight_starts = [0] + [int(i) + 1 for i in np.flatnonzero(d < 0)]
     return rec
+
+
+def simulated_meta(mission: str, sim, gains, /, **extra) -> dict:
+    """The header of a simulated flight's recording (sim: a SimConfig, gains: a GainsConfig): vehicle, source,
+    rate, mission, controller, then `extra` in its order, then the integrator and kinematics."""
+    return {"vehicle": sim.vehicle.name, "source": "sim", "rate_hz": f"{1.0 / sim.settings.dt_s:g}",
+            "mission": mission, "controller": gains.controller, **extra,
+            "integrator": sim.settings.integrator, "kinematics": sim.settings.kinematics}

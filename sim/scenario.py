@@ -21,7 +21,7 @@ from sim.figures import flight_figures, ground_track
 from sim.flight import Flight
 from sim.mission import WaypointMission, mission_configs
 from sim.config import apply_overrides
-from sim.recording import Recording, RecordingWriter
+from sim.recording import Recording, RecordingWriter, simulated_meta
 
 
 @dataclass
@@ -40,9 +40,7 @@ def mission_flight(mission: WaypointMission, sim: SimConfig, gains: GainsConfig,
 
 
 def recording_meta(mission: WaypointMission, sim: SimConfig, gains: GainsConfig, seed: int) -> dict:
-    return {"vehicle": sim.vehicle.name, "source": "sim", "rate_hz": f"{1.0 / sim.settings.dt_s:g}",
-            "mission": mission.name, "controller": gains.controller, "seed": seed, "gains": gains_header(gains),
-            "integrator": sim.settings.integrator, "kinematics": sim.settings.kinematics}
+    return simulated_meta(mission.name, sim, gains, seed=seed, gains=gains_header(gains))
 
 
 def fly_mission(mission: WaypointMission, sim: SimConfig | None = None, gains: GainsConfig | None = None,

@@ -35,7 +35,7 @@ from sim.flight import Flight
 from sim.guidance.waypoints import LAND_MISSION_END
 from sim.mission import WaypointMission, mission_configs
 from sim.config import apply_overrides
-from sim.recording import Recording, write_recording
+from sim.recording import Recording, simulated_meta, write_recording
 
 TRACKING_STATES = (2, 3, 4)  # go to waypoint, hover at waypoint, continuous hover
 RETRIES = 5                # a flight a failsafe cut short (e.g. a long tracker loss) is flown again ...
@@ -148,9 +148,7 @@ def fly(mission: WaypointMission, sim: SimConfig, gains: GainsConfig, seed: int,
         if length > 1e-9:
             flight.set_input("throttle", throttle)
             rows.append(flight.run(length) if rotor_fault is None else _run_with_fault(flight, length, rotor_fault))
-    meta = {"vehicle": sim.vehicle.name, "source": "sim", "rate_hz": f"{1.0 / sim.settings.dt_s:g}",
-            "mission": mission.name, "controller": gains.controller, "seed": seed,
-            "integrator": sim.settings.integrator, "kinematics": sim.settings.kinematics}
+    meta = simulated_meta(mission.name, sim, gains, seed=seed)
     return Recording.from_array(flight.columns, np.vstack(rows), meta)
 
 

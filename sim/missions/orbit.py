@@ -245,6 +245,7 @@ def fly_orbit(m: OrbitMission, out: Path, seed: int, sim, gains, figures: bool =
     """Fly the orbit in the simulator (sim/planning/fly.py, without re-planning); recording.csv, metrics.json."""
     from sim.config import apply_overrides
     from sim.planning.fly import HOVER_AFTER_S, fly_plans
+    from sim.recording import simulated_meta
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -252,9 +253,7 @@ def fly_orbit(m: OrbitMission, out: Path, seed: int, sim, gains, figures: bool =
     if not result.feasible:
         raise ValueError(f"orbit '{m.name}': {result.report['infeasible_reason']}")
     no_replan = apply_overrides(gains, {"trajectory": {"replan": {"enabled": False}}}, "orbit")
-    meta = {"vehicle": sim.vehicle.name, "source": "sim", "rate_hz": f"{1.0 / sim.settings.dt_s:g}",
-            "mission": m.name, "controller": gains.controller, "follower": gains.trajectory.follower,
-            "integrator": sim.settings.integrator, "kinematics": sim.settings.kinematics}
+    meta = simulated_meta(m.name, sim, gains, follower=gains.trajectory.follower)
     t0 = time.perf_counter()
     vehicles, t_start = fly_plans(result.plans, m.hover_before_s, sim, no_replan, seed, out, meta)
     wall = time.perf_counter() - t0

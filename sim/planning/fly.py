@@ -38,7 +38,7 @@ from sim.guidance.waypoints import Waypoint
 from sim.guidance import waypoints as W
 from sim.mission import FLY_THROTTLE
 from sim.config import apply_overrides
-from sim.recording import RecordingWriter
+from sim.recording import RecordingWriter, simulated_meta
 
 from .idvd import Plan
 from .mission import PlanResult, jsonable, plan_mission
@@ -366,9 +366,7 @@ def run_idvd_scenario(path: str | Path, out: str | Path, seed: int = 0, sim: Sim
     result = plan_mission(mission, sim)
     if not result.feasible:
         raise RuntimeError(f"mission '{mission.name}' has no feasible plan: {result.report['infeasible_reason']}")
-    meta = {"vehicle": sim.vehicle.name, "source": "sim", "rate_hz": f"{1.0 / sim.settings.dt_s:g}",
-            "mission": mission.name, "controller": gains.controller, "follower": gains.trajectory.follower,
-            "integrator": sim.settings.integrator, "kinematics": sim.settings.kinematics}
+    meta = simulated_meta(mission.name, sim, gains, follower=gains.trajectory.follower)
     t0 = time.perf_counter()
     vehicles, t_start = fly_plans(result.plans, mission.hover_before_s, sim, gains, seed, out, meta)
     wall = time.perf_counter() - t0
