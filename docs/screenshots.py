@@ -34,8 +34,11 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_server(data_dir: Path, speed: float = SPEED, view: bool = True, vehicles: int = 1, served: bool = False):
+def start_server(data_dir: Path, speed: float = SPEED, view: bool = True, vehicles: int = 1, served: bool = False,
+                 vehicle_file: Path | None = None):
     """The console on the embedded simulator in this process (`vehicles` of configs/server.yaml's): (state, url, stop()).
+
+    vehicle_file: the first vehicle's file (default: the Qball-X4's), with the gains it names.
 
     served: keep the loops' deadlines as `qball serve` does (real-time priority where permitted, full collections
     between ticks: backend/deadlines.py), for a benchmark standing in for the server (not for a test process:
@@ -48,14 +51,15 @@ def start_server(data_dir: Path, speed: float = SPEED, view: bool = True, vehicl
     from backend.settings import load_settings
     from backend.state import build_state
     from sim.config import load_sim_config
-    from sim.control.gains import load_gains
+    from sim.control.gains import gains_for
     from sim.guidance.waypoints import load_fsm_config
 
     settings = load_settings().model_copy(update={"data_dir": data_dir, "operator_token": TOKEN})
-    sim = load_sim_config()
-    session = VehicleSession(sim_vehicle_factory(sim, load_fsm_config(), seed=1), load_gains(), data_dir / "recordings",
+    sim = load_sim_config(vehicle=vehicle_file)
+    gains = gains_for(sim.vehicle)
+    session = VehicleSession(sim_vehicle_factory(sim, load_fsm_config(), seed=1), gains, data_dir / "recordings",
                              dt=sim.settings.dt_s, record_tail_s=settings.record_tail_s, speed=speed)
-    state = build_state(settings, sim=sim, session=session, speed=speed, vehicles=vehicles, seed=1)
+    state = build_state(settings, sim=sim, gains=gains, session=session, speed=speed, vehicles=vehicles, seed=1)
     seed_missions(state)
     if served:
         from backend import deadlines

@@ -3,8 +3,6 @@ file the station flies (a Crazyflie's M1..M4, a hexarotor's six), through the lo
 (sim.flight.LOG_ROW) and GET /api/config `motors`; the live telemetry carries one pwm per rotor."""
 import json
 import sys
-import threading
-import time
 import urllib.request
 from pathlib import Path
 
@@ -18,49 +16,13 @@ ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-f
 ROOT = Path(__file__).resolve().parent.parent
 TIMEOUT_MS = 120_000
 sys.path.insert(0, str(ROOT / "docs"))
-from screenshots import TOKEN, free_port  # noqa: E402
+from screenshots import start_server  # noqa: E402
 
 # vehicle file -> the labels its console must show, in the file's rotor order
 CASES = {
     "crazyflie21.yaml": ["M1 front-right", "M2 back-right", "M3 back-left", "M4 front-left"],
     "hexarotor.yaml": ["R1 front-left", "R2 left", "R3 rear-left", "R4 rear-right", "R5 right", "R6 front-right"],
 }
-
-
-def _serve(data_dir: Path, vehicle_file: Path):
-    """The console on the embedded simulator flying this vehicle file, in this process: (state, url, stop())."""
-    import uvicorn
-
-    from backend.app import create_app
-    from backend.session import VehicleSession, sim_vehicle_factory
-    from backend.settings import load_settings
-    from backend.state import build_state
-    from sim.config import load_sim_config
-    from sim.control.gains import gains_for
-    from sim.guidance.waypoints import load_fsm_config
-
-    settings = load_settings().model_copy(update={"data_dir": data_dir, "operator_token": TOKEN})
-    sim = load_sim_config(vehicle=vehicle_file)
-    gains = gains_for(sim.vehicle)
-    session = VehicleSession(sim_vehicle_factory(sim, load_fsm_config(), seed=1), gains, data_dir / "recordings",
-                             dt=sim.settings.dt_s, record_tail_s=settings.record_tail_s)
-    state = build_state(settings, sim=sim, gains=gains, session=session, seed=1)
-    state.start()
-    if not session.running.wait(120):
-        raise RuntimeError(session.error or "the vehicle loop did not start")
-    port = free_port()
-    srv = uvicorn.Server(uvicorn.Config(create_app(state), host="127.0.0.1", port=port, log_level="warning"))
-    th = threading.Thread(target=srv.run, daemon=True)
-    th.start()
-    end = time.monotonic() + 30
-    while not srv.started and time.monotonic() < end:
-        time.sleep(0.05)
-
-    def stop():
-        srv.should_exit = True
-        th.join(10)
-        state.stop()
-    return state, f"http://127.0.0.1:{port}", stop
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +45,8 @@ MOTOR_LEGEND = """() => {
 @pytest.mark.parametrize("vehicle_file", list(CASES))
 def test_the_console_shows_the_vehicle_files_rotors(browser, tmp_path, vehicle_file):
     labels = CASES[vehicle_file]
-    state, url, stop = _serve(tmp_path, ROOT / "configs" / "vehicle" / vehicle_file)
+    state, url, stop = start_server(tmp_path, speed=1.0, view=False,
+                                     vehicle_file=ROOT / "configs" / "vehicle" / vehicle_file)
     try:
         n = len(labels)
         # the station says them: one entry per rotor, the live telemetry has pwm1..pwmN and no more
