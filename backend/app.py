@@ -14,6 +14,7 @@ from backend.api import console, docs, fleet, missions, params, recordings, syst
 from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, StateDep
 from backend.guard import Guard
 from backend.lanes import ClientGone
+from backend.loopproc import LoopUnavailable
 from backend.state import ServerState
 from sim.config import ConfigError
 
@@ -88,6 +89,10 @@ def create_app(state: ServerState) -> FastAPI:
     @app.exception_handler(ClientGone)
     async def client_gone(_request, _exc: ClientGone):
         return Response(status_code=499)      # nobody reads it: the client closed its connection
+
+    @app.exception_handler(LoopUnavailable)
+    async def loop_unavailable(_request, exc: LoopUnavailable):
+        return JSONResponse({"detail": str(exc)}, status_code=503, headers={"Retry-After": "1"})
 
     @app.exception_handler(ConfigError)
     async def config_error(_request, exc: ConfigError):

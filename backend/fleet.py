@@ -81,7 +81,8 @@ def arm_planned(m, state) -> dict:
         replan = s.gains.trajectory.replan
         if not kind.replans:
             replan = replan.model_copy(update={"enabled": False})
-        feeder = ReferenceFeeder(plan, replan, together, workers.replanner(state.settings))
+        # the re-planner runs beside the loop: this process's, or the loop process's own (backend/loopproc.py)
+        feeder = ReferenceFeeder(plan, replan, together, workers.replanner(state.settings) if s.loop_here else None)
         rec = s.arm(m.name, wp, feeder=feeder, start_position=(float(start[0]), float(start[1]), 0.0),
                     start_yaw_rad=yaw, land_at_end=interlocks.land_at_end(m, state.settings.interlocks))
         armed[name] = {"plan": plan.problem.name, "recording": rec}

@@ -225,6 +225,8 @@ def install(state) -> list[FlightMonitor]:
     """A flight monitor on each of this server's vehicle sessions (called once when the state is built)."""
     out = []
     for name, session in state.sessions.items():
+        if not session.loop_here:
+            continue           # its loop runs in the loop process, which installs its monitor (backend/loopproc.py)
         mon = FlightMonitor(battery_levels(state.sims[name].battery), state.settings.interlocks, session.dt)
         session.monitors.append(mon)
         out.append(mon)

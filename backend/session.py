@@ -119,8 +119,30 @@ class LoopTiming:
                 "lateness_mean_ms": float(lt.mean() * 1e3), "lateness_p99_ms": float(np.percentile(lt, 99) * 1e3)}
 
 
+def telemetry_snapshot(row: np.ndarray, col: dict, fields: list[str], *, source: str, kind: str, name: str | None,
+                       mission: str | None, recording: str | None, link: dict | None, extras: dict) -> dict:
+    """The telemetry dict of a log row (what the console, the WebSocket and /api/status show): `fields` of the row
+    (NaN as None), the state machine's words, the mission and recording, the link's health (None: the embedded
+    simulator) and the monitors' words (`extras`)."""
+    snap = {k: (None if math.isnan(v := float(row[col[k]])) else v) for k in fields}
+    snap["source"] = source
+    st = int(row[col["fsm_state"]])
+    snap["fsm_state_name"] = STATE_NAMES[st] if 0 <= st < len(STATE_NAMES) else str(st)
+    lr = int(row[col["land_reason"]])
+    snap["land_reason_name"] = LAND_REASONS[lr] if 0 <= lr < len(LAND_REASONS) else str(lr)
+    snap["mission"] = mission
+    snap["recording"] = recording
+    snap["vehicle_kind"] = kind
+    snap["vehicle"] = name
+    snap["link"] = link if link is not None else {"connected": True, "kind": "embedded simulator"}
+    snap.update(extras)
+    return snap
+
+
 class VehicleSession:
     """Runs `vehicle.tick()` every dt seconds on a thread; see the module docstring."""
+
+    loop_here = True      # its loop runs in this process (backend/loopproc.py RemoteSession: in the loop process)
 
     def __init__(self, make_vehicle: Callable[[list[Waypoint], GainsConfig], Any], gains: GainsConfig,
                  recordings_dir: Path, dt: float = 0.005, record_tail_s: float = 2.0, kind: str = "sim",
@@ -173,6 +195,9 @@ class VehicleSession:
         # called on the loop thread after every tick with (session, row): the interlocks' flight monitor
         self.monitors: list[Callable[[VehicleSession, np.ndarray], None]] = []
         self.land_at_end = False        # the armed mission lands once flown (backend/interlocks.py)
+        # called on the loop thread with each tick's row, and `mark_flight()` when a flight is armed: the
+        # loop process's shared-memory ring (backend/loopproc.py RowRing)
+        self.sink = None
 
     # ------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -252,6 +277,8 @@ class VehicleSession:
             self.waypoints = list(waypoints)
             self.feeder = feeder
             self._history.clear()
+            if self.sink is not None:
+                self.sink.mark_flight()
             self._writer = writer
             self._tail_ticks = -1
             self.storage_error = None
@@ -426,24 +453,17 @@ class VehicleSession:
         if self.timing.ticks % HISTORY_DECIMATION == 0:
             self._history.append(row)
         self._row = row
+        if self.sink is not None:
+            self.sink(row)
         return row
 
     def _make_snapshot(self, row: np.ndarray) -> dict:
-        snap = {k: (None if math.isnan(v := float(row[self.col[k]])) else v) for k in self.telemetry_fields}
-        snap["source"] = self.source
-        st = int(row[self.col["fsm_state"]])
-        snap["fsm_state_name"] = STATE_NAMES[st] if 0 <= st < len(STATE_NAMES) else str(st)
-        lr = int(row[self.col["land_reason"]])
-        snap["land_reason_name"] = LAND_REASONS[lr] if 0 <= lr < len(LAND_REASONS) else str(lr)
-        snap["mission"] = self.mission_name
-        snap["recording"] = self.recording_name
-        snap["vehicle_kind"] = self.kind
-        snap["vehicle"] = self.name
-        health = self.vehicle.health()
-        snap["link"] = health if health is not None else {"connected": True, "kind": "embedded simulator"}
+        extras = {}
         for mon in self.monitors:
-            snap.update(getattr(mon, "telemetry", dict)())
-        return snap
+            extras.update(getattr(mon, "telemetry", dict)())
+        return telemetry_snapshot(row, self.col, self.telemetry_fields, source=self.source, kind=self.kind,
+                                  name=self.name, mission=self.mission_name, recording=self.recording_name,
+                                  link=self.vehicle.health(), extras=extras)
 
     def _run(self) -> None:
         try:

@@ -123,6 +123,9 @@ class ServerSettings(_Strict):
     analysis_workers: int = Field(2, ge=1, le=16, description="worker processes for planning, DOP and diagnosis "
                                                               "(backend/workers.py)")
     analysis_nice: int = Field(10, ge=0, le=19, description="their CPU niceness: below the control loop's process")
+    loop_process: bool = Field(True, description="the vehicle loops, links and Optitrack client run in a process "
+                               "of their own (backend/loopproc.py): the API, the view and the analyses never hold "
+                               "their interpreter; false: in the server's process")
     loop_realtime_priority: int | None = Field(10, ge=1, le=99, description="the vehicle loops' threads run "
                                                "real-time (SCHED_FIFO) at this priority where permitted "
                                                "(backend/deadlines.py); null: normal priority")

@@ -38,6 +38,7 @@ class ServerState:
     events: Any = None            # backend.station_log.EventLog: the consoles' message log
     watcher: Any = None           # backend.station_log.StationWatcher: the last minutes of telemetry
     warmup: Any = None            # backend.firstrun.Warmup while a first run compiles the simulator (qball serve)
+    loop_process: Any = None      # backend.loopproc.LoopProcess when the loops run in a process of their own
 
     def __post_init__(self):
         if not self.sessions:

@@ -9,6 +9,7 @@ control_lease_s: 60         # an operator's control lapses after this long witho
 analysis_workers: 2         # worker processes for planning, DOP, diagnosis, recording plots (never the loop's)
 heavy_requests_max: 4       # recording plots, MCAP exports, CSV downloads at once; more: 503 (backend/heavy.py)
 analysis_nice: 10           # their CPU priority below the loop's process (os.nice)
+loop_process: true          # the vehicle loops, links and Optitrack in a process of their own (backend/loopproc.py)
 loop_realtime_priority: 10  # the vehicle loops run real-time (SCHED_FIFO) where permitted; null: normal
 full_gc_every_s: 120        # Python's full garbage collection: at most this often, between two ticks
 record_tail_s: 2.0          # keep recording this long after landing / abort

@@ -105,7 +105,8 @@ def _cmdline(pid: int) -> str:
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL], ids=["SIGTERM", "SIGINT", "SIGKILL"])
 def test_no_worker_outlives_the_server(tmp_path, sig):
-    """The forkserver, the analysis workers, the re-planner and the job manager all go with the server."""
+    """The forkserver, the analysis workers, the job manager, the loop process and its re-planner all go with the
+    server."""
     from test_console_api import flight
     from sim.recording import write_recording
 
@@ -126,14 +127,16 @@ def test_no_worker_outlives_the_server(tmp_path, sig):
         end = time.monotonic() + 60
         while time.monotonic() < end:
             family = _descendants(proc.pid)
-            # the forkserver is the server's child; what it forks carries its command line too
-            servers = [p for p in _descendants(proc.pid) if "multiprocessing.forkserver" in _cmdline(p)
-                       and _parent(p) == proc.pid]
+            # the forkservers are the server's child and the loop process's (backend/loopproc.py: the re-planner
+            # runs beside the loops); what they fork carries their command line too
+            loops = [p for p in family if "backend.loopproc" in _cmdline(p) and _parent(p) == proc.pid]
+            servers = [p for p in family if "multiprocessing.forkserver" in _cmdline(p)
+                       and _parent(p) in [proc.pid, *loops]]
             forked = [p for s in servers for p in _descendants(s)]
-            if len(forked) >= 3:         # worker(s), re-planner, manager: forked by the forkserver
+            if loops and len(forked) >= 3:      # worker(s), manager; re-planner: forked by the forkservers
                 break
             time.sleep(0.2)
-        assert servers and len(forked) >= 3, [(p, _cmdline(p)[:80]) for p in family]
+        assert loops and servers and len(forked) >= 3, [(p, _cmdline(p)[:80]) for p in family]
         os.kill(proc.pid, sig)
         proc.wait(60)
     finally:

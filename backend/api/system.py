@@ -30,6 +30,9 @@ class Health(BaseModel):
                                                                           "or why it stopped")
     collector: dict = Field(default_factory=dict, description="full garbage collections the loops ran between ticks "
                                                               "(backend/deadlines.py)")
+    loop_process: dict | None = Field(None, description="the loops' own process (backend/loopproc.py): pid, running, "
+                                      "restarts, last_death (time, exit_code, why); null: the loops run in the "
+                                      "server's process")
     safety: dict = Field(default_factory=dict, description="per vehicle on a link: which source feeds the pose, the "
                          "Optitrack frames refused and why, the commands refused or replaced by the land command")
     problems: list[str] = Field(default_factory=list, description="what makes the status 'error' (red: act now) or "
@@ -48,13 +51,19 @@ def health(state: StateDep):
     loops = state.sessions.values()
     running, failed = all(v.running.is_set() for v in loops), any(v.error for v in loops)
     safety, red, amber = _link_safety(state.sessions)
+    lp = state.loop_process
+    if lp is not None and lp.deaths and lp.alive:
+        amber.append(f"the control loop's process stopped at {lp.deaths[-1]['time']} ({lp.deaths[-1]['why']}) and "
+                     f"was started again ({lp.restarts} restart{'s' if lp.restarts != 1 else ''}): the flights in "
+                     "progress then ended")
     failed = failed or bool(red)
     preparing = firstrun.preparing(state)
     body = {"status": "error" if failed or storage else "warning" if amber and running else
             "ok" if running else "starting", "safety": safety, "problems": red + amber, "preparing": preparing,
             "loop_running": s.running.is_set(), "vehicle": s.kind, "loop": {**s.timing.stats(), "priority": s.priority},
-            "error": s.error, "storage_error": storage, "collector": deadlines.stats(),
-            "vehicles": {n: v.error or ("running" if v.running.is_set() else "starting") for n, v in state.sessions.items()}}
+            "error": s.error, "storage_error": storage, "collector": getattr(s, "collector", None) or deadlines.stats(),
+            "vehicles": {n: v.error or ("running" if v.running.is_set() else "starting") for n, v in state.sessions.items()},
+            "loop_process": None if lp is None else lp.report()}
     healthy = (running or preparing is not None) and not failed and not storage
     return JSONResponse(body, status_code=200 if healthy else 503)
 

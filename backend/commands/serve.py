@@ -82,9 +82,19 @@ def vehicle_kind(args) -> str:
     return args.vehicle_kind
 
 
-def build(args):
-    """Settings, state, app (no threads started)."""
+def build(args, loop_process: bool | None = False):
+    """Settings, state, app (no threads started).  loop_process: the vehicle loops in a process of their own
+    (backend/loopproc.py; None: as the settings' `loop_process` says, `qball serve`'s way); False: in this one."""
     from backend.app import create_app
+
+    state = build_state_from_args(args, loop_process)
+    seed_missions(state)
+    return state, create_app(state)
+
+
+def build_state_from_args(args, loop_process: bool | None = False):
+    """The station's state as the command line asks (no threads started): the vehicles' sessions here, or (see
+    `build`) stand-ins for those of the loop process, which builds its own with this same function."""
     from backend.settings import load_settings
     from backend.state import build_state
     from sim.config import validate
@@ -110,13 +120,35 @@ def build(args):
     given = []
     if kind == "qball":
         settings = vehicle_links(args, settings, n)
-        given = _link_sessions(args, settings, n, sim, gains)
     elif links:
         raise UserError("--link is a real vehicle's: use it with --vehicle-kind qball")
+    remote = settings.loop_process if loop_process is None else loop_process
+    if remote:
+        given = _remote_sessions(args, settings, n, sim, gains, kind)
+    elif kind == "qball":
+        given = _link_sessions(args, settings, n, sim, gains)
     state = build_state(settings, sim=sim, gains=gains, sessions=given, seed=args.seed, speed=args.speed,
                         vehicles=n)
-    seed_missions(state)
-    return state, create_app(state)
+    if remote:
+        host = next(iter(state.sessions.values())).host
+        host.on_event = lambda text, level: state.events.add(text, None, None, level)
+        state.loop_process = host
+    return state
+
+
+def _remote_sessions(args, settings, n: int, sim, gains, kind: str) -> list:
+    """The first n vehicles as the API process sees them when their loops run in the loop process."""
+    from backend.loopproc import LoopProcess, RemoteSession
+    from backend.state import slot_configs
+
+    host = LoopProcess(args)
+    rec_dir = Path(settings.data_dir) / "recordings"
+    out = []
+    for slot in settings.vehicles[:n]:
+        v_sim, v_gains = slot_configs(slot, sim, gains)
+        out.append((RemoteSession(host, slot.name, v_sim, v_gains, kind, kind == "sim", rec_dir, v_sim.settings.dt_s,
+                                  speed=args.speed if kind == "sim" else 1.0), v_sim))
+    return out
 
 
 def _listed(value) -> list:
@@ -291,7 +323,7 @@ def run(args) -> int:
 
     from backend.firstrun import Warmup, modules_to_compile
 
-    state, app = build(args)
+    state, app = build(args, loop_process=None)
     s = state.settings
     _check_port_free(s.host, s.port, "console")
     if not args.no_view:
@@ -310,7 +342,12 @@ def run(args) -> int:
               "cached after); the console answers now, Arm once it is ready", file=sys.stderr, flush=True)
         state.warmup = Warmup(state.start, lambda: all(v.running.is_set() for v in state.sessions.values())).start()
     else:
-        state.start()
+        from backend.loopproc import LoopUnavailable
+        try:
+            state.start()
+        except LoopUnavailable as e:       # the loop process could not build the vehicles: a link, the Optitrack
+            state.stop()
+            raise UserError(str(e)) from None
     from backend.compression import Archiver
     archiver = Archiver(state.recordings_dir, state.active_recordings).start()
     if not args.no_view:
