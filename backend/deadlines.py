@@ -83,6 +83,29 @@ def stats() -> dict:
             "full_every_s": _state["every_s"] if _state["installed"] else None}
 
 
+def lower_process_priority(nice: int, keep: tuple[int, ...] = ()) -> str:
+    """Raise the niceness of every thread of this process but `keep` (kernel thread ids) by `nice` (Linux: niceness
+    is per thread, and a new thread or process inherits its creator's).  The API process does this once its loop
+    process is started (backend/loopproc.py): any user may lower their own priority, so the loops keep a normal
+    user's best priority over the API, the view and the analyses without CAP_SYS_NICE.  What was done, in words."""
+    if nice <= 0:
+        return "the server's threads at normal priority (api_nice: 0)"
+    try:
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+    except OSError:
+        return "the server's priority left as it is (no /proc/self/task: not Linux)"
+    done = 0
+    for tid in tids:
+        if tid in keep:
+            continue
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + nice))
+            done += 1
+        except OSError:
+            pass
+    return f"the server's {done} threads at niceness +{nice}, below the loop process"
+
+
 def raise_priority(priority: int | None) -> str:
     """Put the calling thread in SCHED_FIFO at `priority` (1-99; None: leave it); what it runs at, in words."""
     if priority is None:

@@ -139,12 +139,16 @@ class LoopCommandError(RuntimeError):
 # ---------------------------------------------------------------- shared-memory telemetry
 class RowRing:
     """A vehicle's log rows in shared memory: `capacity` rows of `ncols`, the count written so far and the count
-    at the flight's start (its history begins there).  One writer (the loop thread), any number of readers."""
+    at the flight's start (its history begins there).  One writer (the loop thread), any number of readers, who
+    never read the `margin` rows the writer reaches next."""
 
     HEADER = 4      # int64: rows written, rows written when the flight was armed, (spare)
 
-    def __init__(self, ncols: int, capacity: int, name: str | None = None, create: bool = False):
-        self.ncols, self.capacity = ncols, capacity
+    def __init__(self, ncols: int, capacity: int, name: str | None = None, create: bool = False,
+                 margin: int = RING_MARGIN_ROWS):
+        if not 0 < margin < capacity:
+            raise ValueError(f"a ring of {capacity} rows cannot keep a margin of {margin}")
+        self.ncols, self.capacity, self.margin = ncols, capacity, margin
         size = 8 * (self.HEADER + capacity * ncols)
         if create:
             self.shm = shared_memory.SharedMemory(create=True, size=size)
@@ -177,7 +181,7 @@ class RowRing:
     def history(self, max_rows: int, step: int) -> np.ndarray:
         """The flight's rows, every `step`-th back from the latest, at most `max_rows`, oldest first."""
         n, start = int(self.header[0]), int(self.header[1])
-        first = max(start, n - self.capacity + RING_MARGIN_ROWS, n - max_rows * step)
+        first = max(start, n - self.capacity + self.margin, n - max_rows * step)
         idx = np.arange(n - 1, first - 1, -step)[::-1]
         return self.rows[idx % self.capacity].copy() if len(idx) else np.zeros((0, self.ncols))
 
@@ -214,6 +218,12 @@ class _Flag:
 
     def is_set(self) -> bool:
         return self._remote.host.alive and bool(self._remote.status.get("running"))
+
+    def wait(self, timeout: float | None = None) -> bool:
+        end = time.monotonic() + (HELLO_TIMEOUT_S if timeout is None else timeout)
+        while not self.is_set() and time.monotonic() < end:
+            time.sleep(0.02)
+        return self.is_set()
 
 
 class _Timing:
@@ -469,7 +479,11 @@ class LoopProcess:
         self._ids = itertools.count(1)
         self._hello = threading.Event()
         self._stopping = threading.Event()
-        self._thread: threading.Thread | None = None
+        self._go = threading.Event()
+        # the supervisor exists from the start, at this process's priority: it starts the loop process, which
+        # inherits the niceness of the thread that starts it (the API process may lower its own: `api_nice`)
+        self._thread = threading.Thread(target=self._supervise, name="loop-process", daemon=True)
+        self._thread.start()
 
     def add(self, s: RemoteSession) -> None:
         self.sessions[s.name] = s
@@ -477,12 +491,11 @@ class LoopProcess:
     # -- lifecycle
     def start(self, wait: bool = True) -> None:
         """Start the supervisor (idempotent); wait: until the vehicles are built (LoopUnavailable on failure)."""
-        if self._thread is None:
+        if not self._go.is_set():
             for s in self.sessions.values():
                 if s.ring is None:
                     s.ring = RowRing(len(s.columns), ring_capacity(s.dt), create=True)
-            self._thread = threading.Thread(target=self._supervise, name="loop-process", daemon=True)
-            self._thread.start()
+            self._go.set()
         if wait:
             self._hello.wait(HELLO_TIMEOUT_S)
             if self.start_error:
@@ -503,8 +516,8 @@ class LoopProcess:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(5)
-        if self._thread is not None:
-            self._thread.join(5)
+        self._go.set()
+        self._thread.join(5)
         for s in self.sessions.values():
             if s.ring is not None:
                 s.ring.close(unlink=True)
@@ -560,7 +573,13 @@ class LoopProcess:
 
     # -- the supervisor thread (it starts the process: PR_SET_PDEATHSIG follows this thread, which lives as long
     #    as the station)
+    @property
+    def supervisor_tid(self) -> int | None:
+        """The supervisor thread's kernel id (the thread whose niceness the loop process inherits)."""
+        return self._thread.native_id
+
     def _supervise(self) -> None:
+        self._go.wait()
         delay = RESTART_DELAY_S
         while not self._stopping.is_set():
             started = time.monotonic()
@@ -636,6 +655,7 @@ class LoopProcess:
         elif kind == "hello":
             for name, h in msg[1].items():
                 self.sessions[name].vehicle.describe(h)
+                self.sessions[name].status = h["status"]
             self.alive, self.start_error = True, None
             self._hello.set()
         elif kind == "event":
@@ -721,9 +741,11 @@ class LoopHost:
         except BaseException as e:  # noqa: BLE001 - said to the API process, which stops with it
             self.send(("error", str(e) or type(e).__name__))
             return 2
-        self.send(("hello", {n: _describe(s) for n, s in self.state.sessions.items()}))
         for s in self.state.sessions.values():
             s.start()
+        for s in self.state.sessions.values():
+            s.running.wait(HELLO_TIMEOUT_S / 2)     # the first tick loads the compiled code
+        self.send(("hello", {n: {**_describe(s), "status": self._status(s)} for n, s in self.state.sessions.items()}))
         threading.Thread(target=self._publish, name="loop-status", daemon=True).start()
         self._read()
         if self._orphaned.is_set():

@@ -116,7 +116,8 @@ class LoopTiming:
                 "skipped_ticks": self.skipped, "lateness_worst_ever_ms": float(self.worst_late_s * 1e3),
                 "tick_mean_ms": float(c.mean() * 1e3), "tick_p99_ms": float(np.percentile(c, 99) * 1e3),
                 "tick_worst_ms": float(c.max() * 1e3), "tick_worst_ever_ms": float(self.worst_compute_s * 1e3),
-                "lateness_mean_ms": float(lt.mean() * 1e3), "lateness_p99_ms": float(np.percentile(lt, 99) * 1e3)}
+                "lateness_mean_ms": float(lt.mean() * 1e3), "lateness_p99_ms": float(np.percentile(lt, 99) * 1e3),
+                "lateness_worst_ms": float(lt.max() * 1e3)}
 
 
 def telemetry_snapshot(row: np.ndarray, col: dict, fields: list[str], *, source: str, kind: str, name: str | None,

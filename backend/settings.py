@@ -126,6 +126,8 @@ class ServerSettings(_Strict):
     loop_process: bool = Field(True, description="the vehicle loops, links and Optitrack client run in a process "
                                "of their own (backend/loopproc.py): the API, the view and the analyses never hold "
                                "their interpreter; false: in the server's process")
+    api_nice: int = Field(5, ge=0, le=19, description="with the loops in their own process: the API process's "
+                          "niceness above it (its workers' add analysis_nice), which any user may set")
     loop_realtime_priority: int | None = Field(10, ge=1, le=99, description="the vehicle loops' threads run "
                                                "real-time (SCHED_FIFO) at this priority where permitted "
                                                "(backend/deadlines.py); null: normal priority")

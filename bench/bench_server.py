@@ -1,7 +1,7 @@
 """Server benchmark: the 200 Hz loop flying an armed mission, recording, under the load of real use.
 
     python bench/bench_server.py [--seconds 30] [--clients 100] [--stalled 30] [--diagnosis-jobs 2]
-                                 [--soak-s 600] [--embedded]
+                                 [--soak-s 600] [--embedded] [--in-process] [--normal-user] [--schemathesis]
 
 The station (`qball serve --vehicle-kind qball --link ...`, the layout's own 200 ms watchdog) flies `qball emulate`
 over loopback TCP, as in the lab; --embedded flies the embedded simulator instead.  A long waypoint mission is
@@ -11,6 +11,11 @@ diagnosis jobs kept running (resubmitted as each finishes), --clients telemetry 
 lateness p99, the reading clients' frame rates, link watchdog trips, and whether the vehicle was still flying.
 --soak-s runs the loaded phase that long (the issue's 10 minute soak: --soak-s 600).  Asserts nothing;
 loopback only, bounded in count and time.
+
+The loops run as `qball serve` runs them, in the loop process (backend/loopproc.py); --in-process keeps them in
+the server's process (as before it).  --normal-user: the loops at normal priority (`loop_realtime_priority:
+null`, as for a user without CAP_SYS_NICE).  --schemathesis: schemathesis fuzzes the OpenAPI without the token
+through the loaded phase (a 401 for every command: load, not a flight change).
 """
 from __future__ import annotations
 
@@ -64,30 +69,51 @@ def square_mission(seconds: float) -> dict:
 
 
 def loop_window(session, seconds, link_events):
-    t = session.timing
-    t0, m0, s0, e0 = t.ticks, t.deadline_misses, t.skipped, link_events()
+    """The loop's ticks, misses and lateness over `seconds`, from its timing statistics (`LoopTiming.stats()`: in
+    this process, or the loop process's as its status carries them), sampled every second: their windows are 2000
+    ticks (10 s)."""
+    first = session.timing.stats()
+    e0 = link_events()
     gc0 = len(GC_PAUSES)
-    t.compute.clear()
-    t.late.clear()
-    late = []
+    late_p99, late_max, tick_p99 = [], [], []
     end = time.monotonic() + seconds
     states = set()
     while time.monotonic() < end:
         time.sleep(min(1.0, max(0.0, end - time.monotonic())))
-        late.extend(t.late)                     # the window is 2000 ticks (10 s): sample it every second
-        t.late.clear()
+        st = session.timing.stats()
+        late_p99.append(st.get("lateness_p99_ms", 0.0))
+        late_max.append(st.get("lateness_worst_ms", 0.0))
+        tick_p99.append(st.get("tick_p99_ms", 0.0))
         snap = session.snapshot() or {}
-        states.add(snap.get("fsm_state_name") + (f" ({snap['land_reason_name']})" if snap.get("land_reason_name") else ""))
-    st = t.stats()
-    ticks, skipped = t.ticks - t0, t.skipped - s0
+        states.add((snap.get("fsm_state_name") or "") + (f" ({snap['land_reason_name']})" if snap.get("land_reason_name") else ""))
+    st = session.timing.stats()
+    ticks = st["ticks"] - first["ticks"]
+    skipped = st["skipped_ticks"] - first["skipped_ticks"]
+    misses = st["deadline_misses"] - first["deadline_misses"]
     gcp = np.array(GC_PAUSES[gc0:]) if len(GC_PAUSES) > gc0 else np.zeros(1)
     # the periods the loop dropped after a stall are deadlines missed too
-    return {"ticks": ticks, "skipped": skipped, "misses": t.deadline_misses - m0,
-            "miss_fraction": (t.deadline_misses - m0) / max(ticks + skipped, 1),
-            "late_max_ms": float(max(late) * 1e3) if late else 0.0, "gc_max_ms": float(gcp.max() * 1e3),
-            "gc_n": len(GC_PAUSES) - gc0,
-            "tick_p99_ms": st["tick_p99_ms"], "late_p99_ms": float(np.percentile(late, 99) * 1e3) if late else 0.0,
+    return {"ticks": ticks, "skipped": skipped, "misses": misses, "miss_fraction": misses / max(ticks + skipped, 1),
+            "late_max_ms": max(late_max, default=0.0), "gc_max_ms": float(gcp.max() * 1e3),
+            "gc_n": len(GC_PAUSES) - gc0, "tick_p99_ms": max(tick_p99, default=0.0),
+            "late_p99_ms": max(late_p99, default=0.0),
             "watchdog_trips": link_events() - e0, "states": sorted(s for s in states if s)}
+
+
+def fuzz_forever(base_url: str, stop: threading.Event, runs: list) -> None:
+    """schemathesis over the OpenAPI without the token, run after run, until stop is set."""
+    exe = Path(sys.executable).with_name("schemathesis")
+    seed = 0
+    while not stop.is_set():
+        proc = subprocess.Popen([str(exe), "run", f"{base_url}/openapi.json", "--checks", "not_a_server_error",
+                                 "--max-examples", "20", "--seed", str(seed), "--no-color", "--request-timeout", "10"],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        while proc.poll() is None and not stop.is_set():
+            stop.wait(0.5)
+        if proc.poll() is None:
+            proc.terminate()
+            proc.wait(10)
+        runs.append(proc.returncode)
+        seed += 1
 
 
 async def ws_clients(url, n, stalled, seconds, counts):
@@ -154,12 +180,26 @@ def build_station(a, tmp: Path):
         link = None
     else:
         link = f"tcpip://127.0.0.1:{free_port()}"
-    args = argparse.Namespace(settings=None, host=None, port=None, viser_port=None, data_dir=tmp / "data",
+    settings = None
+    if a.normal_user or a.api_nice is not None:
+        import yaml
+        from sim.config import CONFIG_DIR
+        doc = yaml.safe_load((CONFIG_DIR / "server.yaml").read_text())
+        if a.normal_user:
+            doc["loop_realtime_priority"] = None
+        if a.api_nice is not None:
+            doc["api_nice"] = a.api_nice
+        settings = tmp / "server.yaml"
+        settings.write_text(yaml.safe_dump(doc))
+    args = argparse.Namespace(settings=settings, host=None, port=None, viser_port=None, data_dir=tmp / "data",
                               token=TOKEN, config=None, seed=0, speed=1.0, vehicle="qball" if link else None,
                               vehicle_file=None, link=link, link_role="server", link_layout=None, link_peer=None)
-    state, app = build(args)
-    from backend import deadlines
+    state, app = build(args, loop_process=not a.in_process)
+    from backend import deadlines, workers
     deadlines.apply_settings(state)          # as `qball serve` runs: real-time loop, paced collections
+    if state.loop_process is not None:       # ... and the API's threads below the loop process
+        print(deadlines.lower_process_priority(state.settings.api_nice, keep=(state.loop_process.supervisor_tid,)))
+    workers.start()
     state.session.start()
     if link:
         emu = subprocess.Popen([sys.executable, "-m", "backend.cli", "emulate", "--connect", link, "--seed", "3",
@@ -180,6 +220,10 @@ def main():
     ap.add_argument("--stalled", type=int, default=30, help="of them, clients that never read")
     ap.add_argument("--diagnosis-jobs", type=int, default=2, help="diagnosis jobs kept running in the loaded phase")
     ap.add_argument("--embedded", action="store_true", help="fly the embedded simulator instead of the emulator link")
+    ap.add_argument("--in-process", action="store_true", help="the loops in the server's process (not qball serve's way)")
+    ap.add_argument("--normal-user", action="store_true", help="the loops at normal priority (no SCHED_FIFO)")
+    ap.add_argument("--schemathesis", action="store_true", help="schemathesis fuzzing the API in the loaded phase")
+    ap.add_argument("--api-nice", type=int, default=None, help="the API process's niceness (default: the settings')")
     ap.add_argument("--clients-of", metavar="URL", help=argparse.SUPPRESS)      # the client process (internal)
     a = ap.parse_args()
     if a.clients_of:
@@ -248,8 +292,14 @@ def main():
                 rest_stop.wait(0.2)
         rt = threading.Thread(target=rest)
         rt.start()
+        fuzz_runs: list = []
+        fuzz = threading.Thread(target=fuzz_forever, args=(base_url, rest_stop, fuzz_runs)) if a.schemathesis else None
+        if fuzz:
+            fuzz.start()
         loaded = loop_window(state.session, loaded_s, link_events)
         rest_stop.set()
+        if fuzz:
+            fuzz.join()
         stop.set()
         out, _ = ws.communicate(timeout=ws_s + 60)
         counts = json.loads(out.strip().splitlines()[-1])
@@ -280,11 +330,14 @@ def main():
     hubs = [hb for per_loop in state.extras.get("telemetry_hubs", {}).values() for hb in per_loop.values()]
     if hubs:
         print(f"telemetry frames encoded: {sum(hb.encoded for hb in hubs)} (once per frame for all clients)")
-    print(f"loop thread priority: {state.session.priority}")
+    print(f"loops: {'in the server process' if a.in_process else 'in the loop process'}; loop thread priority: "
+          f"{state.session.priority}")
+    if a.schemathesis:
+        print(f"schemathesis runs in the loaded phase: {len(fuzz_runs)} (exit codes {sorted(set(fuzz_runs))})")
     print(f"diagnosis jobs finished in the loaded phase: {done[0]}")
     from backend import deadlines
     print(f"garbage collections in the server process: {base['gc_n']} baseline, {loaded['gc_n']} loaded; full ones "
-          f"paced between ticks: {deadlines.stats()}")
+          f"paced between ticks: {getattr(state.session, 'collector', None) or deadlines.stats()}")
     if lat:
         print(f"GET /api/status under load: p50 {np.percentile(lat, 50) * 1e3:.1f} ms, p99 {np.percentile(lat, 99) * 1e3:.1f} ms")
     print(f"states seen: baseline {base['states']}, loaded {loaded['states']}; still flying at the end: {flying}")

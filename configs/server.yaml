@@ -10,6 +10,7 @@ analysis_workers: 2         # worker processes for planning, DOP, diagnosis, rec
 heavy_requests_max: 4       # recording plots, MCAP exports, CSV downloads at once; more: 503 (backend/heavy.py)
 analysis_nice: 10           # their CPU priority below the loop's process (os.nice)
 loop_process: true          # the vehicle loops, links and Optitrack in a process of their own (backend/loopproc.py)
+api_nice: 5                 # ... and the API process's niceness above the loops' (any user may lower their own)
 loop_realtime_priority: 10  # the vehicle loops run real-time (SCHED_FIFO) where permitted; null: normal
 full_gc_every_s: 120        # Python's full garbage collection: at most this often, between two ticks
 record_tail_s: 2.0          # keep recording this long after landing / abort

@@ -22,11 +22,11 @@ def free_port():
         return s.getsockname()[1]
 
 
-def _serve(data_dir, wait_s: float):
+def _serve(data_dir, wait_s: float, *extra: str):
     """`qball serve` as a subprocess on a free port; (process, base URL) once /health answers ready, or after wait_s."""
     port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "backend.cli", "serve", "--no-view", "--port", str(port),
-                             "--data-dir", str(data_dir), "--token", TOKEN],
+                             "--data-dir", str(data_dir), "--token", TOKEN, *extra],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     base = f"http://127.0.0.1:{port}"
     end = time.monotonic() + wait_s
@@ -58,6 +58,37 @@ def test_kill_9_loses_at_most_one_second(tmp_path):
     rec = read_recording(tmp_path / "recordings" / name)
     assert rec["t"][-1] >= t_flight - 1.0 - 0.2       # at most the last second (+ the status request's age)
     assert rec["throttle_stick"].max() > 0.1          # the take-off is in the file
+
+
+def test_a_loop_process_whose_server_is_killed_lands_its_vehicle_then_exits(tmp_path):
+    """kill -9 of `qball serve` mid-flight: its loop process (backend/loopproc.py) sees its command socket close,
+    lands the vehicle, writes the whole recording and exits."""
+    from sim.guidance.waypoints import LAND_REASONS, ST_LANDED
+    proc, base = _serve(tmp_path, 60, "--speed", "2")
+    loop = None
+    try:
+        h = {"Authorization": f"Bearer {TOKEN}"}
+        h["X-Control-Lease"] = httpx.post(base + "/api/control/acquire", json={"operator": "k"}, headers=h).json()["lease"]
+        name = httpx.post(base + "/api/vehicle/arm", json={"mission": "hover"}, headers=h).json()["recording"]
+        httpx.post(base + "/api/vehicle/takeoff", headers=h)
+        end = time.monotonic() + 60
+        while (httpx.get(base + "/api/status").json()["telemetry"].get("mocap_z") or 0) < 0.3:
+            assert time.monotonic() < end, "the vehicle did not climb"
+            time.sleep(0.1)
+        loop = httpx.get(base + "/health").json()["loop_process"]["pid"]
+        assert "backend.loopproc" in _cmdline(loop)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    end = time.monotonic() + 40
+    while loop is not None and _alive(loop) and time.monotonic() < end:
+        time.sleep(0.2)
+    assert not _alive(loop), "the orphaned loop process is still running"
+    rec = read_recording(tmp_path / "recordings" / name)
+    assert rec["fsm_state"][-1] == ST_LANDED and rec["mocap_z"].max() > 0.3
+    assert LAND_REASONS[int(rec["land_reason"][-1])] == "land_command"      # landed as by the Land button
 
 
 # ---------------------------------------------------------------- no orphans (issue 21, item 5)

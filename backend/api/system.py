@@ -63,7 +63,7 @@ def health(state: StateDep):
             "loop_running": s.running.is_set(), "vehicle": s.kind, "loop": {**s.timing.stats(), "priority": s.priority},
             "error": s.error, "storage_error": storage, "collector": getattr(s, "collector", None) or deadlines.stats(),
             "vehicles": {n: v.error or ("running" if v.running.is_set() else "starting") for n, v in state.sessions.items()},
-            "loop_process": None if lp is None else lp.report()}
+            "loop_process": None if lp is None else {**lp.report(), "api_priority": state.extras.get("api_priority")}}
     healthy = (running or preparing is not None) and not failed and not storage
     return JSONResponse(body, status_code=200 if healthy else 503)
 

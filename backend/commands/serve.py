@@ -332,6 +332,9 @@ def run(args) -> int:
     clear_uploads(state)
     from backend import workers, deadlines
     deadlines.apply_settings(state)
+    if state.loop_process is not None:
+        state.extras["api_priority"] = deadlines.lower_process_priority(s.api_nice,
+                                                                        keep=(state.loop_process.supervisor_tid,))
     workers.start()           # the workers' forkserver, from this (main) thread: it dies with the server
     import sim as sim_package
     simulated = any(v.kind == "sim" for v in state.sessions.values())
