@@ -52,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from backend.session import (HISTORY_DECIMATION, StorageError, telemetry_fields, telemetry_snapshot)
+from backend.session import HISTORY_DECIMATION, LoopTiming, StorageError, telemetry_fields, telemetry_snapshot
 
 STATUS_RATE_HZ = 20.0          # status messages per second (recording, timing, health, monitor, follower)
 TIMING_EVERY = 4               # the loop's timing statistics in every 4th status (5 Hz): numpy percentiles
@@ -233,7 +233,8 @@ class _Timing:
         self._remote = remote
 
     def stats(self) -> dict:
-        return dict(self._remote.status.get("timing") or {"ticks": 0, "deadline_misses": 0})
+        st = self._remote.status.get("timing")
+        return dict(st) if st else LoopTiming(self._remote.period).stats()     # none yet: every figure 0
 
     @property
     def ticks(self) -> int:
@@ -745,7 +746,8 @@ class LoopHost:
             s.start()
         for s in self.state.sessions.values():
             s.running.wait(HELLO_TIMEOUT_S / 2)     # the first tick loads the compiled code
-        self.send(("hello", {n: {**_describe(s), "status": self._status(s)} for n, s in self.state.sessions.items()}))
+        self.send(("hello", {n: {**_describe(s), "status": {**self._status(s), "timing": s.timing.stats()}}
+                             for n, s in self.state.sessions.items()}))
         threading.Thread(target=self._publish, name="loop-status", daemon=True).start()
         self._read()
         if self._orphaned.is_set():

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -99,14 +100,19 @@ def loop_window(session, seconds, link_events):
             "watchdog_trips": link_events() - e0, "states": sorted(s for s in states if s)}
 
 
-def fuzz_forever(base_url: str, stop: threading.Event, runs: list) -> None:
+def _niced(nice: int):
+    """preexec_fn of a load process standing in for another machine (a browser, a fuzzer): at this niceness."""
+    return (lambda: os.nice(nice)) if nice else None
+
+
+def fuzz_forever(base_url: str, stop: threading.Event, runs: list, nice: int = 0) -> None:
     """schemathesis over the OpenAPI without the token, run after run, until stop is set."""
     exe = Path(sys.executable).with_name("schemathesis")
     seed = 0
     while not stop.is_set():
         proc = subprocess.Popen([str(exe), "run", f"{base_url}/openapi.json", "--checks", "not_a_server_error",
                                  "--max-examples", "20", "--seed", str(seed), "--no-color", "--request-timeout", "10"],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, preexec_fn=_niced(nice))
         while proc.poll() is None and not stop.is_set():
             stop.wait(0.5)
         if proc.poll() is None:
@@ -117,10 +123,13 @@ def fuzz_forever(base_url: str, stop: threading.Event, runs: list) -> None:
 
 
 async def ws_clients(url, n, stalled, seconds, counts):
+    """n clients of the telemetry WebSocket `url` (several, comma-separated: the clients take them in turn), of
+    which `stalled` never read; counts[i]: frames the i-th reading client got."""
     import websockets
+    urls = url.split(",")
 
     async def reader(i):
-        async with websockets.connect(url, max_size=None) as ws:
+        async with websockets.connect(urls[i % len(urls)], max_size=None) as ws:
             end = time.monotonic() + seconds
             while time.monotonic() < end:
                 await asyncio.wait_for(ws.recv(), 5)
@@ -224,6 +233,8 @@ def main():
     ap.add_argument("--normal-user", action="store_true", help="the loops at normal priority (no SCHED_FIFO)")
     ap.add_argument("--schemathesis", action="store_true", help="schemathesis fuzzing the API in the loaded phase")
     ap.add_argument("--api-nice", type=int, default=None, help="the API process's niceness (default: the settings')")
+    ap.add_argument("--load-nice", type=int, default=0, help="the clients' and schemathesis' processes at this "
+                    "niceness: they stand for other machines (browsers, a fuzzer), not for the station's CPU")
     ap.add_argument("--clients-of", metavar="URL", help=argparse.SUPPRESS)      # the client process (internal)
     a = ap.parse_args()
     if a.clients_of:
@@ -279,7 +290,7 @@ def main():
         # with the loop for this process's GIL and measure the benchmark, not the station
         ws = subprocess.Popen([sys.executable, __file__, "--clients-of", f"ws://127.0.0.1:{port}/ws/telemetry",
                                "--clients", str(a.clients), "--stalled", str(a.stalled), "--seconds", str(ws_s)],
-                              stdout=subprocess.PIPE, text=True)
+                              stdout=subprocess.PIPE, text=True, preexec_fn=_niced(a.load_nice))
         time.sleep(2.0)
         lat = []
         rest_stop = threading.Event()
@@ -293,7 +304,8 @@ def main():
         rt = threading.Thread(target=rest)
         rt.start()
         fuzz_runs: list = []
-        fuzz = threading.Thread(target=fuzz_forever, args=(base_url, rest_stop, fuzz_runs)) if a.schemathesis else None
+        fuzz = threading.Thread(target=fuzz_forever, args=(base_url, rest_stop, fuzz_runs, a.load_nice)) \
+            if a.schemathesis else None
         if fuzz:
             fuzz.start()
         loaded = loop_window(state.session, loaded_s, link_events)
