@@ -39,9 +39,11 @@ NOT_TRAINED = ("B6_linear_ramp_rep1",)     # depleted battery, never above 0.2 m
 RATES_HELD_INERTIA = 1e6                    # inertia x this: no angular acceleration over the horizon
 
 
-def replay(rec, cfg, st, trim_window_s: float = 0.0) -> dict:
-    """The nominal replays of rec against cfg; with `with_trim` when trim_window_s > 0 (replay.py)."""
-    st = st.model_copy(update={"replay": st.replay.model_copy(update={"trim_window_s": trim_window_s})})
+def replay(rec, cfg, st, trim_window_s: float = 0.0, loop_time_constant_s: float = 0.0) -> dict:
+    """The nominal replays of rec against cfg; with `with_trim` when trim_window_s > 0 and `with_trim_drift` when
+    loop_time_constant_s > 0 too (replay.py)."""
+    st = st.model_copy(update={"replay": st.replay.model_copy(update={"trim_window_s": trim_window_s,
+                                                                      "loop_time_constant_s": loop_time_constant_s})})
     ctx = Context(rec.without_truth(), cfg, st)
     r = run_replays(ctx.model, ctx.vocab, lambda t: ctx.vocab.nominal, [], st.replay)
     return {k: v for k, v in r.items() if not k.startswith("_")}
@@ -59,8 +61,13 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, help="write the per-flight results here")
     ap.add_argument("--trim-windows-s", nargs="*", type=float, default=[1.0],
                     help="also replay with the vehicle's trim at each start taken over these windows (replay.py)")
+    ap.add_argument("--loop-time-constants-s", nargs="*", type=float, default=None,
+                    help="also replay with the trim drifting against the loop (with_trim_drift) at each of these "
+                         "time constants, with the first trim window (default the settings file's)")
     ap.add_argument("--trim-block-s", type=float, default=None,
                     help="calibration.trim_block_s for the calibrations (default the settings file's)")
+    ap.add_argument("--keep", type=Path, default=None,
+                    help="keep each fold's calibrated vehicle file here (cf_without_<flight>.yaml) for later replays")
     args = ap.parse_args(argv)
     if not NANOBENCH.is_dir():
         print(f"real flights not found at {NANOBENCH}", file=sys.stderr)
@@ -72,13 +79,16 @@ def main(argv=None) -> int:
     recs = {n: read_recording(NANOBENCH / f"{n}.csv.gz", veh) for n in FLIGHTS}
     base = load_vehicle_config(CF)
     J0 = np.array([base.vehicle.jxx_kgm2, base.vehicle.jyy_kgm2, base.vehicle.jzz_kgm2])
+    taus = args.loop_time_constants_s if args.loop_time_constants_s is not None else (
+        [st.replay.loop_time_constant_s] if st.replay.loop_time_constant_s > 0 else [])
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for h in args.flights:
             train = [n for n in FLIGHTS if n != h and n not in NOT_TRAINED]
             t0 = time.perf_counter()
             cal = calibrate([recs[n] for n in train], CF, names=train, settings=st, leave_one_out=False)
-            out = Path(tmp) / f"cf_without_{h}.yaml"
+            out = (args.keep or Path(tmp)) / f"cf_without_{h}.yaml"
+            out.parent.mkdir(parents=True, exist_ok=True)
             calibrated_vehicle(cal, CF, out)
             cfg = load_vehicle_config(out)
             J = np.array([cal.values["inertia_error"][a] for a in ("jxx", "jyy", "jzz")]) \
@@ -91,6 +101,8 @@ def main(argv=None) -> int:
                    "rates_held": rates_held(recs[h], cfg, st),
                    "replay_with_trim": {str(w): replay(recs[h], cfg, st, w)["with_trim"]["attitude_rmse_deg"]
                                         for w in args.trim_windows_s},
+                   "replay_with_trim_drift": {str(c): replay(recs[h], cfg, st, args.trim_windows_s[0], c)
+                                              ["with_trim_drift"]["attitude_rmse_deg"] for c in taus},
                    "inertia_x_foerster": (J / J0).round(3).tolist(),
                    "motor_tau_ms": [round(1000.0 / w, 1) for w in omega],
                    "at_bound": cal.at_bound, "vehicle": cal.vehicle,
@@ -98,7 +110,7 @@ def main(argv=None) -> int:
                    "seconds": round(time.perf_counter() - t0, 1)}
             rows.append(row)
             print(f"{h:24s} replay {row['replay']['attitude_rmse_deg']:5.1f} deg (file {row['replay_file']:5.1f}, "
-                  f"rates held {row['rates_held']:5.1f}), with trim {row['replay_with_trim']}, J x Foerster {row['inertia_x_foerster']}, "
+                  f"rates held {row['rates_held']:5.1f}), with trim {row['replay_with_trim']}, drift {row['replay_with_trim_drift']}, J x Foerster {row['inertia_x_foerster']}, "
                   f"tau {row['motor_tau_ms']} ms, bounds {row['at_bound']}, {row['vehicle']}, "
                   f"{row['seconds']} s", flush=True)
     if args.json:

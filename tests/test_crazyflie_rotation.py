@@ -233,3 +233,45 @@ def test_nanobench_held_out_replay_with_the_trim(tmp_path):
     rep = run_replays(ctx.model, ctx.vocab, lambda t: ctx.vocab.nominal, [], st.replay)
     assert rep["with_trim"]["replays"] >= 0.9 * rep["replays"]
     assert rep["with_trim"]["attitude_rmse_deg"] < 0.75 * rep["attitude_rmse_deg"]
+
+
+# ------------------------------------------------------------------ the trim's drift against the loop (replay.py)
+def _replays_drift(rec, vehicle_file, trim_window_s=1.0, loop_time_constant_s=1.0 / 6.0):
+    """Plain, with_trim and with_trim_drift replays of rec against the vehicle file."""
+    from sim.diagnosis.pipeline import Context
+    from sim.diagnosis.replay import run_replays
+    from sim.diagnosis.settings import load_settings
+    st = load_settings()
+    st = st.model_copy(update={"replay": st.replay.model_copy(update={
+        "trim_window_s": trim_window_s, "loop_time_constant_s": loop_time_constant_s})})
+    ctx = Context(rec.without_truth(), load_sim_config(vehicle=vehicle_file), st)
+    r = run_replays(ctx.model, ctx.vocab, lambda t: ctx.vocab.nominal, [], st.replay)
+    return r["attitude_rmse_deg"], r["with_trim"]["attitude_rmse_deg"], r["with_trim_drift"]["attitude_rmse_deg"]
+
+
+def test_a_clean_flight_has_no_drift_to_take(cf_flight):
+    """The file's own simulated flight: the drifting trim claims no improvement it cannot have (within 0.5 deg
+    of the plain replay, all small)."""
+    plain, trim, drift = _replays_drift(cf_flight, CF)
+    assert plain < 3.0
+    assert abs(drift - plain) < 0.5
+    assert abs(trim - plain) < 0.5
+
+
+@pytest.mark.slow
+def test_a_disturbance_the_loop_cancels_is_flown_with_the_commands(tmp_path):
+    """The simulator flies a Crazyflie whose drag (0.01 N per m/s) acts 0.03 m above its CG (the real one's
+    calibrated values): a moment that follows the velocity, which the closed loop cancels and the commands carry.
+    Replayed against a vehicle file without that height (the model lacks the moment; 23.6 deg plain, 15.1 with
+    the constant start trim, 0.4 against the truth when written), the trim drifting against the loop (1/6 s)
+    takes a share of the moment (0.44/0.56 roll/pitch) and 11.8 deg: at least a sixth of the trim's error goes,
+    and it claims no more than the truth."""
+    (tmp_path / "true").mkdir()
+    (tmp_path / "model").mkdir()
+    true = _vehicle_file(tmp_path / "true", drag_height_m=0.03, drag_xy_n_per_m_s=0.01)
+    rec = _fly_crazyflie(true, (4,))[0]
+    model = _vehicle_file(tmp_path / "model", drag_height_m=0.0, drag_xy_n_per_m_s=0.01)
+    plain, trim, drift = _replays_drift(rec, model)
+    clean = _replays_drift(rec, true)[0]
+    assert plain > trim > clean + 5.0
+    assert clean < drift < trim - (trim - clean) / 6.0

@@ -45,6 +45,14 @@ replay:
                               # model's roll/pitch angular-acceleration residual over the 1 s before it (never after):
                               # half the calibration's trim block, so the estimate is never staler than the slow
                               # moment the calibration is blind to; reported beside the plain replay, not instead
+  loop_time_constant_s: 0.167 # replay.with_trim_drift: the trim also drifts over the horizon against the model's
+                              # roll/pitch moment low-passed by the closed loop (below the attitude loop's bandwidth
+                              # the commands carry the mirror of a disturbance the model lacks): 1/6 s, the inverse
+                              # of the Crazyflie firmware's attitude gain (PID_ROLL_KP = PID_PITCH_KP = 6 /s,
+                              # platform_defaults_cf2.h); 0 = not computed
+  loop_gain_window_s: 5.0     # the share of that moment the loop cancels, regressed over the 5 s before each start
+                              # (five periods of the 1 Hz band where the real Crazyflie's coherence falls; 0 when the
+                              # model explains the rotation: a clean flight has no drift to take)
 calibration:
   trim_block_s: 2.0           # qball calibrate: inertia, motor lag and drag fitted blind to a moment slower than this
 parallel:                     # processes for the independent fits (sim/diagnosis/parallel.py); same results at any count

@@ -20,6 +20,17 @@ start, never after it, times the inertia, and flown as the CG offset that gives 
 thrust (M = (-dy T, dx T, 0): sim.dynamics), constant over the horizon.  The replay stays open loop over the
 horizon; what it no longer needs is a model of the slow moment.  Reported beside the plain replay, never
 instead of it (`with_trim`): a constant moment a finding explains (a weak rotor) is a trim too.
+
+The trim's drift over the horizon (`Replay.loop_time_constant_s` > 0, `with_trim_drift`): the vehicle flies in
+closed loop, and below its attitude loop's bandwidth the controller cancels a disturbance moment D(t) the model
+lacks, so the recorded commands carry -D there and the vehicle does not rotate (on the real Crazyflie the gain from
+the model's angular acceleration to the gyro's falls from about 1 at 1-2 Hz to 0.05-0.15 at 0.25-0.5 Hz, with a
+coherence below 0.5).  An open-loop replay of those commands must fly D with them: the trim is a state that drifts
+against the rotors' roll/pitch moment low-passed by the loop, D(t) = D(t0) - (S(t) - S(t0)), S = LP_tau(M_rotors),
+tau the loop's time constant.  S is a causal filter of the rotors' moment (the motor states from the recorded PWM
+through the fitted lag, the same states the replay flies): warmed up on the commands before the start, driven over
+the horizon by the replay's own input; D(t0) is the trim of that model over the window before the start (the plain
+trim plus the window's mean of S - S(t0)).  Flown as a CG offset per step, like the trim.
 """
 from __future__ import annotations
 
@@ -32,7 +43,8 @@ from sim.diagnosis.effects import Vocabulary
 from sim.diagnosis.kernels import smooth_segments
 from sim.diagnosis.model import Model, _dilate
 from sim.diagnosis.settings import Replay
-from sim.dynamics import simulate
+from sim.dynamics import derivatives, rotor_thrust, simulate, thrust_scale
+from sim.dynamics import ground_effect_factor as dyn_ground_factor
 from sim.rotation import euler_from_quat, quat_from_euler
 from sim.vehicle import vehicle_params
 
@@ -88,11 +100,116 @@ def start_trim(model: Model, rows, t0: float, window_s: float, inertia) -> tuple
     return float(my) / Tm, -float(mx) / Tm
 
 
+LOOP_WARMUP_SPAN = 6.0    # time constants of commands before the window that warm up the loop's low-pass (e^-6)
+LOOP_MIN_EVIDENCE = 0.5   # the loop's share is regressed on at least half its window of airborne rows, else 0
+
+
+def modelled_moment(x: np.ndarray, u: np.ndarray, f_ext: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """The model's roll/pitch moment, N m (2,), at state x and commands u: J times sim.dynamics' angular
+    acceleration (the rotors about the CG, the drag's moment, the gyroscopic terms: all the model has)."""
+    xd = np.zeros(L.NX)
+    derivatives(x, u, f_ext, p, xd)
+    return np.array([xd[L.P] * p[L.JXX], xd[L.Q] * p[L.JYY]])
+
+
+def fly_with_drift(x: np.ndarray, u: np.ndarray, f_ext: np.ndarray, p: np.ndarray, pt: np.ndarray, dt: float,
+                   pre: list, window_rows: int, tau_s: float, min_rows: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The replay with the trim drifting against the loop (module doc); returns the end state and the loop's
+    share per axis (2,).
+
+    p: the model's parameters (the low-pass follows its moment); pt: p with the plain start trim's CG offset;
+    pre: (state, command, measured angular acceleration) of the rows before the start, oldest first (the filter's
+    warm-up, the share's regression and the trim window, the last window_rows of them).  The share c of the
+    low-passed moment that the loop cancels is regressed on those rows: the low-passed residual moment
+    LP(J w_dot - M) against LP(M), c = -cov / var, held to [0, 1] (0: a model that explains the rotation has no
+    drift to fly; also 0 with fewer than min_rows rows after the warm-up: no evidence, no drift).  The moments are
+    flown as CG offsets of moment / thrust."""
+    a = np.exp(-dt / tau_s)
+    J = np.array([p[L.JXX], p[L.JYY]])
+    S = R = None
+    hs, hr = [], []
+    for xs, us, wd in pre:
+        M = modelled_moment(xs, us, f_ext, p)
+        r = J * wd - M
+        S = M if S is None else a * S + (1.0 - a) * M
+        R = r if R is None else a * R + (1.0 - a) * r
+        hs.append(S)
+        hr.append(R)
+    M = modelled_moment(x, u[0], f_ext, p)
+    S = M if S is None else a * S + (1.0 - a) * M
+    S0 = S
+    c = np.zeros(2)
+    warm = int(np.ceil(LOOP_WARMUP_SPAN * tau_s / dt))
+    if len(hs) - warm >= max(min_rows, 3):
+        Hs, Hr = np.array(hs[warm:]), np.array(hr[warm:])
+        ds, dr = Hs - Hs.mean(axis=0), Hr - Hr.mean(axis=0)
+        var = (ds * ds).sum(axis=0)
+        c = np.clip(np.where(var > 0.0, -(ds * dr).sum(axis=0) / np.where(var > 0.0, var, 1.0), 0.0), 0.0, 1.0)
+    win = np.array(hs[-window_rows:]) if window_rows > 0 and hs else S0[None, :]
+    D0 = c * (win - S0).mean(axis=0)     # the start trim of the drifting model minus the plain trim (N m)
+    xd = x.copy()
+    for j in range(len(u)):
+        if j > 0:
+            S = a * S + (1.0 - a) * modelled_moment(xd, u[j], f_ext, p)
+        D = D0 - c * (S - S0)
+        T = _thrust(xd, u[j], p)
+        pj = pt.copy()
+        if T > 0.0:
+            pj[L.CG_DX] += D[1] / T
+            pj[L.CG_DY] -= D[0] / T
+        xd = simulate(xd, u[j:j + 1], f_ext, pj, dt, L.RK4)[-1].copy()
+    return xd, c
+
+
+def _thrust(x: np.ndarray, u: np.ndarray, p: np.ndarray) -> float:
+    """Total thrust at state x, N, with the battery and ground factors, as sim.dynamics (the CG offset's lever)."""
+    s = thrust_scale(x, p) * dyn_ground_factor(x[L.Z], p)
+    return float(sum(rotor_thrust(i, max(x[L.V1 + i], 0.0), p) for i in range(int(p[L.NROT])))) * s
+
+
 def _end_errors(xe: np.ndarray, ang_end: np.ndarray) -> tuple[float, float]:
     """Roll/pitch (hypot) and yaw errors, deg, of a replay's end state against the measured attitude."""
     phi, th, psi = euler_from_quat(xe[L.Q0], xe[L.Q1], xe[L.Q2], xe[L.Q3])
     dyaw = np.angle(np.exp(1j * (psi - ang_end[2])))
     return float(np.degrees(np.hypot(phi - ang_end[0], th - ang_end[1]))), float(np.degrees(abs(dyaw)))
+
+
+def _state_at(model: Model, q, v, gyro_s: np.ndarray, k: int, pos, vw, ang) -> np.ndarray:
+    """The measured state at grid row k (motion capture pos, vw, ang read at k with the fitted delay): position,
+    velocity and attitude from the motion capture (height scale and offset corrected), rates from the gyro minus
+    its bias, motor states from the PWM through the fitted lag, battery energy from the voltage."""
+    sig, cfg = model.sig, model.cfg
+    scale, offset = q.mocap_scale, q.mocap_offset_m
+    floor = sig.floor_level if sig.floor_level is not None else offset
+    x = np.zeros(L.NX)
+    x[L.X], x[L.Y], x[L.Z] = pos[0], pos[1], (pos[2] - floor) / scale
+    x[L.VX], x[L.VY], x[L.VZ] = vw[0], vw[1], vw[2] / scale
+    x[L.Q0:L.Q3 + 1] = quat_from_euler(ang[0], ang[1], ang[2])
+    x[L.P:L.R + 1] = gyro_s[k] - q.gyro_bias_rad_s
+    for i in range(len(v)):
+        x[L.V1 + i] = v[i][k]
+    if sig.battery is not None and np.isfinite(sig.battery[k]):
+        bat = cfg.battery
+        frac = (bat.v_full_v - sig.battery[k]) / (bat.v_full_v - bat.v_empty_v)
+        x[L.E] = np.clip(frac, 0.0, 1.0) * bat.energy_j
+    return x
+
+
+def _pre_start(model: Model, q, v, gyro_s: np.ndarray, wdot: np.ndarray, k: int, rows: int) -> list:
+    """(state, command, measured roll/pitch angular acceleration) of the measured grid rows k - rows .. k - 1
+    inside k's segment with motion capture and gyro, oldest first (data before the start only; the derivative's
+    window ends at k)."""
+    sig, m = model.sig, model.sig.mocap
+    seg = next((a for a, b in sig.grid.segments if a <= k < b), k)
+    ks = np.arange(max(seg, k - rows), k)
+    if not len(ks):
+        return []
+    (pos, vw, ang), ok = m.at(sig.t[ks], q.mocap_delay_s, [m.pos, m.vel, m.ang])
+    half = len(model.h_rot) // 2
+    air = ~_dilate(sig.on_floor, int(round(model.st.guards.floor_guard_s / sig.dt)) + half)
+    return [(_state_at(model, q, v, gyro_s, kk, pos[j], vw[j], ang[j]), sig.pwm[kk], wdot[kk, :2])
+            for j, kk in enumerate(ks) if kk < k - half and ok[j] and air[kk] and np.all(np.isfinite(gyro_s[kk]))
+            and np.all(np.isfinite(wdot[kk, :2]))]
 
 
 def run_replays(model: Model, vocab: Vocabulary, theta_for_start, effects, st: Replay) -> dict:
@@ -107,7 +224,14 @@ def run_replays(model: Model, vocab: Vocabulary, theta_for_start, effects, st: R
     gyro_s = smooth_segments(sig.gyro, model.k_rot, sig.grid.segments)
     m = sig.mocap
     cache: dict = {}
-    att, vel, yaw, t_used, att_trim = [], [], [], [], []
+    att, vel, yaw, t_used, att_trim, att_drift = [], [], [], [], [], []
+    drift = st.loop_time_constant_s > 0.0 and st.trim_window_s > 0.0
+    w_rows = int(round(st.trim_window_s / sig.dt))
+    pre_rows = max(w_rows, int(round(st.loop_gain_window_s / sig.dt))) + int(
+        np.ceil(LOOP_WARMUP_SPAN * st.loop_time_constant_s / sig.dt))
+    min_rows = int(round(LOOP_MIN_EVIDENCE * st.loop_gain_window_s / sig.dt))
+    wdot = smooth_segments(sig.gyro, model.h_rot, sig.grid.segments) if drift else None
+    shares = []
     for k in starts:
         theta = theta_for_start(sig.t[k])
         key = theta.tobytes()
@@ -122,18 +246,7 @@ def run_replays(model: Model, vocab: Vocabulary, theta_for_start, effects, st: R
         (pos, vw, ang), ok = m.at(sig.t[[k, k + n]], delay, [m.pos, m.vel, m.ang])
         if not ok.all() or not np.all(np.isfinite(gyro_s[k])):
             continue
-        floor = sig.floor_level if sig.floor_level is not None else offset
-        x = np.zeros(L.NX)
-        x[L.X], x[L.Y], x[L.Z] = pos[0, 0], pos[0, 1], (pos[0, 2] - floor) / scale
-        x[L.VX], x[L.VY], x[L.VZ] = vw[0, 0], vw[0, 1], vw[0, 2] / scale
-        x[L.Q0:L.Q3 + 1] = quat_from_euler(ang[0, 0], ang[0, 1], ang[0, 2])
-        x[L.P:L.R + 1] = gyro_s[k] - q.gyro_bias_rad_s
-        for i in range(len(v)):
-            x[L.V1 + i] = v[i][k]
-        if sig.battery is not None and np.isfinite(sig.battery[k]):
-            bat = cfg.battery
-            frac = (bat.v_full_v - sig.battery[k]) / (bat.v_full_v - bat.v_empty_v)
-            x[L.E] = np.clip(frac, 0.0, 1.0) * bat.energy_j
+        x = _state_at(model, q, v, gyro_s, k, pos[0], vw[0], ang[0])
         f_ext = np.array([q.force_xy_n[0], q.force_xy_n[1], 0.0])
         u = np.ascontiguousarray(sig.pwm[k:k + n])
         xe = simulate(x.copy(), u, f_ext, p, sig.dt, L.RK4)[-1]
@@ -147,14 +260,26 @@ def run_replays(model: Model, vocab: Vocabulary, theta_for_start, effects, st: R
             pt[L.CG_DX] += cg[0]
             pt[L.CG_DY] += cg[1]
             att_trim.append(_end_errors(simulate(x.copy(), u, f_ext, pt, sig.dt, L.RK4)[-1], ang[1])[0])
+            if drift:
+                pre = _pre_start(model, q, v, gyro_s, wdot, k, pre_rows)
+                xd, c = fly_with_drift(x, u, f_ext, p, pt, sig.dt, pre, w_rows, st.loop_time_constant_s, min_rows)
+                shares.append(c)
+                att_drift.append(_end_errors(xd, ang[1])[0])
         t_used.append(sig.t[k])
     if not att:
         return {}
     att, vel, yaw = np.array(att), np.array(vel), np.array(yaw)
     trim = {"with_trim": {"window_s": st.trim_window_s, "replays": len(att_trim),
                           "attitude_rmse_deg": float(np.sqrt(np.mean(np.square(att_trim))))}} if att_trim else {}
+    if att_drift:
+        trim["with_trim_drift"] = {"window_s": st.trim_window_s, "loop_time_constant_s": st.loop_time_constant_s,
+                                   "replays": len(att_drift),
+                                   "loop_share_mean": np.mean(shares, axis=0).round(3).tolist(),
+                                   "attitude_rmse_deg": float(np.sqrt(np.mean(np.square(att_drift))))}
     return {"horizon_s": st.horizon_s, "replays": len(att),
             "attitude_rmse_deg": float(np.sqrt(np.mean(att ** 2))),
             "yaw_rmse_deg": float(np.sqrt(np.mean(yaw ** 2))),
             "velocity_rmse_m_s": float(np.sqrt(np.mean(vel ** 2))), **trim,
-            "_t": np.array(t_used), "_attitude_deg": att, "_velocity_m_s": vel}
+            "_t": np.array(t_used), "_attitude_deg": att, "_velocity_m_s": vel,
+            **({"_attitude_trim_deg": np.array(att_trim)} if att_trim else {}),
+            **({"_attitude_drift_deg": np.array(att_drift)} if att_drift else {})}

@@ -68,6 +68,13 @@ class Replay(_Strict):
         "the vehicle's trim at each replay start, a state like its rates: the model's mean roll/pitch angular-"
         "acceleration residual over this window before the start, flown as a CG offset and reported beside the "
         "plain replay as `with_trim` (replay.py); 0: not computed"))
+    loop_time_constant_s: float = Field(0.0, ge=0, description=(
+        "the closed loop's disturbance-rejection time constant, s: with the trim (trim_window_s > 0), the trim "
+        "also drifts over the horizon, against the rotors' roll/pitch moment low-passed with this time constant "
+        "(the commands' moment below the attitude loop's bandwidth mirrors a disturbance the model lacks), "
+        "reported as `with_trim_drift` (replay.py); 0: not computed"))
+    loop_gain_window_s: float = Field(5.0, gt=0, description=(
+        "the share of the low-passed moment the loop cancels is regressed over this window before each start, s"))
 
 
 class Calibration(_Strict):
