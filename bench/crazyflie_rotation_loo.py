@@ -105,12 +105,15 @@ def main(argv=None) -> int:
                                               ["with_trim_drift"]["attitude_rmse_deg"] for c in taus},
                    "inertia_x_foerster": (J / J0).round(3).tolist(),
                    "motor_tau_ms": [round(1000.0 / w, 1) for w in omega],
+                   "yaw_torque_scale": round(cal.yaw["torque_scale"], 3) if cal.yaw else 1.0,
+                   "jzz_fitted_x_foerster": round(cal.yaw["jzz_fitted_kgm2"] / J0[2], 3) if cal.yaw else None,
                    "at_bound": cal.at_bound, "vehicle": cal.vehicle,
                    "discovered": [t.get("feature", t) for t in (cal.discovered or {}).get("terms", [])],
                    "seconds": round(time.perf_counter() - t0, 1)}
             rows.append(row)
             print(f"{h:24s} replay {row['replay']['attitude_rmse_deg']:5.1f} deg (file {row['replay_file']:5.1f}, "
-                  f"rates held {row['rates_held']:5.1f}), with trim {row['replay_with_trim']}, drift {row['replay_with_trim_drift']}, J x Foerster {row['inertia_x_foerster']}, "
+                  f"rates held {row['rates_held']:5.1f}), with trim {row['replay_with_trim']}, drift {row['replay_with_trim_drift']}, J x Foerster {row['inertia_x_foerster']} "
+                  f"(yaw torque x {row['yaw_torque_scale']}, jzz fitted {row['jzz_fitted_x_foerster']}), "
                   f"tau {row['motor_tau_ms']} ms, bounds {row['at_bound']}, {row['vehicle']}, "
                   f"{row['seconds']} s", flush=True)
     if args.json:

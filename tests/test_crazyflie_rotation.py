@@ -275,3 +275,54 @@ def test_a_disturbance_the_loop_cancels_is_flown_with_the_commands(tmp_path):
     clean = _replays_drift(rec, true)[0]
     assert plain > trim > clean + 5.0
     assert clean < drift < trim - (trim - clean) / 6.0
+
+
+# ------------------------------------------------------------------ the yaw gauge (calibrate.yaw_gauge)
+def test_the_yaw_gauge_by_hand():
+    """A fitted jzz above jxx + jyy is held at the file's share of jxx + jyy, the torque scaled by held / fitted
+    (the same torque / jzz); a rigid body's fit is left as it is."""
+    from types import SimpleNamespace
+    from sim.diagnosis.calibrate import yaw_gauge
+    veh = SimpleNamespace(jxx_kgm2=1.0, jyy_kgm2=1.0, jzz_kgm2=1.6)
+    ok = {"inertia_error": {"jxx": 2.0, "jyy": 2.0, "jzz": 3.9}}
+    assert yaw_gauge(ok, veh) == {} and ok["inertia_error"]["jzz"] == 3.9
+    bad = {"inertia_error": {"jxx": 2.0, "jyy": 1.0, "jzz": 6.0}}
+    y = yaw_gauge(bad, veh)
+    assert bad["inertia_error"]["jzz"] == pytest.approx(0.8 * 3.0)
+    assert y["torque_scale"] == pytest.approx(2.4 / 6.0)
+    assert y["jzz_fitted_kgm2"] == 6.0
+
+
+@pytest.mark.slow
+def test_a_weaker_torque_coefficient_is_not_taken_for_yaw_inertia(tmp_path):
+    """The simulator flies a Crazyflie whose rotors drag half the file's reaction torque per thrust (other
+    propellers).  Calibrated with the file's torque curves, the yaw fit reads torque / jzz as a larger jzz (1.32x
+    the file's when written: this closed loop's yaw identification takes only part of the factor 2, noted in
+    EXPERIMENTS), above jxx + jyy (1.0x each), which no rigid body has: the calibration holds jzz at the file's
+    share of jxx + jyy (the truth within 5 %) and scales the written torque curves by held / fitted, which flies
+    the same yaw.  The file's own flights keep their jzz and torque (no gauge taken)."""
+    from sim.diagnosis.calibrate import calibrate, calibrated_vehicle
+    d = read_vehicle_yaml(CF)
+    for r in d["rotors"]:
+        r["torque_nm"] = [0.5 * c for c in r["torque_nm"]]
+    true = tmp_path / "half_torque.yaml"
+    true.write_text(yaml.safe_dump(d, sort_keys=False))
+    recs = _fly_crazyflie(true, (1, 2))
+    effects = ("motor_gain_mismatch", "inertia_error")
+    cal = calibrate(recs[:1], CF, validate=recs[1:], effects=effects)
+    J = cal.values["inertia_error"]
+    assert cal.yaw, "the fitted jzz should break the rigid body's bound"
+    assert cal.yaw["jzz_fitted_kgm2"] > J["jxx"] + J["jyy"]
+    assert J["jzz"] == pytest.approx(J_FOERSTER[2], rel=0.05)
+    assert cal.yaw["torque_scale"] == pytest.approx(J["jzz"] / cal.yaw["jzz_fitted_kgm2"])
+    assert cal.yaw["torque_scale"] < 0.9
+    out = tmp_path / "cal.yaml"
+    calibrated_vehicle(cal, CF, out)
+    written, file = read_vehicle_yaml(out), read_vehicle_yaml(CF)
+    d1 = cal.values["motor_gain_mismatch"]["d1"]
+    assert written["rotors"][0]["torque_nm"][1] == pytest.approx(
+        file["rotors"][0]["torque_nm"][1] * (1.0 + d1) * cal.yaw["torque_scale"], rel=1e-9)
+    assert written["jzz_kgm2"] == pytest.approx(J["jzz"], rel=1e-9)
+    clean = calibrate(_fly_crazyflie(CF, (1,)), CF, validate=_fly_crazyflie(CF, (2,)), effects=effects)
+    assert clean.yaw == {}
+    assert clean.values["inertia_error"]["jzz"] == pytest.approx(J_FOERSTER[2], rel=0.05)

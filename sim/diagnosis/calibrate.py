@@ -58,6 +58,7 @@ class Calibration:
     vehicle: dict[str, float] = field(default_factory=dict)  # fitted vehicle-file values outside the vocabulary
 
     discovered: dict = field(default_factory=dict)           # discovery.calibration_discovery: terms, low-pass
+    yaw: dict = field(default_factory=dict)                  # yaw_gauge: the torque scale taken for the yaw inertia
 
 
 def _contexts(recs: list[Recording], names: list[str], cfg: SimConfig, st: DiagnosisSettings, say) -> list[Context]:
@@ -237,6 +238,25 @@ def _group_rms(ctx: Context, theta: np.ndarray) -> dict:
     return {g: v for g, v in ctx.group_rms(res).items() if g in GROUPS}
 
 
+YAW_GAUGE = ("the yaw channel measures reaction torque / jzz, not each alone; a fitted jzz above jxx + jyy is no "
+             "rigid body's (jxx + jyy - jzz = 2 sum m z^2 >= 0), so the excess is the rotors' torque coefficient "
+             "(the file's is for other propellers): jzz is held at the file's share of jxx + jyy and the torque "
+             "curves scaled by held / fitted, which flies the same yaw")
+
+
+def yaw_gauge(values: dict, vehicle) -> dict:
+    """Resolve the yaw gauge (YAW_GAUGE) in place in values["inertia_error"]; return {} when the fitted inertia
+    is a rigid body's, else {"torque_scale", "jzz_fitted_kgm2", "jzz_kgm2", "why"}."""
+    J = values.get("inertia_error")
+    if not J or J["jzz"] <= J["jxx"] + J["jyy"]:
+        return {}
+    share = vehicle.jzz_kgm2 / (vehicle.jxx_kgm2 + vehicle.jyy_kgm2)     # the file's jzz / (jxx + jyy)
+    held = share * (J["jxx"] + J["jyy"])
+    out = {"torque_scale": held / J["jzz"], "jzz_fitted_kgm2": J["jzz"], "jzz_kgm2": held, "why": YAW_GAUGE}
+    J["jzz"] = held
+    return out
+
+
 @with_one_blas_thread      # as `qball` runs and as the pool's workers do, whatever BLAS the caller has
 def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None = None, effects=CALIBRATED,
               settings: DiagnosisSettings | None = None, progress=None, validate: list[Recording] | None = None,
@@ -311,6 +331,7 @@ def calibrate(recs: list[Recording], vehicle_cfg=None, names: list[str] | None =
     out = Calibration(chosen, skipped, {e: vb.get(theta, e) for e in chosen}, names, cost=cost,
                       held={} if "mass_error" in chosen else {"mass_kg": cfg.vehicle.mass_kg, "why": GAUGE},
                       at_bound=_at_bound(vb, theta, chosen))
+    out.yaw = yaw_gauge(out.values, cfg.vehicle)
     if h is not None:
         out.vehicle["drag_height_m"] = h
         if h <= 0.0 or h >= DRAG_HEIGHT_MAX_M:
@@ -361,6 +382,9 @@ def calibrated_vehicle(cal: Calibration, base_vehicle_file: str | Path, out: str
     if "inertia_error" in v:
         for a in ("jxx", "jyy", "jzz"):
             data[f"{a}_kgm2"] = float(v["inertia_error"][a])
+    if cal.yaw:                   # the yaw gauge (yaw_gauge): the same torque / jzz with a rigid body's jzz
+        for r in data["rotors"]:
+            r["torque_nm"] = [float(c * cal.yaw["torque_scale"]) for c in r["torque_nm"]]
     if "motor_gain_mismatch" in v:
         d = per_rotor("d", v["motor_gain_mismatch"])
         for r, di in zip(data["rotors"], d):
@@ -401,6 +425,9 @@ def calibrated_vehicle(cal: Calibration, base_vehicle_file: str | Path, out: str
     data["name"] = f"{data.get('name', 'vehicle')}_calibrated"
     header = (f"# {data['name']}: {Path(base_vehicle_file).name} calibrated from {len(cal.flights)} flights "
               f"({', '.join(cal.flights)}) by `qball calibrate`; fitted: {', '.join(cal.effects)}\n")
+    if cal.yaw:
+        header += (f"# yaw: fitted jzz {cal.yaw['jzz_fitted_kgm2']:.4g} kg m^2 is above jxx + jyy; held at "
+                   f"{cal.yaw['jzz_kgm2']:.4g}, torque curves x {cal.yaw['torque_scale']:.3f} ({cal.yaw['why']})\n")
     out.write_text(header + yaml.safe_dump(data, sort_keys=False))
     written.insert(0, out)
     return written
