@@ -4,9 +4,12 @@ For each flight: `qball calibrate` on the other known-good flights (never the he
 depleted battery near the floor: shared/data/real/README.md), then the held-out flight's nominal replay against
 that calibrated vehicle (what `qball diagnose FLIGHT --vehicle CAL.yaml --json` reports as
 `nominal.replay.attitude_rmse_deg`), the same replays with the body rates held (no angular acceleration, for
-scale), and the calibrated inertia (x Foerster's, the vehicle file's), motor time constants and search bounds hit.
+scale), the replays with the start trim (`with_trim`) and with the trim drifting against the loop
+(`with_trim_drift`, replay.py), and the calibrated inertia (x Foerster's, the vehicle file's; jzz after the yaw
+gauge, calibrate.yaw_gauge, with the fitted jzz and the torque scale), motor time constants and search bounds hit.
 
     .venv/bin/python bench/crazyflie_rotation_loo.py [--flights B2_circle_slow_rep2 ...] [--json out.json]
+        [--keep DIR] [--loop-time-constants-s 0.1 0.167 ...] [--trim-block-s 1.0]
 
 One calibration per held-out flight (about 20-60 s each on a loaded machine).  Needs ../shared/data/real.
 """
