@@ -233,3 +233,96 @@ def test_nanobench_held_out_replay_with_the_trim(tmp_path):
     rep = run_replays(ctx.model, ctx.vocab, lambda t: ctx.vocab.nominal, [], st.replay)
     assert rep["with_trim"]["replays"] >= 0.9 * rep["replays"]
     assert rep["with_trim"]["attitude_rmse_deg"] < 0.75 * rep["attitude_rmse_deg"]
+
+
+# ------------------------------------------------------------------ the trim's drift against the loop (replay.py)
+def _replays_drift(rec, vehicle_file, trim_window_s=1.0, loop_time_constant_s=1.0 / 6.0):
+    """Plain, with_trim and with_trim_drift replays of rec against the vehicle file."""
+    from sim.diagnosis.pipeline import Context
+    from sim.diagnosis.replay import run_replays
+    from sim.diagnosis.settings import load_settings
+    st = load_settings()
+    st = st.model_copy(update={"replay": st.replay.model_copy(update={
+        "trim_window_s": trim_window_s, "loop_time_constant_s": loop_time_constant_s})})
+    ctx = Context(rec.without_truth(), load_sim_config(vehicle=vehicle_file), st)
+    r = run_replays(ctx.model, ctx.vocab, lambda t: ctx.vocab.nominal, [], st.replay)
+    return r["attitude_rmse_deg"], r["with_trim"]["attitude_rmse_deg"], r["with_trim_drift"]["attitude_rmse_deg"]
+
+
+def test_a_clean_flight_has_no_drift_to_take(cf_flight):
+    """The file's own simulated flight: the drifting trim claims no improvement it cannot have (within 0.5 deg
+    of the plain replay, all small)."""
+    plain, trim, drift = _replays_drift(cf_flight, CF)
+    assert plain < 3.0
+    assert abs(drift - plain) < 0.5
+    assert abs(trim - plain) < 0.5
+
+
+@pytest.mark.slow
+def test_a_disturbance_the_loop_cancels_is_flown_with_the_commands(tmp_path):
+    """The simulator flies a Crazyflie whose drag (0.01 N per m/s) acts 0.03 m above its CG (the real one's
+    calibrated values): a moment that follows the velocity, which the closed loop cancels and the commands carry.
+    Replayed against a vehicle file without that height (the model lacks the moment; 23.6 deg plain, 15.1 with
+    the constant start trim, 0.4 against the truth when written), the trim drifting against the loop (1/6 s)
+    takes a share of the moment (0.44/0.56 roll/pitch) and 11.8 deg: at least a sixth of the trim's error goes,
+    and it claims no more than the truth."""
+    (tmp_path / "true").mkdir()
+    (tmp_path / "model").mkdir()
+    true = _vehicle_file(tmp_path / "true", drag_height_m=0.03, drag_xy_n_per_m_s=0.01)
+    rec = _fly_crazyflie(true, (4,))[0]
+    model = _vehicle_file(tmp_path / "model", drag_height_m=0.0, drag_xy_n_per_m_s=0.01)
+    plain, trim, drift = _replays_drift(rec, model)
+    clean = _replays_drift(rec, true)[0]
+    assert plain > trim > clean + 5.0
+    assert clean < drift < trim - (trim - clean) / 6.0
+
+
+# ------------------------------------------------------------------ the yaw gauge (calibrate.yaw_gauge)
+def test_the_yaw_gauge_by_hand():
+    """A fitted jzz above jxx + jyy is held at the file's share of jxx + jyy, the torque scaled by held / fitted
+    (the same torque / jzz); a rigid body's fit is left as it is."""
+    from types import SimpleNamespace
+    from sim.diagnosis.calibrate import yaw_gauge
+    veh = SimpleNamespace(jxx_kgm2=1.0, jyy_kgm2=1.0, jzz_kgm2=1.6)
+    ok = {"inertia_error": {"jxx": 2.0, "jyy": 2.0, "jzz": 3.9}}
+    assert yaw_gauge(ok, veh) == {} and ok["inertia_error"]["jzz"] == 3.9
+    bad = {"inertia_error": {"jxx": 2.0, "jyy": 1.0, "jzz": 6.0}}
+    y = yaw_gauge(bad, veh)
+    assert bad["inertia_error"]["jzz"] == pytest.approx(0.8 * 3.0)
+    assert y["torque_scale"] == pytest.approx(2.4 / 6.0)
+    assert y["jzz_fitted_kgm2"] == 6.0
+
+
+@pytest.mark.slow
+def test_a_weaker_torque_coefficient_is_not_taken_for_yaw_inertia(tmp_path):
+    """The simulator flies a Crazyflie whose rotors drag half the file's reaction torque per thrust (other
+    propellers).  Calibrated with the file's torque curves, the yaw fit reads torque / jzz as a larger jzz (1.32x
+    the file's when written: this closed loop's yaw identification takes only part of the factor 2, noted in
+    EXPERIMENTS), above jxx + jyy (1.0x each), which no rigid body has: the calibration holds jzz at the file's
+    share of jxx + jyy (the truth within 5 %) and scales the written torque curves by held / fitted, which flies
+    the same yaw.  The file's own flights keep their jzz and torque (no gauge taken)."""
+    from sim.diagnosis.calibrate import calibrate, calibrated_vehicle
+    d = read_vehicle_yaml(CF)
+    for r in d["rotors"]:
+        r["torque_nm"] = [0.5 * c for c in r["torque_nm"]]
+    true = tmp_path / "half_torque.yaml"
+    true.write_text(yaml.safe_dump(d, sort_keys=False))
+    recs = _fly_crazyflie(true, (1, 2))
+    effects = ("motor_gain_mismatch", "inertia_error")
+    cal = calibrate(recs[:1], CF, validate=recs[1:], effects=effects)
+    J = cal.values["inertia_error"]
+    assert cal.yaw, "the fitted jzz should break the rigid body's bound"
+    assert cal.yaw["jzz_fitted_kgm2"] > J["jxx"] + J["jyy"]
+    assert J["jzz"] == pytest.approx(J_FOERSTER[2], rel=0.05)
+    assert cal.yaw["torque_scale"] == pytest.approx(J["jzz"] / cal.yaw["jzz_fitted_kgm2"])
+    assert cal.yaw["torque_scale"] < 0.9
+    out = tmp_path / "cal.yaml"
+    calibrated_vehicle(cal, CF, out)
+    written, file = read_vehicle_yaml(out), read_vehicle_yaml(CF)
+    d1 = cal.values["motor_gain_mismatch"]["d1"]
+    assert written["rotors"][0]["torque_nm"][1] == pytest.approx(
+        file["rotors"][0]["torque_nm"][1] * (1.0 + d1) * cal.yaw["torque_scale"], rel=1e-9)
+    assert written["jzz_kgm2"] == pytest.approx(J["jzz"], rel=1e-9)
+    clean = calibrate(_fly_crazyflie(CF, (1,)), CF, validate=_fly_crazyflie(CF, (2,)), effects=effects)
+    assert clean.yaw == {}
+    assert clean.values["inertia_error"]["jzz"] == pytest.approx(J_FOERSTER[2], rel=0.05)
