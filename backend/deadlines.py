@@ -28,16 +28,34 @@ missed 5 ms ticks each time, about once a second under load
   there, so cyclic garbage stays bounded and the pause is taken in the slack.
 
 Process-wide (the collector is), whichever vehicle loop comes first does it.
+
+**Phases.** Several vehicle loops in one process (`qball serve --vehicles N`) that start together would
+wake together every period and queue for the interpreter's lock one behind the other, each hand-over a
+scheduler wake-up on a loaded machine.  `first_deadline` spreads their ticks over the period instead: the
+k-th loop of the process ticks at phase frac(k * 0.618...) of the period (the golden ratio's fraction
+spaces any number of loops nearly evenly without knowing how many will come).
 """
 from __future__ import annotations
 
 import gc
+import itertools
+import math
 import os
 import threading
 import time
 
 _lock = threading.Lock()
 _state = {"installed": False, "every_s": 10.0, "last": 0.0, "runs": 0, "worst_s": 0.0}
+_GOLDEN_FRACTION = (math.sqrt(5.0) - 1.0) / 2.0
+_EPOCH = time.monotonic()
+_loops = itertools.count()
+
+
+def first_deadline(period: float, now: float) -> float:
+    """The first tick time (time.monotonic()) of the next loop of this process to start, at or after now: on
+    its own phase of the period, apart from the other loops' (see the module doc)."""
+    phase = (next(_loops) * _GOLDEN_FRACTION) % 1.0 * period
+    return _EPOCH + phase + math.ceil((now - _EPOCH - phase) / period) * period
 
 
 def apply_settings(state) -> None:

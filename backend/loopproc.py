@@ -11,7 +11,7 @@ The **API process** (uvicorn, the console, the 3D view, the analyses' pool) talk
   `GainErrors`) over a local socket, each answered with its result and the vehicle's status;
 - **shared-memory telemetry**: each vehicle's log rows in a ring (`RowRing`), written by its loop thread
   after every tick and read by anyone in the API process without a message, a lock or the loop;
-- a status message per vehicle, `status_rate_hz` times a second (recording, timing, link health, the
+- a status message per vehicle, `STATUS_RATE_HZ` times a second (recording, timing, link health, the
   monitor's words, the IDVD follower's progress).
 
 `RemoteSession` is the API process's stand-in for a `VehicleSession`: the same surface the routes, the view,
@@ -22,10 +22,10 @@ Safety:
 - Land and Abort run on a lane of their own in the loop process (never behind an Arm being built); the API
   process sends them even while the loop process is being restarted (then there is nothing to land: a
   simulator starts again on the ground, a real vehicle's own link watchdog lands it).
-- A loop process that dies is restarted (after `restart_delay_s`, doubling up to `restart_delay_max_s`); its
+- A loop process that dies is restarted (after `RESTART_DELAY_S`, doubling up to `RESTART_DELAY_MAX_S`); its
   vehicles start on the ground, the flight in progress ends; `/health` and the console's log say so.
 - An API process that dies (its socket closes) leaves the loop process landing every airborne vehicle; it
-  exits once they are all on the ground, or after `orphan_land_s`.
+  exits once they are all on the ground, or after `ORPHAN_LAND_S`.
 
 Telemetry ordering: a row is written into its slot before the ring's count is raised (two stores of the same
 thread; x86's stores are not reordered), and a reader copies a slot at most `capacity - window` rows behind

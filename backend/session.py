@@ -83,12 +83,15 @@ STORAGE_PROBE_S = 1.0        # a storage error is re-checked at most this often 
 
 
 class LoopTiming:
-    """Tick compute time and lateness against the monotonic schedule, over a sliding window."""
+    """Tick compute time and lateness against the monotonic schedule, over a sliding window of the last `window`
+    ticks (in arrays: the statistics, order-free, read them as they are)."""
 
     def __init__(self, dt: float, window: int = 2000):
         self.dt = dt
-        self.compute = collections.deque(maxlen=window)
-        self.late = collections.deque(maxlen=window)
+        self._compute = np.zeros(window)
+        self._late = np.zeros(window)
+        self._next = 0                # the window's slot the next tick goes into ...
+        self._filled = 0              # ... and how many of its slots hold ticks
         self.ticks = 0
         self.deadline_misses = 0
         self.skipped = 0              # periods dropped when the loop resynchronised after a stall
@@ -96,9 +99,12 @@ class LoopTiming:
         self.worst_late_s = 0.0
 
     def add(self, compute_s: float, late_s: float) -> None:
+        i = self._next
+        self._compute[i] = compute_s
+        self._late[i] = late_s
+        self._next = (i + 1) % self._compute.size
+        self._filled = min(self._filled + 1, self._compute.size)
         self.ticks += 1
-        self.compute.append(compute_s)
-        self.late.append(late_s)
         self.worst_compute_s = max(self.worst_compute_s, compute_s)
         self.worst_late_s = max(self.worst_late_s, late_s)
         if compute_s > self.dt or late_s > self.dt:
@@ -109,9 +115,14 @@ class LoopTiming:
         self.skipped += periods
         self.deadline_misses += periods
 
+    def clear_window(self) -> None:
+        """Empty the sliding window (the counts and the worst-ever values stay)."""
+        self._next = self._filled = 0
+
     def stats(self) -> dict:
-        c = np.array(self.compute) if self.compute else np.zeros(1)
-        lt = np.array(self.late) if self.late else np.zeros(1)
+        n = self._filled
+        c = self._compute[:n] if n else np.zeros(1)
+        lt = self._late[:n] if n else np.zeros(1)
         return {"ticks": self.ticks, "rate_hz": 1.0 / self.dt, "deadline_misses": self.deadline_misses,
                 "skipped_ticks": self.skipped, "lateness_worst_ever_ms": float(self.worst_late_s * 1e3),
                 "tick_mean_ms": float(c.mean() * 1e3), "tick_p99_ms": float(np.percentile(c, 99) * 1e3),
@@ -478,6 +489,9 @@ class VehicleSession:
                 deadlines.install(self.full_gc_every_s)
             self.running.set()
             next_t = time.monotonic()
+            if self.realtime:
+                next_t = deadlines.first_deadline(self.period, next_t)
+                time.sleep(max(0.0, next_t - time.monotonic()))
             while not self._stop.is_set():
                 start = time.monotonic()
                 late = max(0.0, start - next_t)

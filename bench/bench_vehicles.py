@@ -41,7 +41,7 @@ def _state(folder: Path, vehicles: int):
 
 def _measure(st, seconds: float, during=None) -> dict:
     for s in st.sessions.values():
-        s.timing.compute.clear(), s.timing.late.clear()
+        s.timing.clear_window()
     misses0 = {n: s.timing.deadline_misses for n, s in st.sessions.items()}
     ticks0 = {n: s.timing.ticks for n, s in st.sessions.items()}
     worker = threading.Thread(target=during) if during else None

@@ -239,3 +239,43 @@ def test_the_loop_thread_runs_real_time_where_permitted_and_only_at_real_speed(t
                 assert loop["priority"] == "normal" and policy == os.SCHED_OTHER
         finally:
             s.session.stop()
+
+
+def test_loops_of_one_process_tick_on_phases_of_their_own(monkeypatch):
+    """backend/deadlines.py first_deadline: each loop's first deadline is on the common grid of the period,
+    shifted by frac(k * 0.618...) of it for the k-th loop, at or after `now`; eight loops (the settings' most
+    vehicles) are at least 0.09 periods apart (by hand: the closest pair of frac(k * 0.618) for k < 8 is
+    k = 0 and 5, frac(3.090) = 0.090), where loops started together would all tick at the same instant."""
+    import itertools
+    import math
+    from backend import deadlines
+    monkeypatch.setattr(deadlines, "_loops", itertools.count())
+    period, now = 0.005, deadlines._EPOCH + 12.3456
+    firsts = [deadlines.first_deadline(period, now) for _ in range(8)]
+    assert all(now <= t < now + period for t in firsts)
+    phases = sorted(((t - deadlines._EPOCH) / period + 1e-9) % 1.0 for t in firsts)    # 1e-9: 0.99999... is 0
+    assert phases[0] < 1e-6                                                  # the first loop: phase 0
+    gaps = np.diff(phases + [1.0])
+    assert gaps.min() == pytest.approx(math.sqrt(5) * 5 / 2 - 5.5, abs=1e-6)  # frac(5 * 0.618) = 0.0902
+    for k, t in enumerate(firsts):                                          # on the k-th phase's grid
+        periods = (t - deadlines._EPOCH) / period - (k * deadlines._GOLDEN_FRACTION) % 1.0
+        assert periods == pytest.approx(round(periods), abs=1e-6)
+
+
+def test_loop_timing_keeps_the_last_window_of_ticks():
+    """backend/session.py LoopTiming: statistics over the last `window` ticks, misses and worst values over all."""
+    from backend.session import LoopTiming
+    t = LoopTiming(0.005, window=4)
+    assert t.stats()["tick_worst_ms"] == 0.0 and t.stats()["ticks"] == 0
+    for k in range(1, 7):                                   # 1 .. 6 ms: the window holds 3, 4, 5, 6
+        t.add(k * 1e-3, 0.0)
+    s = t.stats()
+    assert s["tick_mean_ms"] == pytest.approx(4.5) and s["tick_worst_ms"] == pytest.approx(6.0)
+    assert s["deadline_misses"] == 1 and s["ticks"] == 6    # 6 ms > the 5 ms period
+    t.add(0.5e-3, 7e-3)                                     # late by more than a period: a miss
+    assert t.stats()["deadline_misses"] == 2 and t.stats()["lateness_worst_ms"] == pytest.approx(7.0)
+    t.clear_window()
+    t.add(0.5e-3, 0.0)
+    s = t.stats()
+    assert s["tick_worst_ms"] == pytest.approx(0.5) and s["tick_worst_ever_ms"] == pytest.approx(6.0)
+    assert s["deadline_misses"] == 2
