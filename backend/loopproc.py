@@ -55,7 +55,7 @@ import numpy as np
 from backend.session import HISTORY_DECIMATION, LoopTiming, StorageError, telemetry_fields, telemetry_snapshot
 
 STATUS_RATE_HZ = 20.0          # status messages per second (recording, timing, health, monitor, follower)
-TIMING_EVERY = 4               # the loop's timing statistics in every 4th status (5 Hz): numpy percentiles
+TIMING_EVERY = 4               # a vehicle's timing statistics in every 4th status (5 Hz, in turn): percentiles
 HELLO_TIMEOUT_S = 120.0        # building the vehicles (imports, links) before the loop process says hello
 COMMAND_TIMEOUT_S = 5.0        # a command's answer (an Arm builds a simulator, then waits a tick)
 SAFETY_TIMEOUT_S = 2.0         # Land and Abort: taken at the next tick
@@ -744,8 +744,11 @@ class LoopHost:
             return 2
         for s in self.state.sessions.values():
             s.start()
-        for s in self.state.sessions.values():
-            s.running.wait(HELLO_TIMEOUT_S / 2)     # the first tick loads the compiled code
+        end = time.monotonic() + HELLO_TIMEOUT_S / 2
+        for s in self.state.sessions.values():      # the first tick loads the compiled code; then the loop's
+            s.running.wait(max(0.0, end - time.monotonic()))     # first timed tick, on its phase of the period
+            while s.running.is_set() and s.timing.ticks == 0 and time.monotonic() < end:
+                time.sleep(s.period / 4)
         self.send(("hello", {n: {**_describe(s), "status": {**self._status(s), "timing": s.timing.stats()}}
                              for n, s in self.state.sessions.items()}))
         threading.Thread(target=self._publish, name="loop-status", daemon=True).start()
@@ -850,9 +853,9 @@ class LoopHost:
             if self._stop.wait(period):
                 return
             out = {}
-            for n, s in self.state.sessions.items():
+            for i, (n, s) in enumerate(self.state.sessions.items()):
                 st = out[n] = self._status(s)
-                if k % TIMING_EVERY == 0:
+                if (k + i) % TIMING_EVERY == 0:        # the vehicles' statistics in turn: no burst of them
                     st["timing"], st["collector"] = s.timing.stats(), deadlines.stats()
                 f = st.get("feeder")
                 if f is not None and sent_plans.get(n) != f["plan_key"]:
