@@ -172,7 +172,7 @@ def battery_levels(battery) -> dict:
 
 @dataclass
 class FlightMonitor:
-    """Runs on the loop thread after every tick (VehicleSession.monitors): battery and mission end.
+    """Runs on the loop thread after every tick (VehicleSession.monitors): battery, take-off time and mission end.
 
     It acts through the vehicle's own inputs (land), as the operator would, so the
     state machine records the landing and its reason as usual.
@@ -184,10 +184,11 @@ class FlightMonitor:
     battery: str = "ok"              # ok | low | critical
     action: str | None = None        # what the station did on its own, in words
     _below_s: float = 0.0
+    _takeoff_s: float = 0.0
     _landed_for: str | None = None
 
     def on_arm(self) -> None:
-        self.action, self._below_s, self._landed_for, self.battery = None, 0.0, None, "ok"
+        self.action, self._below_s, self._takeoff_s, self._landed_for, self.battery = None, 0.0, 0.0, None, "ok"
 
     def __call__(self, session, row: np.ndarray) -> None:
         st = int(row[session.col["fsm_state"]])
@@ -195,11 +196,19 @@ class FlightMonitor:
         if math.isfinite(v):
             self.battery = "critical" if v < self.levels["critical_v"] else "low" if v < self.levels["warn_v"] else "ok"
             self._below_s = self._below_s + self.dt if self.battery == "critical" else 0.0
+        self._takeoff_s = self._takeoff_s + self.dt if st == W.ST_TAKEOFF else 0.0
         if st not in AIRBORNE or st == W.ST_LANDING:
             return
         if self.rules.low_battery_land and self._below_s >= self.levels["critical_hold_s"]:
             self._land(session, f"battery {v:.2f} V below {self.levels['critical_v']:g} V for "
                                 f"{self.levels['critical_hold_s']:g} s: landing")
+            return
+        limit = self.rules.takeoff_timeout_s
+        if limit is not None and self._takeoff_s >= limit:
+            c = session.col
+            self._land(session, f"take-off: {float(row[c['mocap_z']]):.2f} m of {float(row[c['cmd_z']]):.2f} m "
+                                f"after {limit:g} s: landing")
+            self._takeoff_s = 0.0
             return
         feeder = session.feeder
         if feeder is not None and session.land_at_end and feeder.tau is not None:

@@ -94,6 +94,9 @@ class Interlocks(_Strict):
     mission_end_hover_s: float = Field(ge=0, le=600, description="hover this long at an IDVD goal before landing, s")
     low_battery_land: bool = Field(description="land when the battery stays below the critical level "
                                                "(configs/console/health.yaml battery.critical_fraction)")
+    takeoff_timeout_s: float | None = Field(20.0, gt=0, le=600, description=(
+        "a take-off that has not reached its height within this long lands (a rotor or battery that cannot "
+        "lift the vehicle, a height it cannot hold), s; null: no limit"))
     zone_edge_tolerance_m: float = Field(0.05, ge=0, le=0.5, description=(
         "a real vehicle's set-point at most this far outside the flyable zone goes up on its edge (a vehicle "
         "standing on the edge holds its measured position, noise included, at take-off), m"))

@@ -26,6 +26,7 @@ interlocks:                 # backend/interlocks.py
   land_at_mission_end: true # a mission's own land_at_end (true/false) overrides this
   mission_end_hover_s: 3.0  # an IDVD flight hovers this long at its goal, then lands
   low_battery_land: true    # land when the battery stays below health.yaml's critical level
+  takeoff_timeout_s: 20.0   # a take-off still short of its height after this long lands (simulated Qball: 5.7-7.2 s to 0.5-2 m)
   zone_edge_tolerance_m: 0.05  # a link vehicle's set-point this close outside the flyable zone is sent on its edge
 view:
   trail_s: 20.0             # trail length in the 3D view

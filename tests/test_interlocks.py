@@ -276,3 +276,34 @@ def test_qball_plan_and_sim_refuse_an_idvd_goal_outside_the_zone(tmp_path, capsy
     args = [command, str(f)] + (["--out", str(tmp_path / "out")] if command == "sim" else [])
     assert main(args) == 2
     assert "vehicles.0.goal.position_m.1: -1.9 m is outside the flyable zone" in capsys.readouterr().err
+
+
+def test_a_take_off_that_cannot_reach_its_height_lands(state, monkeypatch):
+    """backend/interlocks.py: a vehicle too heavy for its rotors (the simulator's mass_error effect: 3x the file's
+    mass, so full thrust is below its weight and it never leaves the floor) is still in take_off after
+    `takeoff_timeout_s`: the station lands it, in words; the same vehicle at its own mass takes off and flies on."""
+    s = state.session
+    mon = s.monitors[0]
+    monkeypatch.setattr(mon, "rules", mon.rules.model_copy(update={"takeoff_timeout_s": 10.0}))
+    from sim.config import apply_overrides
+    heavy = apply_overrides(state.sim, {"environment": {"mass_error": {
+        "enabled": True, "mass_kg": 3.0 * state.sim.vehicle.mass_kg}}}, "test")
+    s.arm("test", [W.Waypoint(0.0, 0.0, 0.5, 0.0, 1000.0)], sim=heavy)
+    s.vehicle.set_input("throttle", 0.6)
+    states = []
+    for _ in range(int(16.0 / s.dt)):            # init 3 s, then take-off up to the 10 s limit
+        s.tick_once()
+        states.append(s.vehicle.state)
+        if s.vehicle.state == W.ST_LANDING:
+            break
+    assert W.ST_TAKEOFF in states and s.vehicle.state == W.ST_LANDING
+    assert states.count(W.ST_TAKEOFF) * s.dt == pytest.approx(10.0, abs=2 * s.dt)
+    words = s.snapshot()["interlock"]
+    assert words.startswith("take-off:") and "of 0.50 m after 10 s: landing" in words
+    assert float(s.snapshot()["mocap_z"]) < 0.1                                    # it never lifted
+    # the vehicle at its own mass ends its take-off before the limit (5.7 s to 0.5 m) and is left alone
+    _fly(state, [W.Waypoint(0.0, 0.0, 0.5, 0.0, 1000.0)])
+    for _ in range(int(5.0 / s.dt)):
+        s.tick_once()
+    assert s.vehicle.state == W.ST_CONT_HOVER or s.vehicle.state == W.ST_HOVER
+    assert s.snapshot()["interlock"] is None
