@@ -245,7 +245,9 @@ def test_the_exchange_flies_over_two_links_apart(flown):
         st = flown["station"][n]
         assert st.meta["vehicle_name"] == n
         landed = st["fsm_state"] == W.ST_LANDED
-        assert np.hypot(st["mocap_x"][landed][-1] - gx, st["mocap_y"][landed][-1] - gy) < 0.15
+        why = {W.LAND_REASONS[int(k)] for k in np.unique(st["land_reason"])} - {""}
+        assert np.hypot(st["mocap_x"][landed][-1] - gx, st["mocap_y"][landed][-1] - gy) < 0.15, \
+            f"{n} landed away from its goal; land reasons {sorted(why)}"      # mission_end when all is well
     assert max(fig["max_tracking_error_m"].values()) < 0.2, fig
     assert fig["min_separation_m"] > 0.6, fig                       # never closer than the two cages
     assert fig["station_min_separation_m"] > 0.6, fig
