@@ -9,7 +9,7 @@ scale), the replays with the start trim (`with_trim`) and with the trim drifting
 gauge, calibrate.yaw_gauge, with the fitted jzz and the torque scale), motor time constants and search bounds hit.
 
     .venv/bin/python bench/crazyflie_rotation_loo.py [--flights B2_circle_slow_rep2 ...] [--json out.json]
-        [--keep DIR] [--loop-time-constants-s 0.1 0.167 ...] [--trim-block-s 1.0]
+        [--keep DIR] [--loop-time-constants-s 0.1 0.167 ...] [--trim-block-s 1.0] [--nanobench DIR]
 
 One calibration per held-out flight (about 20-60 s each on a loaded machine).  Needs ../shared/data/real.
 """
@@ -71,15 +71,17 @@ def main(argv=None) -> int:
                     help="calibration.trim_block_s for the calibrations (default the settings file's)")
     ap.add_argument("--keep", type=Path, default=None,
                     help="keep each fold's calibrated vehicle file here (cf_without_<flight>.yaml) for later replays")
+    ap.add_argument("--nanobench", type=Path, default=NANOBENCH,
+                    help="the shared NanoBench flights (default ../shared/data/real/nanobench beside the checkout)")
     args = ap.parse_args(argv)
-    if not NANOBENCH.is_dir():
-        print(f"real flights not found at {NANOBENCH}", file=sys.stderr)
+    if not args.nanobench.is_dir():
+        print(f"real flights not found at {args.nanobench}", file=sys.stderr)
         return 2
     st = load_settings()
     if args.trim_block_s is not None:
         st = st.model_copy(update={"calibration": st.calibration.model_copy(update={"trim_block_s": args.trim_block_s})})
     veh = load_vehicle(CF)
-    recs = {n: read_recording(NANOBENCH / f"{n}.csv.gz", veh) for n in FLIGHTS}
+    recs = {n: read_recording(args.nanobench / f"{n}.csv.gz", veh) for n in FLIGHTS}
     base = load_vehicle_config(CF)
     J0 = np.array([base.vehicle.jxx_kgm2, base.vehicle.jyy_kgm2, base.vehicle.jzz_kgm2])
     taus = args.loop_time_constants_s if args.loop_time_constants_s is not None else (

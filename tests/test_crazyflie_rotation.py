@@ -236,14 +236,16 @@ def test_nanobench_held_out_replay_with_the_trim(tmp_path):
 
 
 # ------------------------------------------------------------------ the trim's drift against the loop (replay.py)
-def _replays_drift(rec, vehicle_file, trim_window_s=1.0, loop_time_constant_s=1.0 / 6.0):
-    """Plain, with_trim and with_trim_drift replays of rec against the vehicle file."""
+def _replays_drift(rec, vehicle_file, trim_window_s=1.0, loop_time_constant_s=1.0 / 6.0, loop_gain_window_s=None):
+    """Plain, with_trim and with_trim_drift replays of rec against the vehicle file (the share's window the
+    settings file's unless given)."""
     from sim.diagnosis.pipeline import Context
     from sim.diagnosis.replay import run_replays
     from sim.diagnosis.settings import load_settings
     st = load_settings()
+    gain = {} if loop_gain_window_s is None else {"loop_gain_window_s": loop_gain_window_s}
     st = st.model_copy(update={"replay": st.replay.model_copy(update={
-        "trim_window_s": trim_window_s, "loop_time_constant_s": loop_time_constant_s})})
+        "trim_window_s": trim_window_s, "loop_time_constant_s": loop_time_constant_s, **gain})})
     ctx = Context(rec.without_truth(), load_sim_config(vehicle=vehicle_file), st)
     r = run_replays(ctx.model, ctx.vocab, lambda t: ctx.vocab.nominal, [], st.replay)
     return r["attitude_rmse_deg"], r["with_trim"]["attitude_rmse_deg"], r["with_trim_drift"]["attitude_rmse_deg"]
@@ -264,17 +266,38 @@ def test_a_disturbance_the_loop_cancels_is_flown_with_the_commands(tmp_path):
     calibrated values): a moment that follows the velocity, which the closed loop cancels and the commands carry.
     Replayed against a vehicle file without that height (the model lacks the moment; 23.6 deg plain, 15.1 with
     the constant start trim, 0.4 against the truth when written), the trim drifting against the loop (1/6 s)
-    takes a share of the moment (0.44/0.56 roll/pitch) and 11.8 deg: at least a sixth of the trim's error goes,
-    and it claims no more than the truth."""
+    takes a share of the moment (0.50/0.63 roll/pitch, regressed over the whole airborne flight before each
+    start) and 11.0 deg: at least a sixth of the trim's error goes, and it claims no more than the truth.  The
+    share is the loop's and the model's, not a state: regressed over the last 5 s only (0.44/0.56) it is
+    noisier and the replay worse (11.8 deg)."""
     (tmp_path / "true").mkdir()
     (tmp_path / "model").mkdir()
     true = _vehicle_file(tmp_path / "true", drag_height_m=0.03, drag_xy_n_per_m_s=0.01)
     rec = _fly_crazyflie(true, (4,))[0]
     model = _vehicle_file(tmp_path / "model", drag_height_m=0.0, drag_xy_n_per_m_s=0.01)
-    plain, trim, drift = _replays_drift(rec, model)
+    plain, trim, drift = _replays_drift(rec, model, loop_gain_window_s=0.0)
     clean = _replays_drift(rec, true)[0]
     assert plain > trim > clean + 5.0
     assert clean < drift < trim - (trim - clean) / 6.0
+    assert drift < _replays_drift(rec, model, loop_gain_window_s=5.0)[2]
+
+
+def test_the_share_is_regressed_on_the_rows_before_the_start():
+    """replay._pre_start: the loop rows of the start's segment before it (less the derivative's half window),
+    the last `rows` of them, or all of the segment's with rows 0 (the whole airborne flight so far)."""
+    from types import SimpleNamespace
+    from sim.diagnosis.replay import _pre_start
+    model = SimpleNamespace(sig=SimpleNamespace(grid=SimpleNamespace(segments=[(0, 100), (100, 300)])),
+                            h_rot=np.ones(5))
+    ks = np.array([1, 2, 50, 98, 101, 150, 190, 196, 197, 198, 250])
+    mm = np.column_stack([ks, -ks]).astype(float)
+    loop_rows = (ks, mm, 2.0 * mm)
+    m, r = _pre_start(model, loop_rows, 200, 0)          # segment 2, before 200 - 2
+    assert m[:, 0].tolist() == [101, 150, 190, 196, 197] and np.array_equal(r, 2.0 * m)
+    m, _ = _pre_start(model, loop_rows, 200, 10)         # the last 10 rows: 190 .. 197
+    assert m[:, 0].tolist() == [190, 196, 197]
+    m, _ = _pre_start(model, loop_rows, 99, 0)           # segment 1 never reaches into segment 2
+    assert m[:, 0].tolist() == [1, 2, 50]
 
 
 # ------------------------------------------------------------------ the yaw gauge (calibrate.yaw_gauge)

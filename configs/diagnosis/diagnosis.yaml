@@ -50,9 +50,12 @@ replay:
                               # the commands carry the mirror of a disturbance the model lacks): 1/6 s, the inverse
                               # of the Crazyflie firmware's attitude gain (PID_ROLL_KP = PID_PITCH_KP = 6 /s,
                               # platform_defaults_cf2.h); 0 = not computed
-  loop_gain_window_s: 5.0     # the share of that moment the loop cancels, regressed over the 5 s before each start
-                              # (five periods of the 1 Hz band where the real Crazyflie's coherence falls; 0 when the
-                              # model explains the rotation: a clean flight has no drift to take)
+  loop_gain_window_s: 0.0     # the share of that moment the loop cancels (0 when the model explains the rotation: a
+                              # clean flight has no drift to take), regressed over the airborne rows before each start:
+                              # 0 = all of them since take-off (the share is the loop's and the model's, one per
+                              # flight, not a state that drifts: more rows, less noise); > 0: the last this many s
+  loop_gain_min_evidence_s: 2.5 # no share (the plain trim) with fewer airborne rows than this before a start (B2 rep 2's
+                              # first start, 0.17 s after lift-off, replayed at 49 deg with a share from 0.17 s)
 calibration:
   trim_block_s: 2.0           # qball calibrate: inertia, motor lag and drag fitted blind to a moment slower than this
 parallel:                     # processes for the independent fits (sim/diagnosis/parallel.py); same results at any count

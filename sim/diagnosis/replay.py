@@ -35,6 +35,7 @@ trim plus the window's mean of S - S(t0)).  Flown as a CG offset per step, like 
 from __future__ import annotations
 
 import numpy as np
+from scipy.signal import lfilter
 
 from sim import layout as L
 from sim.config import SimConfig
@@ -101,7 +102,6 @@ def start_trim(model: Model, rows, t0: float, window_s: float, inertia) -> tuple
 
 
 LOOP_WARMUP_SPAN = 6.0    # time constants of commands before the window that warm up the loop's low-pass (e^-6)
-LOOP_MIN_EVIDENCE = 0.5   # the loop's share is regressed on at least half its window of airborne rows, else 0
 
 
 def modelled_moment(x: np.ndarray, u: np.ndarray, f_ext: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -113,39 +113,36 @@ def modelled_moment(x: np.ndarray, u: np.ndarray, f_ext: np.ndarray, p: np.ndarr
 
 
 def fly_with_drift(x: np.ndarray, u: np.ndarray, f_ext: np.ndarray, p: np.ndarray, pt: np.ndarray, dt: float,
-                   pre: list, window_rows: int, tau_s: float, min_rows: int = 0) -> tuple[np.ndarray, np.ndarray]:
+                   pre_m: np.ndarray, pre_r: np.ndarray, window_rows: int, tau_s: float,
+                   min_rows: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """The replay with the trim drifting against the loop (module doc); returns the end state and the loop's
     share per axis (2,).
 
     p: the model's parameters (the low-pass follows its moment); pt: p with the plain start trim's CG offset;
-    pre: (state, command, measured angular acceleration) of the rows before the start, oldest first (the filter's
-    warm-up, the share's regression and the trim window, the last window_rows of them).  The share c of the
-    low-passed moment that the loop cancels is regressed on those rows: the low-passed residual moment
-    LP(J w_dot - M) against LP(M), c = -cov / var, held to [0, 1] (0: a model that explains the rotation has no
-    drift to fly; also 0 with fewer than min_rows rows after the warm-up: no evidence, no drift).  The moments are
-    flown as CG offsets of moment / thrust."""
+    pre_m, pre_r: the model's roll/pitch moment M and the residual moment J w_dot - M (N m, (n, 2)) of the rows
+    before the start, oldest first (the filter's warm-up, the share's regression and the trim window, the last
+    window_rows of them).  The share c of the low-passed moment that the loop cancels is regressed on those rows:
+    the low-passed residual moment LP(J w_dot - M) against LP(M), c = -cov / var, held to [0, 1] (0: a model that
+    explains the rotation has no drift to fly; also 0 with fewer than min_rows rows after the warm-up: no
+    evidence, no drift).  The moments are flown as CG offsets of moment / thrust."""
     a = np.exp(-dt / tau_s)
-    J = np.array([p[L.JXX], p[L.JYY]])
-    S = R = None
-    hs, hr = [], []
-    for xs, us, wd in pre:
-        M = modelled_moment(xs, us, f_ext, p)
-        r = J * wd - M
-        S = M if S is None else a * S + (1.0 - a) * M
-        R = r if R is None else a * R + (1.0 - a) * r
-        hs.append(S)
-        hr.append(R)
+    S = None
+    hs = hr = np.zeros((0, 2))
+    if len(pre_m):
+        hs = lfilter([1.0 - a], [1.0, -a], pre_m, axis=0, zi=a * pre_m[:1])[0]
+        hr = lfilter([1.0 - a], [1.0, -a], pre_r, axis=0, zi=a * pre_r[:1])[0]
+        S = hs[-1]
     M = modelled_moment(x, u[0], f_ext, p)
     S = M if S is None else a * S + (1.0 - a) * M
     S0 = S
     c = np.zeros(2)
     warm = int(np.ceil(LOOP_WARMUP_SPAN * tau_s / dt))
     if len(hs) - warm >= max(min_rows, 3):
-        Hs, Hr = np.array(hs[warm:]), np.array(hr[warm:])
+        Hs, Hr = hs[warm:], hr[warm:]
         ds, dr = Hs - Hs.mean(axis=0), Hr - Hr.mean(axis=0)
         var = (ds * ds).sum(axis=0)
         c = np.clip(np.where(var > 0.0, -(ds * dr).sum(axis=0) / np.where(var > 0.0, var, 1.0), 0.0), 0.0, 1.0)
-    win = np.array(hs[-window_rows:]) if window_rows > 0 and hs else S0[None, :]
+    win = hs[-window_rows:] if window_rows > 0 and len(hs) else S0[None, :]
     D0 = c * (win - S0).mean(axis=0)     # the start trim of the drifting model minus the plain trim (N m)
     xd = x.copy()
     for j in range(len(u)):
@@ -195,21 +192,39 @@ def _state_at(model: Model, q, v, gyro_s: np.ndarray, k: int, pos, vw, ang) -> n
     return x
 
 
-def _pre_start(model: Model, q, v, gyro_s: np.ndarray, wdot: np.ndarray, k: int, rows: int) -> list:
-    """(state, command, measured roll/pitch angular acceleration) of the measured grid rows k - rows .. k - 1
-    inside k's segment with motion capture and gyro, oldest first (data before the start only; the derivative's
-    window ends at k)."""
+def _loop_rows(model: Model, q, v, gyro_s: np.ndarray, wdot: np.ndarray, f_ext: np.ndarray,
+               p: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The measured grid rows a start's drifting trim may use (airborne, with motion capture and gyro; the
+    derivative's window clear of the floor), ascending, with the model's roll/pitch moment M at each row's
+    measured state and commands and the residual moment J w_dot - M (N m, (n, 2) each).  A start at k takes the
+    rows of its segment before k - half the derivative's window (data before the start only)."""
     sig, m = model.sig, model.sig.mocap
-    seg = next((a for a, b in sig.grid.segments if a <= k < b), k)
-    ks = np.arange(max(seg, k - rows), k)
-    if not len(ks):
-        return []
-    (pos, vw, ang), ok = m.at(sig.t[ks], q.mocap_delay_s, [m.pos, m.vel, m.ang])
     half = len(model.h_rot) // 2
     air = ~_dilate(sig.on_floor, int(round(model.st.guards.floor_guard_s / sig.dt)) + half)
-    return [(_state_at(model, q, v, gyro_s, kk, pos[j], vw[j], ang[j]), sig.pwm[kk], wdot[kk, :2])
-            for j, kk in enumerate(ks) if kk < k - half and ok[j] and air[kk] and np.all(np.isfinite(gyro_s[kk]))
-            and np.all(np.isfinite(wdot[kk, :2]))]
+    ks = np.flatnonzero(air & np.all(np.isfinite(gyro_s), axis=1) & np.all(np.isfinite(wdot[:, :2]), axis=1))
+    (pos, vw, ang), ok = m.at(sig.t[ks], q.mocap_delay_s, [m.pos, m.vel, m.ang])
+    J = np.array([p[L.JXX], p[L.JYY]])
+    keep, mm, rr = [], [], []
+    for j, kk in enumerate(ks):
+        if not ok[j]:
+            continue
+        M = modelled_moment(_state_at(model, q, v, gyro_s, kk, pos[j], vw[j], ang[j]), sig.pwm[kk], f_ext, p)
+        keep.append(kk)
+        mm.append(M)
+        rr.append(J * wdot[kk, :2] - M)
+    z = np.zeros((0, 2))
+    return np.array(keep, int), np.array(mm) if mm else z, np.array(rr) if rr else z
+
+
+def _pre_start(model: Model, loop_rows, k: int, rows: int) -> tuple[np.ndarray, np.ndarray]:
+    """The moments (M, J w_dot - M) of the loop rows in [k - rows, k - half) inside k's segment, oldest first;
+    rows 0: from the segment's start (the whole airborne flight so far)."""
+    sig = model.sig
+    seg = next((a for a, b in sig.grid.segments if a <= k < b), k)
+    ks, mm, rr = loop_rows
+    lo = max(seg, k - rows) if rows > 0 else seg
+    sel = (ks >= lo) & (ks < k - len(model.h_rot) // 2)
+    return mm[sel], rr[sel]
 
 
 def run_replays(model: Model, vocab: Vocabulary, theta_for_start, effects, st: Replay) -> dict:
@@ -228,8 +243,8 @@ def run_replays(model: Model, vocab: Vocabulary, theta_for_start, effects, st: R
     drift = st.loop_time_constant_s > 0.0 and st.trim_window_s > 0.0
     w_rows = int(round(st.trim_window_s / sig.dt))
     pre_rows = max(w_rows, int(round(st.loop_gain_window_s / sig.dt))) + int(
-        np.ceil(LOOP_WARMUP_SPAN * st.loop_time_constant_s / sig.dt))
-    min_rows = int(round(LOOP_MIN_EVIDENCE * st.loop_gain_window_s / sig.dt))
+        np.ceil(LOOP_WARMUP_SPAN * st.loop_time_constant_s / sig.dt)) if st.loop_gain_window_s > 0.0 else 0
+    min_rows = int(round(st.loop_gain_min_evidence_s / sig.dt))
     wdot = smooth_segments(sig.gyro, model.h_rot, sig.grid.segments) if drift else None
     shares = []
     for k in starts:
@@ -240,7 +255,7 @@ def run_replays(model: Model, vocab: Vocabulary, theta_for_start, effects, st: R
             cache[key] = (_params(cfg, vocab, theta, effects), q,
                           [model.bank.raw(i, q.rotor_bandwidth_rad_s[i], q.idle) for i in range(cfg.vehicle.n_rotors)],
                           trim_rows(model, theta) if st.trim_window_s > 0.0 else None)
-        p, q, v, rows = cache[key]
+        p, q, v, rows = cache[key][:4]
         delay = q.mocap_delay_s
         scale, offset = q.mocap_scale, q.mocap_offset_m
         (pos, vw, ang), ok = m.at(sig.t[[k, k + n]], delay, [m.pos, m.vel, m.ang])
@@ -261,8 +276,11 @@ def run_replays(model: Model, vocab: Vocabulary, theta_for_start, effects, st: R
             pt[L.CG_DY] += cg[1]
             att_trim.append(_end_errors(simulate(x.copy(), u, f_ext, pt, sig.dt, L.RK4)[-1], ang[1])[0])
             if drift:
-                pre = _pre_start(model, q, v, gyro_s, wdot, k, pre_rows)
-                xd, c = fly_with_drift(x, u, f_ext, p, pt, sig.dt, pre, w_rows, st.loop_time_constant_s, min_rows)
+                if len(cache[key]) == 4:
+                    cache[key] = (*cache[key], _loop_rows(model, q, v, gyro_s, wdot, f_ext, p))
+                pre_m, pre_r = _pre_start(model, cache[key][4], k, pre_rows)
+                xd, c = fly_with_drift(x, u, f_ext, p, pt, sig.dt, pre_m, pre_r, w_rows, st.loop_time_constant_s,
+                                       min_rows)
                 shares.append(c)
                 att_drift.append(_end_errors(xd, ang[1])[0])
         t_used.append(sig.t[k])

@@ -73,8 +73,11 @@ class Replay(_Strict):
         "also drifts over the horizon, against the rotors' roll/pitch moment low-passed with this time constant "
         "(the commands' moment below the attitude loop's bandwidth mirrors a disturbance the model lacks), "
         "reported as `with_trim_drift` (replay.py); 0: not computed"))
-    loop_gain_window_s: float = Field(5.0, gt=0, description=(
-        "the share of the low-passed moment the loop cancels is regressed over this window before each start, s"))
+    loop_gain_window_s: float = Field(5.0, ge=0, description=(
+        "the share of the low-passed moment the loop cancels is regressed over this window before each start, s; "
+        "0: over the whole airborne flight before the start (its segment)"))
+    loop_gain_min_evidence_s: float = Field(2.5, ge=0, description=(
+        "no share (the plain trim) with fewer airborne rows than this before a start, s"))
 
 
 class Calibration(_Strict):
