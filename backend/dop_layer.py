@@ -153,9 +153,13 @@ def legend_html(layer: str, cfg: DopLayerConfig) -> str:
 
 
 def _exit_with_parent(parent_pid: int) -> None:
-    """Worker initializer: end when the server does.  A server stopped by a signal never shuts its pool
-    down (uvicorn re-raises SIGTERM after its own shutdown), and an orphaned worker would stay."""
+    """Worker initializer: end when the server does, not at Ctrl-C before it.  A server stopped by a signal
+    never shuts its pool down (uvicorn re-raises SIGTERM after its own shutdown), and an orphaned worker would
+    stay."""
     import os
+
+    from backend.workers import ignore_interrupt
+    ignore_interrupt()
 
     def watch():
         while os.getppid() == parent_pid:

@@ -82,8 +82,15 @@ def start() -> None:
         forkserver.ensure_running()
 
 
+def ignore_interrupt() -> None:
+    """In a worker process: Ctrl-C in the terminal reaches the whole process group, and the server stops its
+    workers itself (`shutdown`); a worker interrupted mid-job would only print a traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _init_worker(nice: int) -> None:
     die_with_parent()
+    ignore_interrupt()
     try:
         os.nice(nice)
     except (OSError, AttributeError):      # not permitted / not POSIX: run at the normal priority

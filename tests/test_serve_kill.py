@@ -22,12 +22,13 @@ def free_port():
         return s.getsockname()[1]
 
 
-def _serve(data_dir, wait_s: float, *extra: str):
-    """`qball serve` as a subprocess on a free port; (process, base URL) once /health answers ready, or after wait_s."""
+def _serve(data_dir, wait_s: float, *extra: str, stderr=subprocess.DEVNULL, own_group: bool = False):
+    """`qball serve` as a subprocess on a free port; (process, base URL) once /health answers ready, or after wait_s.
+    own_group: in a process group of its own, as a terminal's foreground job (Ctrl-C reaches all of it)."""
     port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "backend.cli", "serve", "--no-view", "--port", str(port),
                              "--data-dir", str(data_dir), "--token", TOKEN, *extra],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                            stdout=subprocess.DEVNULL, stderr=stderr, start_new_session=own_group)
     base = f"http://127.0.0.1:{port}"
     end = time.monotonic() + wait_s
     while time.monotonic() < end:
@@ -181,3 +182,43 @@ def test_no_worker_outlives_the_server(tmp_path, sig):
     for p, _ in left:
         os.kill(p, signal.SIGKILL)
     assert not left
+
+
+def test_ctrl_c_stops_the_station_in_words_with_its_workers_busy(tmp_path):
+    """Ctrl-C in the terminal reaches the server's whole process group, workers included: they leave the
+    stopping to the server (backend/workers.py ignore_interrupt), so a diagnosis running at that moment prints
+    no traceback, and nothing of the family stays."""
+    from test_console_api import flight
+    from sim.recording import write_recording
+
+    (tmp_path / "recordings").mkdir()
+    write_recording(tmp_path / "recordings" / "20240101-000000_hover.csv", flight())
+    err = open(tmp_path / "stderr.txt", "w")
+    proc, base = _serve(tmp_path, 120, stderr=err, own_group=True)
+    family: list[int] = []
+    try:
+        h = {"Authorization": f"Bearer {TOKEN}"}
+        h["X-Control-Lease"] = httpx.post(base + "/api/control/acquire", json={"operator": "k"}, headers=h).json()["lease"]
+        r = httpx.post(base + "/api/diagnose", params={"recording": "20240101-000000_hover.csv"}, headers=h, timeout=60)
+        assert r.status_code == 202, r.text
+        job = r.json()["job"]
+        end = time.monotonic() + 60
+        while time.monotonic() < end:                  # the worker has started the job: it is busy now
+            st = httpx.get(base + f"/api/diagnose/{job}", headers=h, timeout=10).json()
+            if st["status"] == "running":
+                break
+            time.sleep(0.1)
+        family = _descendants(proc.pid)
+        os.killpg(proc.pid, signal.SIGINT)
+        proc.wait(60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+        err.close()
+    text = (tmp_path / "stderr.txt").read_text()
+    assert "Traceback" not in text and "KeyboardInterrupt" not in text, text[-3000:]
+    end = time.monotonic() + 30
+    while time.monotonic() < end and any(_alive(p) for p in family):
+        time.sleep(0.2)
+    assert not [p for p in family if _alive(p)]
