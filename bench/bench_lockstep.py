@@ -1,6 +1,7 @@
 """Closed-loop lockstep throughput: vehicle-steps per second at N = 1, 10, 100, 1000 against one Flight.
 
     NUMBA_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python bench/bench_lockstep.py [--seconds 10] [--sizes 1,10,100,1000]
+        [--processes 5]
 
 Every vehicle flies the hover mission's take-off and hover with sensors, noise and the full flight software
 (`sim/lockstep.py` `Lockstep`: exactly `sim.flight.tick` per vehicle, in one compiled call); each vehicle has its
@@ -11,7 +12,9 @@ flights flown one at a time as `qball sim` flies them (`fly_mission`: take-off i
 with numba's atomic reference counts (what sim/__init__.py turns off).  Compile time is
 measured apart (a fresh process with an empty numba cache).  Rates are best of --repeats; both wall clock
 and this thread's CPU time are printed (the machine is shared: CPU time is what the code costs, wall clock
-what a user waits), with the load average.  Nothing here is asserted.
+what a user waits), with the load average.  Then every rate again in --processes fresh processes, one after
+the other, as min / median / max (the same compiled loop has run at 2x different speeds from one process to
+the next), with the fleet target judged on the slowest.  Nothing here is asserted.
 """
 from __future__ import annotations
 
@@ -30,6 +33,7 @@ from sim.scenario import mission_flight  # noqa: E402
 
 MISSION = "hover"
 TAKEOFF_S = 7.0          # throttle up at 0, airborne and hovering by then: the timed part is steady flight
+FLEET_TARGET_STEPS_S = 1e6   # issue 25 item 6: vehicle-steps/s at N = 1000, on the slowest of the fresh processes
 
 
 def _configs(n: int):
@@ -117,14 +121,38 @@ def compile_times() -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def atomic_rates(seconds: float, repeats: int, n: int) -> dict:
-    """Single and lockstep batch cpu rates in a child process that keeps numba's atomic reference counts."""
+def child_rates(seconds: float, repeats: int, sizes: list[int], atomic: bool = False) -> dict:
+    """Single and lockstep batch cpu rates ({"single": r, "lockstep": {n: r}}) in a fresh child process (warm
+    numba cache); atomic: with numba's atomic reference counts (what sim/__init__.py turns off)."""
     import json
     import subprocess
+    env = {**os.environ, **({"QBALL_NUMBA_ATOMIC_REFCOUNTS": "1"} if atomic else {})}
     out = subprocess.run([sys.executable, __file__, "--rates-only", "--seconds", str(seconds), "--repeats",
-                          str(repeats), "--sizes", str(n)], capture_output=True, text=True, check=True,
-                         env={**os.environ, "QBALL_NUMBA_ATOMIC_REFCOUNTS": "1"})
-    return json.loads(out.stdout.strip().splitlines()[-1])
+                          str(repeats), "--sizes", ",".join(map(str, sizes))], capture_output=True, text=True,
+                         check=True, env=env)
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    return {"single": r["single"], "lockstep": {int(k): v for k, v in r["lockstep"].items()}}
+
+
+def spread(values: list[float]) -> str:
+    """min / median / max of a row's figures over fresh processes."""
+    import statistics
+    return f"{min(values):12.0f} {statistics.median(values):12.0f} {max(values):12.0f}"
+
+
+def processes_table(k: int, seconds: float, repeats: int, sizes: list[int], target: float) -> None:
+    """Every rate in k fresh processes, one after the other: min / median / max per row (issue 25 item 6:
+    the same compiled loop had run at 2x different speeds in two processes)."""
+    runs = [child_rates(seconds, repeats, sizes) for _ in range(k)]
+    print(f"\n{k} fresh processes, cpu steps/s (load average {os.getloadavg()[0]:.1f}):")
+    print(f"{'case':40s} {'min':>12s} {'median':>12s} {'max':>12s}")
+    print(f"{'single Flight.run':40s} {spread([r['single'] for r in runs])}")
+    for n in sizes:
+        print(f"{f'Lockstep, N = {n}':40s} {spread([r['lockstep'][n] for r in runs])}")
+    if 1000 in sizes:
+        low = min(r["lockstep"][1000] for r in runs)
+        print(f"fleet target >= {target:.0e} vehicle-steps/s at N = 1000 on the slowest process: "
+              f"{low:.3g} ({'met' if low >= target else 'not met'})")
 
 
 def main():
@@ -133,13 +161,15 @@ def main():
     ap.add_argument("--sizes", default="1,10,100,1000")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-compile", action="store_true", help="skip the cold-compile measurement")
-    ap.add_argument("--rates-only", action="store_true", help=argparse.SUPPRESS)   # the atomic-count child
+    ap.add_argument("--processes", type=int, default=5, help="fresh processes for the spread table (0: none)")
+    ap.add_argument("--rates-only", action="store_true", help=argparse.SUPPRESS)   # a child: rates as JSON
     a = ap.parse_args()
     sizes = [int(s) for s in a.sizes.split(",")]
     if a.rates_only:
         import json
         print(json.dumps({"single": single_rate(a.seconds, a.repeats)[1],
-                          "lockstep": lockstep_rate(sizes[-1], a.seconds, max(1, a.repeats - 1))[1]}))
+                          "lockstep": {n: lockstep_rate(n, a.seconds, a.repeats if n < 1000 else max(1, a.repeats - 1))[1]
+                                       for n in sizes}}))
         return
     print(f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', '(unset: all cores)')}  "
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', '(unset)')}  "
@@ -147,7 +177,7 @@ def main():
     if not a.no_compile:
         c = compile_times()
         print(f"cold compile (fresh process, empty numba cache): Flight.run {c['single']:.1f} s, "
-              f"then Lockstep.run {c["lockstep"]:.1f} s more")
+              f"then Lockstep.run {c['lockstep']:.1f} s more")
     base_w, base_c = single_rate(a.seconds, a.repeats)
     print(f"{'case':40s} {'wall steps/s':>14s} {'cpu steps/s':>14s} {'x single (cpu)':>15s}")
     print(f"{'single Flight.run (baseline)':40s} {base_w:14.0f} {base_c:14.0f} {1.0:15.2f}")
@@ -156,10 +186,12 @@ def main():
     for n in sizes:
         w, c = lockstep_rate(n, a.seconds, a.repeats if n < 1000 else max(1, a.repeats - 1))
         print(f"{f'Lockstep, N = {n}':40s} {w:14.0f} {c:14.0f} {c / base_c:15.2f}")
-    atomic = atomic_rates(a.seconds, a.repeats, sizes[-1])
+    atomic = child_rates(a.seconds, a.repeats, sizes[-1:], atomic=True)
     print(f"with numba's atomic reference counts (QBALL_NUMBA_ATOMIC_REFCOUNTS=1, sim/__init__.py), cpu steps/s: "
-          f"single {atomic['single']:.0f}, Lockstep N = {sizes[-1]} {atomic["lockstep"]:.0f}; plain counts are "
-          f"x{base_c / atomic['single']:.2f} and x{c / atomic["lockstep"]:.2f}")
+          f"single {atomic['single']:.0f}, Lockstep N = {sizes[-1]} {atomic['lockstep'][sizes[-1]]:.0f}; plain "
+          f"counts are x{base_c / atomic['single']:.2f} and x{c / atomic['lockstep'][sizes[-1]]:.2f}")
+    if a.processes:
+        processes_table(a.processes, a.seconds, a.repeats, sizes, FLEET_TARGET_STEPS_S)
     print(f"load average at the end {os.getloadavg()[0]:.1f}")
 
 
