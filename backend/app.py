@@ -14,7 +14,7 @@ from backend.api import console, docs, fleet, missions, params, recordings, syst
 from backend.api.deps import VEHICLE, VEHICLE_RESPONSES, StateDep
 from backend.guard import Guard
 from backend.lanes import ClientGone
-from backend.loopproc import LoopUnavailable
+from backend.errors import LoopUnavailable
 from backend.state import ServerState
 from sim.config import ConfigError
 

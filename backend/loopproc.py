@@ -3,7 +3,8 @@
 The **loop process** (`python -m backend.loopproc`, started and watched by `LoopProcess`) holds what flies:
 every vehicle's session (backend/session.py: vehicle state, the 200 Hz loop, the flight monitor, the
 recorder's queue and writer), the QuaRC links and the NatNet client.  It is built by the same code as the
-in-process station (`backend.commands.serve.build` with the same command line), so both fly the same.
+in-process station (`backend.commands.station.build_state_from_args` with the same command line), so both fly the
+same.
 
 The **API process** (uvicorn, the console, the 3D view, the analyses' pool) talks to it only through:
 
@@ -45,13 +46,15 @@ import sys
 import threading
 import time
 import types
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from multiprocessing import shared_memory
 from multiprocessing.connection import Connection
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from backend.errors import LoopUnavailable
 from backend.session import HISTORY_DECIMATION, LoopTiming, StorageError, telemetry_fields, telemetry_snapshot
 
 STATUS_RATE_HZ = 20.0          # status messages per second (recording, timing, health, monitor, follower)
@@ -126,10 +129,6 @@ class GainErrors:
 
 
 COMMANDS = (Arm, Disarm, SetInput, SetGains, SetReference, GainErrors)
-
-
-class LoopUnavailable(RuntimeError):
-    """The loop process is not running (starting, or being restarted after it died): answered 503."""
 
 
 class LoopCommandError(RuntimeError):
@@ -713,6 +712,20 @@ def _error_value(e: BaseException):
 
 
 # ---------------------------------------------------------------- the loop process
+def remote_sessions(args, settings, n: int, sim, gains, kind: str) -> list:
+    """The first n vehicles as the API process sees them when their loops run in the loop process."""
+    from backend.state import slot_configs
+
+    host = LoopProcess(args)
+    rec_dir = Path(settings.data_dir) / "recordings"
+    out = []
+    for slot in settings.vehicles[:n]:
+        v_sim, v_gains = slot_configs(slot, sim, gains)
+        out.append((RemoteSession(host, slot.name, v_sim, v_gains, kind, kind == "sim", rec_dir, v_sim.settings.dt_s,
+                                  speed=args.speed if kind == "sim" else 1.0), v_sim))
+    return out
+
+
 class LoopHost:
     """What runs in the loop process: the station's vehicle sessions, built from `qball serve`'s command line."""
 
@@ -762,7 +775,7 @@ class LoopHost:
 
     def build(self, args, ring_names: dict) -> None:
         from backend import deadlines, workers
-        from backend.commands.serve import build_state_from_args
+        from backend.commands.station import build_state_from_args
         self.state = build_state_from_args(args, loop_process=False)
         deadlines.apply_settings(self.state)
         workers.start()                  # the re-planner's forkserver, guarded to die with this process

@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from backend.cli import build_parser, main
-from backend.commands.serve import vehicle_kind
+from backend.commands.station import vehicle_kind
 
 REPO = Path(__file__).resolve().parents[1]
 CF = REPO / "configs" / "vehicle" / "crazyflie21.yaml"
