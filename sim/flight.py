@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import math
 import numpy as np
-from numba import njit
+from numba import njit, typeof
+from numba.core.typing.typeof import Purpose
 
 from sim import layout as L
 from sim import sensors as S
@@ -330,6 +331,18 @@ def tick(plant, sensor, world, fsw, noise, log, dt, method):
 
 
 @njit(cache=True, error_model="numpy")
+def tick_next(plant, sensor, world, fsw, rows, at, dt, method, log):
+    """`tick` on the next noise row of a `NoiseSource` block (rows, cursor at), advancing the cursor; -1 (and
+    nothing done) when the block is used up or its cursor retired.  The per-tick path (`Flight.tick`): the noise
+    row is taken here, not sliced in Python, and the log row comes last so the other arguments are one tuple."""
+    k = at[0]
+    if k >= rows.shape[0]:
+        return -1
+    at[0] = k + 1
+    return tick(plant, sensor, world, fsw, rows[k], log, dt, method)
+
+
+@njit(cache=True, error_model="numpy")
 def run_ticks(plant, sensor, world, fsw, noise, log, dt, method):
     """Run noise.shape[0] ticks with constant operator inputs, one log row per tick."""
     for k in range(noise.shape[0]):
@@ -344,6 +357,11 @@ def run_reference_ticks(plant, sensor, world, fsw, noise, log, dt, method, refs)
         for i in range(10):
             inp[W.IN_REF + i] = refs[k, i]
         tick(plant, sensor, world, fsw, noise[k], log[k], dt, method)
+
+
+def _flat(args: tuple) -> list:
+    """The objects of tick arguments, the groups' tuples opened."""
+    return [b for a in args for b in (a if isinstance(a, tuple) else (a,))]
 
 
 class Flight(MachineArrays, Vehicle):
@@ -437,10 +455,47 @@ class Flight(MachineArrays, Vehicle):
 
     # ------------------------------------------------------------ stepping
     def tick(self) -> np.ndarray:
-        """One control period; returns the log row (`self.columns`), a fresh array."""
+        """One control period; returns the log row (`self.columns`), a fresh array.
+
+        The server's per-tick path (docs/experiments/speed.md, "The per-tick path"): `tick_next`'s compiled
+        entry point on the arguments bound once (`_bind_tick`), not numba's dispatcher on fresh tuples each tick."""
         row = np.empty(self.nlog)
-        tick(*self.groups(), self.noise.take(1)[0], row, self.dt, self.method)
+        bound = self._tick
+        if bound is None or bound[0](*bound[1], row) < 0:
+            bound = self._bind_tick()
+            bound[0](*bound[1], row)
         return row
+
+    def _tick_arguments(self) -> tuple:
+        """`tick_next`'s arguments but the log row, from the arrays this Flight holds now."""
+        ns = self.noise
+        return (*self.groups(), ns.rows, ns.at, self.dt, self.method)
+
+    def _bind_tick(self) -> tuple:
+        """(compiled entry point, arguments) for `tick`, with a noise row ready.
+
+        The entry point is the overload compiled for exactly these arguments' numba types (the dispatcher's
+        choice, made once here): calling it skips the dispatcher's typing of every argument, which cost more
+        than the tick's physics.  It is bound again whenever one of the arrays is replaced (`__setattr__`:
+        `set_gains`, `set_waypoints`, ...) or the noise block is used up."""
+        self.noise.reserve(1)
+        while True:
+            args = self._tick_arguments()
+            sig = tuple(typeof(a, Purpose.argument) for a in (*args, np.empty(self.nlog)))
+            bound = (tick_next.compile(sig), args)
+            object.__setattr__(self, "_tick", bound)
+            # an array swapped by another thread while binding: bind again (its own reset may have come first)
+            if all(a is b for a, b in zip(_flat(args), _flat(self._tick_arguments()))):
+                return bound
+
+    _tick = None                                  # (entry point, arguments) bound by `_bind_tick`
+    _TICK_ARRAYS = frozenset(("x", "p", "ws", "rk", "sp", "hist", "ss", "y", "wind", "gust", "g", "m", "fp", "fm",
+                              "wps", "inp", "u", "noise", "dt", "method"))
+
+    def __setattr__(self, name, value):
+        object.__setattr__(self, name, value)
+        if name in self._TICK_ARRAYS:
+            object.__setattr__(self, "_tick", None)   # after the new value is in place: the next tick binds it
 
     def run(self, duration_s: float) -> np.ndarray:
         """Run duration_s with the current inputs; returns the log rows (n, len(self.columns))."""

@@ -107,26 +107,43 @@ class NoiseSource:
 
     Row k depends only on the seed and k, never on how the rows are taken (one at a time, in
     blocks, or inside `sim/batch.py`'s fleet loop, which draws from the same generator).
+
+    The cursor (`at`, one int64) is an array so that compiled code can take rows too: `Flight.tick`'s
+    compiled `tick_next` reads `rows[at[0]]` and advances it, one call per tick.  A new block retires the old
+    block's cursor (set past any block), so a caller still holding the old pair finds it used up, never stale.
     """
+
+    RETIRED = np.iinfo(np.int64).max   # a retired cursor: past the end of every block
 
     def __init__(self, seed: int, block: int = 4096):
         self.gen = noise_generator(seed)
         self.block = block
         self.rows = np.empty((0, NNOISE))
-        self.i = 0
+        self.at = np.zeros(1, dtype=np.int64)
+
+    @property
+    def i(self) -> int:
+        """The next row's index in `rows`."""
+        return int(self.at[0])
+
+    def reserve(self, n: int) -> None:
+        """At least n rows drawn past the cursor (a fresh block starts with the rows drawn but not used yet,
+        so the stream stays in order)."""
+        i = int(self.at[0])
+        if i + n > len(self.rows):
+            left = len(self.rows) - i
+            rows = np.empty((max(self.block, n), NNOISE))
+            rows[:left] = self.rows[i:]
+            draw_noise(self.gen, rows[left:])
+            self.at[0] = self.RETIRED
+            self.rows, self.at = rows, np.zeros(1, dtype=np.int64)
 
     def take(self, n: int) -> np.ndarray:
         """The next n rows (n, NNOISE)."""
-        if self.i + n > len(self.rows):
-            # a fresh block that starts with the rows drawn but not used yet: the stream stays in order
-            left = len(self.rows) - self.i
-            rows = np.empty((max(self.block, n), NNOISE))
-            rows[:left] = self.rows[self.i:]
-            draw_noise(self.gen, rows[left:])
-            self.rows, self.i = rows, 0
-        out = self.rows[self.i:self.i + n]
-        self.i += n
-        return out
+        self.reserve(n)
+        i = int(self.at[0])
+        self.at[0] = i + n
+        return self.rows[i:i + n]
 
 
 def noise_generator(seed: int) -> np.random.Generator:
