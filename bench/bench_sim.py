@@ -121,13 +121,22 @@ def closed_loop(seconds):
     return n / best_of(lambda: f.run(seconds))
 
 
-def per_tick(n_ticks):
+PER_TICK_TARGET_US = 3.0   # issue 25 item 4: one Flight.tick() on the server's path
+
+
+def per_tick(n_ticks=1000, repeats=20):
+    """Ticks/s of one Flight.tick() at a time (the server's path), best of `repeats` runs of n_ticks; the rows
+    are dropped as they come (a list of 20 000 kept rows measured the allocator's page faults as well)."""
     f = Flight(waypoints=[Waypoint(0.0, 0.0, 0.5)], seed=0)
     f.set_input("throttle", 0.6)
     f.run(5.0)
     for _ in range(100):
         f.tick()
-    return n_ticks / best_of(lambda: [f.tick() for _ in range(n_ticks)])
+
+    def ticks():
+        for _ in range(n_ticks):
+            f.tick()
+    return n_ticks / best_of(ticks, repeats)
 
 
 def batched(n_vehicles, n_steps):
@@ -314,11 +323,14 @@ def main():
     rows.append(("open loop 6DOF, RK4", open_loop(a.seconds, L.RK4)))
     rows.append(("open loop 6DOF, Euler", open_loop(a.seconds, L.EULER)))
     rows.append(("closed loop + sensors + flight software, compiled run()", closed_loop(a.seconds)))
-    rows.append(("closed loop + sensors, per-tick Flight.tick() (server path)", per_tick(20000)))
+    tick_rate = per_tick()
+    rows.append(("closed loop + sensors, per-tick Flight.tick() (server path)", tick_rate))
     print(f"{'case':64s} {'steps/s':>12s} {'x real time':>12s} {'x RotorPy':>10s}")
     for name, sps in rows:
         ratio = f"{sps / base:10.0f}" if base else f"{'-':>10s}"
         print(f"{name:64s} {sps:12.0f} {sps / rt:12.0f} {ratio}")
+    print(f"per-tick Flight.tick(): {1e6 / tick_rate:.2f} us, best of 20 x 1000 ticks "
+          f"(target: <= {PER_TICK_TARGET_US:g} us; against a revision, side by side: --baseline REV)")
     print()
     print(f"{'batched RK4 stepper, N vehicles':64s} {'veh-steps/s':>12s}")
     for n, steps in ((1, 20000), (100, 400), (10000, 10)):
