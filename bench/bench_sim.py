@@ -22,6 +22,8 @@ in a loop inside each language, best of 5, and the ratio numba / C printed
 group in the order a user meets them: the flight loop (what `qball serve` and `qball sim` compile first),
 the IDVD planner, DOP, diagnosis (each on its first use); wall and CPU seconds and the compiled functions,
 with the load average (a loaded machine inflates wall time far more than CPU time).
+The per-tick row is printed in us against its target (issue 25 item 4, <= 3 us), with the same ticks through
+the path before (numba's dispatcher on fresh argument tuples) interleaved in this process, as a ratio.
 Timings are wall clock: nothing here is asserted.
 """
 from __future__ import annotations
@@ -137,6 +139,62 @@ def per_tick(n_ticks=1000, repeats=20):
         for _ in range(n_ticks):
             f.tick()
     return n_ticks / best_of(ticks, repeats)
+
+
+class _SlicedNoise:
+    """sim.sensors.NoiseSource as it was before issue 25 item 4 (a Python int cursor, rows sliced in Python): the
+    same stream of rows, for the path before."""
+
+    def __init__(self, seed, block=4096):
+        from sim.sensors import NNOISE, noise_generator
+        self.gen, self.block, self.rows, self.i = noise_generator(seed), block, np.empty((0, NNOISE)), 0
+
+    def take(self, n):
+        from sim.sensors import NNOISE, draw_noise
+        if self.i + n > len(self.rows):
+            left = len(self.rows) - self.i
+            rows = np.empty((max(self.block, n), NNOISE))
+            rows[:left] = self.rows[self.i:]
+            draw_noise(self.gen, rows[left:])
+            self.rows, self.i = rows, 0
+        out = self.rows[self.i:self.i + n]
+        self.i += n
+        return out
+
+
+def per_tick_side_by_side(n_ticks=1000, repeats=30):
+    """One Flight.tick() (the bound entry point) against the same tick through numba's dispatcher on fresh
+    argument tuples and a Python noise slice (the path before issue 25 item 4), two flights alike, their runs
+    of n_ticks interleaved in this process so a load change hits both: (us bound, us dispatcher)."""
+    from sim.flight import tick
+
+    def flight(noise=None):
+        f = Flight(waypoints=[Waypoint(0.0, 0.0, 0.5)], seed=0)
+        if noise is not None:
+            f.noise = noise
+        f.set_input("throttle", 0.6)
+        f.run(5.0)
+        return f
+    a, b = flight(), flight(_SlicedNoise(0))
+
+    def bound():
+        for _ in range(n_ticks):
+            a.tick()
+
+    def dispatched():
+        for _ in range(n_ticks):
+            row = np.empty(b.nlog)
+            tick(*b.groups(), b.noise.take(1)[0], row, b.dt, b.method)
+    bound()
+    dispatched()
+    best = [float("inf"), float("inf")]
+    for _ in range(repeats):
+        for j, fn in enumerate((bound, dispatched)):
+            t0 = time.perf_counter()
+            fn()
+            best[j] = min(best[j], time.perf_counter() - t0)
+    assert np.array_equal(a.x, b.x)      # the two paths flew the same flight
+    return best[0] / n_ticks * 1e6, best[1] / n_ticks * 1e6
 
 
 def batched(n_vehicles, n_steps):
@@ -331,6 +389,9 @@ def main():
         print(f"{name:64s} {sps:12.0f} {sps / rt:12.0f} {ratio}")
     print(f"per-tick Flight.tick(): {1e6 / tick_rate:.2f} us, best of 20 x 1000 ticks "
           f"(target: <= {PER_TICK_TARGET_US:g} us; against a revision, side by side: --baseline REV)")
+    us_bound, us_disp = per_tick_side_by_side()
+    print(f"  side by side in this process, best of 30 x 1000 interleaved: bound entry point {us_bound:.2f} us, "
+          f"numba's dispatcher on fresh tuples (the path before) {us_disp:.2f} us, ratio {us_bound / us_disp:.2f}")
     print()
     print(f"{'batched RK4 stepper, N vehicles':64s} {'veh-steps/s':>12s}")
     for n, steps in ((1, 20000), (100, 400), (10000, 10)):
