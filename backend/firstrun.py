@@ -120,6 +120,7 @@ def compile_flight(report=None) -> float:
         from sim.guidance.waypoints import Waypoint
         f = Flight(waypoints=[Waypoint(0.0, 0.0, 0.5)], seed=0)
         f.run(f.dt)
+        f.tick()              # the station's per-tick path (sim.flight.tick_next's entry point)
     finally:
         event.unregister("numba:compile", listener)
     tell(final=True)
