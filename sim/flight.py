@@ -489,13 +489,11 @@ class Flight(MachineArrays, Vehicle):
                 return bound
 
     _tick = None                                  # (entry point, arguments) bound by `_bind_tick`
-    _TICK_ARRAYS = frozenset(("x", "p", "ws", "rk", "sp", "hist", "ss", "y", "wind", "gust", "g", "m", "fp", "fm",
-                              "wps", "inp", "u", "noise", "dt", "method"))
 
     def __setattr__(self, name, value):
         object.__setattr__(self, name, value)
-        if name in self._TICK_ARRAYS:
-            object.__setattr__(self, "_tick", None)   # after the new value is in place: the next tick binds it
+        if name != "_tick":     # any attribute may be one the tick reads (no list to keep): the next tick binds
+            object.__setattr__(self, "_tick", None)   # again, after the new value is in place (none is set per tick)
 
     def run(self, duration_s: float) -> np.ndarray:
         """Run duration_s with the current inputs; returns the log rows (n, len(self.columns))."""
