@@ -117,10 +117,6 @@ def run(args) -> int:
     clear_uploads(state)
     from backend import workers, deadlines
     deadlines.apply_settings(state)
-    if state.loop_process is not None:
-        state.extras["api_priority"] = deadlines.lower_process_priority(s.api_nice,
-                                                                        keep=(state.loop_process.supervisor_tid,))
-    workers.start()           # the workers' forkserver, from this (main) thread: it dies with the server
     import sim as sim_package
     simulated = any(v.kind == "sim" for v in state.sessions.values())
     if simulated and sim_package.NUMBA_CACHE is not None and modules_to_compile():
@@ -146,6 +142,10 @@ def run(args) -> int:
             state.stop()
             raise UserError(str(e)) from None
         state.view.start()
+    if state.loop_process is not None:      # once nothing above can fail (a failed start leaves priorities alone)
+        state.extras["api_priority"] = deadlines.lower_process_priority(s.api_nice,
+                                                                        keep=(state.loop_process.supervisor_tid,))
+    workers.start()           # the workers' forkserver, from this (main) thread: it dies with the server
     if state.token_generated:
         print(f"operator token (shown once): {state.authority.token}", file=sys.stderr, flush=True)
     print(f"console: http://{s.host}:{s.port}/   3D view: "
