@@ -156,7 +156,9 @@ def run(args) -> int:
                     for n, v in state.sessions.items() if v.kind == "qball"),
           file=sys.stderr, flush=True)
     try:
-        uvicorn.run(app, host=s.host, port=s.port, log_level="warning")
+        # no lifespan events (the app has none): after its shutdown uvicorn re-raises the Ctrl-C, which would
+        # otherwise interrupt the lifespan task and print its traceback
+        uvicorn.run(app, host=s.host, port=s.port, log_level="warning", lifespan="off")
     finally:
         if state.warmup is not None:
             state.warmup.stop()
