@@ -35,13 +35,12 @@ trim plus the window's mean of S - S(t0)).  Flown as a CG offset per step, like 
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import lfilter
 
 from sim import layout as L
 from sim.config import SimConfig
 from sim.diagnosis.canonical import apply_effects
 from sim.diagnosis.effects import Vocabulary
-from sim.diagnosis.kernels import smooth_segments
+from sim.diagnosis.kernels import first_order_filter, smooth_segments
 from sim.diagnosis.model import Model, _dilate
 from sim.diagnosis.settings import Replay
 from sim.dynamics import derivatives, rotor_thrust, simulate, thrust_scale
@@ -129,8 +128,7 @@ def fly_with_drift(x: np.ndarray, u: np.ndarray, f_ext: np.ndarray, p: np.ndarra
     S = None
     hs = hr = np.zeros((0, 2))
     if len(pre_m):
-        hs = lfilter([1.0 - a], [1.0, -a], pre_m, axis=0, zi=a * pre_m[:1])[0]
-        hr = lfilter([1.0 - a], [1.0, -a], pre_r, axis=0, zi=a * pre_r[:1])[0]
+        hs, hr = _low_pass(pre_m, a), _low_pass(pre_r, a)
         S = hs[-1]
     M = modelled_moment(x, u[0], f_ext, p)
     S = M if S is None else a * S + (1.0 - a) * M
@@ -156,6 +154,13 @@ def fly_with_drift(x: np.ndarray, u: np.ndarray, f_ext: np.ndarray, p: np.ndarra
             pj[L.CG_DY] -= D[0] / T
         xd = simulate(xd, u[j:j + 1], f_ext, pj, dt, L.RK4)[-1].copy()
     return xd, c
+
+
+def _low_pass(x: np.ndarray, a: float) -> np.ndarray:
+    """Each column of x (n, k) through the first-order low-pass y[n] = a y[n-1] + (1 - a) x[n], started at rest on
+    x[0] (scipy's lfilter([1 - a], [1, -a], x, zi=a x[0]) bit for bit, without importing scipy.signal)."""
+    return np.column_stack([first_order_filter(1.0 - a, 0.0, -a, np.ascontiguousarray(x[:, j]), a * x[0, j])
+                            for j in range(x.shape[1])])
 
 
 def _thrust(x: np.ndarray, u: np.ndarray, p: np.ndarray) -> float:
