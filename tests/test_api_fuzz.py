@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 schemathesis = pytest.importorskip("schemathesis")
-from hypothesis import HealthCheck, settings  # noqa: E402
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
 from schemathesis.checks import positive_data_acceptance  # noqa: E402
 from fastapi.testclient import TestClient  # noqa: E402
 
@@ -38,11 +39,22 @@ def _cleanup():
 
 atexit.register(_cleanup)
 schema = schemathesis.openapi.from_asgi("/openapi.json", APP)
+# One pytest parameter per operation, named by it.  Not `@schema.parametrize()`: its items all share one node id
+# ("test_no_server_errors"), and pytest-xdist, which hands out tests by node id, then ran one of the 50.
+OPERATIONS = [result.ok() for result in schema.get_all_operations()]
 
 
-@schema.parametrize()
+def test_every_operation_of_the_api_is_fuzzed_under_a_name_of_its_own():
+    labels = [op.label for op in OPERATIONS]
+    documented = {f"{method.upper()} {path}" for path, methods in APP.openapi()["paths"].items() for method in methods}
+    assert len(set(labels)) == len(labels) and set(labels) == documented
+
+
+@pytest.mark.parametrize("operation", OPERATIONS, ids=lambda op: op.label)
 @settings(max_examples=12, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
-def test_no_server_errors(case):
+@given(data=st.data())
+def test_no_server_errors(operation, data):
+    case = data.draw(operation.as_strategy())
     # Every check, schema conformance included.  Positive data acceptance is left out where a body that
     # fits the JSON schema may still break a rule the schema cannot say (the lab's flyable zone, the
     # plan being feasible, a stored mission existing and being flyable): there 422 is the right answer.
