@@ -139,11 +139,12 @@ def _cmdline(pid: int) -> str:
 def test_no_worker_outlives_the_server(tmp_path, sig):
     """The forkserver, the analysis workers, the job manager, the loop process and its re-planner all go with the
     server."""
-    from test_console_api import flight
-    from sim.recording import write_recording
+    from sim.mission import load_waypoint_mission
+    from sim.scenario import fly_mission
 
-    (tmp_path / "recordings").mkdir()
-    write_recording(tmp_path / "recordings" / "20240101-000000_hover.csv", flight())
+    (tmp_path / "recordings").mkdir()       # long enough to diagnose (at least 10 s): the job must be running
+    fly_mission(load_waypoint_mission("hover"), seed=3, duration_s=20.0,
+                out_csv=tmp_path / "recordings" / "20240101-000000_hover.csv")
     proc, base = _serve(tmp_path, 120)
     family: list[int] = []
     try:
@@ -188,11 +189,12 @@ def test_ctrl_c_stops_the_station_in_words_with_its_workers_busy(tmp_path):
     """Ctrl-C in the terminal reaches the server's whole process group, workers included: they leave the
     stopping to the server (backend/workers.py ignore_interrupt), so a diagnosis running at that moment prints
     no traceback, and nothing of the family stays."""
-    from test_console_api import flight
-    from sim.recording import write_recording
+    from sim.mission import load_waypoint_mission
+    from sim.scenario import fly_mission
 
-    (tmp_path / "recordings").mkdir()
-    write_recording(tmp_path / "recordings" / "20240101-000000_hover.csv", flight())
+    (tmp_path / "recordings").mkdir()       # long enough to diagnose (at least 10 s): the job must be running
+    fly_mission(load_waypoint_mission("hover"), seed=3, duration_s=20.0,
+                out_csv=tmp_path / "recordings" / "20240101-000000_hover.csv")
     err = open(tmp_path / "stderr.txt", "w")
     proc, base = _serve(tmp_path, 120, stderr=err, own_group=True)
     family: list[int] = []
@@ -203,10 +205,11 @@ def test_ctrl_c_stops_the_station_in_words_with_its_workers_busy(tmp_path):
         assert r.status_code == 202, r.text
         job = r.json()["job"]
         end = time.monotonic() + 60
-        while time.monotonic() < end:                  # the worker has started the job: it is busy now
+        while True:                                    # the worker has started the job: it is busy now
             st = httpx.get(base + f"/api/diagnose/{job}", headers=h, timeout=10).json()
-            if st["status"] == "running":
+            if st["status"] == "running" and st["progress"] > 0:
                 break
+            assert st["status"] in ("queued", "running") and time.monotonic() < end, st
             time.sleep(0.1)
         family = _descendants(proc.pid)
         os.killpg(proc.pid, signal.SIGINT)
