@@ -158,9 +158,12 @@ def test_cluster_options_are_checked(tmp_path, capsys):
 def test_unreachable_scheduler_is_one_line(tmp_path, capsys):
     path = write(tmp_path, SMALL.format(action="fly"))
     assert main(["campaign", str(path), "--out", str(tmp_path), "--scheduler", f"tcp://127.0.0.1:{_free_port()}",
-                 "--quiet"]) == 2
+                 "--connect-timeout-s", "2", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "cannot connect" in err and err.count("\n") == 1
+    assert main(["campaign", str(path), "--out", str(tmp_path), "--scheduler", "tcp://127.0.0.1:1",
+                 "--connect-timeout-s", "0"]) == 2
+    assert "--connect-timeout-s must be in (0, 3600] s, got 0" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------------------------------ figures

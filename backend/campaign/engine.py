@@ -22,13 +22,15 @@ class ClusterError(RuntimeError):
 
 
 @contextmanager
-def dask_client(scheduler: str | None = None, workers: int | None = None):
-    """A distributed.Client on the given scheduler, or on a LocalCluster started (and stopped) here."""
+def dask_client(scheduler: str | None = None, workers: int | None = None,
+                connect_timeout_s: float = CONNECT_TIMEOUT_S):
+    """A distributed.Client on the given scheduler (given up after connect_timeout_s), or on a LocalCluster
+    started (and stopped) here."""
     from distributed import Client, LocalCluster
 
     if scheduler:
         try:
-            client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
+            client = Client(scheduler, timeout=f"{connect_timeout_s}s")
         except (OSError, TimeoutError, ValueError) as e:
             raise ClusterError(f"--scheduler {scheduler}: cannot connect ({type(e).__name__}: "
                                f"{str(e).splitlines()[0] if str(e) else 'timed out'})") from None

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from backend.campaign.engine import dask_client, run_tasks
+from backend.campaign.engine import CONNECT_TIMEOUT_S, dask_client, run_tasks
 from backend.campaign.flights import flight_spec, run_flights
 from backend.campaign.spec import expand, load_campaign
 from backend.campaign.results import ResultStore
@@ -36,7 +36,7 @@ def batches(flights: list[dict], action: str, chunk: int, workers: int) -> list[
 
 
 def run_campaign(path: str | Path, out: str | Path, scheduler: str | None = None, workers: int | None = None,
-                 quiet: bool = False, figures: bool = True) -> dict:
+                 quiet: bool = False, figures: bool = True, connect_timeout_s: float = CONNECT_TIMEOUT_S) -> dict:
     """Fly the campaign's missing flights, write DIR/results.parquet and the figures; return a summary."""
     t0 = time.perf_counter()
     campaign = load_campaign(path)
@@ -51,7 +51,7 @@ def run_campaign(path: str | Path, out: str | Path, scheduler: str | None = None
     todo = [f for f in flights if f["flight_id"] not in done]
     failed = []
     if todo:
-        with dask_client(scheduler, workers) as client:
+        with dask_client(scheduler, workers, connect_timeout_s) as client:
             n_workers = len(client.scheduler_info().get("workers", {})) or 1
             if not quiet:
                 where = scheduler or f"a local cluster of {n_workers} worker(s)"

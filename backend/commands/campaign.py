@@ -15,6 +15,8 @@ import argparse
 import json
 from pathlib import Path
 
+from backend.campaign.engine import CONNECT_TIMEOUT_S
+
 
 def register(sub) -> None:
     p = sub.add_parser("campaign", help="fly a campaign of simulated flights on a Dask cluster (Parquet table)",
@@ -32,6 +34,8 @@ def add_cluster_options(p) -> None:
                    help="join this running Dask scheduler (default: a local cluster started for the run)")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--connect-timeout-s", type=float, default=CONNECT_TIMEOUT_S, metavar="S",
+                   help=f"give up joining --scheduler after S seconds (default {CONNECT_TIMEOUT_S:g})")
 
 
 def check_cluster_options(args) -> None:
@@ -41,6 +45,8 @@ def check_cluster_options(args) -> None:
         raise UserError("--workers sizes the local cluster; a --scheduler's cluster keeps its own workers")
     if args.workers is not None and not 1 <= args.workers <= 256:
         raise UserError(f"--workers must be in 1..256, got {args.workers}")
+    if not 0 < args.connect_timeout_s <= 3600:
+        raise UserError(f"--connect-timeout-s must be in (0, 3600] s, got {args.connect_timeout_s:g}")
     if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
         raise UserError(f"--scheduler {args.scheduler}: an address like tcp://HOST:8786")
 
@@ -57,7 +63,7 @@ def run(args) -> int:
         raise UserError(f"{args.config}: no such campaign file")
     try:
         summary = run_campaign(args.config, args.out, args.scheduler, args.workers, args.quiet,
-                               figures=not args.no_figures)
+                               figures=not args.no_figures, connect_timeout_s=args.connect_timeout_s)
     except ClusterError as e:
         raise UserError(str(e)) from None
     except ConfigError as e:      # names its file and field; the first of several problems, and how many more

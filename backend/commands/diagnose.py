@@ -188,7 +188,7 @@ def run_batch(args) -> int:
             print(f"diagnose --batch: {len(todo_all)} files, {len(todo_all) - len(todo)} done before, "
                   f"diagnosing {len(todo)}", file=sys.stderr, flush=True)
         try:
-            with dask_client(args.scheduler, args.workers) as client:
+            with dask_client(args.scheduler, args.workers, args.connect_timeout_s) as client:
                 failed = run_tasks(client, diagnose_items, [[i] for i in todo], (args.vehicle, list(args.baseline)),
                                    write, len(todo), "diagnose", args.quiet)
         except ClusterError as e:
