@@ -143,7 +143,7 @@ def wrench_to_channels(f, mx, my, mz, grav, g):
             g[k + 12] * w0 + g[k + 13] * mx + g[k + 14] * my + g[k + 15] * mz)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")     # called per channel k as a constant (waypoints._enter)
 def motor_lead(u, k, g, m, dt):
     """Channel k's command through the lead (s/w + 1)/(s/w_f + 1) (w: motor bandwidth, w_f: lead bandwidth).
 

@@ -140,14 +140,16 @@ def fsm_params(cfg: FsmConfig, land_at_end: bool = False) -> np.ndarray:
     return fp
 
 
-@njit(cache=True, error_model="numpy")
+# inline: called with each state as a constant, each call would otherwise compile a function of its own
+# (numba types a constant argument as Literal[int](value) and compiles the callee for it: 7 for _enter)
+@njit(cache=True, error_model="numpy", inline="always")
 def _enter(fm, state):
     fm[FM_STATE] = state
     fm[FM_T_STATE] = 0.0
     fm[FM_T_COND] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _start_landing(fm, reason, pos_x, pos_y, yaw):
     """Land where the vehicle is, keeping its heading, and remember why."""
     fm[FM_LAND_REASON] = reason
