@@ -1,7 +1,7 @@
 """Fixtures shared by the tests, and the hooks that let pytest-xdist run them on every core.
 
-`pytest -n auto` runs the tests on one pytest-xdist worker per core (`--dist loadgroup` is in pyproject.toml's
-`addopts`).  Three things make that safe and fast:
+The plain `pytest` runs the tests on one pytest-xdist worker per core (`-n auto --dist loadgroup`, pyproject.toml's
+`addopts`; `-n 0` runs them in this process).  Three things make that safe and fast:
 
 - a cold numba cache is filled once, in the controller, before the workers start (`pytest_sessionstart`):
   otherwise every worker compiles the same flight loop at the same time (numba's cache writes are atomic,

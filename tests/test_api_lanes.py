@@ -7,8 +7,10 @@ refuses past its bound; a client that leaves cancels its job; a refusal's YAML l
 from __future__ import annotations
 
 import concurrent.futures as cf
+import socket
 import threading
 import time
+from urllib.parse import urlsplit
 
 import httpx
 import pytest
@@ -56,14 +58,23 @@ def _in_background(fn):
     return th, box
 
 
+def _raw_get(base: str, target: str, headers: dict) -> socket.socket:
+    """A GET sent on a socket of its own and left waiting: closing the socket is the client leaving, at once
+    (an httpx request in flight keeps its connection until its own timeout, whatever closes its client)."""
+    url = urlsplit(base)
+    sock = socket.create_connection((url.hostname, url.port))
+    lines = "".join(f"{k}: {v}\r\n" for k, v in headers.items())
+    sock.sendall(f"GET {target} HTTP/1.1\r\nHost: localhost\r\n{lines}\r\n".encode())
+    return sock
+
+
 def test_land_answers_while_heavy_jobs_the_thread_pool_and_validation_are_held(live, monkeypatch):
     state, base, held = live
     limit = state.settings.heavy_requests_max
     plot = f"{base}/api/recordings/20240101-000000_hover.csv/plot"
     # 1. heavy requests up to the bound, each waiting for a worker job that never finishes
-    clients = [httpx.Client(timeout=ANSWER_S) for _ in range(limit)]
-    for k, c in enumerate(clients):
-        _in_background(lambda c=c, k=k: c.get(plot, params={"points": 100 + k}, headers=auth()))
+    clients = [_raw_get(base, f"/api/recordings/20240101-000000_hover.csv/plot?points={100 + k}", auth())
+               for k in range(limit)]
     wait_for(lambda: len(held) == limit and lanes.heavy_gate(state).busy == limit)
     # 2. one more is refused at once, in words, with Retry-After
     r = httpx.get(plot, params={"points": 999}, headers=auth(), timeout=ANSWER_S)
@@ -91,6 +102,7 @@ def test_land_answers_while_heavy_jobs_the_thread_pool_and_validation_are_held(l
     assert httpx.post(f"{base}/api/vehicle/land", timeout=ANSWER_S).status_code == 401     # the token still gates it
     # 5. the heavy clients leave: their queued jobs are cancelled and their slots freed
     for c in clients:
+        c.shutdown(socket.SHUT_RDWR)
         c.close()
     wait_for(lambda: all(f.cancelled() for f in held) and lanes.heavy_gate(state).busy == 0, timeout=ANSWER_S)
     release.set()
