@@ -41,6 +41,14 @@ def _mission(name: str) -> WaypointMission:
 
 
 @lru_cache(maxsize=16)
+def _gains(gains_file):
+    """The gains a vehicle file names, read once (a campaign checks thousands of flights before flying)."""
+    from sim.control.gains import load_gains
+
+    return load_gains(gains_file)
+
+
+@lru_cache(maxsize=16)
 def nominal_config(vehicle: str) -> SimConfig:
     """The model the diagnosis compares a flight with: the vehicle file as it is (no effects, no overrides)."""
     from sim.diagnosis.pipeline import load_vehicle_config
@@ -120,9 +128,7 @@ def flight_spec(inputs: dict, record: bool = False) -> FlightSpec:
         elif head == "gains":
             gains_patch = merge_patch(gains_patch, _nested(rest, v))
     sim = _patched(sim, sim_patch, group, "sim")
-    from sim.control.gains import gains_for
-
-    _patched(gains_for(sim.vehicle), gains_patch, group, "gains")        # checked here, applied by the lockstep batch
+    _patched(_gains(sim.vehicle.gains_file), gains_patch, group, "gains")   # checked here, applied by the lockstep batch
     soc = 1.0
     if battery is not None:
         b = sim.battery
