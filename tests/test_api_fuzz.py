@@ -22,22 +22,25 @@ from server_fixtures import auth, make_state  # noqa: E402
 pytestmark = pytest.mark.slow       # schemathesis over the whole OpenAPI
 
 _dir = Path(tempfile.mkdtemp(prefix="qball-fuzz-"))
-STATE = make_state(_dir)
+atexit.register(shutil.rmtree, _dir, ignore_errors=True)
+STATE = make_state(_dir, start=False)       # its loop starts with the module's tests, not when pytest collects it
 APP = create_app(STATE)
-with TestClient(APP) as _c:
-    LEASE = _c.post("/api/control/acquire", json={"operator": "fuzz"}, headers=auth()).json()["lease"]
-HEADERS = auth(LEASE)
 RULES_BEYOND_SCHEMA = {("POST", "/api/missions"), ("POST", "/api/plan"), ("POST", "/api/vehicle/arm"),
                        ("POST", "/api/missions/import-plan"),     # a .plan's items must map to the lab's frame
                        ("PATCH", "/api/params")}                  # gain limits scale with the vehicle, margins
 
 
-def _cleanup():
-    STATE.session.stop()
-    shutil.rmtree(_dir, ignore_errors=True)
-
-
-atexit.register(_cleanup)
+@pytest.fixture(scope="module")
+def headers():
+    """The operator's token and lease, on a running station (stopped after the module)."""
+    STATE.session.start()
+    try:
+        assert STATE.session.running.wait(60), STATE.session.error
+        with TestClient(APP) as c:
+            lease = c.post("/api/control/acquire", json={"operator": "fuzz"}, headers=auth()).json()["lease"]
+        yield auth(lease)
+    finally:
+        STATE.session.stop()
 schema = schemathesis.openapi.from_asgi("/openapi.json", APP)
 # One pytest parameter per operation, named by it.  Not `@schema.parametrize()`: its items all share one node id
 # ("test_no_server_errors"), and pytest-xdist, which hands out tests by node id, then ran one of the 50.
@@ -53,10 +56,10 @@ def test_every_operation_of_the_api_is_fuzzed_under_a_name_of_its_own():
 @pytest.mark.parametrize("operation", OPERATIONS, ids=lambda op: op.label)
 @settings(max_examples=12, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 @given(data=st.data())
-def test_no_server_errors(operation, data):
+def test_no_server_errors(operation, data, headers):
     case = data.draw(operation.as_strategy())
     # Every check, schema conformance included.  Positive data acceptance is left out where a body that
     # fits the JSON schema may still break a rule the schema cannot say (the lab's flyable zone, the
     # plan being feasible, a stored mission existing and being flyable): there 422 is the right answer.
     excluded = [positive_data_acceptance] if (case.method, case.path) in RULES_BEYOND_SCHEMA else []
-    case.call_and_validate(headers=HEADERS, excluded_checks=excluded)
+    case.call_and_validate(headers=headers, excluded_checks=excluded)
