@@ -244,6 +244,7 @@ def run_replays(model: Model, vocab: Vocabulary, theta_for_start, effects, st: R
     gyro_s = smooth_segments(sig.gyro, model.k_rot, sig.grid.segments)
     m = sig.mocap
     cache: dict = {}
+    loop_rows: dict = {}               # per parameter set, the rows the drifting trim may use (made on first use)
     att, vel, yaw, t_used, att_trim, att_drift = [], [], [], [], [], []
     drift = st.loop_time_constant_s > 0.0 and st.trim_window_s > 0.0
     w_rows = int(round(st.trim_window_s / sig.dt))
@@ -260,7 +261,7 @@ def run_replays(model: Model, vocab: Vocabulary, theta_for_start, effects, st: R
             cache[key] = (_params(cfg, vocab, theta, effects), q,
                           [model.bank.raw(i, q.rotor_bandwidth_rad_s[i], q.idle) for i in range(cfg.vehicle.n_rotors)],
                           trim_rows(model, theta) if st.trim_window_s > 0.0 else None)
-        p, q, v, rows = cache[key][:4]
+        p, q, v, rows = cache[key]
         delay = q.mocap_delay_s
         scale, offset = q.mocap_scale, q.mocap_offset_m
         (pos, vw, ang), ok = m.at(sig.t[[k, k + n]], delay, [m.pos, m.vel, m.ang])
@@ -281,9 +282,9 @@ def run_replays(model: Model, vocab: Vocabulary, theta_for_start, effects, st: R
             pt[L.CG_DY] += cg[1]
             att_trim.append(_end_errors(simulate(x.copy(), u, f_ext, pt, sig.dt, L.RK4)[-1], ang[1])[0])
             if drift:
-                if len(cache[key]) == 4:
-                    cache[key] = (*cache[key], _loop_rows(model, q, v, gyro_s, wdot, f_ext, p))
-                pre_m, pre_r = _pre_start(model, cache[key][4], k, pre_rows)
+                if key not in loop_rows:
+                    loop_rows[key] = _loop_rows(model, q, v, gyro_s, wdot, f_ext, p)
+                pre_m, pre_r = _pre_start(model, loop_rows[key], k, pre_rows)
                 xd, c = fly_with_drift(x, u, f_ext, p, pt, sig.dt, pre_m, pre_r, w_rows, st.loop_time_constant_s,
                                        min_rows)
                 shares.append(c)

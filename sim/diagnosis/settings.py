@@ -73,7 +73,7 @@ class Replay(_Strict):
         "also drifts over the horizon, against the rotors' roll/pitch moment low-passed with this time constant "
         "(the commands' moment below the attitude loop's bandwidth mirrors a disturbance the model lacks), "
         "reported as `with_trim_drift` (replay.py); 0: not computed"))
-    loop_gain_window_s: float = Field(5.0, ge=0, description=(
+    loop_gain_window_s: float = Field(0.0, ge=0, description=(
         "the share of the low-passed moment the loop cancels is regressed over this window before each start, s; "
         "0: over the whole airborne flight before the start (its segment)"))
     loop_gain_min_evidence_s: float = Field(2.5, ge=0, description=(
