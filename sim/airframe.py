@@ -86,6 +86,11 @@ class Airframe:
     def n(self) -> int:
         return len(self.spin)
 
+    @cached_property
+    def hub_rows(self) -> np.ndarray:
+        """(3, N): hub x, hub y (m) and spin of each rotor, one contiguous array (the diagnosis model's kernel)."""
+        return np.ascontiguousarray([self.position_m[:, 0], self.position_m[:, 1], self.spin], dtype=float)
+
     def thrust(self, v) -> np.ndarray:
         """Rotor thrusts (.., N), N, for motor states v (.., N)."""
         v = np.maximum(np.asarray(v, float), 0.0)

@@ -176,13 +176,78 @@ def test_savgol_and_first_order_filter_are_scipys_bit_for_bit():
         assert np.array_equal(want, first_order_filter(1 - a, 0.0, -a, x, a * x[0]))
 
 
-def test_rowsum_is_numpys_sum_bit_for_bit():
-    from sim.diagnosis.model import rowsum
+def _rigid_body_numpy(F, tau, R, vel, w, mass, J, af, cg, drag, wind, vz_scale, h, aero):
+    """model.rigid_body as numpy array expressions (the code the compiled rows replaced, kept as the reference)."""
+    from sim.diagnosis.attitude import world_to_body
+    T = F.sum(axis=1)
+    (kxy, kz), (fx, fy), (dx, dy), (jx, jy, jz) = drag, wind, cg, J
+    f = world_to_body(R, np.column_stack([fx - kxy * vel[:, 0], fy - kxy * vel[:, 1], -kz * vel[:, 2] / vz_scale])) / mass
+    f[:, 2] += T / mass
+    x, y = af.position_m[:, 0], af.position_m[:, 1]
+    Mx, My, Mz = (F * y).sum(axis=1) - dy * T, -(F * x).sum(axis=1) + dx * T, -(tau * af.spin).sum(axis=1)
+    FdB = world_to_body(R, np.column_stack([-kxy * vel[:, 0], -kxy * vel[:, 1], -kz * vel[:, 2] / vz_scale]))
+    Mx, My = Mx - h * FdB[:, 1], My + h * FdB[:, 0]
+    rate_damp, flap_damp, tv_drag, vel_drag_b = aero
+    M = (rate_damp[None, :] + flap_damp[None, :] * T[:, None]) * w
+    Mx, My, Mz = Mx + M[:, 0], My + M[:, 1], Mz + M[:, 2]
+    vb = world_to_body(R, vel / np.array([1.0, 1.0, vz_scale]))
+    f = f + (tv_drag[None, :] * T[:, None] + vel_drag_b[None, :]) * vb / mass
+    wd = np.column_stack([Mx / jx + w[:, 1] * w[:, 2] * (jy - jz) / jx, My / jy + w[:, 0] * w[:, 2] * (jz - jx) / jy,
+                          Mz / jz + w[:, 0] * w[:, 1] * (jx - jy) / jz])
+    return f, wd
+
+
+def test_the_compiled_rows_are_the_array_expressions_bit_for_bit():
+    """model.rigid_body and rotor_loads run compiled row by row (a fit evaluates them some 25,000 times per
+    flight); each sum and product keeps numpy's order, so a diagnosis gives the same numbers to the bit as the
+    array code did: checked against that code (above) on random rows, every term on and off."""
+    from sim.config import CONFIG_DIR
+    from sim.diagnosis.model import rigid_body, rotor_loads
+    from sim.diagnosis.pipeline import load_vehicle_config
 
     rng = np.random.default_rng(3)
-    for k in (1, 3, 4, 6, 8, 12):
-        P = rng.normal(size=(997, k)) * rng.uniform(0, 1e3, size=(997, 1))
-        assert np.array_equal(rowsum(P), P.sum(axis=1))
+    for cfg in (load_sim_config(), load_vehicle_config(str(CONFIG_DIR / "vehicle" / "crazyflie21.yaml"))):
+        af, n = cfg.vehicle.airframe, 997
+        N = af.n
+        F0, tau0 = rng.uniform(0.05, 3.0, (n, N)), rng.uniform(1e-4, 2e-2, (n, N))
+        gain, bat, ge = rng.uniform(0.7, 1.3, N), rng.uniform(0.8, 1.1, n), rng.uniform(1.0, 1.4, n)
+        F, tau = rotor_loads(F0, tau0, gain, bat, ge)
+        assert np.array_equal(F, F0 * gain * (bat * ge)[:, None]) and np.array_equal(tau, tau0 * gain * bat[:, None])
+        ang = rng.normal(0, 0.4, (n, 3))
+        R = rotmat(ang[:, 0], ang[:, 1], ang[:, 2])
+        vel, w = rng.normal(0, 1.5, (n, 3)), rng.normal(0, 2.0, (n, 3))
+        J = tuple(rng.uniform(1e-5, 5e-2, 3))
+        for case in range(16):
+            drag = tuple(rng.uniform(0.0, 0.5, 2)) if case & 1 else (0.0, 0.0)
+            wind = tuple(rng.normal(0.0, 0.2, 2)) if case & 2 else (0.0, 0.0)
+            h = float(rng.uniform(-0.05, 0.05)) if case & 4 else 0.0
+            aero = tuple(rng.normal(0.0, s, 3) for s in (1e-3, 1e-2, 1e-2, 1e-2)) if case & 8 else (np.zeros(3),) * 4
+            args = (F, tau, R, vel, w, float(rng.uniform(0.02, 1.5)), J, af, tuple(rng.normal(0, 0.01, 2)), drag, wind,
+                    float(rng.uniform(0.9, 1.1)))
+            got = rigid_body(*args, drag_height_m=h, aero=aero if case & 8 else None)
+            want = _rigid_body_numpy(*args, h, aero)
+            for g, x in zip(got, want):
+                assert np.array_equal(g, x), (case, np.max(np.abs(g - x)))
+
+
+def test_correlate_at_is_scipys_correlate1d_bit_for_bit():
+    """kernels.correlate_at (a motor state smoothed at the comparison rows only) gives scipy.ndimage's numbers
+    exactly: symmetric, antisymmetric and general kernels of odd and even length, rows at the edges included."""
+    from scipy.ndimage import correlate1d
+
+    from sim.diagnosis.kernels import correlate_at
+
+    rng = np.random.default_rng(11)
+    for trial in range(600):
+        m, n = int(rng.integers(1, 400)), int(rng.integers(1, 80))
+        x = rng.normal(size=m) * 10 ** rng.uniform(-3, 5)
+        w = rng.normal(size=n)
+        if trial % 3 == 1:
+            w = (w + w[::-1]) / 2
+        elif trial % 3 == 2:
+            w = (w - w[::-1]) / 2
+        rows = np.sort(rng.choice(m, size=int(rng.integers(0, m + 1)), replace=False))
+        assert np.array_equal(correlate_at(x, w, rows), correlate1d(x, w, mode="constant", cval=0.0)[rows]), trial
 
 
 def test_quantities_skipping_nominal_effects_is_applying_them_all():

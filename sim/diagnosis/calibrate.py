@@ -104,10 +104,16 @@ DRAG_HEIGHT_STEP_M = 1e-3    # its residuals are linear in it: the change per me
 DRAG_HEIGHT_ROUNDS = 3       # dynamics fit and height step, alternated
 
 
-def _block_demeaned(x: np.ndarray, t: np.ndarray, block_s: float) -> np.ndarray:
-    """x minus its mean over each block of block_s seconds of t (blind to a constant per block)."""
+def _blocks(t: np.ndarray, block_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Each time's block of block_s seconds from t[0], and the blocks' sizes (at least 1), for `_block_demeaned`."""
     b = np.floor((t - t[0]) / block_s).astype(int)
-    return x - (np.bincount(b, x) / np.maximum(np.bincount(b), 1))[b]
+    return b, np.maximum(np.bincount(b), 1)
+
+
+def _block_demeaned(x: np.ndarray, blocks: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """x minus its mean over each block (`_blocks`: blind to a constant per block)."""
+    b, size = blocks
+    return x - (np.bincount(b, x) / size)[b]
 
 
 def _fit_stage(ctxs: list[Context], effects: list[str], theta0: np.ndarray,
@@ -121,15 +127,18 @@ def _fit_stage(ctxs: list[Context], effects: list[str], theta0: np.ndarray,
     per = []
     for c in ctxs:
         chans = [ch for ch in vb.channels(effects) if ch in c.sigma]
-        per.append((c, chans, {ch: c.model.valid[ch] for ch in chans}))
+        masks = {ch: c.model.valid[ch] for ch in chans}
+        blocks = {ch: _blocks(c.model.times[ch][masks[ch]], trim_block_s) for ch in chans
+                  if trim_block_s > 0.0 and ch in ROT and masks[ch].any()}      # fixed over the fit
+        per.append((c, chans, masks, blocks))
 
     def theta_of(z):
         th = theta0.copy()
         th[free] = theta0[free] + z * scale
         return th
 
-    def vector(c, th, chans, masks):
-        if trim_block_s <= 0.0 or not any(ch in ROT for ch in chans):
+    def vector(c, th, chans, masks, blocks):
+        if not blocks:
             return c.fitter.vector(th, chans, masks)
         res = c.model.residuals(th, chans)
         out = []
@@ -138,12 +147,12 @@ def _fit_stage(ctxs: list[Context], effects: list[str], theta0: np.ndarray,
                 continue
             m = masks[ch]
             x = res[ch][m] * c.model.weight[ch][m] / c.sigma[ch]
-            out.append(_block_demeaned(x, c.model.times[ch][m], trim_block_s) if ch in ROT and len(x) else x)
+            out.append(_block_demeaned(x, blocks[ch]) if ch in blocks else x)
         return np.concatenate(out or [np.zeros(0)])
 
     def fun(z):
         th = theta_of(z)
-        return np.concatenate([vector(c, th, chans, masks) for c, chans, masks in per])
+        return np.concatenate([vector(c, th, chans, masks, blocks) for c, chans, masks, blocks in per])
 
     x0 = np.clip(theta0[free], lo, hi)
     z0 = (x0 - theta0[free]) / scale
@@ -174,10 +183,10 @@ def _drag_height_step(ctxs: list[Context], theta: np.ndarray, h0: float, trim_bl
         set_drag_height([c], h0)
         for ch in chans:
             m = c.model.valid[ch]
-            t = c.model.times[ch][m]
+            blocks = _blocks(c.model.times[ch][m], trim_block_s)
             w = c.model.weight[ch][m] / c.sigma[ch]
-            a = _block_demeaned(r0[ch][m] * w, t, trim_block_s)
-            g = _block_demeaned((r0[ch][m] - r1[ch][m]) * w / DRAG_HEIGHT_STEP_M, t, trim_block_s)
+            a = _block_demeaned(r0[ch][m] * w, blocks)
+            g = _block_demeaned((r0[ch][m] - r1[ch][m]) * w / DRAG_HEIGHT_STEP_M, blocks)
             num += float(g @ a)
             den += float(g @ g)
     if den <= 0.0:

@@ -74,10 +74,11 @@ class Vocabulary:
         self.start = np.array([p.start if p.start is not None else p.nominal for p in allp])
         self._owner = np.concatenate([np.full(len(e.params), k) for k, e in enumerate(self.effects.values())]
                                      or [np.zeros(0, int)]).astype(int)
+        self._names = {e.name: tuple(p.name for p in e.params) for e in self.effects.values()}
         self._skippable = self._nominal_no_ops()
 
-    def _apply(self, e: VocabularyEntry, values: np.ndarray, q: Quantities) -> None:
-        e.spec.apply({p.name: float(x) for p, x in zip(e.params, values)}, q)
+    def _apply(self, e: VocabularyEntry, values, q: Quantities) -> None:
+        e.spec.apply(dict(zip(self._names[e.name], np.asarray(values, float).tolist())), q)
 
     def _nominal_no_ops(self) -> set[int]:
         """The effects `quantities` may leave out while their parameters are nominal: applied at nominal they leave
@@ -117,9 +118,10 @@ class Vocabulary:
         """The model quantities with every effect's parameters from theta applied (nominal theta: nominal model)."""
         q = self._q0.copy()
         moved = set(self._owner[theta != self.nominal].tolist())     # an effect at nominal and a no-op: skipped
+        values = theta.tolist()
         for k, (name, e) in enumerate(self.effects.items()):
             if k in moved or k not in self._skippable:
-                self._apply(e, theta[self.slices[name]], q)
+                e.spec.apply(dict(zip(self._names[name], values[self.slices[name]])), q)
         return q
 
     def channels(self, names) -> tuple[str, ...]:

@@ -69,13 +69,13 @@ class Fit:
 
 
 def _jacobian(fun, z, r, zlo, zhi):
-    J = np.empty((len(r), len(z)))
+    Jt = np.empty((len(z), len(r)))        # a column per row (contiguous writes), then laid out as before
     for j in range(len(z)):
         h = FD_STEP if z[j] + FD_STEP <= zhi[j] else -FD_STEP
         zz = z.copy()
         zz[j] += h
-        J[:, j] = (fun(zz) - r) / h
-    return J
+        Jt[j] = (fun(zz) - r) / h
+    return np.ascontiguousarray(Jt.T)
 
 
 def levenberg_marquardt(fun, z0, zlo, zhi, max_iter: int = MAX_ITER):

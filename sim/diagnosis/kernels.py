@@ -22,6 +22,7 @@ from scipy.linalg import lstsq
 from scipy.ndimage import correlate1d
 
 SUBSAMPLES = 64   # integration points per fine step when sampling the Peano kernel
+DBL_EPSILON = float(np.finfo(np.float64).eps)   # scipy.ndimage's symmetry tolerance on a kernel's weights
 
 
 def odd_window(duration_s: float, dt: float, minimum: int = 5) -> int:
@@ -88,6 +89,47 @@ def matched_kernel(h: np.ndarray, deriv: int, dt_coarse: float, dt_fine: float) 
 def apply_kernel(x: np.ndarray, w: np.ndarray) -> np.ndarray:
     """y[c] = sum_j w[j] x[c - W + j] along axis 0 (zero outside: callers drop the edges)."""
     return correlate1d(np.asarray(x, float), w, axis=0, mode="constant", cval=0.0)
+
+
+@njit(cache=True)
+def correlate_at(x: np.ndarray, w: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """apply_kernel(x, w)[rows] for a 1-D x, computed at those rows only: scipy.ndimage's correlate1d arithmetic
+    (ni_filters.c NI_Correlate1D: an odd kernel symmetric or antisymmetric within DBL_EPSILON adds or subtracts
+    the mirrored samples before the product; zeros outside x), bit for bit (tests/test_diagnosis_model.py).  A fit
+    smooths a motor state for every Jacobian column that moves a motor lag: at the comparison rows only, and
+    without correlate1d's per-call overhead."""
+    n = w.shape[0]
+    size1 = n // 2
+    size2 = n - size1 - 1
+    sym = 0
+    if n & 1:
+        sym = 1
+        for ii in range(1, size1 + 1):
+            if abs(w[size1 + ii] - w[size1 - ii]) > DBL_EPSILON:
+                sym = 0
+                break
+        if sym == 0:
+            sym = -1
+            for ii in range(1, size1 + 1):
+                if abs(w[size1 + ii] + w[size1 - ii]) > DBL_EPSILON:
+                    sym = 0
+                    break
+    m = x.shape[0]
+    out = np.empty(rows.shape[0])
+    for r in range(rows.shape[0]):
+        c = rows[r]
+        if sym != 0:
+            acc = x[c] * w[size1]
+            for jj in range(-size1, 0):
+                a = x[c + jj] if 0 <= c + jj < m else 0.0
+                b = x[c - jj] if 0 <= c - jj < m else 0.0
+                acc += ((a + b) if sym > 0 else (a - b)) * w[size1 + jj]
+        else:
+            acc = (x[c + size2] if c + size2 < m else 0.0) * w[size1 + size2]
+            for jj in range(-size1, size2):
+                acc += (x[c + jj] if 0 <= c + jj < m else 0.0) * w[size1 + jj]
+        out[r] = acc
+    return out
 
 
 def smooth_segments(x: np.ndarray, w: np.ndarray, segments: list[tuple[int, int]]) -> np.ndarray:

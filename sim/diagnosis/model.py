@@ -31,6 +31,7 @@ from __future__ import annotations
 from collections import OrderedDict
 
 import numpy as np
+from numba import njit
 from scipy.ndimage import maximum_filter1d
 
 from sim.airframe import Airframe
@@ -52,9 +53,32 @@ def rotor_loads(F0: np.ndarray, tau0: np.ndarray, gain: np.ndarray, bat: np.ndar
     gain: per-rotor multiplier (1 + d_i of motor_gain_mismatch); bat: (V/V_ref)^n per row (battery_sag);
     ge: ground-effect factor per row (thrust only, as sim.dynamics).
     """
-    F = F0 * gain * (bat * ge)[:, None]
-    tau = tau0 * gain * bat[:, None]
+    F, tau, _ = _scaled_loads(np.ascontiguousarray(F0, float), np.ascontiguousarray(tau0, float),
+                              np.asarray(gain, float), np.asarray(bat, float), np.asarray(ge, float), True)
     return F, tau
+
+
+@njit(cache=True)
+def _scaled_loads(F0, tau0, gain, bat, ge, scaled):
+    """F = F0 gain (bat ge), tau = tau0 gain bat and T = the row sums of F (left to right), in numpy's order of
+    operations (bit for bit the array expressions they replace); scaled False: F = F0 gain, tau = tau0 gain."""
+    n, N = F0.shape
+    F = np.empty((n, N))
+    tau = np.empty((n, N))
+    T = np.empty(n)
+    for i in range(n):
+        s = bat[i] * ge[i] if scaled else 1.0
+        t = 0.0
+        for j in range(N):
+            if scaled:
+                F[i, j] = F0[i, j] * gain[j] * s
+                tau[i, j] = tau0[i, j] * gain[j] * bat[i]
+            else:
+                F[i, j] = F0[i, j] * gain[j]
+                tau[i, j] = tau0[i, j] * gain[j]
+            t = F[i, j] if j == 0 else t + F[i, j]
+        T[i] = t
+    return F, tau, T
 
 
 def ground_effect_factor(z: np.ndarray, radius_m: float, rotor_h: float) -> np.ndarray:
@@ -66,18 +90,6 @@ def ground_effect_factor(z: np.ndarray, radius_m: float, rotor_h: float) -> np.n
     return 1.0 / (1.0 - r * r)
 
 
-def rowsum(P: np.ndarray) -> np.ndarray:
-    """P.sum(axis=1) of a (n, k) array, bit for bit (numpy adds fewer than 8 terms in order), as k - 1 vector
-    additions: 4x faster than numpy's reduction over a short last axis."""
-    k = P.shape[1]
-    if k >= 8 or k == 0:
-        return P.sum(axis=1)
-    out = P[:, 0].copy()
-    for j in range(1, k):
-        out += P[:, j]
-    return out
-
-
 def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w: np.ndarray, mass: float,
                J, airframe: Airframe, cg, drag, wind, vz_scale: float = 1.0, *, drag_height_m: float = 0.0,
                aero=None):
@@ -87,38 +99,80 @@ def rigid_body(F: np.ndarray, tau: np.ndarray, R: np.ndarray, vel: np.ndarray, w
     the rotors' moments from the airframe's hub positions and spins (sim/airframe.py, as sim.dynamics);
     the drag acts drag_height_m above the CG (vehicle file), its moment (-h F_By, h F_Bx, 0);
     aero: (rate_damp, flap_damp, tv_drag, vel_drag_b) of the vehicle's discovered terms (sim/effects/discovered.py).
+    One compiled pass over the rows (`_rigid_body_rows`): a fit evaluates this some 25,000 times per flight.
     """
-    T = rowsum(F)
-    kxy, kz = drag
-    fx, fy = wind
-    if kxy != 0.0 or kz != 0.0 or fx != 0.0 or fy != 0.0:
-        FW = np.column_stack([fx - kxy * vel[:, 0], fy - kxy * vel[:, 1], -kz * vel[:, 2] / vz_scale])
-        f = world_to_body(R, FW) / mass
-    else:
-        f = np.zeros((len(T), 3))
-    f[:, 2] += T / mass
-    dx, dy = cg
     jx, jy, jz = J
-    # airframe.wrench's moments, without stacking the four columns and the thrust again (the same sums)
-    x, y = airframe.position_m[:, 0], airframe.position_m[:, 1]
-    Mx, My, Mz = rowsum(F * y), -rowsum(F * x), -rowsum(tau * airframe.spin)
-    Mx = Mx - dy * T
-    My = My + dx * T
-    if drag_height_m != 0.0 and (kxy != 0.0 or kz != 0.0):
-        FdB = world_to_body(R, np.column_stack([-kxy * vel[:, 0], -kxy * vel[:, 1], -kz * vel[:, 2] / vz_scale]))
-        Mx = Mx - drag_height_m * FdB[:, 1]
-        My = My + drag_height_m * FdB[:, 0]
-    if aero is not None and any(x != 0.0 for a in aero for x in np.asarray(a, float).tolist()):
-        rate_damp, flap_damp, tv_drag, vel_drag_b = aero
-        M = (rate_damp[None, :] + flap_damp[None, :] * T[:, None]) * w
-        Mx, My, Mz = Mx + M[:, 0], My + M[:, 1], Mz + M[:, 2]
-        vW = vel.copy()
-        vW[:, 2] = vW[:, 2] / vz_scale
-        vb = world_to_body(R, vW)
-        f = f + (tv_drag[None, :] * T[:, None] + vel_drag_b[None, :]) * vb / mass
-    wd = np.column_stack([Mx / jx + w[:, 1] * w[:, 2] * (jy - jz) / jx,
-                          My / jy + w[:, 0] * w[:, 2] * (jz - jx) / jy,
-                          Mz / jz + w[:, 0] * w[:, 1] * (jx - jy) / jz])
+    kxy, kz = drag
+    scalars = np.array([mass, jx, jy, jz, cg[0], cg[1], kxy, kz, wind[0], wind[1], vz_scale, drag_height_m], float)
+    terms = np.zeros((4, 3)) if aero is None else np.array([np.asarray(a, float) for a in aero])
+    return _rigid_body_rows(_c(F), _c(tau), _c(R), _c(vel), _c(w), airframe.hub_rows, scalars, terms)
+
+
+def _c(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=float)
+
+
+@njit(cache=True)
+def _rigid_body_rows(F, tau, R, vel, w, hubs, scalars, aero):
+    """`rigid_body`'s equations row by row, each sum and product in the order of the numpy expressions this
+    replaced (rotor sums left to right, as numpy adds fewer than 8 terms; R^T v as einsum adds it), so the
+    numbers are the same to the bit (tests/test_diagnosis_model.py).  hubs: (3, N) hub x, hub y, spin; scalars: mass, jxx, jyy, jzz, cg dx, dy,
+    drag kxy, kz, wind fx, fy, vz scale, drag height; aero (4, 3): rate_damp, flap_damp, tv_drag, vel_drag_b."""
+    mass, jx, jy, jz, dx, dy = scalars[0], scalars[1], scalars[2], scalars[3], scalars[4], scalars[5]
+    kxy, kz, fx, fy, vz_scale, lever_m = scalars[6], scalars[7], scalars[8], scalars[9], scalars[10], scalars[11]
+    n, N = F.shape
+    f = np.empty((n, 3))
+    wd = np.empty((n, 3))
+    forces = kxy != 0.0 or kz != 0.0 or fx != 0.0 or fy != 0.0
+    lever = lever_m != 0.0 and (kxy != 0.0 or kz != 0.0)
+    terms = False
+    for a in range(4):
+        for b in range(3):
+            terms = terms or aero[a, b] != 0.0
+    for i in range(n):
+        T = F[i, 0]
+        mx = F[i, 0] * hubs[1, 0]
+        my = F[i, 0] * hubs[0, 0]
+        mz = tau[i, 0] * hubs[2, 0]
+        for j in range(1, N):
+            T += F[i, j]
+            mx += F[i, j] * hubs[1, j]
+            my += F[i, j] * hubs[0, j]
+            mz += tau[i, j] * hubs[2, j]
+        my = -my
+        mz = -mz
+        vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
+        f0 = f1 = f2 = 0.0
+        if forces:          # (f_wind - D v_W) in B, over the mass
+            a0, a1, a2 = fx - kxy * vx, fy - kxy * vy, -kz * vz / vz_scale
+            f0 = (R[i, 0, 0] * a0 + R[i, 1, 0] * a1 + R[i, 2, 0] * a2) / mass
+            f1 = (R[i, 0, 1] * a0 + R[i, 1, 1] * a1 + R[i, 2, 1] * a2) / mass
+            f2 = (R[i, 0, 2] * a0 + R[i, 1, 2] * a1 + R[i, 2, 2] * a2) / mass
+        f2 += T / mass
+        mx = mx - dy * T
+        my = my + dx * T
+        if lever:           # the drag's moment about the CG: (-h F_By, h F_Bx, 0)
+            a0, a1, a2 = -kxy * vx, -kxy * vy, -kz * vz / vz_scale
+            b0 = R[i, 0, 0] * a0 + R[i, 1, 0] * a1 + R[i, 2, 0] * a2
+            b1 = R[i, 0, 1] * a0 + R[i, 1, 1] * a1 + R[i, 2, 1] * a2
+            mx = mx - lever_m * b1
+            my = my + lever_m * b0
+        w0, w1, w2 = w[i, 0], w[i, 1], w[i, 2]
+        if terms:           # the discovered terms: moments on the rates, forces on the body velocity
+            mx = mx + (aero[0, 0] + aero[1, 0] * T) * w0
+            my = my + (aero[0, 1] + aero[1, 1] * T) * w1
+            mz = mz + (aero[0, 2] + aero[1, 2] * T) * w2
+            c2 = vz / vz_scale
+            v0 = R[i, 0, 0] * vx + R[i, 1, 0] * vy + R[i, 2, 0] * c2
+            v1 = R[i, 0, 1] * vx + R[i, 1, 1] * vy + R[i, 2, 1] * c2
+            v2 = R[i, 0, 2] * vx + R[i, 1, 2] * vy + R[i, 2, 2] * c2
+            f0 = f0 + (aero[2, 0] * T + aero[3, 0]) * v0 / mass
+            f1 = f1 + (aero[2, 1] * T + aero[3, 1]) * v1 / mass
+            f2 = f2 + (aero[2, 2] * T + aero[3, 2]) * v2 / mass
+        f[i, 0], f[i, 1], f[i, 2] = f0, f1, f2
+        wd[i, 0] = mx / jx + w1 * w2 * (jy - jz) / jx
+        wd[i, 1] = my / jy + w0 * w2 * (jz - jx) / jy
+        wd[i, 2] = mz / jz + w0 * w1 * (jx - jy) / jz
     return f, wd
 
 
@@ -183,6 +237,7 @@ class Model:
         self.p_wdot = wdot[self.p_rows]
         self.p_V = sig.battery[self.p_rows] if sig.battery is not None else np.full(len(self.p_rows), self.v_ref)
         self.p_V = np.where(np.isfinite(self.p_V), self.p_V, self.v_ref)
+        self._ones = np.ones(len(self.p_rows))
         self.bank = MotorBank(sig.pwm, segs, self.p_rows, self.k_rot, v.pwm_min, v.pwm_max, dt, euler_lag)
         self.bank_rot = self.bank
         imu = cfg.sensors.imu
@@ -329,13 +384,11 @@ class Model:
         """Rotor thrusts F (n_p, N), N, torques (n_p, N), N m, and total T (n_p,) at the physics rows."""
         af = self.airframe
         F0, tau0 = (bank or self.bank).loads(q.rotor_bandwidth_rad_s, q.idle, af.thrust_poly, af.torque_poly)
-        n_exp = q.battery_exponent
+        n_exp, gain = q.battery_exponent, np.asarray(q.rotor_gain, float)
         if n_exp == 0.0 and q.ge_radius_m <= 0.0:     # battery and ground factors of 1: x * 1.0 is x exactly
-            F, tau = F0 * q.rotor_gain, tau0 * q.rotor_gain
-            return F, tau, rowsum(F)
-        bat = (self.p_V / self.v_ref) ** n_exp if n_exp != 0.0 else np.ones(len(self.p_rows))
-        F, tau = rotor_loads(F0, tau0, q.rotor_gain, bat, self.ground_factor(q))
-        return F, tau, rowsum(F)
+            return _scaled_loads(F0, tau0, gain, self._ones, self._ones, False)
+        bat = (self.p_V / self.v_ref) ** n_exp if n_exp != 0.0 else self._ones
+        return _scaled_loads(F0, tau0, gain, bat, self.ground_factor(q), True)
 
     def height(self, q: Quantities) -> np.ndarray:
         """Height above the floor at the physics rows, m, from the motion capture corrected by scale/offset."""

@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections import OrderedDict
 
 import numpy as np
-from sim.diagnosis.kernels import apply_kernel, first_order_filter
+from sim.diagnosis.kernels import correlate_at, first_order_filter
 
 CACHE_PER_MOTOR = 48
 
@@ -50,11 +50,21 @@ class MotorBank:
         self.pwm_min, self.pwm_max, self.dt, self.euler = pwm_min, pwm_max, dt, euler
         self.n = pwm.shape[1]
         self._cache: list[OrderedDict] = [OrderedDict() for _ in range(self.n)]
+        self._raw: OrderedDict = OrderedDict()       # (rotor, omega, idle) -> v: the powers of one state share it
         self._loads: OrderedDict = OrderedDict()     # (omegas, idle, polynomials) -> (F, tau): most of a fit's
         # evaluations move neither the motors' lag nor the idle, and get the sums of the last ones back
 
     def raw(self, i: int, omega: float, idle: float) -> np.ndarray:
-        return motor_states(self.pwm[:, i], self.segments, omega, idle, self.pwm_min, self.pwm_max, self.dt, self.euler)
+        """Rotor i's motor states v on the whole grid (cached for the last few lags and idles; do not write)."""
+        key = (i, float(omega), float(idle))
+        v = self._raw.get(key)
+        if v is None:
+            v = motor_states(self.pwm[:, i], self.segments, omega, idle, self.pwm_min, self.pwm_max, self.dt,
+                             self.euler)
+            self._raw[key] = v
+            if len(self._raw) > 2 * self.n:
+                self._raw.popitem(last=False)
+        return v
 
     def smoothed(self, i: int, omega: float, idle: float, power: int = 1) -> np.ndarray:
         key = (float(omega), float(idle), int(power))
@@ -63,7 +73,7 @@ class MotorBank:
             c.move_to_end(key)
             return c[key]
         v = np.ones(len(self.pwm)) if power == 0 else self.raw(i, omega, idle) ** power
-        out = apply_kernel(v, self.kernel)[self.rows]
+        out = correlate_at(v, self.kernel, self.rows)
         c[key] = out
         if len(c) > CACHE_PER_MOTOR:
             c.popitem(last=False)

@@ -35,6 +35,7 @@ trim plus the window's mean of S - S(t0)).  Flown as a CG offset per step, like 
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from sim import layout as L
 from sim.config import SimConfig
@@ -106,9 +107,20 @@ LOOP_WARMUP_SPAN = 6.0    # time constants of commands before the window that wa
 def modelled_moment(x: np.ndarray, u: np.ndarray, f_ext: np.ndarray, p: np.ndarray) -> np.ndarray:
     """The model's roll/pitch moment, N m (2,), at state x and commands u: J times sim.dynamics' angular
     acceleration (the rotors about the CG, the drag's moment, the gyroscopic terms: all the model has)."""
-    xd = np.zeros(L.NX)
-    derivatives(x, u, f_ext, p, xd)
-    return np.array([xd[L.P] * p[L.JXX], xd[L.Q] * p[L.JYY]])
+    return modelled_moments(x[None, :], u[None, :], f_ext, p)[0]
+
+
+@njit(cache=True)
+def modelled_moments(X: np.ndarray, U: np.ndarray, f_ext: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """`modelled_moment` of each row of states X (n, NX) and commands U (n, N): (n, 2), N m."""
+    out = np.empty((X.shape[0], 2))
+    xd = np.zeros(X.shape[1])
+    for i in range(X.shape[0]):
+        xd[:] = 0.0
+        derivatives(X[i], U[i], f_ext, p, xd)
+        out[i, 0] = xd[L.P] * p[L.JXX]
+        out[i, 1] = xd[L.Q] * p[L.JYY]
+    return out
 
 
 def fly_with_drift(x: np.ndarray, u: np.ndarray, f_ext: np.ndarray, p: np.ndarray, pt: np.ndarray, dt: float,
@@ -176,25 +188,36 @@ def _end_errors(xe: np.ndarray, ang_end: np.ndarray) -> tuple[float, float]:
     return float(np.degrees(np.hypot(phi - ang_end[0], th - ang_end[1]))), float(np.degrees(abs(dyaw)))
 
 
-def _state_at(model: Model, q, v, gyro_s: np.ndarray, k: int, pos, vw, ang) -> np.ndarray:
-    """The measured state at grid row k (motion capture pos, vw, ang read at k with the fitted delay): position,
-    velocity and attitude from the motion capture (height scale and offset corrected), rates from the gyro minus
-    its bias, motor states from the PWM through the fitted lag, battery energy from the voltage."""
+def _states_at(model: Model, q, v, gyro_s: np.ndarray, ks: np.ndarray, pos, vw, ang) -> np.ndarray:
+    """The measured states (len(ks), NX) at grid rows ks (motion capture pos, vw, ang (len(ks), 3) read at them with
+    the fitted delay): position, velocity and attitude from the motion capture (height scale and offset
+    corrected), rates from the gyro minus its bias, motor states from the PWM through the fitted lag, battery
+    energy from the voltage."""
     sig, cfg = model.sig, model.cfg
     scale, offset = q.mocap_scale, q.mocap_offset_m
     floor = sig.floor_level if sig.floor_level is not None else offset
-    x = np.zeros(L.NX)
-    x[L.X], x[L.Y], x[L.Z] = pos[0], pos[1], (pos[2] - floor) / scale
-    x[L.VX], x[L.VY], x[L.VZ] = vw[0], vw[1], vw[2] / scale
-    x[L.Q0:L.Q3 + 1] = quat_from_euler(ang[0], ang[1], ang[2])
-    x[L.P:L.R + 1] = gyro_s[k] - q.gyro_bias_rad_s
+    X = np.zeros((len(ks), L.NX))
+    X[:, L.X], X[:, L.Y], X[:, L.Z] = pos[:, 0], pos[:, 1], (pos[:, 2] - floor) / scale
+    X[:, L.VX], X[:, L.VY], X[:, L.VZ] = vw[:, 0], vw[:, 1], vw[:, 2] / scale
+    X[:, L.Q0:L.Q3 + 1] = _quaternions(np.ascontiguousarray(ang, dtype=float))
+    X[:, L.P:L.R + 1] = gyro_s[ks] - q.gyro_bias_rad_s
     for i in range(len(v)):
-        x[L.V1 + i] = v[i][k]
-    if sig.battery is not None and np.isfinite(sig.battery[k]):
+        X[:, L.V1 + i] = v[i][ks]
+    if sig.battery is not None:
         bat = cfg.battery
-        frac = (bat.v_full_v - sig.battery[k]) / (bat.v_full_v - bat.v_empty_v)
-        x[L.E] = np.clip(frac, 0.0, 1.0) * bat.energy_j
-    return x
+        V = sig.battery[ks]
+        live = np.isfinite(V)
+        frac = (bat.v_full_v - V[live]) / (bat.v_full_v - bat.v_empty_v)
+        X[live, L.E] = np.clip(frac, 0.0, 1.0) * bat.energy_j
+    return X
+
+
+@njit(cache=True)
+def _quaternions(ang: np.ndarray) -> np.ndarray:
+    out = np.empty((ang.shape[0], 4))
+    for i in range(ang.shape[0]):
+        out[i] = quat_from_euler(ang[i, 0], ang[i, 1], ang[i, 2])
+    return out
 
 
 def _loop_rows(model: Model, q, v, gyro_s: np.ndarray, wdot: np.ndarray, f_ext: np.ndarray,
@@ -208,17 +231,10 @@ def _loop_rows(model: Model, q, v, gyro_s: np.ndarray, wdot: np.ndarray, f_ext: 
     air = ~_dilate(sig.on_floor, int(round(model.st.guards.floor_guard_s / sig.dt)) + half)
     ks = np.flatnonzero(air & np.all(np.isfinite(gyro_s), axis=1) & np.all(np.isfinite(wdot[:, :2]), axis=1))
     (pos, vw, ang), ok = m.at(sig.t[ks], q.mocap_delay_s, [m.pos, m.vel, m.ang])
-    J = np.array([p[L.JXX], p[L.JYY]])
-    keep, mm, rr = [], [], []
-    for j, kk in enumerate(ks):
-        if not ok[j]:
-            continue
-        M = modelled_moment(_state_at(model, q, v, gyro_s, kk, pos[j], vw[j], ang[j]), sig.pwm[kk], f_ext, p)
-        keep.append(kk)
-        mm.append(M)
-        rr.append(J * wdot[kk, :2] - M)
-    z = np.zeros((0, 2))
-    return np.array(keep, int), np.array(mm) if mm else z, np.array(rr) if rr else z
+    ks, pos, vw, ang = ks[ok], pos[ok], vw[ok], ang[ok]
+    M = modelled_moments(_states_at(model, q, v, gyro_s, ks, pos, vw, ang), np.ascontiguousarray(sig.pwm[ks], float),
+                         f_ext, p)
+    return ks.astype(int), M, np.array([p[L.JXX], p[L.JYY]]) * wdot[ks, :2] - M
 
 
 def _pre_start(model: Model, loop_rows, k: int, rows: int) -> tuple[np.ndarray, np.ndarray]:
@@ -267,7 +283,7 @@ def run_replays(model: Model, vocab: Vocabulary, theta_for_start, effects, st: R
         (pos, vw, ang), ok = m.at(sig.t[[k, k + n]], delay, [m.pos, m.vel, m.ang])
         if not ok.all() or not np.all(np.isfinite(gyro_s[k])):
             continue
-        x = _state_at(model, q, v, gyro_s, k, pos[0], vw[0], ang[0])
+        x = _states_at(model, q, v, gyro_s, np.array([k]), pos[:1], vw[:1], ang[:1])[0]
         f_ext = np.array([q.force_xy_n[0], q.force_xy_n[1], 0.0])
         u = np.ascontiguousarray(sig.pwm[k:k + n])
         xe = simulate(x.copy(), u, f_ext, p, sig.dt, L.RK4)[-1]
