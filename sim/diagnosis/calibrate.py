@@ -26,6 +26,7 @@ import yaml
 from sim.config import CONFIG_DIR, SimConfig, apply_overrides, read_vehicle_yaml
 from sim.diagnosis.fitting import levenberg_marquardt
 from sim.diagnosis.discovery import DRAG_FAMILIES, calibration_discovery, merge_discoveries, with_terms
+from sim.diagnosis.effects import Vocabulary
 from sim.diagnosis.parallel import IN_PROCESS, FitPool, with_one_blas_thread
 from sim.diagnosis.pipeline import GROUPS, Context, load_vehicle_config
 from sim.diagnosis.settings import DiagnosisSettings, load_settings
@@ -62,11 +63,11 @@ class Calibration:
 
 
 def _contexts(recs: list[Recording], names: list[str], cfg: SimConfig, st: DiagnosisSettings, say) -> list[Context]:
-    out = []
+    out, vocab = [], Vocabulary(cfg)
     for i, (rec, name) in enumerate(zip(recs, names)):
         say(0.3 * i / len(recs), f"preparing {name}")
         try:
-            out.append(Context(rec.without_truth(), cfg, st))
+            out.append(Context(rec.without_truth(), cfg, st, vocab))
         except DiagnosisError as e:
             raise DiagnosisError(f"{name}: {e}") from None
     return out

@@ -76,6 +76,7 @@ class Vocabulary:
                                      or [np.zeros(0, int)]).astype(int)
         self._names = {e.name: tuple(p.name for p in e.params) for e in self.effects.values()}
         self._skippable = self._nominal_no_ops()
+        self._last: tuple[bytes | None, Quantities | None] = (None, None)
 
     def _apply(self, e: VocabularyEntry, values, q: Quantities) -> None:
         e.spec.apply(dict(zip(self._names[e.name], np.asarray(values, float).tolist())), q)
@@ -115,13 +116,20 @@ class Vocabulary:
         return {p.name: float(x) for p, x in zip(e.params, theta[self.slices[name]])}
 
     def quantities(self, theta: np.ndarray) -> Quantities:
-        """The model quantities with every effect's parameters from theta applied (nominal theta: nominal model)."""
+        """The model quantities with every effect's parameters from theta applied (nominal theta: nominal model).
+
+        The last theta's quantities are returned again for the same theta (a joint fit asks once per flight with
+        one shared vocabulary): shared, so callers must not write into them."""
+        key = theta.tobytes()
+        if key == self._last[0]:
+            return self._last[1]
         q = self._q0.copy()
         moved = set(self._owner[theta != self.nominal].tolist())     # an effect at nominal and a no-op: skipped
         values = theta.tolist()
         for k, (name, e) in enumerate(self.effects.items()):
             if k in moved or k not in self._skippable:
                 e.spec.apply(dict(zip(self._names[name], values[self.slices[name]])), q)
+        self._last = (key, q)
         return q
 
     def channels(self, names) -> tuple[str, ...]:

@@ -15,6 +15,8 @@ from __future__ import annotations
 from collections import OrderedDict
 
 import numpy as np
+from numba import njit
+
 from sim.diagnosis.kernels import correlate_at, first_order_filter
 
 CACHE_PER_MOTOR = 48
@@ -23,14 +25,32 @@ CACHE_PER_MOTOR = 48
 def motor_states(u: np.ndarray, segments, omega: float, idle: float, pwm_min: float, pwm_max: float,
                  dt: float, euler: bool = False) -> np.ndarray:
     """v (n,) for one rotor's PWM u (n,) on a uniform grid (spacing dt, s) split into segments."""
-    c = np.clip(u, pwm_min, pwm_max) - idle
-    c = np.maximum(c, 0.0)
     a = 1.0 - omega * dt if euler else float(np.exp(-omega * dt))
+    segs = np.asarray(segments, dtype=np.int64).reshape(-1, 2)
+    return _motor_states(np.asarray(u, dtype=float), segs, a, float(idle), float(pwm_min), float(pwm_max))
+
+
+@njit(cache=True)
+def _motor_states(u, segments, a, idle, pwm_min, pwm_max):
+    """c = max(clip(u, pwm_min, pwm_max) - idle, 0) (numpy's clip and maximum: NaN kept), then per segment
+    y[k] = a y[k-1] + (1 - a) c[k-1], y[0] = c[0] (lfilter([0, 1 - a], [1, -a], zi=[c[0]])); rows outside every
+    segment are left unset, as np.empty leaves them."""
+    c = np.empty(u.shape[0])
+    for k in range(u.shape[0]):
+        x = u[k]
+        if x < pwm_min:
+            x = pwm_min
+        if x > pwm_max:
+            x = pwm_max
+        x = x - idle
+        if x < 0.0:
+            x = 0.0
+        c[k] = x
     v = np.empty_like(c)
-    for i0, i1 in segments:
+    for s in range(segments.shape[0]):
+        i0, i1 = segments[s, 0], segments[s, 1]
         seg = c[i0:i1]
-        # y[k] = a y[k-1] + (1 - a) x[k-1], y[0] = x[0]
-        y = first_order_filter(0.0, 1.0 - a, -a, seg, seg[0])      # lfilter([0, 1 - a], [1, -a], zi=[seg[0]])
+        y = first_order_filter(0.0, 1.0 - a, -a, seg, seg[0])
         y[0] = seg[0]
         v[i0:i1] = y
     return v

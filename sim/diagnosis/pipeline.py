@@ -75,10 +75,11 @@ def load_vehicle_config(cfg=None) -> SimConfig:
 class Context:
     """What one diagnosis run builds, kept for the report."""
 
-    def __init__(self, rec: Recording, cfg: SimConfig, st: DiagnosisSettings):
+    def __init__(self, rec: Recording, cfg: SimConfig, st: DiagnosisSettings, vocab: Vocabulary | None = None):
+        """vocab: a Vocabulary of cfg to share (a calibration's flights: one vehicle, one parameter vector)."""
         self.rec, self.cfg, self.st = rec, cfg, st
         self.sig: Signals = prepare(rec, cfg, st)
-        self.vocab = Vocabulary(cfg)
+        self.vocab = vocab if vocab is not None else Vocabulary(cfg)
         self.model = Model(self.sig, cfg, st, self.vocab, euler_lag=rec.meta.get("integrator") == "euler")
         res = self.model.residuals(self.vocab.nominal)
         res = {c: r for c, r in res.items() if self.model.valid[c].sum() >= MIN_CHANNEL_ROWS}
