@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.diagnosis.effects import Vocabulary
+from sim.diagnosis.effects import PHYSICS, Vocabulary
 from sim.diagnosis.model import Model
 
 BLOCK_S = 5.0          # time blocks of the sandwich covariance: several correlation times of gusts and misfit
@@ -131,13 +131,35 @@ class Fitter:
         self.blocks = {c: np.floor((model.times[c] - model.sig.t[0]) / BLOCK_S).astype(int) for c in sigma}
         self._unit = {c: bool(np.all(x == 1.0)) for c, x in model.weight.items()}
 
-    def vector(self, theta: np.ndarray, channels, masks: dict[str, np.ndarray]) -> np.ndarray:
-        r = self.model.residuals(theta, channels)
-        w = self.model.weight
-        # a channel of unit weights (all but the sonar's) skips the multiplication by 1.0 (exact either way)
-        unit = self._unit
-        return np.concatenate([(r[c][masks[c]] if unit.get(c) else r[c][masks[c]] * w[c][masks[c]]) / self.sigma[c]
-                               for c in channels if c in r] or [np.zeros(0)])
+    def vector(self, theta: np.ndarray, channels, masks: dict[str, np.ndarray], plan=None) -> np.ndarray:
+        """The normalised residuals of `channels` on their `masks` rows, one vector: each row's residual times its
+        relative noise weight over its channel's noise scale (`plan`: from `plan(channels, masks)`, made once
+        per fit)."""
+        chans, rows, weight, sigma = plan if plan is not None else self.plan(channels, masks)
+        if not chans:
+            return np.zeros(0)
+        r = self.model.residuals(theta, chans)
+        x = np.concatenate([r[c] for c in chans])[rows]
+        return (x if weight is None else x * weight) / sigma
+
+    def plan(self, channels, masks: dict[str, np.ndarray]):
+        """What `vector` takes from the residuals: the channels the model has rows for, their masked rows in the
+        channels' concatenation, and per row the weight (None: all 1) and the channel's noise scale.  (x * 1.0 and
+        x / s per row are the per-channel arithmetic, bit for bit.)"""
+        m = self.model
+        has = {"physics": len(m.p_rows) > 0, "consistency": len(m.c_t) > 0}
+        chans = [c for c in channels if has["physics" if c in PHYSICS else "consistency"]]
+        rows, weight, sigma, start = [], [], [], 0
+        for c in chans:
+            k = np.flatnonzero(masks[c])
+            rows.append(start + k)
+            weight.append(m.weight[c][k])
+            sigma.append(np.full(len(k), self.sigma[c]))
+            start += len(m.times[c])
+        if not chans:
+            return [], None, None, None
+        unit = all(self._unit.get(c) for c in chans)
+        return chans, np.concatenate(rows), None if unit else np.concatenate(weight), np.concatenate(sigma)
 
     def fit(self, effects: list[str], theta0: np.ndarray, masks: dict[str, np.ndarray] | None = None,
             covariance: bool = True) -> Fit:
@@ -159,8 +181,10 @@ class Fitter:
             th[free] = base[free] + z * scale
             return th
 
+        plan = self.plan(channels, masks)
+
         def fun(z):
-            return self.vector(theta_of(z), channels, masks)
+            return self.vector(theta_of(z), channels, masks, plan)
 
         if len(free) == 0:
             r = fun(np.zeros(0))
