@@ -242,11 +242,12 @@ class _Reader:
 def _parse_chunk(lines: list[str], linenos: list[int], ncol: int, source: str) -> np.ndarray:
     """Rows of one chunk of data lines (blank fields are NaN); the first bad line is named."""
     text = "".join(lines).replace("\r", "")
+    if ",," in text or ",\n" in text or "\n," in text or text.startswith(","):   # an empty field somewhere
+        text = _BLANK.sub("nan", text)       # (the substring tests are C speed; the regex is 0.8 s per 22 MB)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            a = np.loadtxt(io.StringIO(_BLANK.sub("nan", text)), delimiter=",", dtype=float, ndmin=2,
-                           comments=None)
+            a = np.loadtxt(io.StringIO(text), delimiter=",", dtype=float, ndmin=2, comments=None)
         if a.shape[1] == ncol and a.shape[0] == len(lines):
             return a
     except ValueError:

@@ -33,6 +33,22 @@ def test_blank_field_is_missing(tmp_path):
     assert ",," in line or line.split(",")[5] == ""
 
 
+def test_empty_fields_anywhere_on_a_line_read_as_nan(tmp_path):
+    """An empty field first, last, between two others or beside another is NaN; a file without any is read
+    without the blank-field pass (the reader looks for one first) and gives the same numbers."""
+    f = tmp_path / "b.csv"
+    f.write_text("pwm1,t,pwm2,pwm3,pwm4\n,0.0,0.2,0.3,0.4\n0.1,0.01,,0.3,0.4\n0.1,0.02,0.2,,\n0.1,0.03,0.2,0.3,\n"
+                 "0.1,0.04,0.2,0.3,0.4\n")
+    rec = read_recording(f)
+    got = np.column_stack([rec[k] for k in ("pwm1", "t", "pwm2", "pwm3", "pwm4")])
+    want = np.array([[np.nan, 0.0, 0.2, 0.3, 0.4], [0.1, 0.01, np.nan, 0.3, 0.4], [0.1, 0.02, 0.2, np.nan, np.nan],
+                     [0.1, 0.03, 0.2, 0.3, np.nan], [0.1, 0.04, 0.2, 0.3, 0.4]])
+    np.testing.assert_array_equal(got, want)
+    g = tmp_path / "full.csv"
+    g.write_text("t,pwm1,pwm2,pwm3,pwm4\n0.0,0.1,0.2,0.3,0.4\n0.01,1e-3,-2.5,7,0\n")
+    np.testing.assert_array_equal(read_recording(g)["pwm2"], [0.2, -2.5])
+
+
 def test_streaming_writer_survives_a_kill(tmp_path):
     f = tmp_path / "live.csv"
     w = RecordingWriter(f, ["t", "pwm1", "pwm2", "pwm3", "pwm4"], flush_every=10)

@@ -154,18 +154,28 @@ def fly_with_drift(x: np.ndarray, u: np.ndarray, f_ext: np.ndarray, p: np.ndarra
         c = np.clip(np.where(var > 0.0, -(ds * dr).sum(axis=0) / np.where(var > 0.0, var, 1.0), 0.0), 0.0, 1.0)
     win = hs[-window_rows:] if window_rows > 0 and len(hs) else S0[None, :]
     D0 = c * (win - S0).mean(axis=0)     # the start trim of the drifting model minus the plain trim (N m)
-    xd = x.copy()
-    for j in range(len(u)):
+    return _fly_drifting(x.copy(), np.ascontiguousarray(u, dtype=float), f_ext, p, pt, dt, a, S, S0, D0, c), c
+
+
+@njit(cache=True)
+def _fly_drifting(xd, u, f_ext, p, pt, dt, a, S, S0, D0, c):
+    """`fly_with_drift`'s horizon, one RK4 step per command row with the trim's CG offset of that step."""
+    xdot = np.zeros(xd.shape[0])
+    S = S.copy()
+    for j in range(u.shape[0]):
         if j > 0:
-            S = a * S + (1.0 - a) * modelled_moment(xd, u[j], f_ext, p)
-        D = D0 - c * (S - S0)
-        T = _thrust(xd, u[j], p)
+            xdot[:] = 0.0
+            derivatives(xd, u[j], f_ext, p, xdot)
+            S[0] = a * S[0] + (1.0 - a) * (xdot[L.P] * p[L.JXX])
+            S[1] = a * S[1] + (1.0 - a) * (xdot[L.Q] * p[L.JYY])
+        D0x, D1x = D0[0] - c[0] * (S[0] - S0[0]), D0[1] - c[1] * (S[1] - S0[1])
+        T = _thrust(xd, p)
         pj = pt.copy()
         if T > 0.0:
-            pj[L.CG_DX] += D[1] / T
-            pj[L.CG_DY] -= D[0] / T
+            pj[L.CG_DX] += D1x / T
+            pj[L.CG_DY] -= D0x / T
         xd = simulate(xd, u[j:j + 1], f_ext, pj, dt, L.RK4)[-1].copy()
-    return xd, c
+    return xd
 
 
 def _low_pass(x: np.ndarray, a: float) -> np.ndarray:
@@ -175,10 +185,15 @@ def _low_pass(x: np.ndarray, a: float) -> np.ndarray:
                             for j in range(x.shape[1])])
 
 
-def _thrust(x: np.ndarray, u: np.ndarray, p: np.ndarray) -> float:
+@njit(cache=True)
+def _thrust(x: np.ndarray, p: np.ndarray) -> float:
     """Total thrust at state x, N, with the battery and ground factors, as sim.dynamics (the CG offset's lever)."""
     s = thrust_scale(x, p) * dyn_ground_factor(x[L.Z], p)
-    return float(sum(rotor_thrust(i, max(x[L.V1 + i], 0.0), p) for i in range(int(p[L.NROT])))) * s
+    total = 0.0
+    for i in range(int(p[L.NROT])):
+        v = x[L.V1 + i]
+        total += rotor_thrust(i, 0.0 if 0.0 > v else v, p)
+    return total * s
 
 
 def _end_errors(xe: np.ndarray, ang_end: np.ndarray) -> tuple[float, float]:
