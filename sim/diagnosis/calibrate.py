@@ -131,29 +131,33 @@ def _fit_stage(ctxs: list[Context], effects: list[str], theta0: np.ndarray,
         masks = {ch: c.model.valid[ch] for ch in chans}
         blocks = {ch: _blocks(c.model.times[ch][masks[ch]], trim_block_s) for ch in chans
                   if trim_block_s > 0.0 and ch in ROT and masks[ch].any()}      # fixed over the fit
-        per.append((c, chans, masks, blocks))
+        if blocks:      # per channel: its rows, their weights, its noise scale and blocks (fixed over the fit)
+            rows = [(ch, np.flatnonzero(masks[ch]), c.model.weight[ch][masks[ch]], c.sigma[ch], blocks.get(ch))
+                    for ch in chans]
+            per.append((c, chans, rows, None))
+        else:
+            per.append((c, chans, masks, c.fitter.plan(chans, masks)))
 
     def theta_of(z):
         th = theta0.copy()
         th[free] = theta0[free] + z * scale
         return th
 
-    def vector(c, th, chans, masks, blocks):
-        if not blocks:
-            return c.fitter.vector(th, chans, masks)
+    def vector(c, th, chans, rows, plan):
+        if plan is not None:
+            return c.fitter.vector(th, chans, rows, plan)
         res = c.model.residuals(th, chans)
         out = []
-        for ch in chans:
+        for ch, idx, w, sigma, blocks in rows:
             if ch not in res:
                 continue
-            m = masks[ch]
-            x = res[ch][m] * c.model.weight[ch][m] / c.sigma[ch]
-            out.append(_block_demeaned(x, blocks[ch]) if ch in blocks else x)
+            x = res[ch][idx] * w / sigma
+            out.append(_block_demeaned(x, blocks) if blocks is not None else x)
         return np.concatenate(out or [np.zeros(0)])
 
     def fun(z):
         th = theta_of(z)
-        return np.concatenate([vector(c, th, chans, masks, blocks) for c, chans, masks, blocks in per])
+        return np.concatenate([vector(c, th, *rest) for c, *rest in per])
 
     x0 = np.clip(theta0[free], lo, hi)
     z0 = (x0 - theta0[free]) / scale

@@ -106,20 +106,22 @@ class MotorBank:
         """Smoothed nominal thrusts (rows, N), N, and torques (rows, N), N m, for bandwidths omegas (N,).
 
         The arrays returned are cached: callers must not write into them."""
-        key = (tuple(float(w) for w in omegas), float(idle), thrust_poly.tobytes(), torque_poly.tobytes())
+        key = (np.asarray(omegas, dtype=float).tobytes(), float(idle), thrust_poly.tobytes(), torque_poly.tobytes())
         hit = self._loads.get(key)
         if hit is not None:
             self._loads.move_to_end(key)
             return hit
-        F = np.zeros((len(self.rows), self.n))
-        tau = np.zeros((len(self.rows), self.n))
+        F = np.empty((len(self.rows), self.n))
+        tau = np.empty((len(self.rows), self.n))
         for i in range(self.n):
+            f, t = np.zeros(len(self.rows)), np.zeros(len(self.rows))      # a rotor's sums, then its column
             for k in range(thrust_poly.shape[1]):
                 if thrust_poly[i, k] == 0.0 and torque_poly[i, k] == 0.0:
                     continue
                 sk = self.smoothed(i, omegas[i], idle, k)
-                F[:, i] += thrust_poly[i, k] * sk
-                tau[:, i] += torque_poly[i, k] * sk
+                f += thrust_poly[i, k] * sk
+                t += torque_poly[i, k] * sk
+            F[:, i], tau[:, i] = f, t
         self._loads[key] = (F, tau)
         if len(self._loads) > CACHE_PER_MOTOR:
             self._loads.popitem(last=False)
