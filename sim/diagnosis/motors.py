@@ -27,7 +27,8 @@ def motor_states(u: np.ndarray, segments, omega: float, idle: float, pwm_min: fl
     """v (n,) for one rotor's PWM u (n,) on a uniform grid (spacing dt, s) split into segments."""
     a = 1.0 - omega * dt if euler else float(np.exp(-omega * dt))
     segs = np.asarray(segments, dtype=np.int64).reshape(-1, 2)
-    return _motor_states(np.asarray(u, dtype=float), segs, a, float(idle), float(pwm_min), float(pwm_max))
+    # contiguous (a PWM column is a strided view): numba compiles one layout, and the strided one takes 3 s
+    return _motor_states(np.ascontiguousarray(u, dtype=float), segs, a, float(idle), float(pwm_min), float(pwm_max))
 
 
 @njit(cache=True)

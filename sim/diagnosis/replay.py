@@ -154,7 +154,8 @@ def fly_with_drift(x: np.ndarray, u: np.ndarray, f_ext: np.ndarray, p: np.ndarra
         c = np.clip(np.where(var > 0.0, -(ds * dr).sum(axis=0) / np.where(var > 0.0, var, 1.0), 0.0), 0.0, 1.0)
     win = hs[-window_rows:] if window_rows > 0 and len(hs) else S0[None, :]
     D0 = c * (win - S0).mean(axis=0)     # the start trim of the drifting model minus the plain trim (N m)
-    return _fly_drifting(x.copy(), np.ascontiguousarray(u, dtype=float), f_ext, p, pt, dt, a, S, S0, D0, c), c
+    cont = [np.ascontiguousarray(v, dtype=float) for v in (u, S, S0, D0, c)]     # one compiled layout
+    return _fly_drifting(x.copy(), cont[0], f_ext, p, pt, dt, a, *cont[1:]), c
 
 
 @njit(cache=True)
