@@ -169,12 +169,12 @@ def _fly_drifting(xd, u, f_ext, p, pt, dt, a, S, S0, D0, c):
             derivatives(xd, u[j], f_ext, p, xdot)
             S[0] = a * S[0] + (1.0 - a) * (xdot[L.P] * p[L.JXX])
             S[1] = a * S[1] + (1.0 - a) * (xdot[L.Q] * p[L.JYY])
-        D0x, D1x = D0[0] - c[0] * (S[0] - S0[0]), D0[1] - c[1] * (S[1] - S0[1])
+        Dx, Dy = D0[0] - c[0] * (S[0] - S0[0]), D0[1] - c[1] * (S[1] - S0[1])     # D = D0 - c (S - S0)
         T = _thrust(xd, p)
         pj = pt.copy()
         if T > 0.0:
-            pj[L.CG_DX] += D1x / T
-            pj[L.CG_DY] -= D0x / T
+            pj[L.CG_DX] += Dy / T
+            pj[L.CG_DY] -= Dx / T
         xd = simulate(xd, u[j:j + 1], f_ext, pj, dt, L.RK4)[-1].copy()
     return xd
 
