@@ -88,9 +88,13 @@ def test_step_figures_of_a_second_order_loop():
     assert st["settling_s"] == pytest.approx(2.8, abs=0.4)      # about 3 / (zeta w) for a 5 % band
 
 
-def test_lqr_controller_is_refused_in_words(tmp_path):
-    r = qball("tune", tmp_path / "none.csv", "--vehicle", QBALL, "--out", tmp_path / "g.yaml", "--controller", "lqr")
-    assert r.returncode != 0
+def test_lqr_controller_is_refused_in_words(tmp_path, capsys):
+    from backend.cli import main
+
+    assert main(["tune", str(tmp_path / "none.csv"), "--vehicle", str(QBALL), "--out", str(tmp_path / "g.yaml"),
+                 "--controller", "lqr"]) != 0
+    err = capsys.readouterr().err
+    assert "lqr" in err.lower() and "Traceback" not in err, err
 
 
 def test_bad_targets_name_the_field(tmp_path):
@@ -108,8 +112,10 @@ def test_hover_gives_no_position_proposal_and_says_why(tmp_path):
     from sim.control.tuning import excitation_problems, load_targets
     from sim.readers import read_recording
 
-    out = tmp_path / "hover.csv.gz"
-    assert qball("sim", "hover", "--out", out, "--seed", 3, "--duration", 20).returncode == 0
+    from backend.cli import main
+
+    out = tmp_path / "hover.csv"      # in this process, no figures, not gzipped: the recording is what is judged
+    assert main(["sim", "hover", "--out", str(out), "--seed", "3", "--duration", "20", "--no-figures"]) == 0
     rec = read_recording(out).without_truth()
     why = excitation_problems([rec], load_targets().excitation)
     assert "position" in why and "set point never moves" in why["position"]
