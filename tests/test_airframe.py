@@ -202,6 +202,7 @@ def test_a_firmware_mixer_must_have_a_row_per_rotor(tmp_path):
         load_vehicle(path)
 
 
+@pytest.mark.slow
 def test_a_hexarotor_flies_an_idvd_plan_judged_on_its_own_columns(tmp_path):
     """The IDVD flight (sim/planning/fly.py) reads each vehicle's own log row: on six rotors every column after
     the rotor block sits two pwm and two true_v places later than on the Qball, so the Qball's columns would

@@ -68,6 +68,7 @@ def _raw_get(base: str, target: str, headers: dict) -> socket.socket:
     return sock
 
 
+@pytest.mark.slow
 def test_land_answers_while_heavy_jobs_the_thread_pool_and_validation_are_held(live, monkeypatch):
     state, base, held = live
     limit = state.settings.heavy_requests_max

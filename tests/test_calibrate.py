@@ -82,6 +82,7 @@ def test_calibrate_needs_two_flights(flights, capsys):
     assert "at least two known-good flights" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_unweighed_the_thrust_gains_and_inertia_carry_the_mass(flights):
     """Gauge: with the mass held at the file's 1.4 kg for a 1.5 kg vehicle, every (1 + d_i) and the inertia
     come out x 1.4 / 1.5 (specific force (1 + d) F / m and angular acceleration (1 + d) M / J unchanged)."""

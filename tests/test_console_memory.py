@@ -38,6 +38,7 @@ def test_an_armed_vehicle_on_the_ground_disarms(app):
     assert any(t.startswith("qb1: disarmed") for t in texts(c))
 
 
+@pytest.mark.slow
 def test_land_on_the_ground_disarms_and_in_the_air_lands(app):
     state, c = app
     h = control(c, "ann")

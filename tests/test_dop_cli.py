@@ -28,6 +28,7 @@ def analysis(tmp_path_factory):
     return str(p)
 
 
+@pytest.mark.slow
 def test_map_writes_json_with_the_required_keys_and_figures(tmp_path, analysis, capsys):
     out, js = tmp_path / "maps", tmp_path / "maps.json"
     rc = main(["dop", "--analysis", analysis, "--heights", "0.5,1.2,1.8,2.5", "--out", str(out), "--json", str(js)])

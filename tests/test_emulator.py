@@ -64,6 +64,7 @@ def test_a_telemetry_field_the_emulator_cannot_produce_fails_at_load(link):
     assert math.isnan(q.telemetry(q.step())[-1])
 
 
+@pytest.mark.slow
 def test_emulator_lands_by_itself_when_the_station_goes_silent(link, tmp_path):
     # 2x real time; the onboard watchdog is 0.5 s of flight time (250 ms of wall time) so a loaded
     # machine stalling this process does not cut the take-off short

@@ -192,6 +192,7 @@ def test_diagnosis_jobs_are_capped_and_rate_limited(diag_state):
     adm.admit({})
 
 
+@pytest.mark.slow
 def test_a_gzip_bomb_fails_its_job_alone_with_a_clear_reason(tmp_path):
     s = make_state(tmp_path, start=False)
     with client_for(s) as c:

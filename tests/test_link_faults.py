@@ -160,6 +160,7 @@ def test_half_message_then_silence_lands_and_frees_the_server(station):
     assert len(rec) == h["ticks"] and list(np.unique(st)) == [W.ST_INIT, W.ST_TAKEOFF, W.ST_LANDING]
 
 
+@pytest.mark.slow
 def test_late_bursty_and_fast_messages(station, patient_link):
     v = station(link=patient_link)
     p = connect_peer(v)

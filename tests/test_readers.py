@@ -8,8 +8,6 @@ import json
 import gzip
 import shutil
 import struct
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -314,18 +312,19 @@ def test_bad_files_give_one_clear_error(tmp_path):
         assert time.process_time() - start < 5, name
 
 
-def test_convert_cli_writes_a_recording_and_refuses_bad_input(tmp_path):
+def test_convert_cli_writes_a_recording_and_refuses_bad_input(tmp_path, capsys):
+    from backend.cli import main     # in this process: what is judged is the exit code and the printed lines
+
     write_recording(tmp_path / "in.csv.gz", _sample())
-    ok = subprocess.run([sys.executable, "-m", "backend.cli", "convert", str(tmp_path / "in.csv.gz"),
-                         "--out", str(tmp_path / "out.csv")], capture_output=True, text=True, cwd=REPO)
-    assert ok.returncode == 0, ok.stderr
-    assert len(ok.stdout.strip().splitlines()) == 1 and "ours, 50 rows" in ok.stdout
+    assert main(["convert", str(tmp_path / "in.csv.gz"), "--out", str(tmp_path / "out.csv")]) == 0
+    ok = capsys.readouterr()
+    assert len(ok.out.strip().splitlines()) == 1 and "ours, 50 rows" in ok.out, ok
     assert len(read_recording(tmp_path / "out.csv")) == 50
     bad = _bad_files(tmp_path)["usd_header_cut"]
-    r = subprocess.run([sys.executable, "-m", "backend.cli", "convert", str(bad), "--out", str(tmp_path / "x.csv")],
-                       capture_output=True, text=True, cwd=REPO)
-    assert r.returncode == 2 and "Traceback" not in r.stderr
-    assert len(r.stderr.strip().splitlines()) == 1 and str(bad) in r.stderr
+    assert main(["convert", str(bad), "--out", str(tmp_path / "x.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1 and str(bad) in err
 
 
 @real

@@ -10,6 +10,7 @@ import sys
 import textwrap
 
 import numpy as np
+import pytest
 
 from sim.flight import Flight
 from sim.guidance.waypoints import Waypoint
@@ -70,6 +71,7 @@ PROBE = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_tick_frees_its_meminfos_and_rss_stays_flat():
     out = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True, timeout=600,
                          env={**__import__("os").environ, "NUMBA_NRT_STATS": "1"})

@@ -16,6 +16,7 @@ def flight(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_recording_carries_its_gains(flight):
     from sim.control.gains import GainsConfig, load_gains
     from sim.readers import read_recording
