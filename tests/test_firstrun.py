@@ -2,7 +2,9 @@
 flight loop compiles in a child process (status "starting", its progress, Arm and Take off refused in words, Land
 and Abort taken), then runs and arms; `qball sim` shows one progress line while it compiles.
 
-The empty cache is a fresh folder under QBALL_NUMBA_CACHE (sim.numba_cache_dir), as on a fresh clone.  Nothing
+The empty cache is a fresh folder under QBALL_NUMBA_CACHE (sim.numba_cache_dir), as on a fresh clone: the serve
+test's.  The `qball sim` test compiles only sim/flight.py's functions (a copy of the warm cache without them):
+its line is the same whatever is compiled, and one whole cold compile per run of this module is enough.  Nothing
 here asserts a time: every wait polls with a generous bound.
 """
 import io
@@ -101,9 +103,25 @@ def test_serve_answers_while_the_simulator_compiles_then_arms(tmp_path):
     assert "Traceback" not in err
 
 
+def _flight_module_cold_env(tmp_path):
+    """A copy of this checkout's numba cache without sim/flight.py's entries: `qball sim` finds the flight loop
+    to compile (backend.firstrun.modules_to_compile) and compiles that module's functions, loading the others.
+    (The empty cache, a fresh clone's whole compile, is the serve test's: one cold compile in this module.)"""
+    import shutil
+
+    import sim
+    if sim.NUMBA_CACHE is None:
+        pytest.skip("no writable numba cache to copy")
+    base = tmp_path / "numba-cache"
+    shutil.copytree(sim.NUMBA_CACHE, base / sim.NUMBA_CACHE.name)      # mtimes kept: the rest stays warm
+    gone = [f.unlink() for f in (base / sim.NUMBA_CACHE.name).rglob("flight.*.nb[ic]")]
+    assert gone, "no cached sim/flight.py functions to remove"
+    return {**os.environ, "QBALL_NUMBA_CACHE": str(base)}
+
+
 @pytest.mark.slow
 def test_qball_sim_prints_one_progress_line_on_a_first_run(tmp_path):
-    env = _cold_env(tmp_path)
+    env = _flight_module_cold_env(tmp_path)
     cmd = [sys.executable, "-m", "backend.cli", "sim", "hover", "--duration", "1", "--no-figures",
            "--out", str(tmp_path / "out")]
     out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=COMPILE_WAIT_S)
