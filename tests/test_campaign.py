@@ -312,7 +312,9 @@ def test_killed_campaign_resumes_without_reflying(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_diagnose_batch_archive_with_a_corrupt_file(tmp_path, capsys):
+def test_diagnose_batch_archive_with_a_corrupt_file(tmp_path, capsys, loopback_cluster):
+    # on the module's running cluster (a local one per command would start and load its workers each time:
+    # the local cluster is the identical-tables test's)
     from sim.diagnosis.generate import write_proof_set
 
     arch = tmp_path / "archive"
@@ -320,7 +322,7 @@ def test_diagnose_batch_archive_with_a_corrupt_file(tmp_path, capsys):
     (arch / "day2").mkdir()
     (arch / "day2" / "broken.csv").write_bytes(b"t,pwm1,pwm2\n1,2\n\x00\x01garbage")
     out = arch / "diagnosed"                    # inside the archive: its own parts are not recordings
-    assert main(["diagnose", "--batch", str(arch), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    assert main(["diagnose", "--batch", str(arch), "--out", str(out), "--scheduler", loopback_cluster, "--quiet"]) == 0
     printed = capsys.readouterr().out
     t = pq.read_table(out / "summary.parquet").to_pydict()
     assert sorted(t["name"]) == ["clean_101.csv", "day2__broken.csv", "motor_gain_mismatch.csv"]
@@ -337,7 +339,8 @@ def test_diagnose_batch_archive_with_a_corrupt_file(tmp_path, capsys):
     assert "1 could not be diagnosed" in printed
     # resumable: a second run diagnoses nothing again
     parts = sorted(p.name for p in (out / "parts").glob("*.parquet"))
-    assert main(["diagnose", "--batch", str(arch / "*.csv"), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    assert main(["diagnose", "--batch", str(arch / "*.csv"), "--out", str(out), "--scheduler", loopback_cluster,
+                 "--quiet"]) == 0
     capsys.readouterr()
     assert sorted(p.name for p in (out / "parts").glob("*.parquet")) == parts
 
@@ -365,10 +368,10 @@ def test_shipped_detection_campaign_has_2000_flights_that_build():
 
 
 @pytest.mark.slow
-def test_shipped_smoke_campaign(tmp_path, capsys):
-    out = tmp_path / "smoke"
-    assert main(["campaign", str(REPO / "configs/campaigns/smoke.yaml"), "--out", str(out), "--workers", "2",
-                 "--quiet"]) == 0
+def test_shipped_smoke_campaign(tmp_path, capsys, loopback_cluster):
+    out = tmp_path / "smoke"         # on the module's two-worker cluster, not a local one of its own
+    assert main(["campaign", str(REPO / "configs/campaigns/smoke.yaml"), "--out", str(out), "--scheduler",
+                 loopback_cluster, "--quiet"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["flights"] == summary["flown"] == 20 and summary["flight_errors"] == 0
     t = table(out)
