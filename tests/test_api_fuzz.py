@@ -4,16 +4,17 @@ Bounded: a few examples per operation, no deadline; runs with the operator's tok
 protected operations are reached too.
 """
 import atexit
+import importlib.util
 import shutil
 import tempfile
 from pathlib import Path
 
 import pytest
 
-schemathesis = pytest.importorskip("schemathesis")
+if importlib.util.find_spec("schemathesis") is None:
+    pytest.skip("schemathesis not installed", allow_module_level=True)
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
-from schemathesis.checks import positive_data_acceptance  # noqa: E402
 from fastapi.testclient import TestClient  # noqa: E402
 
 from backend.app import create_app  # noqa: E402
@@ -41,22 +42,33 @@ def headers():
         yield auth(lease)
     finally:
         STATE.session.stop()
-schema = schemathesis.openapi.from_asgi("/openapi.json", APP)
-# One pytest parameter per operation, named by it.  Not `@schema.parametrize()`: its items all share one node id
-# ("test_no_server_errors"), and pytest-xdist, which hands out tests by node id, then ran one of the 50.
-OPERATIONS = [result.ok() for result in schema.get_all_operations()]
+# One pytest parameter per documented operation, named by it ("GET /health"): the names come from the app's own
+# OpenAPI document, schemathesis (about 1.5 s to import and load the schema) only when the module's tests run.
+# Not `@schema.parametrize()`: its items all share one node id ("test_no_server_errors"), and pytest-xdist, which
+# hands out tests by node id, then ran one of the 50.
+DOCUMENTED = [f"{method.upper()} {path}" for path, methods in APP.openapi()["paths"].items() for method in methods]
 
 
-def test_every_operation_of_the_api_is_fuzzed_under_a_name_of_its_own():
-    labels = [op.label for op in OPERATIONS]
-    documented = {f"{method.upper()} {path}" for path, methods in APP.openapi()["paths"].items() for method in methods}
-    assert len(set(labels)) == len(labels) and set(labels) == documented
+@pytest.fixture(scope="module")
+def operations():
+    import schemathesis
+
+    schema = schemathesis.openapi.from_asgi("/openapi.json", APP)
+    return [result.ok() for result in schema.get_all_operations()]
 
 
-@pytest.mark.parametrize("operation", OPERATIONS, ids=lambda op: op.label)
+def test_every_operation_of_the_api_is_fuzzed_under_a_name_of_its_own(operations):
+    labels = [op.label for op in operations]
+    assert len(set(labels)) == len(labels) == len(DOCUMENTED) and set(labels) == set(DOCUMENTED)
+
+
+@pytest.mark.parametrize("label", DOCUMENTED)
 @settings(max_examples=12, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
 @given(data=st.data())
-def test_no_server_errors(operation, data, headers):
+def test_no_server_errors(label, data, headers, operations):
+    from schemathesis.checks import positive_data_acceptance
+
+    operation = next(op for op in operations if op.label == label)
     case = data.draw(operation.as_strategy())
     # Every check, schema conformance included.  Positive data acceptance is left out where a body that
     # fits the JSON schema may still break a rule the schema cannot say (the lab's flyable zone, the
