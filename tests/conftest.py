@@ -13,48 +13,15 @@ The plain `pytest` runs the tests on one pytest-xdist worker per core (`-n auto 
   minute is not one worker finishing a slow module while the other idles).
 
 Every test binds its ports to port 0 (or asks the kernel for a free one) and writes under `tmp_path`.
-
-The repository's own YAML files (configs/, which no test writes) are parsed once per test process
-(`_parse_repository_yaml_once`): a `Flight`, a simulator config or a server state reads ten to twenty of them,
-about 0.3 s of pure-Python YAML each time, and hundreds of tests build one.
 """
-import copy
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from sim import layout as L
-from sim import safeyaml
-from sim.config import CONFIG_DIR, load_sim_config
+from sim.config import load_sim_config
 from sim.vehicle import initial_state, vehicle_params
-
-
-def _parse_repository_yaml_once() -> None:
-    """sim.safeyaml.load_file (what sim.config.read_yaml calls) keeps what it parsed of a file under the
-    repository's configs/ and returns a deep copy (a caller may change its dict) while the file's path, mtime,
-    size and inode are the same; any other file, or other bounds, is read and parsed each time as before."""
-    parse, root, parsed = safeyaml.load_file, CONFIG_DIR.resolve(), {}
-
-    def load_file(path, max_bytes=safeyaml.MAX_BYTES, **bounds):
-        try:
-            real = Path(path).resolve()
-            st = real.stat()
-        except (OSError, ValueError):
-            return parse(path, max_bytes, **bounds)
-        if bounds or max_bytes != safeyaml.MAX_BYTES or not real.is_relative_to(root):
-            return parse(path, max_bytes, **bounds)
-        key = (st.st_mtime_ns, st.st_size, st.st_ino)
-        hit = parsed.get(real)
-        if hit is None or hit[0] != key:
-            hit = parsed[real] = (key, parse(path, max_bytes))
-        return copy.deepcopy(hit[1])
-
-    load_file.parse = parse
-    safeyaml.load_file = load_file
-
-
-_parse_repository_yaml_once()
 
 
 @pytest.fixture(scope="session")

@@ -73,21 +73,3 @@ def test_not_yaml(tmp_path):
     f.write_text("a: [1, 2\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_sim_config(f)
-
-
-def test_the_tests_parse_the_repositorys_yaml_once_and_hand_out_copies(tmp_path):
-    """tests/conftest.py keeps what sim.safeyaml.load_file parsed of a file under configs/: each caller gets its
-    own copy, equal to a fresh parse; a file elsewhere is parsed each time (a rewrite is seen)."""
-    from sim import safeyaml
-    from sim.config import CONFIG_DIR
-
-    f = CONFIG_DIR / "gains" / "default.yaml"
-    first = safeyaml.load_file(f)
-    first["changed by a caller"] = 1
-    again = safeyaml.load_file(f)
-    assert "changed by a caller" not in again and again == safeyaml.load_file.parse(f)
-    other = tmp_path / "x.yaml"
-    other.write_text("a: 1\n")
-    assert safeyaml.load_file(other) == {"a": 1}
-    other.write_text("a: 2\n")
-    assert safeyaml.load_file(other) == {"a": 2}
