@@ -26,6 +26,7 @@ _dir = Path(tempfile.mkdtemp(prefix="qball-fuzz-"))
 atexit.register(shutil.rmtree, _dir, ignore_errors=True)
 STATE = make_state(_dir, start=False)       # its loop starts with the module's tests, not when pytest collects it
 APP = create_app(STATE)
+FUZZ_TIMEOUT_S = 120.0       # a request's read timeout (a hung server fails; a slow, loaded one does not)
 RULES_BEYOND_SCHEMA = {("POST", "/api/missions"), ("POST", "/api/plan"), ("POST", "/api/vehicle/arm"),
                        ("POST", "/api/missions/import-plan"),     # a .plan's items must map to the lab's frame
                        ("PATCH", "/api/params")}                  # gain limits scale with the vehicle, margins
@@ -74,4 +75,6 @@ def test_no_server_errors(label, data, headers, operations):
     # fits the JSON schema may still break a rule the schema cannot say (the lab's flyable zone, the
     # plan being feasible, a stored mission existing and being flyable): there 422 is the right answer.
     excluded = [positive_data_acceptance] if (case.method, case.path) in RULES_BEYOND_SCHEMA else []
-    case.call_and_validate(headers=headers, excluded_checks=excluded)
+    # what is checked is the answer, not how fast it comes: schemathesis' own 10 s read timeout failed a planner
+    # request once on a machine at load 10 (FUZZ_TIMEOUT_S bounds a hung request instead)
+    case.call_and_validate(headers=headers, excluded_checks=excluded, timeout=FUZZ_TIMEOUT_S)
