@@ -129,31 +129,25 @@ def _fit_stage(ctxs: list[Context], effects: list[str], theta0: np.ndarray,
     for c in ctxs:
         chans = [ch for ch in vb.channels(effects) if ch in c.sigma]
         masks = {ch: c.model.valid[ch] for ch in chans}
-        blocks = {ch: _blocks(c.model.times[ch][masks[ch]], trim_block_s) for ch in chans
-                  if trim_block_s > 0.0 and ch in ROT and masks[ch].any()}      # fixed over the fit
-        if blocks:      # per channel: its rows, their weights, its noise scale and blocks (fixed over the fit)
-            rows = [(ch, np.flatnonzero(masks[ch]), c.model.weight[ch][masks[ch]], c.sigma[ch], blocks.get(ch))
-                    for ch in chans]
-            per.append((c, chans, rows, None))
-        else:
-            per.append((c, chans, masks, c.fitter.plan(chans, masks)))
+        plan = c.fitter.plan(chans, masks)
+        spans, start = [], 0          # where each angular-acceleration channel's rows sit in the vector, its blocks
+        for ch in plan[0]:
+            n = int(masks[ch].sum())
+            if trim_block_s > 0.0 and ch in ROT and n:
+                spans.append((start, start + n, _blocks(c.model.times[ch][masks[ch]], trim_block_s)))
+            start += n
+        per.append((c, chans, masks, plan, spans))
 
     def theta_of(z):
         th = theta0.copy()
         th[free] = theta0[free] + z * scale
         return th
 
-    def vector(c, th, chans, rows, plan):
-        if plan is not None:
-            return c.fitter.vector(th, chans, rows, plan)
-        res = c.model.residuals(th, chans)
-        out = []
-        for ch, idx, w, sigma, blocks in rows:
-            if ch not in res:
-                continue
-            x = res[ch][idx] * w / sigma
-            out.append(_block_demeaned(x, blocks) if blocks is not None else x)
-        return np.concatenate(out or [np.zeros(0)])
+    def vector(c, th, chans, masks, plan, spans):
+        v = c.fitter.vector(th, chans, masks, plan)
+        for a, b, blocks in spans:
+            v[a:b] = _block_demeaned(v[a:b], blocks)
+        return v
 
     def fun(z):
         th = theta_of(z)
